@@ -1,0 +1,577 @@
+"""Domain types for hands, objects, grasp readings and solver options.
+
+Every constructor here validates its input and raises :class:`InvalidInputError`
+naming the failing field.  Wire formats (REST, gRPC, CLI JSON) convert to and
+from these types through :func:`hand_from_dict` and friends, so the rules live
+in exactly one place.
+
+Conventions (see ``docs/conventions.md``): SI units, radians, the palm frame
+(x right, y out of the palm toward the fingers, z out of the plane).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from graspose.core.errors import InvalidInputError
+
+FloatArray = NDArray[np.float64]
+
+#: Objects with more vertices than this are refused (the search grows with it).
+MAX_OBJECT_VERTICES = 64
+#: Hands with more fingers / links per finger than this are refused.
+MAX_FINGERS = 8
+MAX_LINKS_PER_FINGER = 8
+#: A joint angle may lie outside its limits by this many declared sigmas.
+LIMIT_SIGMAS = 4.0
+#: Slack for float error when checking angles against limits (rad).
+LIMIT_SLACK = 1e-9
+
+
+@dataclass(frozen=True)
+class Link:
+    """One finger link: a revolute joint at its proximal end, then ``length`` metres of face."""
+
+    length: float
+    width: float
+
+
+@dataclass(frozen=True)
+class Finger:
+    """A planar serial finger.
+
+    Link ``i`` points along ``base_angle + flex * (q_1 + ... + q_i)``.
+    """
+
+    name: str
+    base: tuple[float, float]
+    base_angle: float
+    flex: int
+    links: tuple[Link, ...]
+    joint_limits: tuple[tuple[float, float], ...]
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.links)
+
+    @property
+    def reach(self) -> float:
+        """Total length of the finger's links (m)."""
+        return float(sum(link.length for link in self.links))
+
+
+@dataclass(frozen=True)
+class Palm:
+    """The palm's contact face ``start -> end`` and the body ``width`` deep behind it."""
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    width: float
+
+
+@dataclass(frozen=True)
+class Hand:
+    """A planar hand: a palm and a list of fingers."""
+
+    palm: Palm
+    fingers: tuple[Finger, ...]
+
+    @property
+    def n_joints(self) -> int:
+        return sum(f.n_joints for f in self.fingers)
+
+    @property
+    def scale(self) -> float:
+        """A characteristic length of the hand (m), for relative tolerances."""
+        palm_len = math.dist(self.palm.start, self.palm.end)
+        return max([palm_len] + [f.reach for f in self.fingers])
+
+
+@dataclass(frozen=True)
+class ObjectModel:
+    """A simple, counter-clockwise polygon in the object's own frame."""
+
+    id: str
+    vertices: tuple[tuple[float, float], ...]
+
+    @property
+    def vertex_array(self) -> FloatArray:
+        """Vertices, shape (V, 2)."""
+        return np.asarray(self.vertices, dtype=float)
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A planar pose: object point ``p`` lands at ``R(theta) p + (x, y)`` in the palm frame."""
+
+    x: float
+    y: float
+    theta: float
+
+    def as_array(self) -> FloatArray:
+        return np.array([self.x, self.y, self.theta], dtype=float)
+
+
+TorqueFlag = bool | None
+
+
+@dataclass(frozen=True)
+class GraspReading:
+    """What the hand reports after closing: joint angles and per-joint flags."""
+
+    joint_angles: tuple[tuple[float, ...], ...]
+    torque_flags: tuple[tuple[TorqueFlag, ...], ...]
+    link_contacts: tuple[tuple[TorqueFlag, ...], ...] | None = None
+    palm_contact: bool | None = None
+
+
+SolveMode = Literal["exact", "memory", "precomputed", "interpolate"]
+FaceSet = Literal["all", "inner"]
+
+
+@dataclass(frozen=True)
+class SolveOptions:
+    """Solver options.
+
+    Attributes
+    ----------
+    joint_noise : float
+        Declared standard deviation of the joint-angle noise (rad).  All
+        tolerances derive from it.
+    mode : str
+        ``exact`` (search), ``memory``, ``precomputed`` or ``interpolate``.
+    max_candidates : int
+        At most this many candidates are returned (best first).
+    deadline_ms : float
+        Wall-clock budget of the search; when it runs out the answer says
+        ``complete: false``.
+    max_nodes : int
+        Budget of interpretation-tree nodes.
+    faces : str
+        ``all`` treats every edge and corner of every hand body as a possible
+        contact; ``inner`` only the inner contact faces and their end points.
+    """
+
+    joint_noise: float = 0.0
+    mode: SolveMode = "exact"
+    max_candidates: int = 100
+    deadline_ms: float = 1000.0
+    max_nodes: int = 2_000_000
+    faces: FaceSet = "all"
+
+    def fingerprint_fields(self) -> dict[str, Any]:
+        """The options that change the solver's answer (deadline excluded)."""
+        return {
+            "joint_noise": self.joint_noise,
+            "max_candidates": self.max_candidates,
+            "max_nodes": self.max_nodes,
+            "faces": self.faces,
+        }
+
+
+@dataclass(frozen=True)
+class Contact:
+    """One contact of a candidate (or simulated) grasp, in the wire's vocabulary.
+
+    ``kind`` is ``vertex_on_link``, ``vertex_on_palm``, ``link_point_on_edge`` or
+    ``palm_point_on_edge``.  ``face`` names which edge of a hand body holds the
+    vertex (``inner`` is the contact face); ``end`` names which corner of a hand
+    body lies on the object ``edge``.
+    """
+
+    kind: str
+    vertex: int | None = None
+    edge: int | None = None
+    finger: int | None = None
+    link: int | None = None
+    face: str | None = None
+    end: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"kind": self.kind}
+        for key in ("vertex", "finger", "link", "face", "end", "edge"):
+            value = getattr(self, key)
+            if value is not None:
+                out[key] = value
+        return out
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A verified pose with its contact interpretation."""
+
+    object_id: str
+    pose: Pose
+    score: float
+    contacts: tuple[Contact, ...]
+    #: Indices (into the solver's hypothesis list) of the triple that generated it,
+    #: as stable descriptors, so a memory hit can re-solve it exactly.
+    triple: tuple[Contact, Contact, Contact] | None = None
+
+
+@dataclass
+class SolveStats:
+    """The paper's interpretation-tree statistics (its tables 3.1-3.8)."""
+
+    expanded_nodes: int = 0
+    expanded_paths: int = 0
+    generated_poses: int = 0
+    verified_poses: int = 0
+    full_tree_paths: float = 0.0
+    solve_ms: float = 0.0
+    hypotheses: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "expanded_nodes": self.expanded_nodes,
+            "expanded_paths": self.expanded_paths,
+            "generated_poses": self.generated_poses,
+            "verified_poses": self.verified_poses,
+            "full_tree_paths": self.full_tree_paths,
+            "solve_ms": self.solve_ms,
+            "hypotheses": self.hypotheses,
+        }
+
+
+@dataclass
+class SolveResult:
+    """The solver's answer, in the shape of the wire contract."""
+
+    candidates: list[Candidate]
+    complete: bool
+    stats: SolveStats
+    source: str = "solver"
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def ambiguous(self) -> bool:
+        return len(self.candidates) > 1
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def check_finite(value: Any, field_name: str) -> float:
+    """Coerce ``value`` to a finite float or raise naming ``field_name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise InvalidInputError(field_name, "must be a number", value)
+    out = float(value)
+    if not math.isfinite(out):
+        raise InvalidInputError(field_name, "must be finite", value)
+    return out
+
+
+def check_point(value: Any, field_name: str) -> tuple[float, float]:
+    """Coerce ``value`` to a finite 2-vector ``(x, y)``."""
+    if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 2:
+        raise InvalidInputError(field_name, "must be a pair [x, y]", value)
+    return (check_finite(value[0], f"{field_name}[0]"), check_finite(value[1], f"{field_name}[1]"))
+
+
+def check_positive(value: Any, field_name: str) -> float:
+    out = check_finite(value, field_name)
+    if out <= 0.0:
+        raise InvalidInputError(field_name, "must be positive", value)
+    return out
+
+
+def _check_list(value: Any, field_name: str, min_len: int = 0, max_len: int | None = None) -> list[Any]:
+    if not isinstance(value, Sequence) or isinstance(value, (str, bytes)):
+        raise InvalidInputError(field_name, "must be a list", value)
+    items = list(value)
+    if len(items) < min_len:
+        raise InvalidInputError(field_name, f"needs at least {min_len} entries", len(items))
+    if max_len is not None and len(items) > max_len:
+        raise InvalidInputError(field_name, f"allows at most {max_len} entries", len(items))
+    return items
+
+
+def _get(data: Mapping[str, Any], key: str, field_name: str) -> Any:
+    if not isinstance(data, Mapping):
+        raise InvalidInputError(field_name, "must be an object", data)
+    if key not in data:
+        raise InvalidInputError(f"{field_name}.{key}", "is required")
+    return data[key]
+
+
+def palm_from_dict(data: Mapping[str, Any], field_name: str = "hand.palm") -> Palm:
+    start = check_point(_get(data, "start", field_name), f"{field_name}.start")
+    end = check_point(_get(data, "end", field_name), f"{field_name}.end")
+    if math.dist(start, end) <= 1e-9:
+        raise InvalidInputError(f"{field_name}.end", "palm face has zero length", end)
+    width = check_positive(_get(data, "width", field_name), f"{field_name}.width")
+    return Palm(start=start, end=end, width=width)
+
+
+def finger_from_dict(data: Mapping[str, Any], field_name: str) -> Finger:
+    name = data.get("name", "") if isinstance(data, Mapping) else ""
+    if not isinstance(name, str):
+        raise InvalidInputError(f"{field_name}.name", "must be a string", name)
+    base = check_point(_get(data, "base", field_name), f"{field_name}.base")
+    base_angle = check_finite(_get(data, "base_angle", field_name), f"{field_name}.base_angle")
+    flex_raw = _get(data, "flex", field_name)
+    if isinstance(flex_raw, bool) or flex_raw not in (1, -1):
+        raise InvalidInputError(f"{field_name}.flex", "must be +1 or -1", flex_raw)
+    links_raw = _check_list(
+        _get(data, "links", field_name), f"{field_name}.links", 1, MAX_LINKS_PER_FINGER
+    )
+    links = []
+    for i, link in enumerate(links_raw):
+        lf = f"{field_name}.links[{i}]"
+        links.append(
+            Link(
+                length=check_positive(_get(link, "length", lf), f"{lf}.length"),
+                width=check_positive(_get(link, "width", lf), f"{lf}.width"),
+            )
+        )
+    limits_raw = _check_list(_get(data, "joint_limits", field_name), f"{field_name}.joint_limits")
+    if len(limits_raw) != len(links):
+        raise InvalidInputError(
+            f"{field_name}.joint_limits",
+            f"needs one [lo, hi] per link ({len(links)})",
+            len(limits_raw),
+        )
+    limits = []
+    for i, pair in enumerate(limits_raw):
+        lo, hi = check_point(pair, f"{field_name}.joint_limits[{i}]")
+        if lo > hi:
+            raise InvalidInputError(f"{field_name}.joint_limits[{i}]", "lo > hi", [lo, hi])
+        if hi - lo > 2 * math.pi:
+            raise InvalidInputError(
+                f"{field_name}.joint_limits[{i}]", "range wider than a full turn", [lo, hi]
+            )
+        limits.append((lo, hi))
+    return Finger(
+        name=name,
+        base=base,
+        base_angle=base_angle,
+        flex=int(flex_raw),
+        links=tuple(links),
+        joint_limits=tuple(limits),
+    )
+
+
+def hand_from_dict(data: Mapping[str, Any], field_name: str = "hand") -> Hand:
+    """Build and validate a :class:`Hand` from its wire dictionary."""
+    palm = palm_from_dict(_get(data, "palm", field_name), f"{field_name}.palm")
+    fingers_raw = _check_list(
+        _get(data, "fingers", field_name), f"{field_name}.fingers", 1, MAX_FINGERS
+    )
+    fingers = tuple(
+        finger_from_dict(f, f"{field_name}.fingers[{i}]") for i, f in enumerate(fingers_raw)
+    )
+    return Hand(palm=palm, fingers=fingers)
+
+
+def hand_to_dict(hand: Hand) -> dict[str, Any]:
+    return {
+        "palm": {
+            "start": list(hand.palm.start),
+            "end": list(hand.palm.end),
+            "width": hand.palm.width,
+        },
+        "fingers": [
+            {
+                "name": f.name,
+                "base": list(f.base),
+                "base_angle": f.base_angle,
+                "flex": f.flex,
+                "links": [{"length": lk.length, "width": lk.width} for lk in f.links],
+                "joint_limits": [list(lim) for lim in f.joint_limits],
+            }
+            for f in hand.fingers
+        ],
+    }
+
+
+def object_from_dict(data: Mapping[str, Any], field_name: str = "objects[0]") -> ObjectModel:
+    """Build and validate an :class:`ObjectModel` (simple, counter-clockwise polygon)."""
+    obj_id = data.get("id", "object") if isinstance(data, Mapping) else "object"
+    if not isinstance(obj_id, str) or not obj_id:
+        raise InvalidInputError(f"{field_name}.id", "must be a non-empty string", obj_id)
+    verts_raw = _check_list(
+        _get(data, "vertices", field_name), f"{field_name}.vertices", 3, MAX_OBJECT_VERTICES
+    )
+    verts = tuple(check_point(v, f"{field_name}.vertices[{i}]") for i, v in enumerate(verts_raw))
+    check_simple_ccw_polygon(np.asarray(verts, dtype=float), f"{field_name}.vertices")
+    return ObjectModel(id=obj_id, vertices=verts)
+
+
+def object_to_dict(obj: ObjectModel) -> dict[str, Any]:
+    return {"id": obj.id, "vertices": [list(v) for v in obj.vertices]}
+
+
+def check_simple_ccw_polygon(vertices: Any, field_name: str) -> FloatArray:
+    """Check that ``vertices`` (V, 2) is a simple counter-clockwise polygon.
+
+    Raises
+    ------
+    InvalidInputError
+        On a wrong shape, repeated vertices, zero area, clockwise order or a
+        self-intersection (naming the two edges that cross).
+    """
+    v = np.asarray(vertices, dtype=float)
+    if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3:
+        raise InvalidInputError(field_name, "must have shape (V>=3, 2)", list(v.shape))
+    if not np.all(np.isfinite(v)):
+        raise InvalidInputError(field_name, "must be finite")
+    n = v.shape[0]
+    nxt = np.roll(v, -1, axis=0)
+    edge_len = np.linalg.norm(nxt - v, axis=1)
+    scale = float(np.max(np.abs(v))) or 1.0
+    if np.any(edge_len <= 1e-12 * scale):
+        i = int(np.argmax(edge_len <= 1e-12 * scale))
+        raise InvalidInputError(f"{field_name}[{i}]", "repeats the next vertex", v[i].tolist())
+    area = 0.5 * float(np.sum(v[:, 0] * nxt[:, 1] - nxt[:, 0] * v[:, 1]))
+    if abs(area) <= 1e-12 * scale * scale:
+        raise InvalidInputError(field_name, "polygon has zero area")
+    # Non-adjacent edge pairs must not touch or cross.
+    a, b = v, nxt
+    for i in range(n):
+        for j in range(i + 2, n):
+            if i == 0 and j == n - 1:
+                continue
+            if _segments_touch(a[i], b[i], a[j], b[j], 1e-12 * scale):
+                raise InvalidInputError(
+                    field_name, f"polygon is self-intersecting (edges {i} and {j} meet)"
+                )
+    if area < 0:
+        raise InvalidInputError(field_name, "vertices must be counter-clockwise (area < 0)")
+    return v
+
+
+def _segments_touch(
+    p1: FloatArray, p2: FloatArray, q1: FloatArray, q2: FloatArray, eps: float
+) -> bool:
+    def orient(a: FloatArray, b: FloatArray, c: FloatArray) -> float:
+        return float((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+
+    def on_seg(a: FloatArray, b: FloatArray, c: FloatArray) -> bool:
+        return bool(
+            min(a[0], b[0]) - eps <= c[0] <= max(a[0], b[0]) + eps
+            and min(a[1], b[1]) - eps <= c[1] <= max(a[1], b[1]) + eps
+        )
+
+    d1, d2 = orient(q1, q2, p1), orient(q1, q2, p2)
+    d3, d4 = orient(p1, p2, q1), orient(p1, p2, q2)
+    if ((d1 > eps and d2 < -eps) or (d1 < -eps and d2 > eps)) and (
+        (d3 > eps and d4 < -eps) or (d3 < -eps and d4 > eps)
+    ):
+        return True
+    return (
+        (abs(d1) <= eps and on_seg(q1, q2, p1))
+        or (abs(d2) <= eps and on_seg(q1, q2, p2))
+        or (abs(d3) <= eps and on_seg(p1, p2, q1))
+        or (abs(d4) <= eps and on_seg(p1, p2, q2))
+    )
+
+
+def _flag(value: Any, field_name: str) -> TorqueFlag:
+    if value is None or isinstance(value, bool):
+        return value
+    raise InvalidInputError(field_name, "must be true, false or null", value)
+
+
+def reading_from_dict(
+    data: Mapping[str, Any], hand: Hand, joint_noise: float = 0.0
+) -> GraspReading:
+    """Validate joint angles and flags against ``hand`` (shapes, finiteness, limits)."""
+    angles_raw = _check_list(_get(data, "joint_angles", "request"), "joint_angles")
+    if len(angles_raw) != len(hand.fingers):
+        raise InvalidInputError(
+            "joint_angles", f"needs one list per finger ({len(hand.fingers)})", len(angles_raw)
+        )
+    margin = LIMIT_SIGMAS * joint_noise + LIMIT_SLACK
+    angles: list[tuple[float, ...]] = []
+    for f, (finger, row) in enumerate(zip(hand.fingers, angles_raw, strict=True)):
+        items = _check_list(row, f"joint_angles[{f}]")
+        if len(items) != finger.n_joints:
+            raise InvalidInputError(
+                f"joint_angles[{f}]", f"needs one angle per joint ({finger.n_joints})", len(items)
+            )
+        qs = []
+        for j, q in enumerate(items):
+            qf = check_finite(q, f"joint_angles[{f}][{j}]")
+            lo, hi = finger.joint_limits[j]
+            if qf < lo - margin or qf > hi + margin:
+                raise InvalidInputError(
+                    f"joint_angles[{f}][{j}]",
+                    f"outside the joint limits [{lo}, {hi}] by more than the declared noise",
+                    qf,
+                )
+            qs.append(qf)
+        angles.append(tuple(qs))
+    flags = _flag_matrix(_get(data, "torque_flags", "request"), "torque_flags", hand)
+    assert flags is not None
+    link_contacts = _flag_matrix(data.get("link_contacts"), "link_contacts", hand)
+    palm_contact = _flag(data.get("palm_contact"), "palm_contact")
+    return GraspReading(
+        joint_angles=tuple(angles),
+        torque_flags=flags,
+        link_contacts=link_contacts,
+        palm_contact=palm_contact,
+    )
+
+
+def _flag_matrix(raw: Any, name: str, hand: Hand) -> tuple[tuple[TorqueFlag, ...], ...] | None:
+    if raw is None:
+        return None
+    rows = _check_list(raw, name)
+    if len(rows) != len(hand.fingers):
+        raise InvalidInputError(name, f"needs one list per finger ({len(hand.fingers)})", len(rows))
+    out = []
+    for f, (finger, row) in enumerate(zip(hand.fingers, rows, strict=True)):
+        items = _check_list(row, f"{name}[{f}]")
+        if len(items) != finger.n_joints:
+            raise InvalidInputError(
+                f"{name}[{f}]", f"needs one entry per joint ({finger.n_joints})", len(items)
+            )
+        out.append(tuple(_flag(x, f"{name}[{f}][{j}]") for j, x in enumerate(items)))
+    return tuple(out)
+
+
+def options_from_dict(data: Mapping[str, Any] | None) -> SolveOptions:
+    """Validate solver options (absent fields take their defaults)."""
+    if data is None:
+        return SolveOptions()
+    if not isinstance(data, Mapping):
+        raise InvalidInputError("options", "must be an object", data)
+    known = {"joint_noise", "mode", "max_candidates", "deadline_ms", "max_nodes", "faces"}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise InvalidInputError(f"options.{unknown[0]}", "is not a known option")
+    d = SolveOptions()
+    noise = check_finite(data.get("joint_noise", d.joint_noise), "options.joint_noise")
+    if noise < 0 or noise > 0.2:
+        raise InvalidInputError("options.joint_noise", "must lie in [0, 0.2] rad", noise)
+    mode = data.get("mode", d.mode)
+    if mode not in ("exact", "memory", "precomputed", "interpolate"):
+        raise InvalidInputError(
+            "options.mode", "must be exact, memory, precomputed or interpolate", mode
+        )
+    faces = data.get("faces", d.faces)
+    if faces not in ("all", "inner"):
+        raise InvalidInputError("options.faces", "must be all or inner", faces)
+    max_c = data.get("max_candidates", d.max_candidates)
+    if isinstance(max_c, bool) or not isinstance(max_c, int) or not 1 <= max_c <= 1000:
+        raise InvalidInputError("options.max_candidates", "must be an integer in [1, 1000]", max_c)
+    max_n = data.get("max_nodes", d.max_nodes)
+    if isinstance(max_n, bool) or not isinstance(max_n, int) or not 1 <= max_n <= 100_000_000:
+        raise InvalidInputError("options.max_nodes", "must be an integer in [1, 1e8]", max_n)
+    deadline = check_finite(data.get("deadline_ms", d.deadline_ms), "options.deadline_ms")
+    if not 1.0 <= deadline <= 60_000.0:
+        raise InvalidInputError("options.deadline_ms", "must lie in [1, 60000] ms", deadline)
+    return SolveOptions(
+        joint_noise=noise,
+        mode=mode,
+        max_candidates=max_c,
+        deadline_ms=deadline,
+        max_nodes=max_n,
+        faces=faces,
+    )
