@@ -132,7 +132,7 @@ class GraspReading:
 
 
 SolveMode = Literal["exact", "memory", "precomputed", "interpolate"]
-FaceSet = Literal["all", "inner"]
+FaceSet = Literal["auto", "all", "inner"]
 
 
 @dataclass(frozen=True)
@@ -154,8 +154,11 @@ class SolveOptions:
     max_nodes : int
         Budget of interpretation-tree nodes.
     faces : str
-        ``all`` treats every edge and corner of every hand body as a possible
-        contact; ``inner`` only the inner contact faces and their end points.
+        ``inner`` considers only the inner contact faces and their end points
+        (the common case, fast); ``all`` every edge and corner of every hand
+        body (fingertip end caps, outer sides, outer corners); ``auto`` (the
+        default) searches ``inner`` first and ``all`` only when ``inner``
+        verifies no pose.
     """
 
     joint_noise: float = 0.0
@@ -163,7 +166,7 @@ class SolveOptions:
     max_candidates: int = 100
     deadline_ms: float = 1000.0
     max_nodes: int = 2_000_000
-    faces: FaceSet = "all"
+    faces: FaceSet = "auto"
 
     def fingerprint_fields(self) -> dict[str, Any]:
         """The options that change the solver's answer (deadline excluded)."""
@@ -556,8 +559,8 @@ def options_from_dict(data: Mapping[str, Any] | None) -> SolveOptions:
             "options.mode", "must be exact, memory, precomputed or interpolate", mode
         )
     faces = data.get("faces", d.faces)
-    if faces not in ("all", "inner"):
-        raise InvalidInputError("options.faces", "must be all or inner", faces)
+    if faces not in ("auto", "all", "inner"):
+        raise InvalidInputError("options.faces", "must be auto, all or inner", faces)
     max_c = data.get("max_candidates", d.max_candidates)
     if isinstance(max_c, bool) or not isinstance(max_c, int) or not 1 <= max_c <= 1000:
         raise InvalidInputError("options.max_candidates", "must be an integer in [1, 1000]", max_c)

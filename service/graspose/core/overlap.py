@@ -72,3 +72,36 @@ def bodies_overlap(polygon: FloatArray, corners: FloatArray, inset: float = 0.0)
     bb = np.roll(body, -1, axis=1)
     cross = segments_intersect(pa, pb, ba, bb).any(axis=(-3, -1))  # (..., B)
     return np.asarray((vert_in | corner_in | cross) & alive)
+
+
+def any_overlap(polygon: FloatArray, corners: FloatArray, inset: float = 0.0) -> BoolArray:
+    """Whether each object placement (P, V, 2) meets any (inset) hand body; shape (P,).
+
+    The same test as :func:`bodies_overlap` reduced over bodies, staged so the
+    cheap vertex-containment test settles most placements before the edge
+    crossings are computed.
+    """
+    body, alive = inset_bodies(corners, inset)
+    body = body[alive]
+    poly = np.asarray(polygon, dtype=float)
+    n_p = poly.shape[0]
+    hit = np.zeros(n_p, dtype=bool)
+    if body.shape[0] == 0 or n_p == 0:
+        return hit
+    normals = body_edge_normals(body)  # (B, 4, 2)
+    offsets = np.sum(normals * body, axis=-1)  # (B, 4)
+    side = np.einsum("pvk,bek->pvbe", poly, normals) - offsets  # (P, V, B, 4)
+    hit |= np.any(np.all(side < 0, axis=-1), axis=(1, 2))
+    rest = np.nonzero(~hit)[0]
+    if rest.size:
+        flat = body.reshape(-1, 2)
+        pts = np.broadcast_to(flat, (rest.size, flat.shape[0], 2))
+        hit[rest] |= points_in_polygon(pts, poly[rest]).any(axis=-1)
+    rest = np.nonzero(~hit)[0]
+    if rest.size:
+        pa = poly[rest][:, :, None, None, :]
+        pb = np.roll(poly[rest], -1, axis=-2)[:, :, None, None, :]
+        hit[rest] |= segments_intersect(pa, pb, body, np.roll(body, -1, axis=1)).any(
+            axis=(1, 2, 3)
+        )
+    return hit

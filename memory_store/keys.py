@@ -1,0 +1,83 @@
+"""Fingerprints and the key layout of the pose memory.
+
+Layout (ready for Redis Cluster: the hash tag ``{<hand_fp>}`` puts all of one
+hand's keys in one slot, so an MGET over the scales and a namespace clear stay
+single-slot)::
+
+    gp:{<hand_fp>}:m:<scale>:<digest>      a memory entry (one per bucket scale)
+    gp:{<hand_fp>}:lock:<scale>:<digest>   the single-flight lock of that entry
+    gp:reg:<kind>:<id>                     a registered hand / object
+
+``digest`` is the sha256 of the canonical JSON of (context fingerprint, scale,
+flags, quantised joint angles); the context fingerprint covers the object set,
+the solver options and the solver version.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Sequence
+from typing import Any
+
+KEY_PREFIX = "gp"
+
+
+def canonical_json(value: Any) -> bytes:
+    """Canonical JSON: sorted keys, no spaces, UTF-8, finite numbers only."""
+    return json.dumps(
+        value, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False
+    ).encode("utf-8")
+
+
+def fingerprint(value: Any) -> str:
+    """sha256 (hex) of the canonical JSON of ``value``."""
+    return hashlib.sha256(canonical_json(value)).hexdigest()
+
+
+def quantise(joint_angles: Sequence[Sequence[float]], scale: float) -> list[list[int]]:
+    """Bucket indices ``floor(q / scale)`` of every joint angle."""
+    return [[math.floor(q / scale) for q in row] for row in joint_angles]
+
+
+def namespace_prefix(namespace: str) -> str:
+    return f"{KEY_PREFIX}:{{{namespace}}}:"
+
+
+def namespace_pattern(namespace: str) -> str:
+    """A SCAN pattern matching every key of one namespace (``namespace`` must be glob-safe)."""
+    for ch in "*?[]\\":
+        if ch in namespace:
+            raise ValueError(f"namespace may not contain {ch!r}")
+    return namespace_prefix(namespace) + "*"
+
+
+def memory_keys(
+    namespace: str,
+    context: str,
+    flags: Any,
+    joint_angles: Sequence[Sequence[float]],
+    scales: Sequence[float],
+) -> list[str]:
+    """One key per bucket scale, in the order of ``scales`` (give them finest first)."""
+    prefix = namespace_prefix(namespace)
+    out = []
+    for i, scale in enumerate(scales):
+        digest = hashlib.sha256(
+            canonical_json([context, repr(float(scale)), flags, quantise(joint_angles, scale)])
+        ).hexdigest()[:40]
+        out.append(f"{prefix}m:{i}:{digest}")
+    return out
+
+
+def lock_key(key: str) -> str:
+    """The single-flight lock key of a memory key (same hash slot)."""
+    head, sep, tail = key.partition("}:m:")
+    if not sep:
+        raise ValueError(f"not a memory key: {key!r}")
+    return f"{head}}}:lock:{tail}"
+
+
+def resource_key(kind: str, resource_id: str) -> str:
+    return f"{KEY_PREFIX}:reg:{kind}:{resource_id}"

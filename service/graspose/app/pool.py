@@ -1,0 +1,126 @@
+"""The solver off the event loop: a spawn-context process pool.
+
+A semaphore admits at most ``workers`` solves at a time, so the timeout that
+guards a solve measures its run, not its wait in a queue.  The solver stops
+itself at ``options.deadline_ms`` (answering ``complete: false``); only a stuck
+worker reaches the pool's timeout, and then the pool is replaced.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import multiprocessing
+import time
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+
+from graspose.app.errors import ServiceUnavailableError, SolverTimeoutError
+from graspose.core.model import GraspReading, Hand, ObjectModel, SolveOptions, SolveResult
+
+log = logging.getLogger("graspose.pool")
+
+
+def _solve_in_worker(
+    hand: Hand, objects: Sequence[ObjectModel], reading: GraspReading, options: SolveOptions
+) -> SolveResult:
+    from graspose.core.solver import solve
+
+    return solve(hand, objects, reading, options)
+
+
+def _warm_worker() -> bool:
+    """Import the solver in the worker so the first request does not pay for it."""
+    try:
+        import graspose.core.solver  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class SolverPool:
+    """A :class:`ProcessPoolExecutor` (spawn) with admission control and stuck-worker recovery."""
+
+    def __init__(
+        self, workers: int = 1, margin_s: float = 0.5, queue_timeout_s: float = 10.0
+    ) -> None:
+        self.workers = workers
+        self.margin_s = margin_s
+        self.queue_timeout_s = queue_timeout_s
+        self._executor: ProcessPoolExecutor | None = None
+        self._slots = asyncio.Semaphore(workers)
+        self.restarts = 0
+
+    def _new_executor(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
+        )
+
+    async def start(self, warm: bool = True) -> None:
+        self._executor = self._new_executor()
+        if warm:
+            loop = asyncio.get_running_loop()
+            ex = self._executor
+            await asyncio.gather(
+                *(loop.run_in_executor(ex, _warm_worker) for _ in range(self.workers))
+            )
+
+    async def close(self) -> None:
+        ex, self._executor = self._executor, None
+        if ex is not None:
+            await asyncio.to_thread(ex.shutdown, True, cancel_futures=True)
+
+    def _replace(self) -> None:
+        """Kill the workers (one is stuck) and start a fresh pool."""
+        old = self._executor
+        self._executor = self._new_executor()
+        self.restarts += 1
+        if old is not None:
+            procs = getattr(old, "_processes", None) or {}
+            for proc in list(procs.values()):
+                proc.kill()
+            old.shutdown(wait=False, cancel_futures=True)
+
+    async def solve(
+        self,
+        hand: Hand,
+        objects: Sequence[ObjectModel],
+        reading: GraspReading,
+        options: SolveOptions,
+    ) -> tuple[SolveResult, float]:
+        """Run one search; returns the result and its wall time (s, queue excluded)."""
+        if self._executor is None:
+            raise ServiceUnavailableError("the solver pool is not running")
+        try:
+            await asyncio.wait_for(self._slots.acquire(), self.queue_timeout_s)
+        except TimeoutError:
+            raise ServiceUnavailableError(
+                "every solver worker is busy", retry_after_s=1.0
+            ) from None
+        try:
+            loop = asyncio.get_running_loop()
+            t0 = time.perf_counter()
+            fut = loop.run_in_executor(
+                self._executor, _solve_in_worker, hand, tuple(objects), reading, options
+            )
+            timeout = options.deadline_ms / 1000.0 + self.margin_s
+            try:
+                result = await asyncio.wait_for(fut, timeout)
+            except TimeoutError:
+                log.error(
+                    "solver worker stuck past its deadline (%.0f ms): replacing the pool",
+                    options.deadline_ms,
+                )
+                self._replace()
+                raise SolverTimeoutError(
+                    f"the solver did not answer within its deadline ({options.deadline_ms:g} ms)"
+                ) from None
+            except BrokenProcessPool:
+                self._replace()
+                raise ServiceUnavailableError(
+                    "a solver worker died; the pool was restarted", retry_after_s=0.5
+                ) from None
+            return result, time.perf_counter() - t0
+        finally:
+            self._slots.release()

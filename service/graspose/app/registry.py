@@ -1,0 +1,145 @@
+"""Registered hands and objects, kept in the memory's store.
+
+Reads go to the store; every resource read or written is also kept in a small
+in-process LRU, which answers when the store is unreachable.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from collections import OrderedDict
+from typing import Any
+
+from graspose.app.errors import RegistryLimitError, ServiceUnavailableError
+from graspose.app.memory import hand_fingerprint
+from graspose.core.errors import InvalidInputError, UnknownResourceError
+from graspose.core.model import (
+    Hand,
+    ObjectModel,
+    hand_from_dict,
+    hand_to_dict,
+    object_from_dict,
+    object_to_dict,
+)
+from memory_store import PoseMemory, RegistryFullError, StoreUnavailableError, fingerprint
+from memory_store.base import ResourceKind
+
+log = logging.getLogger("graspose.registry")
+
+#: What a resource id may look like.
+RESOURCE_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
+_ID_RE = re.compile(RESOURCE_ID_PATTERN)
+
+Parsed = Hand | ObjectModel
+
+
+def check_resource_id(resource_id: str, field: str = "id") -> str:
+    if not _ID_RE.match(resource_id):
+        raise InvalidInputError(
+            field, "must be 1-128 characters of letters, digits and . _ : - ", resource_id
+        )
+    return resource_id
+
+
+class Registry:
+    """Hands and objects by id, with a fallback cache for store outages."""
+
+    def __init__(self, store: PoseMemory, cache_size: int = 1024) -> None:
+        self.store = store
+        self.cache_size = cache_size
+        self._cache: OrderedDict[tuple[str, str], tuple[dict[str, Any], Parsed]] = OrderedDict()
+        self.cache_answers = 0
+        self.corrupt = 0
+
+    def _remember(self, kind: str, resource_id: str, data: dict[str, Any], parsed: Parsed) -> None:
+        if self.cache_size <= 0:
+            return
+        key = (kind, resource_id)
+        self._cache[key] = (data, parsed)
+        self._cache.move_to_end(key)
+        while len(self._cache) > self.cache_size:
+            self._cache.popitem(last=False)
+
+    async def _put(self, kind: ResourceKind, resource_id: str, data: dict[str, Any]) -> None:
+        try:
+            await self.store.put_resource(kind, resource_id, data)
+        except RegistryFullError as exc:
+            raise RegistryLimitError(str(exc)) from exc
+        except StoreUnavailableError as exc:
+            raise ServiceUnavailableError(
+                f"the registry store is unavailable: {exc}", retry_after_s=1.0
+            ) from exc
+
+    async def put_hand(self, resource_id: str, raw: Any) -> tuple[Hand, str]:
+        check_resource_id(resource_id)
+        hand = hand_from_dict(raw, "hand")
+        data = hand_to_dict(hand)
+        await self._put("hand", resource_id, data)
+        self._remember("hand", resource_id, data, hand)
+        return hand, hand_fingerprint(hand)
+
+    async def put_object(self, resource_id: str, raw: Any) -> tuple[ObjectModel, str]:
+        check_resource_id(resource_id)
+        if isinstance(raw, dict) and raw.get("id") not in (None, resource_id):
+            raise InvalidInputError("id", "must match the id in the path", raw.get("id"))
+        body = dict(raw) if isinstance(raw, dict) else raw
+        if isinstance(body, dict):
+            body["id"] = resource_id
+        obj = object_from_dict(body, "object")
+        data = object_to_dict(obj)
+        await self._put("object", resource_id, data)
+        self._remember("object", resource_id, data, obj)
+        return obj, fingerprint(data)
+
+    async def _get(self, kind: ResourceKind, resource_id: str) -> Parsed:
+        key = (kind, resource_id)
+        try:
+            data = await self.store.get_resource(kind, resource_id)
+        except StoreUnavailableError as exc:
+            cached = self._cache.get(key)
+            if cached is not None:
+                self.cache_answers += 1
+                return cached[1]
+            raise ServiceUnavailableError(
+                f"the registry store is unavailable and {kind} {resource_id!r} is not cached",
+                retry_after_s=1.0,
+            ) from exc
+        if data is None:
+            self._cache.pop(key, None)
+            raise UnknownResourceError(kind, resource_id)
+        cached = self._cache.get(key)
+        if cached is not None and cached[0] == data:
+            self._cache.move_to_end(key)
+            return cached[1]
+        try:
+            parsed: Parsed = (
+                hand_from_dict(data, "hand") if kind == "hand" else object_from_dict(data, "object")
+            )
+        except InvalidInputError:
+            self.corrupt += 1
+            log.warning("ignoring an invalid stored %s %r", kind, resource_id)
+            raise UnknownResourceError(kind, resource_id) from None
+        self._remember(kind, resource_id, data, parsed)
+        return parsed
+
+    async def get_hand(self, resource_id: str) -> Hand:
+        hand = await self._get("hand", resource_id)
+        assert isinstance(hand, Hand)
+        return hand
+
+    async def get_object(self, resource_id: str) -> ObjectModel:
+        obj = await self._get("object", resource_id)
+        assert isinstance(obj, ObjectModel)
+        return obj
+
+    async def delete(self, kind: ResourceKind, resource_id: str) -> None:
+        self._cache.pop((kind, resource_id), None)
+        try:
+            found = await self.store.delete_resource(kind, resource_id)
+        except StoreUnavailableError as exc:
+            raise ServiceUnavailableError(
+                f"the registry store is unavailable: {exc}", retry_after_s=1.0
+            ) from exc
+        if not found:
+            raise UnknownResourceError(kind, resource_id)

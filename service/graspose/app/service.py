@@ -1,0 +1,454 @@
+"""The pose service: memory lookup, single-flight, solver pool, registry, simulation, rendering.
+
+This is the one application layer; REST (and gRPC) are thin adapters over it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import dataclasses
+import logging
+import re
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from graspose.app.errors import (
+    NotAvailableError,
+    ServiceUnavailableError,
+    SolverTimeoutError,
+    UnknownReferenceError,
+)
+from graspose.app.memory import (
+    MemoryKey,
+    Triple,
+    entry_from_result,
+    hand_fingerprint,
+    memory_key,
+    triples_of,
+    triples_of_result,
+)
+from graspose.app.metrics import Metrics
+from graspose.app.pool import SolverPool
+from graspose.app.registry import Registry
+from graspose.app.settings import Settings
+from graspose.core.errors import GrasposeError, InvalidInputError, UnknownResourceError
+from graspose.core.model import (
+    Hand,
+    ObjectModel,
+    Pose,
+    SolveResult,
+    check_finite,
+    hand_from_dict,
+    object_from_dict,
+)
+from graspose.core.simulate import simulate_grasp
+from graspose.wire_json import PoseRequest, parse_pose_request
+from memory_store import (
+    CircuitBreaker,
+    EmbeddedStore,
+    MemoryEntry,
+    PoseMemory,
+    RedisStore,
+    StoreUnavailableError,
+)
+
+log = logging.getLogger("graspose.service")
+
+_FINGERPRINT_RE = re.compile(r"^[0-9a-f]{64}$")
+
+ResolveFn = Callable[..., SolveResult]
+
+
+def _solver_resolve() -> ResolveFn:
+    from graspose.core.solver import resolve
+
+    return resolve
+
+
+@dataclass
+class Counters:
+    """Plain counts of this replica (also exported as Prometheus metrics)."""
+
+    hits: int = 0
+    misses: int = 0
+    stale: int = 0
+    corrupt: int = 0
+    store_errors: int = 0
+    solver_calls: int = 0
+    joined_local: int = 0
+    joined_remote: int = 0
+    writes: int = 0
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    """What an in-flight solve ended with, for the requests that waited on it."""
+
+    request: PoseRequest
+    result: SolveResult | None
+    error: BaseException | None = None
+
+
+def make_store(settings: Settings, metrics: Metrics | None = None) -> PoseMemory:
+    """The store the settings ask for: Redis when ``redis_url`` is set, else embedded."""
+    if settings.redis_url is None:
+        return EmbeddedStore(
+            max_entries=settings.memory_max_entries,
+            ttl_s=settings.memory_ttl_s,
+            max_resources=settings.registry_max,
+        )
+    breaker = CircuitBreaker(settings.breaker_failures, settings.breaker_cooldown_s)
+
+    def on_error(op: str) -> None:
+        if metrics is not None:
+            metrics.redis_errors.labels(op).inc()
+            metrics.breaker_open.set(1.0 if breaker.state == "open" else 0.0)
+
+    return RedisStore(
+        settings.redis_url,
+        ttl_s=settings.memory_ttl_s,
+        registry_ttl_s=settings.registry_ttl_s,
+        socket_timeout_s=settings.redis_socket_timeout_ms / 1000.0,
+        connect_timeout_s=settings.redis_connect_timeout_ms / 1000.0,
+        breaker=breaker,
+        on_error=on_error,
+    )
+
+
+class PoseService:
+    """Answers pose requests from the memory or the solver, exactly either way."""
+
+    def __init__(
+        self,
+        settings: Settings,
+        store: PoseMemory,
+        pool: SolverPool,
+        metrics: Metrics,
+        resolve_fn: ResolveFn | None = None,
+    ) -> None:
+        self.settings = settings
+        self.store = store
+        self.pool = pool
+        self.metrics = metrics
+        self.registry = Registry(store, settings.registry_cache_size)
+        self.counters = Counters()
+        self._flights: dict[str, asyncio.Future[_Outcome]] = {}
+        self._resolve_fn = resolve_fn
+        self._scales = tuple(settings.memory_scales)
+
+    @property
+    def resolve_fn(self) -> ResolveFn:
+        if self._resolve_fn is None:
+            self._resolve_fn = _solver_resolve()
+        return self._resolve_fn
+
+    # ----------------------------------------------------------------- parsing
+
+    async def parse_pose_request(self, data: Mapping[str, Any]) -> PoseRequest:
+        """Validate a request in the contract's shape, fetching ``hand_id`` / ``object_ids``."""
+        hands: dict[str, Hand] = {}
+        objects: dict[str, ObjectModel] = {}
+        hand_id = data.get("hand_id")
+        if isinstance(hand_id, str) and data.get("hand") is None:
+            hands[hand_id] = await self._fetch_hand(hand_id, "hand_id")
+        ids = data.get("object_ids")
+        if isinstance(ids, list):
+            for i, oid in enumerate(ids):
+                if isinstance(oid, str) and oid not in objects:
+                    objects[oid] = await self._fetch_object(oid, f"object_ids[{i}]")
+        return parse_pose_request(data, hands.__getitem__, objects.__getitem__)
+
+    async def _fetch_hand(self, hand_id: str, field: str) -> Hand:
+        try:
+            return await self.registry.get_hand(hand_id)
+        except UnknownResourceError:
+            raise UnknownReferenceError("hand", hand_id, field) from None
+
+    async def _fetch_object(self, object_id: str, field: str) -> ObjectModel:
+        try:
+            return await self.registry.get_object(object_id)
+        except UnknownResourceError:
+            raise UnknownReferenceError("object", object_id, field) from None
+
+    # ------------------------------------------------------------------ poses
+
+    async def poses(self, data: Mapping[str, Any]) -> tuple[PoseRequest, SolveResult]:
+        req = await self.parse_pose_request(data)
+        return req, await self.solve_request(req)
+
+    async def solve_request(self, req: PoseRequest) -> SolveResult:
+        """The answer to a validated request: a memory hit re-solved exactly, or a fresh solve."""
+        if not self.settings.memory_enabled:
+            return await self._run_solver(req)
+        key = memory_key(req, self._scales)
+        hit = await self._lookup(req, key, count=True)
+        if hit is not None:
+            return hit
+        return await self._miss(req, key)
+
+    def resolve_entry(self, req: PoseRequest, entries: list[tuple[str, Triple]]) -> SolveResult:
+        """Re-solve stored triples for the request's joint angles (inline: microseconds)."""
+        result = self.resolve_fn(req.hand, req.objects, req.reading, req.options, entries)
+        result.source = "memory"
+        return result
+
+    async def _lookup(self, req: PoseRequest, key: MemoryKey, count: bool) -> SolveResult | None:
+        t0 = time.perf_counter()
+        try:
+            found = await self.store.get_entries(key.namespace, key.keys, key.context)
+        except StoreUnavailableError:
+            if count:
+                self._count("error")
+            return None
+        if found.corrupt:
+            # Never trusted: recompute, and the miss path rewrites every scale.
+            self._count("corrupt", found.corrupt)
+            return None
+        for _level, entry in found.entries:
+            result = self._resolve_stored(req, entry)
+            if result is not None and result.candidates:
+                if count:
+                    self._count("hit")
+                    self.metrics.memory_hit_seconds.observe(time.perf_counter() - t0)
+                return result
+        if count:
+            self._count("stale" if found.entries else "miss")
+        return None
+
+    def _resolve_stored(self, req: PoseRequest, entry: MemoryEntry) -> SolveResult | None:
+        try:
+            result = self.resolve_entry(req, triples_of(entry))
+        except Exception:  # a foreign entry must never fail the request
+            log.warning("ignoring a stored entry that does not re-solve", exc_info=True)
+            self._count("corrupt")
+            return None
+        result.complete = result.complete and entry.complete
+        return result
+
+    def _count(self, what: str, n: int = 1) -> None:
+        c = self.counters
+        if what == "hit":
+            c.hits += n
+        elif what == "miss":
+            c.misses += n
+        elif what == "stale":
+            c.stale += n
+        elif what == "corrupt":
+            c.corrupt += n
+        elif what == "error":
+            c.store_errors += n
+        self.metrics.memory_lookups.labels(what).inc(n)
+
+    async def _miss(self, req: PoseRequest, key: MemoryKey) -> SolveResult:
+        flight_key = key.keys[0]
+        running = self._flights.get(flight_key)
+        if running is not None:
+            self.counters.joined_local += 1
+            self.metrics.singleflight.labels("local").inc()
+            outcome = await asyncio.shield(running)
+            return await self._adopt(req, key, outcome)
+        fut: asyncio.Future[_Outcome] = asyncio.get_running_loop().create_future()
+        self._flights[flight_key] = fut
+        try:
+            result = await self._lead(req, key)
+        except BaseException as exc:
+            fut.set_result(_Outcome(req, None, exc))
+            raise
+        else:
+            fut.set_result(_Outcome(req, result))
+            return result
+        finally:
+            del self._flights[flight_key]
+
+    async def _adopt(self, req: PoseRequest, key: MemoryKey, outcome: _Outcome) -> SolveResult:
+        """Answer from another request's in-flight solve of the same key."""
+        if outcome.result is None:
+            if isinstance(outcome.error, GrasposeError):
+                raise outcome.error
+            return await self._lead(req, key)
+        if outcome.request.reading == req.reading:
+            return dataclasses.replace(
+                outcome.result,
+                candidates=list(outcome.result.candidates),
+                stats=dataclasses.replace(outcome.result.stats),
+            )
+        entries = triples_of_result(outcome.result)
+        if entries:
+            try:
+                result = self.resolve_entry(req, entries)
+            except Exception:
+                log.warning("re-solving an in-flight answer failed", exc_info=True)
+            else:
+                if result.candidates:
+                    return result
+        return await self._lead(req, key)
+
+    async def _lead(self, req: PoseRequest, key: MemoryKey) -> SolveResult:
+        """Solve once across replicas: take the key's lock, or wait for whoever holds it."""
+        ns, k0 = key.namespace, key.keys[0]
+        s = self.settings
+        ttl_ms = int(req.options.deadline_ms + s.deadline_margin_ms + s.lock_wait_margin_ms)
+        token: str | None
+        try:
+            token = await self.store.acquire_lock(ns, k0, ttl_ms)
+        except StoreUnavailableError:
+            token = ""  # no store: solve without the lock
+        if token is None:
+            self.counters.joined_remote += 1
+            self.metrics.singleflight.labels("remote").inc()
+            waited = await self._await_remote(req, key)
+            if waited is not None:
+                return waited
+            try:  # the holder is gone (or stored nothing): solve, under the lock if we can
+                token = await self.store.acquire_lock(ns, k0, ttl_ms) or ""
+            except StoreUnavailableError:
+                token = ""
+        try:
+            result = await self._run_solver(req)
+            entry = entry_from_result(key, result)
+            if entry is not None:
+                try:
+                    await self.store.put_entry(ns, key.keys, entry)
+                    self.counters.writes += 1
+                    self.metrics.memory_writes.inc()
+                except StoreUnavailableError:
+                    pass
+            return result
+        finally:
+            if token:
+                with contextlib.suppress(StoreUnavailableError):
+                    await self.store.release_lock(ns, k0, token)
+
+    async def _await_remote(self, req: PoseRequest, key: MemoryKey) -> SolveResult | None:
+        """Poll for another replica's answer, for a bounded time; ``None``: solve yourself."""
+        s = self.settings
+        loop = asyncio.get_running_loop()
+        give_up = loop.time() + (req.options.deadline_ms + s.lock_wait_margin_ms) / 1000.0
+        interval = s.lock_poll_ms / 1000.0
+        while loop.time() < give_up:
+            await asyncio.sleep(interval)
+            interval = min(interval * 1.5, 0.05)
+            result = await self._lookup(req, key, count=False)
+            if result is not None:
+                return result
+            try:
+                held = await self.store.lock_held(key.namespace, key.keys[0])
+            except StoreUnavailableError:
+                return None
+            if not held:
+                return await self._lookup(req, key, count=False)
+        return None
+
+    async def _run_solver(self, req: PoseRequest) -> SolveResult:
+        self.counters.solver_calls += 1
+        self.metrics.solver_calls.inc()
+        try:
+            result, seconds = await self.pool.solve(req.hand, req.objects, req.reading, req.options)
+        except SolverTimeoutError:
+            self.metrics.solver_timeouts.inc()
+            raise
+        self.metrics.solver_seconds.observe(seconds)
+        result.source = "solver"
+        return result
+
+    # ------------------------------------------------------------- simulation
+
+    async def simulate(self, data: Mapping[str, Any]) -> dict[str, Any]:
+        """Close the hand on the object at ``pose`` (move-until-contact)."""
+        if data.get("hand") is not None:
+            hand = hand_from_dict(data["hand"], "hand")
+        elif isinstance(data.get("hand_id"), str):
+            hand = await self._fetch_hand(data["hand_id"], "hand_id")
+        else:
+            raise InvalidInputError("hand", "is required (or hand_id)")
+        if data.get("object") is not None:
+            obj = object_from_dict(data["object"], "object")
+        elif isinstance(data.get("object_id"), str):
+            obj = await self._fetch_object(data["object_id"], "object_id")
+        else:
+            raise InvalidInputError("object", "is required (or object_id)")
+        raw_pose = data.get("pose")
+        if not isinstance(raw_pose, Mapping):
+            raise InvalidInputError("pose", "is required: {x, y, theta}")
+        pose = Pose(
+            x=check_finite(raw_pose.get("x"), "pose.x"),
+            y=check_finite(raw_pose.get("y"), "pose.y"),
+            theta=check_finite(raw_pose.get("theta"), "pose.theta"),
+        )
+        grasp = await asyncio.to_thread(simulate_grasp, hand, obj, pose)
+        return {
+            "joint_angles": [list(r) for r in grasp.joint_angles],
+            "torque_flags": [list(r) for r in grasp.torque_flags],
+            "contacts": [c.to_dict() for c in grasp.contacts],
+            "link_contacts": [list(r) for r in grasp.link_contacts],
+            "palm_contact": grasp.palm_contact,
+        }
+
+    # -------------------------------------------------------------- rendering
+
+    async def render(self, data: Mapping[str, Any]) -> str:
+        """An SVG picture of the hand and every candidate of the request's answer."""
+        try:
+            from graspose.render import render_svg
+        except ImportError as exc:
+            raise NotAvailableError("the renderer is not available in this build") from exc
+        req, result = await self.poses(data)
+        by_id = {o.id: o for o in req.objects}
+        shown = [(by_id[c.object_id], c.pose) for c in result.candidates if c.object_id in by_id]
+        title = f"{len(result.candidates)} candidate(s), source {result.source}"
+        return render_svg(
+            req.hand,
+            req.reading.joint_angles,
+            shown,
+            scores=[c.score for c in result.candidates],
+            title=title,
+        )
+
+    # ----------------------------------------------------------------- memory
+
+    async def memory_stats(self) -> dict[str, Any]:
+        c = self.counters
+        lookups = c.hits + c.misses + c.stale + c.corrupt + c.store_errors
+        return {
+            "store": await self.store.stats(),
+            "enabled": self.settings.memory_enabled,
+            "scales": list(self._scales),
+            "hits": c.hits,
+            "misses": c.misses,
+            "stale": c.stale,
+            "corrupt": c.corrupt,
+            "store_errors": c.store_errors,
+            "hit_rate": (c.hits / lookups) if lookups else 0.0,
+            "solver_calls": c.solver_calls,
+            "singleflight_joined_local": c.joined_local,
+            "singleflight_joined_remote": c.joined_remote,
+            "writes": c.writes,
+            "registry_cache_answers": self.registry.cache_answers,
+            "pool_restarts": self.pool.restarts,
+        }
+
+    async def clear_hand(self, fingerprint_or_id: str) -> tuple[str, int]:
+        """Drop one hand's namespace, named by its fingerprint or its registered id."""
+        namespace: str | None = None
+        try:
+            hand = await self.registry.get_hand(fingerprint_or_id)
+            namespace = hand_fingerprint(hand)
+        except UnknownResourceError:
+            pass
+        if namespace is None:
+            if not _FINGERPRINT_RE.match(fingerprint_or_id):
+                raise UnknownReferenceError("hand", fingerprint_or_id, "hand")
+            namespace = fingerprint_or_id
+        try:
+            removed = await self.store.clear_namespace(namespace)
+        except StoreUnavailableError as exc:
+            raise ServiceUnavailableError(f"the memory store is unavailable: {exc}") from exc
+        return namespace, removed
+
+    async def ready(self) -> tuple[bool, dict[str, Any]]:
+        reachable = await self.store.ping()
+        ok = reachable or not self.settings.ready_requires_store
+        return ok, {"store": self.store.kind, "store_reachable": reachable}

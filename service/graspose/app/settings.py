@@ -1,0 +1,66 @@
+"""The service's settings: one typed class, read from ``GRASPOSE_*`` environment variables."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Every setting of ``graspose serve``; each is also ``GRASPOSE_<NAME>`` in the environment.
+
+    Build it in the app factory (``create_app(Settings())``), never at import time.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="GRASPOSE_", extra="forbid", frozen=True)
+
+    host: str = "127.0.0.1"
+    port: Annotated[int, Field(ge=0, le=65535)] = 8080
+    #: Redis URL of the shared memory; absent: the embedded in-process store.
+    redis_url: str | None = None
+
+    # memory
+    memory_enabled: bool = True
+    memory_max_entries: Annotated[int, Field(ge=1)] = 100_000
+    memory_ttl_s: Annotated[float, Field(gt=0)] = 7 * 24 * 3600.0
+    #: Bucket widths (rad) of the quantised joint angles, finest first.
+    memory_scales: tuple[float, ...] = (0.002, 0.01, 0.05)
+    registry_max: Annotated[int, Field(ge=1)] = 10_000
+    #: TTL of registered hands / objects in Redis (absent: they do not expire).
+    registry_ttl_s: Annotated[float, Field(gt=0)] | None = None
+    #: Resources kept in process to answer registry reads while Redis is down.
+    registry_cache_size: Annotated[int, Field(ge=0)] = 1024
+
+    # redis
+    redis_socket_timeout_ms: Annotated[float, Field(gt=0)] = 100.0
+    redis_connect_timeout_ms: Annotated[float, Field(gt=0)] = 100.0
+    breaker_failures: Annotated[int, Field(ge=1)] = 3
+    breaker_cooldown_s: Annotated[float, Field(ge=0)] = 2.0
+    #: Longest a replica waits for another's in-flight solve of the same key.
+    lock_wait_margin_ms: Annotated[float, Field(ge=0)] = 500.0
+    lock_poll_ms: Annotated[float, Field(gt=0)] = 5.0
+    #: /readyz fails when the Redis store does not answer.
+    ready_requires_store: bool = True
+
+    # solver
+    workers: Annotated[int, Field(ge=1, le=64)] = 1
+    #: Slack on top of ``options.deadline_ms`` before a worker counts as stuck.
+    deadline_margin_ms: Annotated[float, Field(ge=0)] = 500.0
+    #: Longest a request waits for a free solver worker (then 503).
+    queue_timeout_s: Annotated[float, Field(gt=0)] = 10.0
+
+    # http
+    max_body_bytes: Annotated[int, Field(ge=1)] = 1 << 20
+    access_log: bool = False
+    log_level: str = "info"
+
+    @field_validator("memory_scales")
+    @classmethod
+    def _scales(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if not v or any(not (0 < s < 10) for s in v):
+            raise ValueError("memory_scales: give one or more bucket widths in (0, 10) rad")
+        if list(v) != sorted(v):
+            raise ValueError("memory_scales: give them finest first")
+        return v

@@ -1,0 +1,171 @@
+"""``graspose calib ...``: simulate, solve and benchmark fingertip calibration.
+
+Wire it into the main parser with :func:`add_calib_commands`; every leaf command stores its
+handler as ``func`` (``args.func(args) -> int``, the process exit code).
+
+- ``calib simulate``: write a simulated calibration request body (JSON) to stdout or ``--out``.
+- ``calib solve FILE|-``: read a request (calibration, or orientation when it holds
+  ``measured_normals``) and print the response JSON; exit code 2 with a problem JSON on stderr
+  for invalid input.
+- ``calib bench``: run ``bench/calibration.py`` (``--quick``, ``--out DIR``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from graspose.core.calibration import FRAMES, LOSSES, METHODS, calibrate_dict
+from graspose.core.errors import InvalidInputError
+from graspose.core.orientation import fit_orientation_dict
+from graspose.core.wrench_sim import random_tip_errors, simulate_wrenches
+
+
+def add_calib_commands(subparsers: argparse._SubParsersAction[Any]) -> None:
+    """Add the ``calib`` command group (``simulate``, ``solve``, ``bench``) to ``subparsers``."""
+    calib = subparsers.add_parser(
+        "calib", help="fingertip force-sensor calibration and orientation from normals"
+    )
+    commands = calib.add_subparsers(dest="calib_command", required=True, metavar="COMMAND")
+
+    sim = commands.add_parser("simulate", help="write a simulated calibration request (JSON)")
+    sim.add_argument("--tips", type=int, default=3, help="number of fingertips (default 3)")
+    sim.add_argument("--samples", type=int, default=50, help="number of orientations (50)")
+    sim.add_argument("--weight", type=float, default=100.0, help="object weight in N (100)")
+    sim.add_argument(
+        "--error",
+        type=float,
+        default=0.3,
+        help="tip error angle in rad, random axis per tip (0.3); ignored with --errors",
+    )
+    sim.add_argument(
+        "--errors", type=str, default=None, help="tip errors as JSON rotation vectors [[x,y,z],...]"
+    )
+    sim.add_argument("--noise", type=float, default=0.0, help="noise, fraction of force (0)")
+    sim.add_argument("--bias", type=float, default=0.0, help="bias, fraction of tip force (0)")
+    sim.add_argument("--frame", choices=FRAMES, default="world")
+    sim.add_argument("--method", choices=METHODS, default="lm")
+    sim.add_argument("--loss", choices=LOSSES, default="linear")
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument(
+        "--unknown-weight", action="store_true", help='write "weight": null (estimate it)'
+    )
+    sim.add_argument("--raw", action="store_true", help="write raw tip-frame readings")
+    sim.add_argument(
+        "--tip-mass", type=float, default=None, help="mass of every tip in kg (readings include it)"
+    )
+    sim.add_argument("--out", type=Path, default=None, help="write here instead of stdout")
+    sim.add_argument("--truth", type=Path, default=None, help="also write the truth (JSON) here")
+    sim.set_defaults(func=_simulate)
+
+    solve = commands.add_parser("solve", help="solve a request JSON and print the response")
+    solve.add_argument("file", help="request JSON file, or - for stdin")
+    solve.add_argument("--indent", type=int, default=2, help="JSON indent (2; 0 = compact)")
+    solve.set_defaults(func=_solve)
+
+    bench = commands.add_parser("bench", help="run the calibration benchmark")
+    bench.add_argument("--quick", action="store_true", help="small trial counts (< 60 s)")
+    bench.add_argument("--out", type=Path, default=None, help="results dir (bench/results/)")
+    bench.add_argument(
+        "--script", type=Path, default=None, help="path of bench/calibration.py (auto)"
+    )
+    bench.set_defaults(func=_bench)
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    try:
+        if args.errors is not None:
+            errors = np.asarray(json.loads(args.errors), dtype=float)
+        else:
+            errors = random_tip_errors(args.tips, args.error, np.random.default_rng(args.seed))
+        request, truth = simulate_wrenches(
+            args.tips,
+            args.samples,
+            args.weight,
+            errors,
+            args.noise,
+            args.bias,
+            args.frame,
+            args.seed,
+            weight_known=not args.unknown_weight,
+            tip_masses=None if args.tip_mass is None else [args.tip_mass] * args.tips,
+            raw=args.raw,
+            method=args.method,
+            loss=args.loss,
+        )
+    except (InvalidInputError, ValueError) as exc:
+        _problem(exc)
+        return 2
+    text = json.dumps(request)
+    if args.out is None:
+        sys.stdout.write(text + "\n")
+    else:
+        args.out.write_text(text + "\n")
+    if args.truth is not None:
+        args.truth.write_text(json.dumps(truth.to_dict(), indent=2) + "\n")
+    return 0
+
+
+def _solve(args: argparse.Namespace) -> int:
+    try:
+        text = sys.stdin.read() if args.file == "-" else Path(args.file).read_text()
+    except OSError as exc:
+        _problem(InvalidInputError("file", f"cannot read: {exc.strerror}", args.file))
+        return 2
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        _problem(InvalidInputError("body", f"is not valid JSON: {exc.msg} at line {exc.lineno}"))
+        return 2
+    try:
+        if isinstance(data, dict) and "measured_normals" in data:
+            response = fit_orientation_dict(data)
+        else:
+            response = calibrate_dict(data)
+    except InvalidInputError as exc:
+        _problem(exc)
+        return 2
+    indent = args.indent if args.indent > 0 else None
+    sys.stdout.write(json.dumps(response, indent=indent) + "\n")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    script = args.script if args.script is not None else _find_bench_script()
+    if script is None or not script.is_file():
+        sys.stderr.write(
+            "bench/calibration.py not found: run from the repository or pass --script\n"
+        )
+        return 2
+    spec = importlib.util.spec_from_file_location("graspose_bench_calibration", script)
+    if spec is None or spec.loader is None:
+        sys.stderr.write(f"cannot load {script}\n")
+        return 2
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    argv = ["--quick"] if args.quick else []
+    if args.out is not None:
+        argv += ["--out", str(args.out)]
+    return int(module.main(argv))
+
+
+def _find_bench_script() -> Path | None:
+    candidates = [
+        Path.cwd() / "bench" / "calibration.py",
+        Path(__file__).resolve().parents[2] / "bench" / "calibration.py",
+    ]
+    return next((c for c in candidates if c.is_file()), None)
+
+
+def _problem(exc: Exception) -> None:
+    """An RFC 9457-style problem document on stderr."""
+    body: dict[str, Any] = {"type": "about:blank", "title": "invalid input", "detail": str(exc)}
+    if isinstance(exc, InvalidInputError):
+        body["field"] = exc.field
+    sys.stderr.write(json.dumps(body) + "\n")

@@ -1,0 +1,1131 @@
+"""Self-calibration of fingertip force-sensor frames from the weight invariant.
+
+A grasped object at rest is held by the fingertips alone, so the forces it applies to the tips
+sum to its weight vector ``(0, 0, -W)`` (world z up) in *every* orientation the arm turns it
+through.  The forces a tip reports are expressed in its *nominal* world frame (sensor reading
+times the nominal tip-to-world rotation from the robot's kinematics).  When that rotation is
+wrong, the sums stop adding up; this module finds one correction rotation per tip (nominal to
+true) and, if it is not given, the weight, that make the sums agree with the invariant over all
+samples.
+
+Two error models (``frame``):
+
+``"world"``
+    The correction of tip ``i`` is a constant rotation ``R_i`` in the world frame:
+    ``true force = R_i @ nominal force``.  A rotation of all tips together about world z leaves
+    every sum's agreement with ``(0, 0, -W)`` unchanged, so it cannot be observed.  We fix that
+    gauge by requiring tip 0's correction vector to have no world-z component (its axis is
+    horizontal: it is the pure tilt that brings its nominal gravity direction onto the true
+    one).  Every other rotation parameter is observable from varied orientations.
+``"hand"``
+    The correction ``C_i`` is constant in the hand frame; every sample carries the arm's
+    hand-to-world rotation ``H_s`` and ``true force = H_s C_i H_s^T @ nominal force``.  When
+    the hand is turned about at least two axes all ``3 T`` parameters are observable and there
+    is no gauge.
+
+Both models are solved in one form: with ``g_si = H_s^T f_si`` (``H_s = I`` for ``world``) and
+``d_s = H_s^T (0, 0, -1)`` the residual of sample ``s`` is::
+
+    r_s = sum_i R_i g_si - (W + W_tips) d_s                                    (3,)
+
+``W_tips`` is the known total weight of the tips themselves when ``tip_masses`` is given: the
+readings then include each tip's own weight, which the corrected sum must contain exactly.
+
+Methods: ``"lm"`` (``scipy.optimize.least_squares`` on the residuals, rotation vectors, analytic
+Jacobian via the SO(3) left Jacobian; ``trf`` is used when a robust loss is asked for),
+``"linear"`` (one small-angle linear least-squares solve, ``R ~ I + [w]x``) and ``"iterated"``
+(that linearisation repeated about the current estimate until the step vanishes).
+
+Everything here is pure numpy/scipy: plain data in, plain data out.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal, cast
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from graspose.core.errors import InvalidInputError
+
+FloatArray = NDArray[np.float64]
+
+Method = Literal["lm", "linear", "iterated"]
+Frame = Literal["world", "hand"]
+Loss = Literal["linear", "soft_l1", "huber"]
+
+METHODS: tuple[str, ...] = ("lm", "linear", "iterated")
+FRAMES: tuple[str, ...] = ("world", "hand")
+LOSSES: tuple[str, ...] = ("linear", "soft_l1", "huber")
+
+#: Standard gravity (m/s^2), z up.
+GRAVITY = 9.81
+#: Requests with more tips or samples than this are refused (bounded answers).
+MAX_TIPS = 16
+MAX_SAMPLES = 20_000
+MAX_ITERATIONS = 10_000
+DEFAULT_MAX_ITERATIONS = 200
+#: A rotation matrix may deviate from orthonormal by this much (Frobenius norm).
+ROTATION_TOL = 1e-6
+#: Smallest relative singular value of the column-scaled Jacobian judged as full rank.
+RANK_TOL = 1e-8
+#: Relative singular value below which the solution gets a weak-direction warning.
+WEAK_TOL = 1e-4
+#: ``iterated`` stops when no update component exceeds this (rad, and relative for weight).
+STEP_TOL = 1e-10
+
+GAUGE_WORLD = (
+    "world-z: a common rotation of all tips about world z is unobservable; it is fixed by "
+    "giving tip 0's correction no rotation about world z (its rotation vector has z component "
+    "0, i.e. it is the pure tilt that aligns tip 0's nominal gravity direction with the true one)"
+)
+GAUGE_HAND = (
+    "none: corrections are constant in the hand frame and every axis is observable from the "
+    "varied hand orientations"
+)
+
+HAND_FRAME_CAVEAT = (
+    "hand frame: when the grasp is rigid with point contacts, the tip forces balance moments "
+    "about the centre of mass in every sample, so turning each tip about its own lever arm "
+    "(angle proportional to the lever length) leaves every force sum unchanged to first "
+    "order; that one combination is fixed only by second-order effects, is poorly determined "
+    "under noise, and its standard errors are not reliable"
+)
+
+_KNOWN_REQUEST_KEYS = frozenset(
+    {
+        "samples",
+        "weight",
+        "method",
+        "frame",
+        "loss",
+        "loss_scale",
+        "tip_masses",
+        "max_iterations",
+    }
+)
+_KNOWN_SAMPLE_KEYS = frozenset({"forces", "hand_rotation", "raw_forces", "tip_rotations"})
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _numeric_array(value: Any, field_name: str) -> FloatArray:
+    """Coerce ``value`` to a float array, refusing text, booleans and ragged lists."""
+    if isinstance(value, (str, bytes, Mapping)):
+        raise InvalidInputError(field_name, "must be numbers", value)
+    try:
+        raw = np.asarray(value)
+    except (ValueError, TypeError) as exc:
+        raise InvalidInputError(field_name, "must be a regular (non-ragged) array", value) from exc
+    if raw.dtype.kind not in "iuf":
+        raise InvalidInputError(field_name, "must contain only numbers", value)
+    out = np.asarray(raw, dtype=float)
+    if not np.all(np.isfinite(out)):
+        raise InvalidInputError(field_name, "must contain only finite numbers", value)
+    return out
+
+
+def check_array(value: Any, field_name: str, shape: tuple[int | None, ...]) -> FloatArray:
+    """Coerce ``value`` to a finite float array of ``shape`` (``None`` = any length).
+
+    Parameters
+    ----------
+    value : array_like
+        The input (nested lists from JSON, or an array).
+    field_name : str
+        Dotted path used in the error.
+    shape : tuple of int or None
+        Expected shape; ``None`` entries match any length.
+
+    Returns
+    -------
+    ndarray
+        The coerced array, shape ``shape``.
+    """
+    out = _numeric_array(value, field_name)
+    if out.ndim != len(shape) or any(
+        want is not None and got != want for got, want in zip(out.shape, shape, strict=True)
+    ):
+        want_text = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
+        raise InvalidInputError(
+            field_name, f"must have shape {want_text}, got shape {out.shape}", value
+        )
+    return out
+
+
+def check_forces(value: Any, field_name: str, n_tips: int | None = None) -> FloatArray:
+    """Coerce per-tip force vectors, shape ``(T, 3)`` (N)."""
+    out = check_array(value, field_name, (n_tips, 3))
+    if out.shape[0] == 0:
+        raise InvalidInputError(field_name, "needs at least one tip", value)
+    if out.shape[0] > MAX_TIPS:
+        raise InvalidInputError(field_name, f"allows at most {MAX_TIPS} tips", out.shape[0])
+    return out
+
+
+def check_rotation_matrix(value: Any, field_name: str) -> FloatArray:
+    """Coerce a proper rotation matrix, shape ``(3, 3)`` (orthonormal, determinant +1)."""
+    out = check_array(value, field_name, (3, 3))
+    off = float(np.linalg.norm(out.T @ out - np.eye(3)))
+    if off > ROTATION_TOL or np.linalg.det(out) <= 0.0:
+        raise InvalidInputError(
+            field_name,
+            f"must be a rotation matrix (orthonormal, det +1; |R^T R - I| = {off:.2e})",
+            value,
+        )
+    return out
+
+
+def check_rotation_matrices(value: Any, field_name: str, n: int | None = None) -> FloatArray:
+    """Coerce a stack of rotation matrices, shape ``(n, 3, 3)``."""
+    out = check_array(value, field_name, (n, 3, 3))
+    for k in range(out.shape[0]):
+        check_rotation_matrix(out[k], f"{field_name}[{k}]")
+    return out
+
+
+def check_weight(value: Any, field_name: str) -> float | None:
+    """``None`` (unknown) or a positive finite weight (N)."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidInputError(field_name, "must be a number (N) or null", value)
+    out = float(value)
+    if not math.isfinite(out) or out <= 0.0:
+        raise InvalidInputError(field_name, "must be a positive finite number (N) or null", value)
+    return out
+
+
+def check_tip_masses(value: Any, field_name: str, n_tips: int | None = None) -> FloatArray | None:
+    """``None`` or non-negative finite per-tip masses, shape ``(T,)`` (kg)."""
+    if value is None:
+        return None
+    out = check_array(value, field_name, (n_tips,))
+    if np.any(out < 0.0):
+        raise InvalidInputError(field_name, "masses must be non-negative (kg)", value)
+    return out
+
+
+def _check_choice(value: Any, field_name: str, choices: tuple[str, ...], default: str) -> str:
+    if value is None:
+        return default
+    if not isinstance(value, str) or value not in choices:
+        raise InvalidInputError(field_name, f"must be one of {', '.join(choices)}", value)
+    return value
+
+
+def _check_positive_int(value: Any, field_name: str, upper: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InvalidInputError(field_name, "must be an integer", value)
+    if not 1 <= int(value) <= upper:
+        raise InvalidInputError(field_name, f"must lie in [1, {upper}]", value)
+    return int(value)
+
+
+def _check_positive(value: Any, field_name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidInputError(field_name, "must be a number", value)
+    out = float(value)
+    if not math.isfinite(out) or out <= 0.0:
+        raise InvalidInputError(field_name, "must be a positive finite number", value)
+    return out
+
+
+def _check_keys(data: Mapping[str, Any], known: frozenset[str], field_name: str) -> None:
+    unknown = sorted(str(k) for k in data if k not in known)
+    if unknown:
+        where = f"{field_name}.{unknown[0]}" if field_name else unknown[0]
+        raise InvalidInputError(where, f"is not a known field (known: {', '.join(sorted(known))})")
+
+
+# --------------------------------------------------------------------------- request
+
+
+@dataclass(frozen=True)
+class CalibrationSettings:
+    """Everything of a calibration request except its samples.
+
+    Attributes
+    ----------
+    weight : float or None
+        Object weight (N); ``None`` estimates it.
+    method, frame, loss : str
+        See the module docstring.
+    loss_scale : float or None
+        Residual scale (N) where the robust loss starts to discount; ``None`` chooses it
+        from the data (2.5 robust sigmas of a first robust pass).
+    tip_masses : ndarray or None
+        Shape ``(T,)`` (kg).  When given, the readings include each tip's own weight.
+    max_iterations : int
+        Function evaluations (``lm``) or linear solves (``iterated``) allowed.
+    """
+
+    weight: float | None = None
+    method: Method = "lm"
+    frame: Frame = "world"
+    loss: Loss = "linear"
+    loss_scale: float | None = None
+    tip_masses: FloatArray | None = None
+    max_iterations: int = DEFAULT_MAX_ITERATIONS
+
+
+@dataclass(frozen=True)
+class CalibrationRequest:
+    """A validated calibration problem.
+
+    Attributes
+    ----------
+    forces : ndarray, shape (S, T, 3)
+        Force the object applies to each tip, in that tip's nominal world frame (N).  Samples
+        given as raw tip-frame readings are already rotated by their nominal tip-to-world
+        rotations.
+    hand_rotations : ndarray, shape (S, 3, 3), or None
+        The arm's hand-to-world rotation per sample (required for ``frame="hand"``).
+    settings : CalibrationSettings
+        Weight, method, frame, loss and the rest.
+    """
+
+    forces: FloatArray
+    hand_rotations: FloatArray | None
+    settings: CalibrationSettings = field(default_factory=CalibrationSettings)
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.forces.shape[0])
+
+    @property
+    def n_tips(self) -> int:
+        return int(self.forces.shape[1])
+
+
+def calibration_settings_from_dict(
+    data: Mapping[str, Any], n_tips: int | None = None
+) -> CalibrationSettings:
+    """Validate the non-sample fields of a request dict (``samples`` is ignored here)."""
+    if not isinstance(data, Mapping):
+        raise InvalidInputError("request", "must be an object", data)
+    _check_keys(data, _KNOWN_REQUEST_KEYS, "")
+    method = _check_choice(data.get("method"), "method", METHODS, "lm")
+    frame = _check_choice(data.get("frame"), "frame", FRAMES, "world")
+    loss = _check_choice(data.get("loss"), "loss", LOSSES, "linear")
+    if loss != "linear" and method != "lm":
+        raise InvalidInputError("loss", f"a robust loss needs method 'lm', not {method!r}", loss)
+    loss_scale = data.get("loss_scale")
+    max_iterations = data.get("max_iterations")
+    return CalibrationSettings(
+        weight=check_weight(data.get("weight"), "weight"),
+        method=cast(Method, method),
+        frame=cast(Frame, frame),
+        loss=cast(Loss, loss),
+        loss_scale=None if loss_scale is None else _check_positive(loss_scale, "loss_scale"),
+        tip_masses=check_tip_masses(data.get("tip_masses"), "tip_masses", n_tips),
+        max_iterations=(
+            DEFAULT_MAX_ITERATIONS
+            if max_iterations is None
+            else _check_positive_int(max_iterations, "max_iterations", MAX_ITERATIONS)
+        ),
+    )
+
+
+def sample_from_dict(
+    sample: Any, index: int, frame: str, n_tips: int | None = None
+) -> tuple[FloatArray, FloatArray | None]:
+    """Validate one sample dict.
+
+    Parameters
+    ----------
+    sample : dict
+        ``{"forces": (T, 3)}`` or ``{"raw_forces": (T, 3), "tip_rotations": (T, 3, 3)}``,
+        plus ``"hand_rotation": (3, 3)`` (required when ``frame == "hand"``).
+    index : int
+        Position of the sample, used in error fields (``samples[index].forces``).
+    frame : str
+        ``"world"`` or ``"hand"``.
+    n_tips : int, optional
+        Required tip count (that of the samples before it).
+
+    Returns
+    -------
+    forces : ndarray, shape (T, 3)
+        Nominal world-frame forces (N).
+    hand_rotation : ndarray, shape (3, 3), or None
+    """
+    where = f"samples[{index}]"
+    if not isinstance(sample, Mapping):
+        raise InvalidInputError(where, "must be an object", sample)
+    _check_keys(sample, _KNOWN_SAMPLE_KEYS, where)
+    has_forces = sample.get("forces") is not None
+    has_raw = sample.get("raw_forces") is not None
+    if has_forces == has_raw:
+        raise InvalidInputError(
+            f"{where}.forces", "give exactly one of forces or raw_forces (+ tip_rotations)"
+        )
+    if has_forces:
+        forces = _check_tip_count(sample["forces"], f"{where}.forces", n_tips)
+    else:
+        raw = _check_tip_count(sample["raw_forces"], f"{where}.raw_forces", n_tips)
+        if sample.get("tip_rotations") is None:
+            raise InvalidInputError(f"{where}.tip_rotations", "is required with raw_forces")
+        tip_rotations = check_rotation_matrices(
+            sample["tip_rotations"], f"{where}.tip_rotations", raw.shape[0]
+        )
+        forces = np.einsum("tab,tb->ta", tip_rotations, raw)
+    hand_rotation: FloatArray | None = None
+    if sample.get("hand_rotation") is not None:
+        hand_rotation = check_rotation_matrix(sample["hand_rotation"], f"{where}.hand_rotation")
+    elif frame == "hand":
+        raise InvalidInputError(f"{where}.hand_rotation", "is required when frame is 'hand'")
+    return forces, hand_rotation
+
+
+def _check_tip_count(value: Any, field_name: str, n_tips: int | None) -> FloatArray:
+    forces = check_forces(value, field_name)
+    if n_tips is not None and forces.shape[0] != n_tips:
+        raise InvalidInputError(
+            field_name,
+            f"has {forces.shape[0]} tips but the samples before it have {n_tips}",
+            value,
+        )
+    return forces
+
+
+def calibration_request_from_dict(data: Mapping[str, Any]) -> CalibrationRequest:
+    """Validate a calibration request dict (the JSON wire shape) into a request.
+
+    Raises
+    ------
+    InvalidInputError
+        Naming the first offending field, e.g. ``samples[3].forces``.
+    """
+    if not isinstance(data, Mapping):
+        raise InvalidInputError("request", "must be an object", data)
+    samples = data.get("samples")
+    if not isinstance(samples, Sequence) or isinstance(samples, (str, bytes)):
+        raise InvalidInputError("samples", "must be a list of samples", samples)
+    if len(samples) == 0:
+        raise InvalidInputError("samples", "needs at least one sample", 0)
+    if len(samples) > MAX_SAMPLES:
+        raise InvalidInputError("samples", f"allows at most {MAX_SAMPLES} samples", len(samples))
+    settings = calibration_settings_from_dict(data)
+    forces_list: list[FloatArray] = []
+    rotations: list[FloatArray | None] = []
+    n_tips: int | None = None
+    for k, sample in enumerate(samples):
+        forces, hand_rotation = sample_from_dict(sample, k, settings.frame, n_tips)
+        n_tips = forces.shape[0]
+        forces_list.append(forces)
+        rotations.append(hand_rotation)
+    assert n_tips is not None
+    if settings.tip_masses is not None and settings.tip_masses.shape[0] != n_tips:
+        raise InvalidInputError(
+            "tip_masses",
+            f"has {settings.tip_masses.shape[0]} entries but the samples have {n_tips} tips",
+            settings.tip_masses.tolist(),
+        )
+    hand_rotations = _stack_hand_rotations(rotations, settings.frame)
+    return CalibrationRequest(np.stack(forces_list), hand_rotations, settings)
+
+
+def _stack_hand_rotations(rotations: Sequence[FloatArray | None], frame: str) -> FloatArray | None:
+    if frame != "hand":
+        return None
+    return np.stack([cast(FloatArray, r) for r in rotations])
+
+
+# --------------------------------------------------------------------------- result
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """The solved corrections.
+
+    Attributes
+    ----------
+    rotation_vectors : ndarray, shape (T, 3)
+        Per-tip correction (nominal to true) as rotation vectors (rad), in the stated gauge.
+    weight : float
+        Object weight (N), estimated or as given.
+    residuals : ndarray, shape (S,)
+        Norm of each sample's force-sum residual at the solution (N).
+    residual_rms : float
+        Root mean square of ``residuals`` (N).
+    rotation_vector_std : ndarray, shape (T, 3)
+        Standard errors of ``rotation_vectors`` (rad); 0 for the gauge-fixed component.
+    weight_std : float or None
+        Standard error of the weight (N); ``None`` when the weight was given.
+    sigma : float
+        Estimated standard deviation of one residual component (N).
+    converged, iterations, gauge, method, frame, loss
+        Solver report.
+    condition : float
+        Smallest over largest singular value of the column-scaled Jacobian at the solution
+        (gauge removed), evaluated on equilibrium-consistent forces.  Near 0: some combination
+        of the unknowns is not seen to first order (see ``weakest_direction``).
+    weakest_direction : ndarray, shape (T, 3)
+        Rotation-vector part of the unit right singular vector of that smallest value.
+    warnings : tuple of str
+        Plain-language cautions (weakly determined direction, no convergence).
+    """
+
+    rotation_vectors: FloatArray
+    weight: float
+    residuals: FloatArray
+    residual_rms: float
+    rotation_vector_std: FloatArray
+    weight_std: float | None
+    sigma: float
+    converged: bool
+    iterations: int
+    gauge: str
+    method: str
+    frame: str
+    loss: str
+    condition: float = math.nan
+    weakest_direction: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def n_tips(self) -> int:
+        return int(self.rotation_vectors.shape[0])
+
+    @property
+    def rotations(self) -> Any:
+        """The corrections as one ``scipy.spatial.transform.Rotation`` of length T."""
+        return Rotation.from_rotvec(self.rotation_vectors)
+
+    def correct(self, vectors: Any, hand_rotation: Any = None) -> FloatArray:
+        """Apply the corrections to per-tip nominal world vectors (forces or normals).
+
+        Parameters
+        ----------
+        vectors : array_like, shape (..., T, 3)
+            Per-tip vectors in the nominal world frames.
+        hand_rotation : array_like, shape (3, 3) or (..., 3, 3), optional
+            Hand-to-world rotation(s); required for ``frame == "hand"``.
+
+        Returns
+        -------
+        ndarray, shape (..., T, 3)
+            The vectors in the true world frame.
+        """
+        v = np.asarray(vectors, dtype=float)
+        R = self.rotations.as_matrix()
+        if self.frame == "hand":
+            if hand_rotation is None:
+                raise InvalidInputError("hand_rotation", "is required for hand-frame corrections")
+            H = np.asarray(hand_rotation, dtype=float)
+            local = np.einsum("...ba,...tb->...ta", H, v)
+            return np.asarray(
+                np.einsum("...ab,...tb->...ta", H, np.einsum("tab,...tb->...ta", R, local))
+            )
+        return np.asarray(np.einsum("tab,...tb->...ta", R, v))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON response shape (angles in rad, forces in N)."""
+        rot = self.rotations
+        quats = rot.as_quat(canonical=True)
+        eulers = rot.as_euler("ZYX")
+        return {
+            "corrections": [
+                {
+                    "quaternion": quats[i].tolist(),
+                    "rotation_vector": self.rotation_vectors[i].tolist(),
+                    "euler_zyx": eulers[i].tolist(),
+                }
+                for i in range(self.n_tips)
+            ],
+            "weight": _json_float(self.weight),
+            "residual_rms": _json_float(self.residual_rms),
+            "residuals": _json_floats(self.residuals),
+            "standard_errors": {
+                "rotation_vector": _json_floats(self.rotation_vector_std),
+                "weight": _json_float(self.weight_std),
+                "sigma": _json_float(self.sigma),
+            },
+            "converged": self.converged,
+            "iterations": self.iterations,
+            "gauge": self.gauge,
+            "method": self.method,
+            "frame": self.frame,
+            "loss": self.loss,
+            "n_samples": int(self.residuals.shape[0]),
+            "observability": {
+                "condition": _json_float(self.condition),
+                "weakest_direction": self.weakest_direction.tolist(),
+            },
+            "warnings": list(self.warnings),
+        }
+
+
+def _json_float(value: float | None) -> float | None:
+    """``None`` for missing or non-finite numbers (JSON has no NaN)."""
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
+def _json_floats(values: FloatArray) -> list[Any]:
+    """Nested lists with non-finite entries as ``None``."""
+    return [_json_floats(v) if np.ndim(v) else _json_float(float(v)) for v in values]
+
+
+# --------------------------------------------------------------------------- SO(3) helpers
+
+
+def skew(v: FloatArray) -> FloatArray:
+    """Cross-product matrices ``[v]x`` of vectors, shape (..., 3) -> (..., 3, 3)."""
+    v = np.asarray(v, dtype=float)
+    out = np.zeros((*v.shape[:-1], 3, 3))
+    out[..., 0, 1] = -v[..., 2]
+    out[..., 0, 2] = v[..., 1]
+    out[..., 1, 0] = v[..., 2]
+    out[..., 1, 2] = -v[..., 0]
+    out[..., 2, 0] = -v[..., 1]
+    out[..., 2, 1] = v[..., 0]
+    return out
+
+
+def left_jacobian(rotvecs: FloatArray) -> FloatArray:
+    """SO(3) left Jacobians, shape (T, 3) -> (T, 3, 3).
+
+    ``exp(w + dw) = exp(J_l(w) dw) exp(w)`` to first order.
+    """
+    w = np.asarray(rotvecs, dtype=float)
+    theta2 = np.sum(w * w, axis=-1)
+    theta = np.sqrt(theta2)
+    small = theta < 1e-4
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    b = np.where(small, 1.0 / 6.0 - theta2 / 120.0, (safe - np.sin(safe)) / safe**3)
+    K = skew(w)
+    return np.asarray(np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K))
+
+
+def apply_gauge(rotation_vectors: Any) -> FloatArray:
+    """Move world-frame corrections into the ``world`` gauge.
+
+    Rotates every correction by the one rotation about world z that leaves tip 0's rotation
+    vector with zero z component.  Force sums are unchanged by it.
+
+    Parameters
+    ----------
+    rotation_vectors : array_like, shape (T, 3)
+
+    Returns
+    -------
+    ndarray, shape (T, 3)
+    """
+    R = Rotation.from_rotvec(np.asarray(rotation_vectors, dtype=float)).as_matrix()
+    return np.asarray(Rotation.from_matrix(_gauge_matrices(R)).as_rotvec())
+
+
+def _gauge_matrices(R: FloatArray) -> FloatArray:
+    """Gauge-fix correction matrices (T, 3, 3): tip 0 becomes a pure tilt (horizontal axis)."""
+    u = R[0].T @ np.array([0.0, 0.0, 1.0])  # nominal direction that tip 0 maps onto world z
+    axis = np.array([u[1], -u[0], 0.0])  # u x e_z
+    s = float(np.linalg.norm(axis))
+    if s < 1e-15:
+        tilt = np.eye(3) if u[2] > 0 else Rotation.from_rotvec([math.pi, 0.0, 0.0]).as_matrix()
+    else:
+        tilt = Rotation.from_rotvec(axis / s * math.atan2(s, u[2])).as_matrix()
+    about_z = tilt @ R[0].T
+    return np.asarray(np.einsum("ab,tbc->tac", about_z, R))
+
+
+# --------------------------------------------------------------------------- the problem
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """Internal solving form: ``r_s = sum_i R_i g_si - (W + tip_weight) d_s``."""
+
+    readings: FloatArray  # (S, T, 3) g_si
+    down: FloatArray  # (S, 3) d_s
+    tip_weight: float
+    weight: float | None  # known weight, or None
+    gauged: bool  # world frame: tip 0 z-rotation fixed
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.readings.shape[0])
+
+    @property
+    def n_tips(self) -> int:
+        return int(self.readings.shape[1])
+
+    @property
+    def free(self) -> NDArray[np.bool_]:
+        """Mask over the 3T flattened rotation-vector entries that are unknowns."""
+        mask = np.ones(3 * self.n_tips, dtype=bool)
+        if self.gauged:
+            mask[2] = False
+        return mask
+
+    @property
+    def n_unknowns(self) -> int:
+        return int(self.free.sum()) + (1 if self.weight is None else 0)
+
+
+def _problem(request: CalibrationRequest) -> _Problem:
+    s = request.settings
+    down_world = np.array([0.0, 0.0, -1.0])
+    if s.frame == "hand":
+        H = cast(FloatArray, request.hand_rotations)
+        readings = np.einsum("sba,stb->sta", H, request.forces)
+        down = np.einsum("sba,b->sa", H, down_world)
+    else:
+        readings = request.forces
+        down = np.broadcast_to(down_world, (request.n_samples, 3)).copy()
+    tip_weight = 0.0 if s.tip_masses is None else float(GRAVITY * np.sum(s.tip_masses))
+    return _Problem(readings, down, tip_weight, s.weight, s.frame == "world")
+
+
+def _pack(rotvecs: FloatArray, weight: float, prob: _Problem) -> FloatArray:
+    x = rotvecs.reshape(-1)[prob.free]
+    return x if prob.weight is not None else np.append(x, weight)
+
+
+def _unpack(x: FloatArray, prob: _Problem) -> tuple[FloatArray, float]:
+    flat = np.zeros(3 * prob.n_tips)
+    n_rot = int(prob.free.sum())
+    flat[prob.free] = x[:n_rot]
+    weight = float(x[n_rot]) if prob.weight is None else prob.weight
+    return flat.reshape(prob.n_tips, 3), weight
+
+
+def _corrected(R: FloatArray, prob: _Problem) -> FloatArray:
+    """Corrected readings ``R_i g_si``, shape (S, T, 3)."""
+    return np.asarray(np.einsum("tab,stb->sta", R, prob.readings))
+
+
+def _residual_of(q: FloatArray, weight: float, prob: _Problem) -> FloatArray:
+    """Force-sum residuals (S, 3) from corrected readings (S, T, 3)."""
+    return np.asarray(q.sum(axis=1) - (weight + prob.tip_weight) * prob.down)
+
+
+def _design(q: FloatArray, prob: _Problem, tangent: FloatArray | None) -> FloatArray:
+    """Jacobian of the flattened residuals (3S, n_unknowns).
+
+    ``tangent`` (T, 3, 3) maps the parameters to left perturbations (the left Jacobian for
+    rotation vectors); ``None`` means the parameters are left perturbations themselves.
+    """
+    blocks = -skew(q)  # (S, T, 3, 3): d(R_i g_si) / d(left perturbation of tip i)
+    if tangent is not None:
+        blocks = np.einsum("stab,tbc->stac", blocks, tangent)
+    J = blocks.transpose(0, 2, 1, 3).reshape(3 * prob.n_samples, 3 * prob.n_tips)
+    J = J[:, prob.free]
+    if prob.weight is None:
+        J = np.hstack([J, -prob.down.reshape(-1, 1)])
+    return np.asarray(J)
+
+
+def _initial_weight(prob: _Problem) -> float:
+    """Mean magnitude of the uncorrected force sums, less the tips' own weight."""
+    if prob.weight is not None:
+        return prob.weight
+    return float(np.mean(np.linalg.norm(prob.readings.sum(axis=1), axis=1)) - prob.tip_weight)
+
+
+def _check_observable(prob: _Problem, frame: str) -> None:
+    """Refuse samples that cannot determine the unknowns (beyond the gauge)."""
+    n = prob.n_unknowns
+    if 3 * prob.n_samples < n:
+        raise InvalidInputError(
+            "samples",
+            f"{n} unknowns need at least {math.ceil(n / 3)} samples (3 equations each)",
+            prob.n_samples,
+        )
+    tip_load = np.max(np.linalg.norm(prob.readings, axis=2), axis=0)  # (T,)
+    scale = float(np.max(tip_load))
+    if scale == 0.0:
+        raise InvalidInputError("samples", "every force is zero")
+    idle = np.flatnonzero(tip_load <= 1e-12 * scale)
+    if idle.size:
+        raise InvalidInputError(
+            f"samples[*].forces[{int(idle[0])}]",
+            f"tip {int(idle[0])} carries no force in any sample, so its correction is unknown",
+        )
+    if frame == "hand":
+        spread = np.linalg.norm(prob.down - prob.down[0], axis=1)
+        if float(np.max(spread)) < 1e-9:
+            raise InvalidInputError(
+                "samples[*].hand_rotation",
+                "every sample holds the hand with the same direction vertical, so the rotation "
+                "about it is unobservable: turn the hand about at least two axes",
+            )
+    # Judge the structure on equilibrium-consistent forces (the misfit spread evenly over the
+    # tips) so that noise cannot hide a degeneracy that holds for exact data.
+    weight = _initial_weight(prob)
+    misfit = _residual_of(prob.readings, weight, prob)
+    q = prob.readings - misfit[:, None, :] / prob.n_tips
+    J = _design(q, prob, None)
+    norms = np.linalg.norm(J, axis=0)
+    sv = np.linalg.svd(J / np.where(norms > 0, norms, 1.0), compute_uv=False)
+    rank = int(np.sum(sv > RANK_TOL * sv[0]))
+    if rank < n:
+        where = "world z" if frame == "world" else "none"
+        raise InvalidInputError(
+            "samples",
+            f"the samples determine only {rank} of the {n} unknowns (gauge {where} already "
+            "removed): hold the object in more, and more varied, orientations",
+            prob.n_samples,
+        )
+
+
+# --------------------------------------------------------------------------- solvers
+
+
+def calibrate(request: CalibrationRequest, *, initial: Any = None) -> CalibrationResult:
+    """Solve a calibration request.
+
+    Parameters
+    ----------
+    request : CalibrationRequest
+        Validated samples and settings (see :func:`calibration_request_from_dict`).
+    initial : array_like, shape (T, 3), optional
+        Starting corrections (rotation vectors) for ``lm`` and ``iterated``; identity if
+        omitted.  The stream accumulator passes its previous estimate.
+
+    Returns
+    -------
+    CalibrationResult
+
+    Raises
+    ------
+    InvalidInputError
+        When the samples cannot determine the corrections (field ``samples``...).
+    """
+    prob = _problem(request)
+    s = request.settings
+    _check_observable(prob, s.frame)
+    if initial is None:
+        start = np.zeros((prob.n_tips, 3))
+    else:
+        start = check_array(initial, "initial", (prob.n_tips, 3))
+        if prob.gauged:
+            start = apply_gauge(start)
+    f_scale: float | None = None
+    if s.method == "linear":
+        rotvecs, weight, converged, iterations = _solve_linear(prob)
+    elif s.method == "iterated":
+        rotvecs, weight, converged, iterations = _solve_iterated(prob, start, s.max_iterations)
+    else:
+        rotvecs, weight, converged, iterations, f_scale = _solve_lm(prob, start, s)
+    return _result(prob, s, rotvecs, weight, converged, iterations, f_scale)
+
+
+def _solve_linear(prob: _Problem) -> tuple[FloatArray, float, bool, int]:
+    """One small-angle solve about the nominal frames: ``R_i ~ I + [w_i]x``."""
+    weight0 = 0.0 if prob.weight is None else prob.weight
+    residual = _residual_of(prob.readings, weight0, prob)
+    J = _design(prob.readings, prob, None)
+    x = np.asarray(np.linalg.lstsq(J, -residual.reshape(-1), rcond=None)[0], dtype=float)
+    if prob.weight is None:
+        x[-1] += weight0
+    rotvecs, weight = _unpack(x, prob)
+    return rotvecs, weight, True, 1
+
+
+def _solve_iterated(
+    prob: _Problem, start: FloatArray, max_iterations: int
+) -> tuple[FloatArray, float, bool, int]:
+    """The small-angle solve repeated about the current estimate (undamped Gauss-Newton)."""
+    R = Rotation.from_rotvec(start).as_matrix()
+    weight = _initial_weight(prob)
+    n_rot = int(prob.free.sum())
+    for iteration in range(1, max_iterations + 1):
+        q = _corrected(R, prob)
+        residual = _residual_of(q, weight, prob)
+        step, *_ = np.linalg.lstsq(_design(q, prob, None), -residual.reshape(-1), rcond=None)
+        delta = np.zeros(3 * prob.n_tips)
+        delta[prob.free] = step[:n_rot]
+        R = np.einsum("tab,tbc->tac", Rotation.from_rotvec(delta.reshape(-1, 3)).as_matrix(), R)
+        if prob.gauged:
+            R = _gauge_matrices(R)
+        d_weight = float(step[n_rot]) if prob.weight is None else 0.0
+        weight += d_weight
+        if not np.all(np.isfinite(R)) or not math.isfinite(weight):
+            break
+        if np.max(np.abs(step[:n_rot])) < STEP_TOL and abs(d_weight) <= STEP_TOL * max(
+            1.0, abs(weight)
+        ):
+            return np.asarray(Rotation.from_matrix(R).as_rotvec()), weight, True, iteration
+    rotvecs = np.asarray(Rotation.from_matrix(R).as_rotvec()) if np.all(np.isfinite(R)) else start
+    return rotvecs, weight, False, max_iterations
+
+
+def _solve_lm(
+    prob: _Problem, start: FloatArray, settings: CalibrationSettings
+) -> tuple[FloatArray, float, bool, int, float | None]:
+    """Levenberg-Marquardt (or trf with a robust loss) on the force-sum residuals."""
+
+    def fun(x: FloatArray) -> FloatArray:
+        rotvecs, weight = _unpack(x, prob)
+        q = _corrected(Rotation.from_rotvec(rotvecs).as_matrix(), prob)
+        return _residual_of(q, weight, prob).reshape(-1)
+
+    def jac(x: FloatArray) -> FloatArray:
+        rotvecs, _ = _unpack(x, prob)
+        q = _corrected(Rotation.from_rotvec(rotvecs).as_matrix(), prob)
+        return _design(q, prob, left_jacobian(rotvecs))
+
+    x0 = _pack(start, _initial_weight(prob), prob)
+    tol = 1e-10
+    if settings.loss == "linear":
+        sol = least_squares(
+            fun,
+            x0,
+            jac=jac,
+            method="lm",
+            x_scale="jac",
+            xtol=tol,
+            ftol=tol,
+            gtol=tol,
+            max_nfev=settings.max_iterations,
+        )
+        f_scale = None
+    else:
+        f_scale = settings.loss_scale
+        first_scale = f_scale
+        if first_scale is None:
+            first_scale = 0.1 * float(np.median(np.linalg.norm(prob.readings, axis=2)))
+        sol = _robust(fun, jac, x0, settings, first_scale)
+        if f_scale is None:
+            component_sigma = 1.4826 * float(np.median(np.abs(sol.fun)))
+            f_scale = max(2.5 * component_sigma, 1e-9 * first_scale)
+            sol = _robust(fun, jac, sol.x, settings, f_scale)
+    rotvecs, weight = _unpack(np.asarray(sol.x, dtype=float), prob)
+    if prob.gauged:
+        rotvecs = apply_gauge(rotvecs)
+    iterations = int(sol.njev if sol.njev is not None else sol.nfev)
+    return rotvecs, weight, bool(sol.status > 0), iterations, f_scale
+
+
+def _robust(
+    fun: Any, jac: Any, x0: FloatArray, settings: CalibrationSettings, f_scale: float
+) -> Any:
+    tol = 1e-10
+    return least_squares(
+        fun,
+        x0,
+        jac=jac,
+        method="trf",
+        loss=settings.loss,
+        f_scale=f_scale,
+        x_scale="jac",
+        xtol=tol,
+        ftol=tol,
+        gtol=tol,
+        max_nfev=settings.max_iterations,
+    )
+
+
+def _loss_weights(residual: FloatArray, loss: str, f_scale: float | None) -> FloatArray:
+    """IRLS weights ``rho'(z)`` of each residual component (1 for the linear loss)."""
+    if loss == "linear" or f_scale is None:
+        return np.ones_like(residual)
+    z = (residual / f_scale) ** 2
+    if loss == "soft_l1":
+        return np.asarray(1.0 / np.sqrt(1.0 + z))
+    return np.asarray(np.where(z <= 1.0, 1.0, 1.0 / np.sqrt(np.maximum(z, 1.0))))
+
+
+def _result(
+    prob: _Problem,
+    settings: CalibrationSettings,
+    rotvecs: FloatArray,
+    weight: float,
+    converged: bool,
+    iterations: int,
+    f_scale: float | None,
+) -> CalibrationResult:
+    q = _corrected(Rotation.from_rotvec(rotvecs).as_matrix(), prob)
+    residual = _residual_of(q, weight, prob)
+    flat = residual.reshape(-1)
+    J = _design(q, prob, left_jacobian(rotvecs))
+    w = _loss_weights(flat, settings.loss, f_scale)
+    dof = flat.size - J.shape[1]
+    sigma2 = float(np.sum(w * flat**2) / dof) if dof > 0 else math.nan
+    cov = sigma2 * np.linalg.pinv(J.T @ (w[:, None] * J))
+    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    n_rot = int(prob.free.sum())
+    rot_std = np.zeros(3 * prob.n_tips)
+    rot_std[prob.free] = std[:n_rot]
+    norms = np.linalg.norm(residual, axis=1)
+    finite = bool(np.all(np.isfinite(rotvecs)) and math.isfinite(weight))
+    condition, weakest = _weakest_direction(q - residual[:, None, :] / prob.n_tips, rotvecs, prob)
+    warnings: list[str] = []
+    if not (converged and finite):
+        warnings.append("the solver did not converge; the corrections are not reliable")
+    if not condition >= WEAK_TOL:
+        warnings.append(
+            f"one combination of the corrections is only weakly determined (condition "
+            f"{condition:.1e}, see observability.weakest_direction); its standard errors are "
+            "not reliable"
+        )
+    if not prob.gauged:
+        warnings.append(HAND_FRAME_CAVEAT)
+    return CalibrationResult(
+        rotation_vectors=rotvecs,
+        weight=weight,
+        residuals=norms,
+        residual_rms=float(np.sqrt(np.mean(norms**2))),
+        rotation_vector_std=rot_std.reshape(prob.n_tips, 3),
+        weight_std=float(std[n_rot]) if prob.weight is None else None,
+        sigma=math.sqrt(sigma2) if math.isfinite(sigma2) else math.nan,
+        converged=converged and finite,
+        iterations=iterations,
+        gauge=GAUGE_WORLD if prob.gauged else GAUGE_HAND,
+        method=settings.method,
+        frame=settings.frame,
+        loss=settings.loss,
+        condition=condition,
+        weakest_direction=weakest,
+        warnings=tuple(warnings),
+    )
+
+
+def _weakest_direction(
+    q_balanced: FloatArray, rotvecs: FloatArray, prob: _Problem
+) -> tuple[float, FloatArray]:
+    """Relative smallest singular value and its rotation-vector direction (T, 3)."""
+    J = _design(q_balanced, prob, left_jacobian(rotvecs))
+    norms = np.linalg.norm(J, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    _, sv, vt = np.linalg.svd(J / norms, full_matrices=False)
+    if not np.all(np.isfinite(sv)) or sv[0] == 0.0:
+        return math.nan, np.zeros((prob.n_tips, 3))
+    v = vt[-1] / norms
+    flat = np.zeros(3 * prob.n_tips)
+    flat[prob.free] = v[: int(prob.free.sum())]
+    size = float(np.linalg.norm(flat))
+    if size > 0:
+        flat /= size
+    # A sign convention so that the direction is reproducible: largest component positive.
+    if flat[np.argmax(np.abs(flat))] < 0:
+        flat = -flat
+    return float(sv[-1] / sv[0]), flat.reshape(prob.n_tips, 3)
+
+
+def calibrate_dict(data: Mapping[str, Any]) -> dict[str, Any]:
+    """Validate a request dict, solve it and return the response dict."""
+    return calibrate(calibration_request_from_dict(data)).to_dict()
+
+
+# --------------------------------------------------------------------------- streaming
+
+
+class CalibrationAccumulator:
+    """Collect samples from a stream and estimate on demand, in bounded memory.
+
+    Keeps a sliding window of the ``window`` most recent samples (a ring buffer: calibration
+    drifts, so recent samples matter most); ``window=None`` means :data:`MAX_SAMPLES`.
+    Memory is ``O(window * T)`` whatever the length of the stream.  Each estimate starts from
+    the previous one, so a slowly changing calibration converges in few iterations.
+
+    Parameters
+    ----------
+    request_template : dict or CalibrationRequest or CalibrationSettings
+        The settings (weight, method, frame, loss, tip_masses, ...).  Samples in a dict
+        template (or a request's samples) are added first.
+    window : int, optional
+        Number of most recent samples kept.
+    """
+
+    def __init__(
+        self,
+        request_template: Mapping[str, Any] | CalibrationRequest | CalibrationSettings,
+        window: int | None = None,
+    ) -> None:
+        size = MAX_SAMPLES if window is None else _check_positive_int(window, "window", MAX_SAMPLES)
+        self.window = size
+        self._forces: FloatArray | None = None
+        self._hand: FloatArray | None = None
+        self._count = 0  # samples currently held
+        self._next = 0  # ring position of the next sample
+        self._seen = 0
+        self._previous: FloatArray | None = None
+        pending: list[Any] = []
+        if isinstance(request_template, CalibrationSettings):
+            self.settings = request_template
+        elif isinstance(request_template, CalibrationRequest):
+            self.settings = request_template.settings
+            for k in range(request_template.n_samples):
+                hand = (
+                    None
+                    if request_template.hand_rotations is None
+                    else request_template.hand_rotations[k]
+                )
+                self._store(request_template.forces[k], hand)
+        else:
+            self.settings = calibration_settings_from_dict(
+                {k: v for k, v in request_template.items() if k != "samples"}
+            )
+            pending = list(request_template.get("samples") or [])
+        for sample in pending:
+            self.add(sample)
+
+    @property
+    def n_samples(self) -> int:
+        """Samples currently held (at most ``window``)."""
+        return self._count
+
+    @property
+    def n_seen(self) -> int:
+        """Samples added since creation (or the last :meth:`clear`)."""
+        return self._seen
+
+    @property
+    def n_tips(self) -> int | None:
+        return None if self._forces is None else int(self._forces.shape[1])
+
+    def add(self, sample: Mapping[str, Any]) -> None:
+        """Validate one sample dict (see :func:`sample_from_dict`) and keep it."""
+        forces, hand = sample_from_dict(sample, self._seen, self.settings.frame, self.n_tips)
+        masses = self.settings.tip_masses
+        if self._forces is None and masses is not None and masses.shape[0] != forces.shape[0]:
+            raise InvalidInputError(
+                f"samples[{self._seen}].forces",
+                f"has {forces.shape[0]} tips but tip_masses has {masses.shape[0]}",
+            )
+        self._store(forces, hand)
+
+    def _store(self, forces: FloatArray, hand: FloatArray | None) -> None:
+        if self._forces is None:
+            self._forces = np.zeros((self.window, forces.shape[0], 3))
+            self._hand = np.zeros((self.window, 3, 3))
+        assert self._hand is not None
+        self._forces[self._next] = forces
+        self._hand[self._next] = np.eye(3) if hand is None else hand
+        self._next = (self._next + 1) % self.window
+        self._count = min(self._count + 1, self.window)
+        self._seen += 1
+
+    def clear(self) -> None:
+        """Forget every sample and the previous estimate."""
+        self._forces = None
+        self._hand = None
+        self._count = self._next = self._seen = 0
+        self._previous = None
+
+    def request(self) -> CalibrationRequest:
+        """The held samples as a request, oldest first."""
+        if self._forces is None or self._hand is None or self._count == 0:
+            raise InvalidInputError("samples", "needs at least one sample", 0)
+        if self._count < self.window:
+            order = np.arange(self._count)
+        else:
+            order = (np.arange(self.window) + self._next) % self.window
+        hand = self._hand[order] if self.settings.frame == "hand" else None
+        return CalibrationRequest(self._forces[order].copy(), hand, self.settings)
+
+    def estimate(self) -> CalibrationResult:
+        """Solve over the held samples (warm-started from the previous estimate)."""
+        result = calibrate(self.request(), initial=self._previous)
+        if result.converged:
+            self._previous = result.rotation_vectors
+        return result

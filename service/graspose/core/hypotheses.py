@@ -1,0 +1,439 @@
+"""Contact hypotheses and the interpretation-tree search over them (DESIGN.md §4.1, §4.3).
+
+A hypothesis is one of
+
+* **VE** — object vertex ``v`` lies on hand body edge ``(body, k)`` (``k = 0`` is
+  the body's inner contact face);
+* **EV** — hand point (a body corner; corners 0 and 1 are the face end points)
+  lies on object edge ``e``.
+
+The tree assigns hypotheses one at a time.  Every pair on a path must pass a
+distance-interval test that never rejects a true pair (inflated by the
+tolerance the declared joint noise implies); once three hypotheses are on a
+path the pose is fixed (:mod:`graspose.core.pose3`) and the remaining features
+are checked at the pose by the verifier instead of being branched on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from graspose.core.geometry import (
+    interior_angles,
+    point_segment_distance,
+    point_segment_max_distance,
+    polygon_edge_normals,
+    segment_segment_range,
+)
+from graspose.core.kinematics import (
+    CORNER_NAMES,
+    EDGE_NAMES,
+    PALM_CORNER_NAMES,
+    HandGeometry,
+    body_edge_normals,
+)
+from graspose.core.model import Contact, FaceSet
+from graspose.core.pose3 import ev_rows, ve_rows
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+VE = 0
+EV = 1
+
+
+@dataclass(frozen=True)
+class HandPoints:
+    """Distinct body corners of the hand that can touch an object edge.
+
+    Attributes
+    ----------
+    position : ndarray, shape (P, 2)
+    body, corner : ndarray, shape (P,)
+        The first body corner found at that position (kinematics numbering).
+    incident : ndarray, shape (P, 4, 2)
+        Unit directions of the body edges leaving the point (zero padded).
+    primary : ndarray of bool, shape (P,)
+        Face end points (corners 0 and 1).
+    """
+
+    position: FloatArray
+    body: IntArray
+    corner: IntArray
+    incident: FloatArray
+    primary: BoolArray
+
+
+def hand_points(geo: HandGeometry, buried: float) -> HandPoints:
+    """Distinct body corners not buried deeper than ``buried`` (m) inside another body.
+
+    Corners that coincide (a knuckle is corner 1 of one link and corner 0 of
+    the next) are merged; ``incident`` keeps the edge directions of both.
+    """
+    corners = geo.corners
+    scale = float(np.max(np.abs(corners))) or 1.0
+    flat = corners.reshape(-1, 2)  # (4B, 2), row b*4 + k
+    d_prev = (np.roll(corners, 1, axis=1) - corners).reshape(-1, 2)
+    d_next = (np.roll(corners, -1, axis=1) - corners).reshape(-1, 2)
+    d_prev /= np.linalg.norm(d_prev, axis=1, keepdims=True)
+    d_next /= np.linalg.norm(d_next, axis=1, keepdims=True)
+    # Merge coincident corners (a knuckle is corner 1 of one link and corner 0 of the next).
+    same = np.linalg.norm(flat[:, None] - flat[None], axis=-1) <= 1e-9 * scale
+    first = np.argmax(same, axis=1)  # first corner at the same position
+    reps = np.nonzero(first == np.arange(flat.shape[0]))[0]
+    incident = np.zeros((reps.size, 4, 2))
+    for r, rep in enumerate(reps):
+        members = np.nonzero(first == rep)[0][:2]
+        dirs = np.concatenate([d_prev[members], d_next[members]])
+        incident[r, : dirs.shape[0]] = dirs
+    position = flat[reps]
+    # A corner strictly inside another body can never touch the object.
+    rel = position[:, None, None, :] - corners[None]  # (P, B, 4, 2)
+    normals = body_edge_normals(corners)  # (B, 4, 2)
+    depth = -np.max(np.sum(rel * normals[None], axis=-1), axis=-1)  # (P, B) > 0 inside
+    keep = ~np.any(depth > buried, axis=1)
+    body = reps // 4
+    corner = reps % 4
+    return HandPoints(
+        position=position[keep],
+        body=body[keep].astype(np.int64),
+        corner=corner[keep].astype(np.int64),
+        incident=incident[keep],
+        primary=np.isin(corner, (0, 1))[keep],
+    )
+
+
+#: Rotation bins of the orientation masks (two 64-bit words).
+THETA_BINS = 128
+_BIN_WIDTH = 2.0 * np.pi / THETA_BINS
+_BIN_CENTRES = (np.arange(THETA_BINS) + 0.5) * _BIN_WIDTH
+
+
+def arc_mask(a: FloatArray, b: FloatArray, slack: float) -> BoolArray:
+    """Bins of theta where ``a . R(theta) b >= -sin(slack)`` for unit vectors (..., 2).
+
+    ``a . R(theta) b = cos(theta - phi)``: a half circle centred on ``phi``,
+    widened by ``slack`` and by half a bin so the mask is conservative.  Zero
+    vectors (padding) allow every bin.
+
+    Returns
+    -------
+    ndarray of bool, shape (..., THETA_BINS)
+    """
+    dot = np.sum(a * b, axis=-1)
+    crs = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]  # a . perp(b) == -crs
+    phi = np.arctan2(-crs, dot)
+    diff = np.abs(np.mod(_BIN_CENTRES - phi[..., None] + np.pi, 2 * np.pi) - np.pi)
+    inside = diff <= 0.5 * np.pi + slack + 0.5 * _BIN_WIDTH
+    padding = (np.abs(dot) + np.abs(crs)) == 0
+    return np.asarray(inside | padding[..., None])
+
+
+def pack_mask(mask: BoolArray) -> NDArray[np.uint64]:
+    """Pack (..., THETA_BINS) booleans into (..., 2) 64-bit words."""
+    packed = np.packbits(mask, axis=-1)  # (..., 16) bytes
+    return np.ascontiguousarray(packed).view(np.uint64)
+
+
+def theta_bin(theta: FloatArray) -> NDArray[np.int64]:
+    """Mask bin index of angles (any range)."""
+    return np.asarray(np.floor(np.mod(theta, 2 * np.pi) / _BIN_WIDTH).astype(np.int64) % THETA_BINS)
+
+
+@dataclass(frozen=True)
+class Hypotheses:
+    """The hypothesis table of one (hand shape, object) pair, in search order.
+
+    All arrays have length N.  ``rows`` are the pose3 row coefficients.
+    """
+
+    kind: IntArray
+    vertex: IntArray  # VE: object vertex; EV: -1
+    body: IntArray  # hand body of the face (VE) or point (EV)
+    face: IntArray  # VE: body edge 0..3; EV: -1
+    corner: IntArray  # EV: body corner 0..3; VE: -1
+    point: IntArray  # EV: index into HandPoints; VE: -1
+    edge: IntArray  # EV: object edge; VE: -1
+    rows: FloatArray  # (N, 3, 3)
+    seg_a: FloatArray  # (N, 2) VE: hand face start; EV: object edge start (object frame)
+    seg_b: FloatArray  # (N, 2)
+    feature: FloatArray  # (N, 2) VE: object vertex (object frame); EV: hand point (palm frame)
+    primary: BoolArray
+    theta_mask: NDArray[np.uint64]  # (N, 2) orientations the contact allows
+    side_a: FloatArray  # (N, 4, 2) the contact needs a . R(theta) b >= 0 for each pair
+    side_b: FloatArray  # (N, 4, 2)
+    theta_bits: BoolArray  # (N, THETA_BINS) the same, unpacked
+    n_anchor: int  # the first n_anchor hypotheses touch the anchor body set
+
+    @property
+    def size(self) -> int:
+        return int(self.kind.shape[0])
+
+    def take(self, index: IntArray) -> Hypotheses:
+        return Hypotheses(
+            kind=self.kind[index],
+            vertex=self.vertex[index],
+            body=self.body[index],
+            face=self.face[index],
+            corner=self.corner[index],
+            point=self.point[index],
+            edge=self.edge[index],
+            rows=self.rows[index],
+            seg_a=self.seg_a[index],
+            seg_b=self.seg_b[index],
+            feature=self.feature[index],
+            primary=self.primary[index],
+            theta_mask=self.theta_mask[index],
+            side_a=self.side_a[index],
+            side_b=self.side_b[index],
+            theta_bits=self.theta_bits[index],
+            n_anchor=0,
+        )
+
+    def contact(self, i: int, geo: HandGeometry) -> Contact:
+        """The wire description of hypothesis ``i``."""
+        b = int(self.body[i])
+        if self.kind[i] == VE:
+            v, k = int(self.vertex[i]), int(self.face[i])
+            if b == 0:
+                return Contact(kind="vertex_on_palm", vertex=v, face=EDGE_NAMES[k])
+            return Contact(
+                kind="vertex_on_link",
+                vertex=v,
+                finger=int(geo.body_finger[b]),
+                link=int(geo.body_link[b]),
+                face=EDGE_NAMES[k],
+            )
+        c, e = int(self.corner[i]), int(self.edge[i])
+        if b == 0:
+            return Contact(kind="palm_point_on_edge", end=PALM_CORNER_NAMES[c], edge=e)
+        return Contact(
+            kind="link_point_on_edge",
+            finger=int(geo.body_finger[b]),
+            link=int(geo.body_link[b]),
+            end=CORNER_NAMES[c],
+            edge=e,
+        )
+
+
+def build_hypotheses(
+    geo: HandGeometry,
+    vertices: FloatArray,
+    faces: FaceSet,
+    anchor_bodies: set[int],
+    buried: float,
+    orientation_slack: float,
+) -> tuple[Hypotheses, HandPoints]:
+    """Every admissible VE and EV hypothesis, anchors first, then primary ones.
+
+    Parameters
+    ----------
+    geo : HandGeometry
+        The measured hand shape.
+    vertices : ndarray, shape (V, 2)
+        Object polygon (object frame, CCW).
+    faces : {"all", "inner"}
+        Which hand body edges and corners may touch.
+    anchor_bodies : set of int
+        Bodies known to touch the object (e.g. a finger's last link whose joint
+        stopped on the object); every path must include one of them.
+    buried : float
+        Body corners deeper than this (m) inside another body are skipped.
+    orientation_slack : float
+        Widening (rad) of each hypothesis' admissible orientations: a vertex on
+        a face needs both of its edges on the face's open side, a hand point on
+        an edge needs the hand's edges at that point on the edge's outer side.
+    """
+    n_v = vertices.shape[0]
+    convex = interior_angles(vertices) <= np.pi + 1e-6
+    n_b = geo.corners.shape[0]
+    ks = range(4) if faces == "all" else range(1)
+    # VE: (vertex, body, face)
+    ve = [(v, b, k) for b in range(n_b) for k in ks for v in range(n_v) if convex[v]]
+    pts = hand_points(geo, buried)
+    point_ok = np.ones(pts.position.shape[0], dtype=bool) if faces == "all" else pts.primary
+    ev = [(p, e) for p in np.nonzero(point_ok)[0] for e in range(n_v)]
+
+    n_ve, n_ev = len(ve), len(ev)
+    n = n_ve + n_ev
+    kind = np.array([VE] * n_ve + [EV] * n_ev, dtype=np.int64)
+    vertex = np.full(n, -1, dtype=np.int64)
+    body = np.full(n, -1, dtype=np.int64)
+    face = np.full(n, -1, dtype=np.int64)
+    corner = np.full(n, -1, dtype=np.int64)
+    point = np.full(n, -1, dtype=np.int64)
+    edge = np.full(n, -1, dtype=np.int64)
+    seg_a = np.zeros((n, 2))
+    seg_b = np.zeros((n, 2))
+    feature = np.zeros((n, 2))
+    primary = np.zeros(n, dtype=bool)
+    rows = np.zeros((n, 3, 3))
+    side_a = np.zeros((n, 4, 2))
+    side_b = np.zeros((n, 4, 2))
+    to_prev = np.roll(vertices, 1, axis=0) - vertices
+    to_next = np.roll(vertices, -1, axis=0) - vertices
+    to_prev /= np.linalg.norm(to_prev, axis=1, keepdims=True)
+    to_next /= np.linalg.norm(to_next, axis=1, keepdims=True)
+    if n_ve:
+        arr = np.array(ve, dtype=np.int64)
+        vertex[:n_ve], body[:n_ve], face[:n_ve] = arr[:, 0], arr[:, 1], arr[:, 2]
+        seg_a[:n_ve] = geo.corners[arr[:, 1], arr[:, 2]]
+        seg_b[:n_ve] = geo.corners[arr[:, 1], (arr[:, 2] + 1) % 4]
+        feature[:n_ve] = vertices[arr[:, 0]]
+        normal = geo.normals[arr[:, 1], arr[:, 2]]
+        offset = np.sum(normal * seg_a[:n_ve], axis=-1)
+        rows[:n_ve] = ve_rows(feature[:n_ve], normal, offset)
+        primary[:n_ve] = arr[:, 2] == 0
+        side_a[:n_ve, 0] = side_a[:n_ve, 1] = normal
+        side_b[:n_ve, 0] = to_prev[arr[:, 0]]
+        side_b[:n_ve, 1] = to_next[arr[:, 0]]
+    if n_ev:
+        arr = np.array(ev, dtype=np.int64)
+        sl = slice(n_ve, n)
+        point[sl], edge[sl] = arr[:, 0], arr[:, 1]
+        body[sl] = pts.body[arr[:, 0]]
+        corner[sl] = pts.corner[arr[:, 0]]
+        seg_a[sl] = vertices[arr[:, 1]]
+        seg_b[sl] = vertices[(arr[:, 1] + 1) % n_v]
+        feature[sl] = pts.position[arr[:, 0]]
+        m = polygon_edge_normals(vertices)[arr[:, 1]]
+        offset = np.sum(m * seg_a[sl], axis=-1)
+        rows[sl] = ev_rows(feature[sl], m, offset)
+        primary[sl] = pts.primary[arr[:, 0]]
+        side_a[sl] = pts.incident[arr[:, 0]]
+        side_b[sl] = m[:, None, :]
+    bits = np.all(arc_mask(side_a, side_b, orientation_slack), axis=1)
+    anchored = np.isin(body, list(anchor_bodies)) if anchor_bodies else np.zeros(n, dtype=bool)
+    # Search order: anchors, then primary, then the rest (stable within groups).
+    order = np.lexsort((np.arange(n), ~primary, ~anchored))
+    table = Hypotheses(
+        kind=kind,
+        vertex=vertex,
+        body=body,
+        face=face,
+        corner=corner,
+        point=point,
+        edge=edge,
+        rows=rows,
+        seg_a=seg_a,
+        seg_b=seg_b,
+        feature=feature,
+        primary=primary,
+        theta_mask=pack_mask(bits),
+        side_a=side_a,
+        side_b=side_b,
+        theta_bits=bits,
+        n_anchor=0,
+    ).take(order)
+    return (
+        Hypotheses(**{**table.__dict__, "n_anchor": int(np.count_nonzero(anchored))}),
+        pts,
+    )
+
+
+def pair_consistency(h: Hypotheses, slack: float) -> BoolArray:
+    """Pairwise distance-interval test (N, N); ``slack`` widens every interval.
+
+    * VE-VE: ``|v1 - v2|`` within the distance range between the two hand faces.
+    * EV-EV: ``|h1 - h2|`` within the distance range between the two object edges.
+    * VE-EV: the ranges ``dist(v, e)`` (object frame) and ``dist(h, face)``
+      (palm frame) overlap.
+
+    Distances are tabulated per feature (vertex, face, point, edge) and then
+    indexed, so the cost grows with the features, not the hypotheses.  The
+    two orientation masks must also share a bin.
+    """
+    n = h.size
+    ok = np.zeros((n, n), dtype=bool)
+    is_ve = h.kind == VE
+    i_ve = np.nonzero(is_ve)[0]
+    i_ev = np.nonzero(~is_ve)[0]
+    # VE features: object vertex (feature) and hand face (seg) per hypothesis.
+    face_key = h.body * 4 + h.face
+    uf, f_first, f_inv = np.unique(face_key[i_ve], return_index=True, return_inverse=True)
+    fa, fb = h.seg_a[i_ve][f_first], h.seg_b[i_ve][f_first]
+    uv, v_first, v_inv = np.unique(h.vertex[i_ve], return_index=True, return_inverse=True)
+    vpos = h.feature[i_ve][v_first]
+    # EV features: hand point (feature) and object edge (seg).
+    up, p_first, p_inv = np.unique(h.point[i_ev], return_index=True, return_inverse=True)
+    ppos = h.feature[i_ev][p_first]
+    ue, e_first, e_inv = np.unique(h.edge[i_ev], return_index=True, return_inverse=True)
+    ea, eb = h.seg_a[i_ev][e_first], h.seg_b[i_ev][e_first]
+    del uf, uv, up, ue
+    if i_ve.size:
+        d = np.linalg.norm(vpos[:, None] - vpos[None], axis=-1)[np.ix_(v_inv, v_inv)]
+        lo, hi = segment_segment_range(fa[:, None], fb[:, None], fa[None], fb[None])
+        lo, hi = lo[np.ix_(f_inv, f_inv)], hi[np.ix_(f_inv, f_inv)]
+        ok[np.ix_(i_ve, i_ve)] = (d >= lo - slack) & (d <= hi + slack)
+    if i_ev.size:
+        d = np.linalg.norm(ppos[:, None] - ppos[None], axis=-1)[np.ix_(p_inv, p_inv)]
+        lo, hi = segment_segment_range(ea[:, None], eb[:, None], ea[None], eb[None])
+        lo, hi = lo[np.ix_(e_inv, e_inv)], hi[np.ix_(e_inv, e_inv)]
+        ok[np.ix_(i_ev, i_ev)] = (d >= lo - slack) & (d <= hi + slack)
+    if i_ve.size and i_ev.size:
+        # object side: vertex v (of VE) to edge e (of EV); hand side: point (of EV) to face (of VE)
+        lo1 = point_segment_distance(vpos[:, None], ea[None], eb[None])[np.ix_(v_inv, e_inv)]
+        hi1 = point_segment_max_distance(vpos[:, None], ea[None], eb[None])[np.ix_(v_inv, e_inv)]
+        lo2 = point_segment_distance(ppos[None], fa[:, None], fb[:, None])[np.ix_(f_inv, p_inv)]
+        hi2 = point_segment_max_distance(ppos[None], fa[:, None], fb[:, None])[
+            np.ix_(f_inv, p_inv)
+        ]
+        cross = np.maximum(lo1, lo2) <= np.minimum(hi1, hi2) + slack
+        ok[np.ix_(i_ve, i_ev)] = cross
+        ok[np.ix_(i_ev, i_ve)] = cross.T
+    m = h.theta_mask
+    ok &= ((m[:, None, 0] & m[None, :, 0]) | (m[:, None, 1] & m[None, :, 1])) != 0
+    np.fill_diagonal(ok, False)
+    return ok
+
+
+def consistent_triples(
+    adj: BoolArray,
+    masks: NDArray[np.uint64],
+    n_anchor: int,
+    start: int,
+    chunk_pairs: int,
+) -> tuple[IntArray, int, int]:
+    """Triples (i < j < k), pairwise consistent, from first index ``start`` on.
+
+    When ``n_anchor > 0`` the smallest index must be an anchor (``i < n_anchor``):
+    every path includes a contact known to exist.  The three orientation masks
+    (N, 2) must share a bin.
+
+    Returns
+    -------
+    triples : ndarray, shape (T, 3)
+    next_start : int
+        First ``i`` not yet processed (== N or n_anchor when done).
+    pairs : int
+        Consistent pairs expanded.
+    """
+    n = adj.shape[0]
+    stop = n_anchor if n_anchor > 0 else n
+    upper = np.triu(adj, 1)
+    out: list[IntArray] = []
+    pairs = 0
+    i = start
+    while i < stop and pairs < chunk_pairs:
+        js = np.nonzero(upper[i])[0]
+        pairs += js.size
+        if js.size:
+            common = upper[js] & upper[i][None, :]  # (J, N): k adjacent to both, k > j
+            jj, kk = np.nonzero(common)
+            if jj.size:
+                j_idx = js[jj]
+                mi = masks[i]
+                shared = ((masks[j_idx, 0] & masks[kk, 0] & mi[0]) != 0) | (
+                    (masks[j_idx, 1] & masks[kk, 1] & mi[1]) != 0
+                )
+                if np.any(shared):
+                    out.append(
+                        np.stack([np.full(int(shared.sum()), i), j_idx[shared], kk[shared]], axis=1)
+                    )
+        i += 1
+    triples = np.concatenate(out) if out else np.zeros((0, 3), dtype=np.int64)
+    return triples.astype(np.int64), i, pairs

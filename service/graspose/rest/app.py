@@ -1,0 +1,72 @@
+"""The app factory: ``create_app(settings) -> FastAPI``."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+import graspose
+from graspose.app.metrics import Metrics
+from graspose.app.pool import SolverPool
+from graspose.app.service import PoseService, make_store
+from graspose.app.settings import Settings
+from graspose.rest.middleware import BodyLimitMiddleware, MetricsMiddleware
+from graspose.rest.problems import install_problem_handlers
+from graspose.rest.routes import router
+
+log = logging.getLogger("graspose.rest")
+
+DESCRIPTION = """\
+Pose determination of a grasped object from joint angles and torque flags.
+
+Conventions: SI units (metres, radians), the palm frame (x right, y out of the
+palm toward the fingers, z out of the plane). A pose `{x, y, theta}` maps an
+object point p to R(theta) p + (x, y); as a `geometry_msgs/Pose` it is
+position (x, y, 0) and orientation the quaternion (0, 0, sin(theta/2), cos(theta/2)).
+
+Errors are `application/problem+json` (RFC 9457) with `field` naming the failing
+field and, for schema errors, an `errors` list.
+"""
+
+
+def create_app(settings: Settings | None = None, *, warm_pool: bool = True) -> FastAPI:
+    """Build the REST app; the store, the solver pool and the metrics belong to it alone."""
+    settings = settings or Settings()
+    metrics = Metrics()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        store = make_store(settings, metrics)
+        pool = SolverPool(
+            workers=settings.workers,
+            margin_s=settings.deadline_margin_ms / 1000.0,
+            queue_timeout_s=settings.queue_timeout_s,
+        )
+        await pool.start(warm=warm_pool)
+        app.state.service = PoseService(settings, store, pool, metrics)
+        log.info(
+            "graspose %s ready: store %s, %d solver worker(s)",
+            graspose.__version__, store.kind, settings.workers,
+        )  # fmt: skip
+        try:
+            yield
+        finally:
+            await pool.close()
+            await store.close()
+
+    app = FastAPI(
+        title="graspose",
+        version=graspose.__version__,
+        description=DESCRIPTION,
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.metrics = metrics
+    install_problem_handlers(app)
+    app.include_router(router)
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.add_middleware(MetricsMiddleware, metrics=metrics)
+    return app

@@ -1,0 +1,219 @@
+"""The routes: thin adapters over :class:`graspose.app.service.PoseService`."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Path, Response, status
+from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
+
+from graspose.app.memory import hand_fingerprint
+from graspose.core.model import hand_to_dict, object_to_dict
+from graspose.rest.deps import MetricsDep, ServiceDep
+from graspose.rest.jsonio import CompactJSONResponse, StrictJSONRoute
+from graspose.rest.problems import PROBLEM_JSON
+from graspose.rest.schemas import (
+    HandSchema,
+    HealthSchema,
+    MemoryClearedSchema,
+    ObjectBodySchema,
+    PoseRequestSchema,
+    PoseResponseSchema,
+    ProblemSchema,
+    RegisteredHandSchema,
+    RegisteredObjectSchema,
+    SimulateRequestSchema,
+    SimulateResponseSchema,
+)
+from graspose.wire_json import result_to_dict
+from memory_store import fingerprint
+
+_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
+IdPath = Annotated[str, Path(pattern=_ID_PATTERN, max_length=128, description="Resource id")]
+
+
+def _problems(*codes: int) -> dict[int | str, dict[str, Any]]:
+    return {
+        code: {"model": ProblemSchema, "content": {PROBLEM_JSON: {}}, "description": "Problem"}
+        for code in codes
+    }
+
+
+_BODY_ERRORS = _problems(400, 413, 415, 422)
+
+router = APIRouter(route_class=StrictJSONRoute, default_response_class=CompactJSONResponse)
+
+
+# ---------------------------------------------------------------------- health
+
+
+@router.get("/healthz", response_model=HealthSchema, tags=["health"])
+async def healthz() -> CompactJSONResponse:
+    """Alive: the process answers."""
+    return CompactJSONResponse({"status": "ok"})
+
+
+@router.get("/readyz", response_model=HealthSchema, responses=_problems(503), tags=["health"])
+async def readyz(service: ServiceDep) -> CompactJSONResponse:
+    """Ready: the store answers (always, for the embedded store)."""
+    ok, detail = await service.ready()
+    return CompactJSONResponse(
+        {"status": "ok" if ok else "unavailable", "detail": detail},
+        status_code=200 if ok else status.HTTP_503_SERVICE_UNAVAILABLE,
+    )
+
+
+@router.get(
+    "/metrics",
+    tags=["health"],
+    response_class=Response,
+    responses={200: {"content": {CONTENT_TYPE_LATEST: {}}, "description": "Prometheus text"}},
+)
+async def metrics(metrics: MetricsDep) -> Response:
+    """Prometheus metrics of this replica."""
+    return Response(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)
+
+
+# ----------------------------------------------------------------------- poses
+
+
+@router.post(
+    "/v1/poses",
+    response_model=PoseResponseSchema,
+    responses=_problems(400, 404, 413, 415, 422, 503, 504),
+    tags=["poses"],
+)
+async def post_poses(body: PoseRequestSchema, service: ServiceDep) -> CompactJSONResponse:
+    """Every object pose consistent with the hand shape (DESIGN.md §3)."""
+    _req, result = await service.poses(body.model_dump(exclude_unset=True))
+    return CompactJSONResponse(result_to_dict(result))
+
+
+@router.post(
+    "/v1/poses:render",
+    response_class=Response,
+    responses={
+        200: {"content": {"image/svg+xml": {}}, "description": "SVG picture"},
+        **_problems(400, 404, 413, 415, 422, 501, 503, 504),
+    },
+    tags=["poses"],
+)
+async def render_poses(body: PoseRequestSchema, service: ServiceDep) -> Response:
+    """The hand and every candidate of the answer to the same body as ``POST /v1/poses``."""
+    svg = await service.render(body.model_dump(exclude_unset=True))
+    return Response(svg, media_type="image/svg+xml")
+
+
+@router.post(
+    "/v1/grasps:simulate",
+    response_model=SimulateResponseSchema,
+    responses=_problems(400, 404, 413, 415, 422),
+    tags=["poses"],
+)
+async def simulate(body: SimulateRequestSchema, service: ServiceDep) -> CompactJSONResponse:
+    """Close the hand on the object at ``pose`` (move-until-contact) and report the reading."""
+    return CompactJSONResponse(await service.simulate(body.model_dump(exclude_unset=True)))
+
+
+# -------------------------------------------------------------------- registry
+
+
+def _hand_out(resource_id: str, data: dict[str, Any], fp: str) -> dict[str, Any]:
+    return {"id": resource_id, "fingerprint": fp, **data}
+
+
+@router.put(
+    "/v1/hands/{hand_id}",
+    response_model=RegisteredHandSchema,
+    responses={**_BODY_ERRORS, **_problems(503, 507)},
+    tags=["registry"],
+)
+async def put_hand(hand_id: IdPath, body: HandSchema, service: ServiceDep) -> CompactJSONResponse:
+    """Register (or replace) a hand model."""
+    hand, fp = await service.registry.put_hand(hand_id, body.model_dump(exclude_unset=True))
+    return CompactJSONResponse(_hand_out(hand_id, hand_to_dict(hand), fp))
+
+
+@router.get(
+    "/v1/hands/{hand_id}",
+    response_model=RegisteredHandSchema,
+    responses=_problems(404, 422, 503),
+    tags=["registry"],
+)
+async def get_hand(hand_id: IdPath, service: ServiceDep) -> CompactJSONResponse:
+    hand = await service.registry.get_hand(hand_id)
+    return CompactJSONResponse(_hand_out(hand_id, hand_to_dict(hand), hand_fingerprint(hand)))
+
+
+@router.delete(
+    "/v1/hands/{hand_id}",
+    status_code=204,
+    response_class=Response,
+    responses=_problems(404, 422, 503),
+    tags=["registry"],
+)
+async def delete_hand(hand_id: IdPath, service: ServiceDep) -> Response:
+    await service.registry.delete("hand", hand_id)
+    return Response(status_code=204)
+
+
+@router.put(
+    "/v1/objects/{object_id}",
+    response_model=RegisteredObjectSchema,
+    responses={**_BODY_ERRORS, **_problems(503, 507)},
+    tags=["registry"],
+)
+async def put_object(
+    object_id: IdPath, body: ObjectBodySchema, service: ServiceDep
+) -> CompactJSONResponse:
+    """Register (or replace) an object model; its id is the path's."""
+    obj, fp = await service.registry.put_object(object_id, body.model_dump(exclude_unset=True))
+    return CompactJSONResponse({**object_to_dict(obj), "fingerprint": fp})
+
+
+@router.get(
+    "/v1/objects/{object_id}",
+    response_model=RegisteredObjectSchema,
+    responses=_problems(404, 422, 503),
+    tags=["registry"],
+)
+async def get_object(object_id: IdPath, service: ServiceDep) -> CompactJSONResponse:
+    obj = await service.registry.get_object(object_id)
+    data = object_to_dict(obj)
+    return CompactJSONResponse({**data, "fingerprint": fingerprint(data)})
+
+
+@router.delete(
+    "/v1/objects/{object_id}",
+    status_code=204,
+    response_class=Response,
+    responses=_problems(404, 422, 503),
+    tags=["registry"],
+)
+async def delete_object(object_id: IdPath, service: ServiceDep) -> Response:
+    await service.registry.delete("object", object_id)
+    return Response(status_code=204)
+
+
+# ---------------------------------------------------------------------- memory
+
+
+@router.get("/v1/memory/stats", tags=["memory"])
+async def memory_stats(service: ServiceDep) -> CompactJSONResponse:
+    """This replica's memory counters (hits, misses, solver calls...) and the store's figures."""
+    return CompactJSONResponse(await service.memory_stats())
+
+
+@router.delete(
+    "/v1/memory/hands/{hand}",
+    response_model=MemoryClearedSchema,
+    responses=_problems(404, 422, 503),
+    tags=["memory"],
+)
+async def clear_hand_memory(
+    hand: Annotated[str, Path(max_length=128, description="A hand fingerprint or a hand id")],
+    service: ServiceDep,
+) -> CompactJSONResponse:
+    """Forget every stored answer of one hand (its namespace)."""
+    namespace, removed = await service.clear_hand(hand)
+    return CompactJSONResponse({"namespace": namespace, "removed_keys": removed})

@@ -1,0 +1,224 @@
+"""Pydantic schemas of the REST API: they document the wire contract (DESIGN.md §3).
+
+They are kept apart from the domain types: a route validates the body's shape
+here, then hands ``model_dump(exclude_unset=True)`` to :mod:`graspose.wire_json`
+(or the domain constructors), where the rules live.  Extra fields are forbidden,
+numbers must be finite, and numbers, booleans and strings are not coerced into
+one another.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from graspose.core.model import MAX_FINGERS, MAX_LINKS_PER_FINGER, MAX_OBJECT_VERTICES
+from graspose.wire_json import MAX_OBJECTS
+
+ResourceId = Annotated[
+    str,
+    Field(
+        min_length=1,
+        max_length=128,
+        pattern=r"^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$",
+        description="Letters, digits and . _ : - (1-128 characters)",
+    ),
+]
+Point = Annotated[list[float], Field(min_length=2, max_length=2, description="[x, y] in metres")]
+Flag = bool | None
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+
+
+# ----------------------------------------------------------------------- models
+
+
+class PalmSchema(Strict):
+    """The palm's contact face start -> end (inner normal: its left normal) and its depth."""
+
+    start: Point
+    end: Point
+    width: float = Field(gt=0, description="Depth of the palm body behind the face (m)")
+
+
+class LinkSchema(Strict):
+    length: float = Field(gt=0, description="Joint-to-joint length (m)")
+    width: float = Field(gt=0, description="Depth of the link body behind its face (m)")
+
+
+class FingerSchema(Strict):
+    """A planar serial finger; link i points along base_angle + flex * (q_1 + ... + q_i)."""
+
+    name: str = Field(default="", max_length=64)
+    base: Point
+    base_angle: float = Field(description="rad")
+    flex: Literal[1, -1] = Field(description="+1 or -1: the sense in which increasing q curls")
+    links: list[LinkSchema] = Field(min_length=1, max_length=MAX_LINKS_PER_FINGER)
+    joint_limits: list[Point] = Field(
+        min_length=1, max_length=MAX_LINKS_PER_FINGER, description="[[lo, hi]] per joint (rad)"
+    )
+
+
+class HandSchema(Strict):
+    """A planar hand: palm and fingers, in the palm frame."""
+
+    palm: PalmSchema
+    fingers: list[FingerSchema] = Field(min_length=1, max_length=MAX_FINGERS)
+
+
+class ObjectSchema(Strict):
+    """A simple counter-clockwise polygon in the object's own frame."""
+
+    id: ResourceId = "object"
+    vertices: list[Point] = Field(min_length=3, max_length=MAX_OBJECT_VERTICES)
+
+
+class ObjectBodySchema(Strict):
+    """``PUT /v1/objects/{id}`` body (the id comes from the path)."""
+
+    id: ResourceId | None = Field(default=None, description="If given, must equal the path id")
+    vertices: list[Point] = Field(min_length=3, max_length=MAX_OBJECT_VERTICES)
+
+
+class PoseSchema(Strict):
+    """A point p of the object frame lands at R(theta) p + (x, y) in the palm frame."""
+
+    x: float
+    y: float
+    theta: float = Field(description="rad")
+
+
+class OptionsSchema(Strict):
+    joint_noise: float = Field(default=0.0, ge=0.0, le=0.2, description="Declared sigma (rad)")
+    mode: Literal["exact", "memory", "precomputed", "interpolate"] = "exact"
+    max_candidates: int = Field(default=100, ge=1, le=1000)
+    deadline_ms: float = Field(default=1000.0, ge=1.0, le=60000.0)
+    max_nodes: int = Field(default=2_000_000, ge=1, le=100_000_000)
+    faces: Literal["all", "inner"] = "all"
+
+
+# ---------------------------------------------------------------------- requests
+
+
+class PoseRequestSchema(Strict):
+    """``POST /v1/poses``: a hand (or ``hand_id``), objects (or ``object_ids``) and the reading."""
+
+    hand: HandSchema | None = None
+    hand_id: ResourceId | None = None
+    objects: list[ObjectSchema] | None = Field(default=None, max_length=MAX_OBJECTS)
+    object_ids: list[ResourceId] | None = Field(default=None, max_length=MAX_OBJECTS)
+    joint_angles: list[list[float]] = Field(
+        max_length=MAX_FINGERS, description="joint_angles[f][j] (rad)"
+    )
+    torque_flags: list[list[Flag]] = Field(
+        max_length=MAX_FINGERS,
+        description="true: stopped by the object; false: at its upper limit; null: unknown",
+    )
+    link_contacts: list[list[Flag]] | None = Field(default=None, max_length=MAX_FINGERS)
+    palm_contact: bool | None = None
+    options: OptionsSchema | None = None
+
+
+class SimulateRequestSchema(Strict):
+    """``POST /v1/grasps:simulate``: close the hand on the object placed at ``pose``."""
+
+    hand: HandSchema | None = None
+    hand_id: ResourceId | None = None
+    object: ObjectSchema | None = None
+    object_id: ResourceId | None = None
+    pose: PoseSchema
+
+
+# --------------------------------------------------------------------- responses
+
+
+class ContactSchema(BaseModel):
+    """One contact: a vertex on a hand face, or a hand body point on an object edge."""
+
+    kind: Literal["vertex_on_link", "vertex_on_palm", "link_point_on_edge", "palm_point_on_edge"]
+    vertex: int | None = None
+    finger: int | None = None
+    link: int | None = None
+    face: str | None = None
+    end: str | None = None
+    edge: int | None = None
+
+
+class CandidateSchema(BaseModel):
+    object_id: str
+    pose: PoseSchema
+    score: float
+    contacts: list[ContactSchema]
+
+
+class StatsSchema(BaseModel):
+    """The paper's interpretation-tree statistics (its tables 3.1-3.8)."""
+
+    expanded_nodes: int
+    expanded_paths: int = 0
+    generated_poses: int
+    verified_poses: int
+    full_tree_paths: float
+    solve_ms: float
+    hypotheses: int = 0
+
+
+class PoseResponseSchema(BaseModel):
+    candidates: list[CandidateSchema] = Field(description="Every consistent pose, best first")
+    ambiguous: bool
+    source: Literal["solver", "memory"] = Field(
+        description="memory: re-solved exactly from stored contact triples"
+    )
+    complete: bool = Field(description="false when a budget or the deadline cut the search")
+    stats: StatsSchema
+    warnings: list[str] | None = None
+
+
+class SimulateResponseSchema(BaseModel):
+    joint_angles: list[list[float]]
+    torque_flags: list[list[bool]]
+    contacts: list[ContactSchema]
+    link_contacts: list[list[bool]]
+    palm_contact: bool
+
+
+class RegisteredHandSchema(HandSchema):
+    id: str
+    fingerprint: str = Field(description="sha256 of the canonical hand model: its memory namespace")
+
+
+class RegisteredObjectSchema(BaseModel):
+    id: str
+    vertices: list[Point]
+    fingerprint: str
+
+
+class MemoryClearedSchema(BaseModel):
+    namespace: str
+    removed_keys: int
+
+
+class HealthSchema(BaseModel):
+    status: str
+    detail: dict[str, str | bool] | None = None
+
+
+class ValidationItemSchema(BaseModel):
+    field: str
+    message: str
+    type: str
+
+
+class ProblemSchema(BaseModel):
+    """RFC 9457 problem details, plus ``field`` and ``errors``."""
+
+    type: str
+    title: str
+    status: int
+    detail: str
+    instance: str | None = None
+    field: str | None = Field(default=None, description="The failing field, dotted path")
+    errors: list[ValidationItemSchema] | None = None

@@ -1,0 +1,118 @@
+"""``graspose serve`` and ``graspose bench service``.
+
+``add_service_commands(subparsers)`` adds both to the main CLI; each sets
+``func`` (``args -> int`` exit code).  ``python -m graspose.serve_cli serve ...``
+works on its own too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+
+def _settings_from_args(args: argparse.Namespace) -> Any:
+    from graspose.app.settings import Settings
+
+    overrides: dict[str, Any] = {}
+    for name in ("host", "port", "redis_url", "workers", "log_level"):
+        value = getattr(args, name, None)
+        if value is not None:
+            overrides[name] = value
+    if getattr(args, "embedded", False):
+        overrides["redis_url"] = None
+    # Explicit flags win over GRASPOSE_* environment variables.
+    return Settings(**overrides)
+
+
+def run_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from graspose.rest.app import create_app
+
+    settings = _settings_from_args(args)
+    logging.basicConfig(
+        level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s %(message)s"
+    )
+    app = create_app(settings)
+    uvicorn.run(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_level=settings.log_level,
+        access_log=settings.access_log,
+        lifespan="on",
+    )
+    return 0
+
+
+def run_bench_service(args: argparse.Namespace) -> int:
+    from graspose.app.bench_service import main as bench_main
+
+    argv: list[str] = []
+    if args.quick:
+        argv.append("--quick")
+    if args.out is not None:
+        argv += ["--out", args.out]
+    if args.no_redis:
+        argv.append("--no-redis")
+    return bench_main(argv)
+
+
+def _add_serve(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "serve",
+        help="run the REST service",
+        description="Run the REST service. Every flag is also a GRASPOSE_* environment variable.",
+    )
+    p.add_argument("--host", default=None, help="bind address (GRASPOSE_HOST, 127.0.0.1)")
+    p.add_argument("--port", type=int, default=None, help="REST port (GRASPOSE_PORT, 8080)")
+    p.add_argument(
+        "--redis-url",
+        default=None,
+        help="Redis URL of the shared memory (GRASPOSE_REDIS_URL); absent: embedded store",
+    )
+    p.add_argument(
+        "--embedded", action="store_true", help="use the embedded store even if GRASPOSE_REDIS_URL"
+    )
+    p.add_argument("--workers", type=int, default=None, help="solver processes (GRASPOSE_WORKERS)")
+    p.add_argument("--log-level", default=None, help="GRASPOSE_LOG_LEVEL (info)")
+    p.set_defaults(func=run_serve)
+
+
+def _add_bench_service(parent: Any) -> None:
+    p = parent.add_parser("service", help="benchmark the REST service and its memory")
+    p.add_argument("--quick", action="store_true", help="a short run")
+    p.add_argument("--out", default=None, help="results folder (bench/results)")
+    p.add_argument("--no-redis", action="store_true", help="skip the Redis store")
+    p.set_defaults(func=run_bench_service)
+
+
+def add_service_commands(subparsers: Any, bench_subparsers: Any | None = None) -> None:
+    """Add ``serve`` and ``bench service``.
+
+    If the main CLI already has a ``bench`` command, pass its sub-parsers as
+    ``bench_subparsers`` and ``service`` is added there; otherwise a ``bench``
+    command holding ``service`` is created.
+    """
+    _add_serve(subparsers)
+    if bench_subparsers is None:
+        bench = subparsers.add_parser("bench", help="benchmarks")
+        bench_subparsers = bench.add_subparsers(dest="bench_command", required=True)
+    _add_bench_service(bench_subparsers)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="graspose")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_service_commands(sub)
+    args = parser.parse_args(argv)
+    code: int = args.func(args)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,40 @@
+"""Shared fixtures: a real redis-server on a free port (never the machine's 6379)."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from redis_server import RedisServer, redis_available  # noqa: E402
+
+
+def _require_redis() -> None:
+    if not redis_available():
+        pytest.skip("redis-server is not installed (apt-get install redis-server)")
+
+
+@pytest.fixture(scope="session")
+def redis_server() -> Iterator[RedisServer]:
+    """One redis-server for the session; tests flush what they need."""
+    _require_redis()
+    with RedisServer() as server:
+        yield server
+
+
+@pytest.fixture()
+def fresh_redis() -> Iterator[RedisServer]:
+    """A redis-server of this test alone (it may kill and restart it)."""
+    _require_redis()
+    with RedisServer() as server:
+        yield server
+
+
+@pytest.fixture(scope="session")
+def anyio_backend() -> str:
+    """Async tests (``pytest.mark.anyio``) run on asyncio."""
+    return "asyncio"
