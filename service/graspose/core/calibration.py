@@ -76,6 +76,12 @@ ROTATION_TOL = 1e-6
 RANK_TOL = 1e-8
 #: Relative singular value below which the solution gets a weak-direction warning.
 WEAK_TOL = 1e-4
+#: Hand orientations (rad) closer than this count as one orientation.
+ORIENTATION_TOL = 1e-6
+#: Below this noise-floor ratio of the weakest combination the result carries a warning.
+INFORMATION_WARN = 1.5
+#: ``iterated`` also stops when the cost changes by less than this fraction in one step.
+COST_TOL = 1e-10
 #: ``iterated`` stops when no update component exceeds this (rad, and relative for weight).
 STEP_TOL = 1e-10
 
@@ -286,7 +292,8 @@ class CalibrationRequest:
         given as raw tip-frame readings are already rotated by their nominal tip-to-world
         rotations.
     hand_rotations : ndarray, shape (S, 3, 3), or None
-        The arm's hand-to-world rotation per sample (required for ``frame="hand"``).
+        The arm's hand-to-world rotation per sample (required for ``frame="hand"``; optional
+        for ``"world"``, where it only serves the observability check).
     settings : CalibrationSettings
         Weight, method, frame, loss and the rest.
     """
@@ -433,8 +440,15 @@ def calibration_request_from_dict(data: Mapping[str, Any]) -> CalibrationRequest
 
 
 def _stack_hand_rotations(rotations: Sequence[FloatArray | None], frame: str) -> FloatArray | None:
-    if frame != "hand":
+    """Stack the hand rotations: all samples must carry one, or (``world`` frame) none."""
+    missing = [k for k, r in enumerate(rotations) if r is None]
+    if len(missing) == len(rotations) and frame == "world":
         return None
+    if missing:
+        raise InvalidInputError(
+            f"samples[{missing[0]}].hand_rotation",
+            "is required when other samples carry one (give it in every sample or in none)",
+        )
     return np.stack([cast(FloatArray, r) for r in rotations])
 
 
@@ -469,6 +483,10 @@ class CalibrationResult:
         of the unknowns is not seen to first order (see ``weakest_direction``).
     weakest_direction : ndarray, shape (T, 3)
         Rotation-vector part of the unit right singular vector of that smallest value.
+    information_ratio : float
+        The Jacobian's smallest singular value over the level reading noise alone would give
+        it (infinite without noise); below about 1.5 the samples barely constrain the
+        weakest combination.
     warnings : tuple of str
         Plain-language cautions (weakly determined direction, no convergence).
     """
@@ -488,6 +506,7 @@ class CalibrationResult:
     loss: str
     condition: float = math.nan
     weakest_direction: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
+    information_ratio: float = math.inf
     warnings: tuple[str, ...] = ()
 
     @property
@@ -558,6 +577,7 @@ class CalibrationResult:
             "observability": {
                 "condition": _json_float(self.condition),
                 "weakest_direction": self.weakest_direction.tolist(),
+                "information_ratio": _json_float(self.information_ratio),
             },
             "warnings": list(self.warnings),
         }
@@ -730,7 +750,7 @@ def _initial_weight(prob: _Problem) -> float:
     return float(np.mean(np.linalg.norm(prob.readings.sum(axis=1), axis=1)) - prob.tip_weight)
 
 
-def _check_observable(prob: _Problem, frame: str) -> None:
+def _check_observable(prob: _Problem, frame: str, hand_rotations: FloatArray | None) -> None:
     """Refuse samples that cannot determine the unknowns (beyond the gauge)."""
     n = prob.n_unknowns
     if 3 * prob.n_samples < n:
@@ -749,9 +769,18 @@ def _check_observable(prob: _Problem, frame: str) -> None:
             f"samples[*].forces[{int(idle[0])}]",
             f"tip {int(idle[0])} carries no force in any sample, so its correction is unknown",
         )
+    if hand_rotations is not None and prob.n_samples > 1:
+        turns = np.einsum("ba,sbc->sac", hand_rotations[0], hand_rotations)
+        angles = np.arccos(np.clip((np.trace(turns, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
+        if float(np.max(angles)) < ORIENTATION_TOL:
+            raise InvalidInputError(
+                "samples[*].hand_rotation",
+                "every sample holds the hand in the same orientation, which cannot separate "
+                "the tip corrections: turn the object through several orientations",
+            )
     if frame == "hand":
         spread = np.linalg.norm(prob.down - prob.down[0], axis=1)
-        if float(np.max(spread)) < 1e-9:
+        if float(np.max(spread)) < ORIENTATION_TOL:
             raise InvalidInputError(
                 "samples[*].hand_rotation",
                 "every sample holds the hand with the same direction vertical, so the rotation "
@@ -801,7 +830,7 @@ def calibrate(request: CalibrationRequest, *, initial: Any = None) -> Calibratio
     """
     prob = _problem(request)
     s = request.settings
-    _check_observable(prob, s.frame)
+    _check_observable(prob, s.frame, request.hand_rotations)
     if initial is None:
         start = np.zeros((prob.n_tips, 3))
     else:
@@ -815,6 +844,8 @@ def calibrate(request: CalibrationRequest, *, initial: Any = None) -> Calibratio
         rotvecs, weight, converged, iterations = _solve_iterated(prob, start, s.max_iterations)
     else:
         rotvecs, weight, converged, iterations, f_scale = _solve_lm(prob, start, s)
+    if prob.gauged:
+        rotvecs[0, 2] = 0.0  # exactly, not up to rounding
     return _result(prob, s, rotvecs, weight, converged, iterations, f_scale)
 
 
@@ -833,14 +864,29 @@ def _solve_linear(prob: _Problem) -> tuple[FloatArray, float, bool, int]:
 def _solve_iterated(
     prob: _Problem, start: FloatArray, max_iterations: int
 ) -> tuple[FloatArray, float, bool, int]:
-    """The small-angle solve repeated about the current estimate (undamped Gauss-Newton)."""
+    """The small-angle solve repeated about the current estimate (undamped Gauss-Newton).
+
+    Stops when the step vanishes, or when the cost stops falling (relative change below
+    :data:`COST_TOL`, e.g. rounding-level wander along a weakly determined direction); returns
+    the lowest-cost iterate.
+    """
     R = Rotation.from_rotvec(start).as_matrix()
     weight = _initial_weight(prob)
     n_rot = int(prob.free.sum())
+    best_cost, best_R, best_weight = math.inf, R, weight
+    previous = math.inf
     for iteration in range(1, max_iterations + 1):
         q = _corrected(R, prob)
         residual = _residual_of(q, weight, prob)
-        step, *_ = np.linalg.lstsq(_design(q, prob, None), -residual.reshape(-1), rcond=None)
+        cost = float(np.sum(residual**2))
+        if not math.isfinite(cost):
+            break
+        if cost < best_cost:
+            best_cost, best_R, best_weight = cost, R, weight
+        if math.isfinite(previous) and abs(previous - cost) <= COST_TOL * previous:
+            return _rotvecs(best_R), best_weight, True, iteration
+        previous = cost
+        step = np.linalg.lstsq(_design(q, prob, None), -residual.reshape(-1), rcond=None)[0]
         delta = np.zeros(3 * prob.n_tips)
         delta[prob.free] = step[:n_rot]
         R = np.einsum("tab,tbc->tac", Rotation.from_rotvec(delta.reshape(-1, 3)).as_matrix(), R)
@@ -853,9 +899,12 @@ def _solve_iterated(
         if np.max(np.abs(step[:n_rot])) < STEP_TOL and abs(d_weight) <= STEP_TOL * max(
             1.0, abs(weight)
         ):
-            return np.asarray(Rotation.from_matrix(R).as_rotvec()), weight, True, iteration
-    rotvecs = np.asarray(Rotation.from_matrix(R).as_rotvec()) if np.all(np.isfinite(R)) else start
-    return rotvecs, weight, False, max_iterations
+            return _rotvecs(R), weight, True, iteration
+    return _rotvecs(best_R), best_weight, False, max_iterations
+
+
+def _rotvecs(R: FloatArray) -> FloatArray:
+    return np.asarray(Rotation.from_matrix(R).as_rotvec())
 
 
 def _solve_lm(
@@ -898,9 +947,7 @@ def _solve_lm(
             component_sigma = 1.4826 * float(np.median(np.abs(sol.fun)))
             f_scale = max(2.5 * component_sigma, 1e-9 * first_scale)
             sol = _robust(fun, jac, sol.x, settings, f_scale)
-    rotvecs, weight = _unpack(np.asarray(sol.x, dtype=float), prob)
-    if prob.gauged:
-        rotvecs = apply_gauge(rotvecs)
+    rotvecs, weight = _unpack(np.asarray(sol.x, dtype=float), prob)  # gauge kept: w_0z = 0
     iterations = int(sol.njev if sol.njev is not None else sol.nfev)
     return rotvecs, weight, bool(sol.status > 0), iterations, f_scale
 
@@ -958,6 +1005,7 @@ def _result(
     norms = np.linalg.norm(residual, axis=1)
     finite = bool(np.all(np.isfinite(rotvecs)) and math.isfinite(weight))
     condition, weakest = _weakest_direction(q - residual[:, None, :] / prob.n_tips, rotvecs, prob)
+    information = _information_ratio(J, sigma2, prob)
     warnings: list[str] = []
     if not (converged and finite):
         warnings.append("the solver did not converge; the corrections are not reliable")
@@ -966,6 +1014,12 @@ def _result(
             f"one combination of the corrections is only weakly determined (condition "
             f"{condition:.1e}, see observability.weakest_direction); its standard errors are "
             "not reliable"
+        )
+    if information < INFORMATION_WARN:
+        warnings.append(
+            f"the weakest combination of the unknowns is determined only {information:.2f} "
+            "times above the reading-noise floor (observability.information_ratio): the "
+            "samples barely constrain it; use more, and more varied, orientations"
         )
     if not prob.gauged:
         warnings.append(HAND_FRAME_CAVEAT)
@@ -985,8 +1039,28 @@ def _result(
         loss=settings.loss,
         condition=condition,
         weakest_direction=weakest,
+        information_ratio=information,
         warnings=tuple(warnings),
     )
+
+
+def _information_ratio(J: FloatArray, sigma2: float, prob: _Problem) -> float:
+    """Smallest singular value of the Jacobian over the one that reading noise alone gives.
+
+    Noise of standard deviation ``sigma_f`` per tip-reading component puts singular values of
+    about ``sigma_f sqrt(3 S)`` into the Jacobian even for a combination the true forces do
+    not constrain at all, so a ratio near 1 (or below) means that combination is determined by
+    noise.  ``sigma_f`` is estimated from the residuals (``sigma / sqrt(T)``).  Infinite for
+    noise-free data.
+    """
+    if not (math.isfinite(sigma2) and sigma2 > 0.0):
+        return math.inf
+    scaled = J.copy()
+    if prob.weight is None:  # weight column in force units, comparable with the others
+        scaled[:, -1] *= float(np.median(np.linalg.norm(prob.readings, axis=2)))
+    sv = np.linalg.svd(scaled, compute_uv=False)
+    floor = math.sqrt(sigma2 / prob.n_tips) * math.sqrt(3.0 * prob.n_samples)
+    return float(sv[-1] / floor)
 
 
 def _weakest_direction(
@@ -1049,6 +1123,7 @@ class CalibrationAccumulator:
         self._next = 0  # ring position of the next sample
         self._seen = 0
         self._previous: FloatArray | None = None
+        self._has_hand = np.zeros(0, dtype=bool)
         pending: list[Any] = []
         if isinstance(request_template, CalibrationSettings):
             self.settings = request_template
@@ -1098,9 +1173,11 @@ class CalibrationAccumulator:
         if self._forces is None:
             self._forces = np.zeros((self.window, forces.shape[0], 3))
             self._hand = np.zeros((self.window, 3, 3))
+            self._has_hand = np.zeros(self.window, dtype=bool)
         assert self._hand is not None
         self._forces[self._next] = forces
         self._hand[self._next] = np.eye(3) if hand is None else hand
+        self._has_hand[self._next] = hand is not None
         self._next = (self._next + 1) % self.window
         self._count = min(self._count + 1, self.window)
         self._seen += 1
@@ -1120,7 +1197,8 @@ class CalibrationAccumulator:
             order = np.arange(self._count)
         else:
             order = (np.arange(self.window) + self._next) % self.window
-        hand = self._hand[order] if self.settings.frame == "hand" else None
+        with_hand = self.settings.frame == "hand" or bool(np.all(self._has_hand[order]))
+        hand = self._hand[order] if with_hand else None
         return CalibrationRequest(self._forces[order].copy(), hand, self.settings)
 
     def estimate(self) -> CalibrationResult:

@@ -45,6 +45,7 @@ from graspose.core.model import (
     SolveResult,
     SolveStats,
 )
+from graspose.core.geometry import world_from_object
 from graspose.core.pose3 import determinant_coefficients, determinant_roots, translations
 from graspose.core.verify import (
     Tolerances,
@@ -349,6 +350,15 @@ def _verify_and_rank(
     geo: HandGeometry,
     tol: Tolerances,
 ) -> list[Candidate]:
+    """Verify placements, merge equivalent ones, pick and score one pose per group.
+
+    Placements that put the object on the same points (within the tolerance)
+    form one group: the same contacts seen through different triples, or the
+    symmetric poses of a symmetric object.  A group's *support* is the union
+    of its triples' hypotheses; its pose is the member that fits the support
+    best, refined by least squares over the support when the joint noise is
+    not zero.
+    """
     scale = ctx.hand.scale
     res_xy = max(tol.distance, 1e-7 * scale)
     first = _unique_rows(poses, np.array([res_xy, res_xy, res_xy / scale]))
@@ -356,24 +366,27 @@ def _verify_and_rank(
     ok = verify_poses(ctx, search.vertices, poses)
     poses, triples = poses[ok], triples[ok]
     hyps = search.hyps
+    sigma = max(tol.distance / 3.0, 1e-9 * scale)
+    noisy = tol.distance > 1e-6 * scale
     found: list[tuple[FloatArray, float, IntArray, IntArray]] = []
-    for pose, triple in zip(poses, triples, strict=True):
+    for group in _group_equivalent(search.vertices, poses, max(0.5 * tol.distance, 1e-6 * scale)):
+        support = np.unique(triples[group].ravel())
+        fits = np.array([_rms(hyps, support, poses[g], tol) for g in group])
+        best_i = int(group[int(np.argmin(fits))])
+        pose, rms = poses[best_i], float(fits.min())
+        if noisy and support.size > 3:
+            used = support[np.abs(hypothesis_residuals(hyps, pose)[0][support]) <= tol.distance]
+            if used.size > 3:
+                refined = refine_pose(hyps, used, pose)
+                r_rms = _rms(hyps, used, refined, tol)
+                if r_rms < rms and verify_poses(ctx, search.vertices, refined[None])[0]:
+                    pose, rms = refined, r_rms
         members = _satisfied(hyps, pose, tol)
-        best = pose
-        if members.size > 3 and ctx.tol.distance > 1e-6 * scale:
-            refined = refine_pose(hyps, members, pose)
-            if verify_poses(ctx, search.vertices, refined[None])[0]:
-                best = refined
-                members = _satisfied(hyps, best, tol)
-        res, _ = hypothesis_residuals(hyps, best)
-        rms = float(np.sqrt(np.mean(res[members] ** 2))) if members.size else tol.distance
-        sigma = max(tol.distance / 3.0, 1e-9 * scale)
-        score = math.exp(-0.5 * (rms / sigma) ** 2) * (1.0 - 0.5 ** max(members.size - 2, 0))
-        found.append((best, score, members, triple))
+        score = math.exp(-0.5 * (rms / sigma) ** 2) * (1.0 - 0.5 ** max(support.size - 2, 0))
+        found.append((pose, score, members, triples[best_i]))
     found.sort(key=lambda f: -f[1])
-    kept = _drop_equivalent(search.vertices, found, max(10 * tol.distance, 1e-6 * scale))
     out = []
-    for pose, score, members, triple in kept:
+    for pose, score, members, triple in found:
         out.append(
             Candidate(
                 object_id=search.obj.id,
@@ -390,6 +403,33 @@ def _verify_and_rank(
     return out
 
 
+def _rms(hyps: Hypotheses, members: IntArray, pose: FloatArray, tol: Tolerances) -> float:
+    """RMS row residual of the hypotheses ``members`` at ``pose`` (only those within tol)."""
+    res = hypothesis_residuals(hyps, pose)[0][members]
+    res = res[np.abs(res) <= tol.distance]
+    return float(np.sqrt(np.mean(res**2))) if res.size else tol.distance
+
+
+def _group_equivalent(vertices: FloatArray, poses: FloatArray, eps: float) -> list[IntArray]:
+    """Greedy groups of poses that put the object's vertices and edge midpoints on the same points."""
+    if poses.shape[0] == 0:
+        return []
+    mids = 0.5 * (vertices + np.roll(vertices, -1, axis=0))
+    marks = world_from_object(np.vstack([vertices, mids]), poses)  # (P, M, 2)
+    unassigned = np.ones(poses.shape[0], dtype=bool)
+    groups: list[IntArray] = []
+    for seed in range(poses.shape[0]):
+        if not unassigned[seed]:
+            continue
+        cand = np.nonzero(unassigned)[0]
+        d = np.linalg.norm(marks[cand][:, :, None] - marks[seed][None, None], axis=-1)
+        same = (d.min(axis=2).max(axis=1) <= eps) & (d.min(axis=1).max(axis=1) <= eps)
+        members = cand[same]
+        unassigned[members] = False
+        groups.append(members.astype(np.int64))
+    return groups
+
+
 def _wrap(theta: float) -> float:
     return (theta + math.pi) % (2 * math.pi) - math.pi
 
@@ -400,32 +440,6 @@ def _unique_contacts(contacts: list[Contact]) -> tuple[Contact, ...]:
         if c not in seen:
             seen.append(c)
     return tuple(seen)
-
-
-def _drop_equivalent(
-    vertices: FloatArray,
-    found: list[tuple[FloatArray, float, IntArray, IntArray]],
-    eps: float,
-) -> list[tuple[FloatArray, float, IntArray, IntArray]]:
-    """Keep one of each set of poses that put the object on the same points."""
-    mids = 0.5 * (vertices + np.roll(vertices, -1, axis=0))
-    marks = np.vstack([vertices, mids])
-    kept: list[tuple[FloatArray, float, IntArray, IntArray]] = []
-    kept_pts: list[FloatArray] = []
-    for item in found:
-        pose = item[0]
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        pts = marks @ np.array([[c, s], [-s, c]]) + pose[:2]
-        dup = False
-        for other in kept_pts:
-            d = np.linalg.norm(pts[:, None] - other[None], axis=-1)
-            if d.min(axis=1).max() <= eps and d.min(axis=0).max() <= eps:
-                dup = True
-                break
-        if not dup:
-            kept.append(item)
-            kept_pts.append(pts)
-    return kept
 
 
 # ----------------------------------------------------------------- memory hit path

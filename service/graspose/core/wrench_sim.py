@@ -159,6 +159,7 @@ def simulate_wrenches(
     radius: float = 0.05,
     method: str = "lm",
     loss: str = "linear",
+    hand_rotations: bool = True,
 ) -> tuple[dict[str, Any], WrenchTruth]:
     """Simulate calibration samples.
 
@@ -197,6 +198,9 @@ def simulate_wrenches(
         Distance of the contacts from the centre of mass (m).
     method, loss : str
         Copied into the request.
+    hand_rotations : bool
+        Also write each sample's ``hand_rotation`` in the ``world`` model (it is always
+        written for ``hand``); the world-frame solver uses it only to check observability.
 
     Returns
     -------
@@ -277,7 +281,7 @@ def simulate_wrenches(
             }
         else:
             sample = {"forces": nominal_world[s].tolist()}
-        if frame == "hand":
+        if frame == "hand" or hand_rotations:
             sample["hand_rotation"] = hand[s].tolist()
         samples.append(sample)
     request: dict[str, Any] = {
