@@ -80,6 +80,10 @@ WEAK_TOL = 1e-4
 ORIENTATION_TOL = 1e-6
 #: Below this noise-floor ratio of the weakest combination the result carries a warning.
 INFORMATION_WARN = 1.5
+#: Robust loss without ``loss_scale``: the scale is this many robust sigmas (Huber's 1.345).
+ROBUST_K = 1.345
+#: Robust loss without ``loss_scale``: at most this many scale re-estimates.
+ROBUST_PASSES = 5
 #: ``iterated`` also stops when the cost changes by less than this fraction in one step.
 COST_TOL = 1e-10
 #: ``iterated`` stops when no update component exceeds this (rad, and relative for weight).
@@ -265,7 +269,8 @@ class CalibrationSettings:
         See the module docstring.
     loss_scale : float or None
         Residual scale (N) where the robust loss starts to discount; ``None`` chooses it
-        from the data (2.5 robust sigmas of a first robust pass).
+        from the data: 1.345 robust sigmas (1.4826 MAD) of the residual components, re-estimated
+        after each robust pass until it settles (at most :data:`ROBUST_PASSES` passes).
     tip_masses : ndarray or None
         Shape ``(T,)`` (kg).  When given, the readings include each tip's own weight.
     max_iterations : int
@@ -875,6 +880,8 @@ def _solve_iterated(
     n_rot = int(prob.free.sum())
     best_cost, best_R, best_weight = math.inf, R, weight
     previous = math.inf
+    scale = float(np.max(np.linalg.norm(prob.readings, axis=2)))
+    floor = 3.0 * prob.n_samples * (1e-13 * scale) ** 2  # rounding level
     for iteration in range(1, max_iterations + 1):
         q = _corrected(R, prob)
         residual = _residual_of(q, weight, prob)
@@ -883,13 +890,18 @@ def _solve_iterated(
             break
         if cost < best_cost:
             best_cost, best_R, best_weight = cost, R, weight
-        if math.isfinite(previous) and abs(previous - cost) <= COST_TOL * previous:
+        if cost <= floor or (
+            math.isfinite(previous) and abs(previous - cost) <= COST_TOL * previous
+        ):
             return _rotvecs(best_R), best_weight, True, iteration
         previous = cost
         step = np.linalg.lstsq(_design(q, prob, None), -residual.reshape(-1), rcond=None)[0]
         delta = np.zeros(3 * prob.n_tips)
         delta[prob.free] = step[:n_rot]
+        if not np.all(np.isfinite(step)) or np.max(np.abs(delta)) > math.pi:
+            break  # a small-angle step larger than half a turn: the linearisation has failed
         R = np.einsum("tab,tbc->tac", Rotation.from_rotvec(delta.reshape(-1, 3)).as_matrix(), R)
+        R = Rotation.from_matrix(R).as_matrix()  # keep R orthonormal against rounding drift
         if prob.gauged:
             R = _gauge_matrices(R)
         d_weight = float(step[n_rot]) if prob.weight is None else 0.0
@@ -943,10 +955,16 @@ def _solve_lm(
         if first_scale is None:
             first_scale = 0.1 * float(np.median(np.linalg.norm(prob.readings, axis=2)))
         sol = _robust(fun, jac, x0, settings, first_scale)
-        if f_scale is None:
-            component_sigma = 1.4826 * float(np.median(np.abs(sol.fun)))
-            f_scale = max(2.5 * component_sigma, 1e-9 * first_scale)
-            sol = _robust(fun, jac, sol.x, settings, f_scale)
+        if f_scale is None:  # re-estimate the scale from the residuals until it settles
+            f_scale = first_scale
+            for _ in range(ROBUST_PASSES):
+                component_sigma = 1.4826 * float(np.median(np.abs(sol.fun)))
+                new_scale = max(ROBUST_K * component_sigma, 1e-9 * first_scale)
+                settled = abs(new_scale - f_scale) <= 0.05 * f_scale
+                f_scale = new_scale
+                sol = _robust(fun, jac, sol.x, settings, f_scale)
+                if settled:
+                    break
     rotvecs, weight = _unpack(np.asarray(sol.x, dtype=float), prob)  # gauge kept: w_0z = 0
     iterations = int(sol.njev if sol.njev is not None else sol.nfev)
     return rotvecs, weight, bool(sol.status > 0), iterations, f_scale

@@ -49,7 +49,7 @@ def point_segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> Float
 
 def point_segment_max_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
     """Largest distance from points ``p`` to points of segments ``a -> b``."""
-    return np.maximum(np.linalg.norm(p - a, axis=-1), np.linalg.norm(p - b, axis=-1))
+    return np.asarray(np.maximum(np.linalg.norm(p - a, axis=-1), np.linalg.norm(p - b, axis=-1)))
 
 
 def segments_intersect(p1: FloatArray, p2: FloatArray, q1: FloatArray, q2: FloatArray) -> BoolArray:

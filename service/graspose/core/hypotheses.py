@@ -379,9 +379,7 @@ def pair_consistency(h: Hypotheses, slack: float) -> BoolArray:
         lo1 = point_segment_distance(vpos[:, None], ea[None], eb[None])[np.ix_(v_inv, e_inv)]
         hi1 = point_segment_max_distance(vpos[:, None], ea[None], eb[None])[np.ix_(v_inv, e_inv)]
         lo2 = point_segment_distance(ppos[None], fa[:, None], fb[:, None])[np.ix_(f_inv, p_inv)]
-        hi2 = point_segment_max_distance(ppos[None], fa[:, None], fb[:, None])[
-            np.ix_(f_inv, p_inv)
-        ]
+        hi2 = point_segment_max_distance(ppos[None], fa[:, None], fb[:, None])[np.ix_(f_inv, p_inv)]
         cross = np.maximum(lo1, lo2) <= np.minimum(hi1, hi2) + slack
         ok[np.ix_(i_ve, i_ev)] = cross
         ok[np.ix_(i_ev, i_ve)] = cross.T

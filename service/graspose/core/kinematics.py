@@ -38,14 +38,16 @@ def finger_joint_points(finger: Finger, q: FloatArray) -> FloatArray:
     return np.asarray(pts + np.asarray(finger.base, dtype=float))
 
 
-def body_corners(p0: FloatArray, p1: FloatArray, inner_normal: FloatArray, width: float) -> FloatArray:
+def body_corners(
+    p0: FloatArray, p1: FloatArray, inner_normal: FloatArray, width: float
+) -> FloatArray:
     """Corners (4, 2) of the rectangle behind face ``p0 -> p1`` (see module docstring)."""
     back = width * inner_normal
     return np.array([p0, p1, p1 - back, p0 - back])
 
 
 def body_edge_normals(corners: FloatArray) -> FloatArray:
-    """Outward unit normals (..., 4, 2) of a body's edges (inner, distal cap, outer, proximal cap)."""
+    """Outward unit normals (..., 4, 2) of body edges: inner, distal cap, outer, proximal cap."""
     u = corners[..., 1, :] - corners[..., 0, :]
     u = u / np.linalg.norm(u, axis=-1, keepdims=True)
     n = corners[..., 0, :] - corners[..., 3, :]
@@ -105,7 +107,9 @@ def finger_link_corners(finger: Finger, q: FloatArray) -> FloatArray:
     return out
 
 
-def hand_geometry(hand: Hand, joint_angles: tuple[tuple[float, ...], ...] | list[list[float]]) -> HandGeometry:
+def hand_geometry(
+    hand: Hand, joint_angles: tuple[tuple[float, ...], ...] | list[list[float]]
+) -> HandGeometry:
     """Forward kinematics of the whole hand: every body's rectangle at ``joint_angles``."""
     corners = [palm_corners(hand)[None]]
     body_finger = [-1]

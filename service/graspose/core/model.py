@@ -132,6 +132,8 @@ class GraspReading:
 
 
 SolveMode = Literal["exact", "memory", "precomputed", "interpolate"]
+#: Modes the contract names that this version cannot answer yet.
+UNAVAILABLE_MODES = frozenset({"precomputed", "interpolate"})
 FaceSet = Literal["auto", "all", "inner"]
 
 
@@ -284,7 +286,9 @@ def check_positive(value: Any, field_name: str) -> float:
     return out
 
 
-def _check_list(value: Any, field_name: str, min_len: int = 0, max_len: int | None = None) -> list[Any]:
+def _check_list(
+    value: Any, field_name: str, min_len: int = 0, max_len: int | None = None
+) -> list[Any]:
     if not isinstance(value, Sequence) or isinstance(value, (str, bytes)):
         raise InvalidInputError(field_name, "must be a list", value)
     items = list(value)
@@ -431,9 +435,6 @@ def check_simple_ccw_polygon(vertices: Any, field_name: str) -> FloatArray:
     if np.any(edge_len <= 1e-12 * scale):
         i = int(np.argmax(edge_len <= 1e-12 * scale))
         raise InvalidInputError(f"{field_name}[{i}]", "repeats the next vertex", v[i].tolist())
-    area = 0.5 * float(np.sum(v[:, 0] * nxt[:, 1] - nxt[:, 0] * v[:, 1]))
-    if abs(area) <= 1e-12 * scale * scale:
-        raise InvalidInputError(field_name, "polygon has zero area")
     # Non-adjacent edge pairs must not touch or cross.
     a, b = v, nxt
     for i in range(n):
@@ -444,6 +445,9 @@ def check_simple_ccw_polygon(vertices: Any, field_name: str) -> FloatArray:
                 raise InvalidInputError(
                     field_name, f"polygon is self-intersecting (edges {i} and {j} meet)"
                 )
+    area = 0.5 * float(np.sum(v[:, 0] * nxt[:, 1] - nxt[:, 0] * v[:, 1]))
+    if abs(area) <= 1e-12 * scale * scale:
+        raise InvalidInputError(field_name, "polygon has zero area")
     if area < 0:
         raise InvalidInputError(field_name, "vertices must be counter-clockwise (area < 0)")
     return v
@@ -557,6 +561,10 @@ def options_from_dict(data: Mapping[str, Any] | None) -> SolveOptions:
     if mode not in ("exact", "memory", "precomputed", "interpolate"):
         raise InvalidInputError(
             "options.mode", "must be exact, memory, precomputed or interpolate", mode
+        )
+    if mode in UNAVAILABLE_MODES:
+        raise InvalidInputError(
+            "options.mode", "is not available yet (needs a built object-space memory)", mode
         )
     faces = data.get("faces", d.faces)
     if faces not in ("auto", "all", "inner"):

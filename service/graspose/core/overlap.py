@@ -29,7 +29,12 @@ def inset_bodies(corners: FloatArray, inset: float) -> tuple[FloatArray, BoolArr
     du = inset * u
     dv = inset * v
     out = np.stack(
-        [corners[:, 0] + du + dv, corners[:, 1] - du + dv, corners[:, 2] - du - dv, corners[:, 3] + du - dv],
+        [
+            corners[:, 0] + du + dv,
+            corners[:, 1] - du + dv,
+            corners[:, 2] - du - dv,
+            corners[:, 3] + du - dv,
+        ],
         axis=1,
     )
     alive = (length > 2 * inset) & (width > 2 * inset)
@@ -101,7 +106,5 @@ def any_overlap(polygon: FloatArray, corners: FloatArray, inset: float = 0.0) ->
     if rest.size:
         pa = poly[rest][:, :, None, None, :]
         pb = np.roll(poly[rest], -1, axis=-2)[:, :, None, None, :]
-        hit[rest] |= segments_intersect(pa, pb, body, np.roll(body, -1, axis=1)).any(
-            axis=(1, 2, 3)
-        )
+        hit[rest] |= segments_intersect(pa, pb, body, np.roll(body, -1, axis=1)).any(axis=(1, 2, 3))
     return hit

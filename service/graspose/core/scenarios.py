@@ -129,12 +129,22 @@ def _body(geo: object, c: Contact) -> int:
     return int(geo.finger_bodies[c.finger][c.link])
 
 
+def conditioning(jac: FloatArray) -> float:
+    """Smallest over largest singular value of the contact Jacobian (0 if under 3 contacts).
+
+    Joint noise moves the pose by roughly ``noise lever / conditioning``: a grasp
+    that is determinate but badly conditioned cannot give an accurate pose from
+    joint angles alone.
+    """
+    if jac.shape[0] < 3:
+        return 0.0
+    s = np.linalg.svd(jac, compute_uv=False)
+    return float(s[2] / s[0]) if s[0] > 0 else 0.0
+
+
 def is_determinate(jac: FloatArray, rel: float = 1e-6) -> bool:
     """Whether the contacts fix all three degrees of freedom."""
-    if jac.shape[0] < 3:
-        return False
-    s = np.linalg.svd(jac, compute_uv=False)
-    return bool(s[2] > rel * s[0])
+    return conditioning(jac) > rel
 
 
 @dataclass(frozen=True)
@@ -144,6 +154,7 @@ class Scenario:
     pose: Pose
     grasp: SimulatedGrasp
     determinate: bool
+    conditioning: float
 
 
 def random_scenario(
@@ -176,8 +187,8 @@ def random_scenario(
             grasp = simulate_grasp(hand, obj, pose)
         except GraspSimulationError:
             continue
-        det = is_determinate(contact_jacobian(hand, grasp, obj, pose))
-        return Scenario(hand, obj, pose, grasp, det)
+        cond = conditioning(contact_jacobian(hand, grasp, obj, pose))
+        return Scenario(hand, obj, pose, grasp, cond > 1e-6, cond)
     raise RuntimeError("no admissible placement found")
 
 

@@ -62,8 +62,10 @@ def simulate_grasp(hand: Hand, obj: ObjectModel, pose: Pose) -> SimulatedGrasp:
     hit = bodies_overlap(polygon, geo.corners, inset=eps)
     if np.any(hit):
         body = int(np.argmax(hit))
-        where = "palm" if body == 0 else (
-            f"finger {int(geo.body_finger[body])} link {int(geo.body_link[body])}"
+        where = (
+            "palm"
+            if body == 0
+            else (f"finger {int(geo.body_finger[body])} link {int(geo.body_link[body])}")
         )
         raise GraspSimulationError(f"the open hand already overlaps the object ({where})")
 
@@ -75,7 +77,7 @@ def simulate_grasp(hand: Hand, obj: ObjectModel, pose: Pose) -> SimulatedGrasp:
         for j in range(finger.n_joints):
             corners = finger_link_corners(finger, q)
             joints = corners[:, 0, :]
-            lo, hi = finger.joint_limits[j]
+            hi = finger.joint_limits[j][1]
             travel = hi - q[j]
             delta = float(first_touch(corners[j:], joints[j], finger.flex, polygon, travel))
             if np.isfinite(delta) and delta < travel:

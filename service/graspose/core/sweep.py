@@ -24,9 +24,7 @@ _ANGLE_EPS = 1e-12
 _SEG_EPS = 1e-9
 
 
-def _entering_roots(
-    K: FloatArray, A: FloatArray, B: FloatArray, touch_eps: float
-) -> FloatArray:
+def _entering_roots(K: FloatArray, A: FloatArray, B: FloatArray, touch_eps: float) -> FloatArray:
     """Smallest delta >= 0 where ``f = K + A cos + B sin`` goes from > 0 to < 0 (inf if none).
 
     ``f(0) = K + A`` is the signed distance of the point to the edge line at the

@@ -174,8 +174,9 @@ def simulate_wrenches(
     tip_errors : array_like, shape (T, 3), optional
         Corrections (nominal to true) as rotation vectors (rad); zero if omitted.
     noise : float
-        Gaussian reading noise: each component's standard deviation is ``noise`` times the
-        magnitude of that tip's noise-free reading (0.1 = "10 percent").
+        Isotropic Gaussian reading noise whose RMS length is ``noise`` times the magnitude of
+        that tip's noise-free reading (0.1 = "10 percent"; each component's standard deviation
+        is ``noise / sqrt(3)`` times the magnitude).
     bias : float or array_like, shape (T, 3)
         Constant per-tip offset in the tip frame: a float is a magnitude relative to the mean
         tip force (random direction per tip), an array gives the offsets in N.
@@ -269,7 +270,10 @@ def simulate_wrenches(
         offsets = float(bias) * float(np.mean(magnitude)) * directions
     else:
         offsets = check_array(bias, "bias", (T, 3))
-    readings = clean + offsets[None] + noise * magnitude * rng.normal(size=clean.shape)
+    # isotropic noise whose RMS length is `noise` times the reading's magnitude
+    readings = (
+        clean + offsets[None] + (noise / math.sqrt(3.0)) * magnitude * rng.normal(size=clean.shape)
+    )
 
     samples: list[dict[str, Any]] = []
     nominal_world = np.einsum("stab,stb->sta", nominal, readings)

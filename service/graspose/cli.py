@@ -1,0 +1,287 @@
+"""The ``graspose`` command line: solve, simulate, render, bench, serve, calib.
+
+``graspose solve FILE`` reads one ``POST /v1/poses`` body (or JSON Lines of
+them; ``-`` is standard input) and prints one response per line in the
+contract's shape, exactly as the REST API would answer with the solver.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from graspose.core.errors import GrasposeError, GraspSimulationError, InvalidInputError
+from graspose.core.model import (
+    Pose,
+    check_finite,
+    hand_from_dict,
+    hand_to_dict,
+    object_from_dict,
+    object_to_dict,
+)
+from graspose.core.simulate import simulate_grasp
+from graspose.core.solver import solve
+from graspose.wire_json import parse_pose_request, pose_to_dict, result_to_dict
+
+
+def _read_text(path: str) -> str:
+    if path == "-":
+        return sys.stdin.read()
+    return Path(path).read_text(encoding="utf-8")
+
+
+def _reject_constant(name: str) -> Any:
+    raise ValueError(f"non-finite number {name} is not allowed")
+
+
+def loads_strict(text: str) -> Any:
+    """``json.loads`` that refuses NaN and Infinity literals."""
+    return json.loads(text, parse_constant=_reject_constant)
+
+
+def iter_requests(text: str) -> Iterator[tuple[int, Any]]:
+    """One JSON document, or JSON Lines: yields ``(line_number, parsed_or_exception)``."""
+    stripped = text.strip()
+    if not stripped:
+        return
+    try:
+        yield 1, loads_strict(stripped)
+        return
+    except ValueError:
+        pass
+    for number, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            yield number, loads_strict(line)
+        except ValueError as exc:
+            yield number, exc
+
+
+def error_dict(exc: Exception, line: int | None = None) -> dict[str, Any]:
+    """A problem document (RFC 9457 fields) for a failed request line."""
+    out: dict[str, Any] = {"type": "about:blank", "status": 422, "title": "Invalid request"}
+    if isinstance(exc, InvalidInputError):
+        out.update(detail=str(exc), field=exc.field)
+    elif isinstance(exc, ValueError) and not isinstance(exc, GrasposeError):
+        out.update(status=400, title="Malformed JSON", detail=str(exc))
+    else:
+        out.update(detail=str(exc))
+    if line is not None:
+        out["line"] = line
+    return out
+
+
+def solve_request(data: Any) -> dict[str, Any]:
+    """Validate one request body and answer it with the solver (the contract's response)."""
+    request = parse_pose_request(data)
+    result = solve(request.hand, request.objects, request.reading, request.options)
+    return result_to_dict(result)
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    failed = 0
+    for line, data in iter_requests(_read_text(args.file)):
+        if isinstance(data, Exception):
+            print(json.dumps({"error": error_dict(data, line)}))
+            failed += 1
+            continue
+        try:
+            out = solve_request(data)
+        except GrasposeError as exc:
+            print(json.dumps({"error": error_dict(exc, line)}))
+            failed += 1
+            continue
+        print(json.dumps(out, indent=args.indent or None))
+    return 1 if failed else 0
+
+
+def _load_json_file(path: str, what: str) -> Any:
+    try:
+        return loads_strict(_read_text(path))
+    except (OSError, ValueError) as exc:
+        raise InvalidInputError(what, f"cannot read {path}: {exc}") from exc
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    hand = hand_from_dict(_load_json_file(args.hand, "--hand"))
+    obj = object_from_dict(_load_json_file(args.object, "--object"), "object")
+    x, y, theta = (check_finite(v, "--pose") for v in args.pose)
+    pose = Pose(x, y, theta)
+    try:
+        grasp = simulate_grasp(hand, obj, pose)
+    except GraspSimulationError as exc:
+        print(
+            json.dumps({"error": {"status": 422, "title": "Cannot simulate", "detail": str(exc)}})
+        )
+        return 1
+    angles = [list(r) for r in grasp.joint_angles]
+    if args.noise > 0:
+        import numpy as np
+
+        rng = np.random.default_rng(args.seed)
+        angles = []
+        for finger, row in zip(hand.fingers, grasp.joint_angles, strict=True):
+            noisy = []
+            for (lo, hi), q in zip(finger.joint_limits, row, strict=True):
+                value = q + float(rng.normal(0.0, args.noise))
+                noisy.append(min(max(value, lo - 3 * args.noise), hi + 3 * args.noise))
+            angles.append(noisy)
+    body: dict[str, Any] = {
+        "hand": hand_to_dict(hand),
+        "objects": [object_to_dict(obj)],
+        "joint_angles": angles,
+        "torque_flags": [list(r) for r in grasp.torque_flags],
+        "options": {"joint_noise": args.noise},
+    }
+    if args.contact_sensing:
+        body["link_contacts"] = [list(r) for r in grasp.link_contacts]
+        body["palm_contact"] = grasp.palm_contact
+    if args.truth:
+        Path(args.truth).write_text(
+            json.dumps(
+                {
+                    "object_id": obj.id,
+                    "pose": pose_to_dict(pose),
+                    "contacts": [c.to_dict() for c in grasp.contacts],
+                },
+                indent=2,
+            )
+            + "\n"
+        )
+    print(json.dumps(body, indent=args.indent or None))
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from graspose.render import render_png, render_svg
+
+    data = _load_json_file(args.file, "file")
+    request = parse_pose_request(data)
+    if args.response:
+        response = _load_json_file(args.response, "--response")
+    else:
+        response = solve_request(data)
+    by_id = {o.id: o for o in request.objects}
+    cands = []
+    scores = []
+    for c in response.get("candidates", [])[: args.max]:
+        p = c["pose"]
+        cands.append((by_id[c["object_id"]], Pose(p["x"], p["y"], p["theta"])))
+        scores.append(float(c.get("score", 0.0)))
+    truth = None
+    if args.truth:
+        t = _load_json_file(args.truth, "--truth")
+        tp = t["pose"]
+        truth = (
+            by_id[t.get("object_id", request.objects[0].id)],
+            Pose(tp["x"], tp["y"], tp["theta"]),
+        )
+    title = args.title or Path(args.file).stem
+    svg = render_svg(
+        request.hand,
+        request.reading.joint_angles,
+        cands,
+        scores=scores,
+        true_pose=truth,
+        title=title,
+    )
+    out = Path(args.out) if args.out else None
+    if out is None:
+        sys.stdout.write(svg)
+    else:
+        out.write_text(svg, encoding="utf-8")
+        print(f"wrote {out}", file=sys.stderr)
+    if args.png:
+        render_png(
+            request.hand,
+            request.reading.joint_angles,
+            cands,
+            args.png,
+            scores=scores,
+            true_pose=truth,
+            title=title,
+        )
+        print(f"wrote {args.png}", file=sys.stderr)
+    return 0
+
+
+def cmd_bench_solver(args: argparse.Namespace) -> int:
+    from graspose.benchmarks.solver import run
+
+    run(quick=args.quick, out_dir=Path(args.out), seed=args.seed)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="graspose", description="Pose determination of a grasped object (after Siegel 1991)."
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser(
+        "solve", help="answer POST /v1/poses bodies from a file (JSON or JSON Lines)"
+    )
+    p.add_argument("file", help="request file, or - for standard input")
+    p.add_argument("--indent", type=int, default=0, help="pretty-print (breaks JSON Lines)")
+    p.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser("simulate", help="simulate a grasp: hand + object + pose -> request body")
+    p.add_argument("--hand", required=True, help="hand model JSON file")
+    p.add_argument("--object", required=True, help="object model JSON file")
+    p.add_argument("--pose", required=True, nargs=3, type=float, metavar=("X", "Y", "THETA"))
+    p.add_argument("--noise", type=float, default=0.0, help="joint noise sigma (rad) to add")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--contact-sensing", action="store_true", help="add link/palm contact flags")
+    p.add_argument("--truth", help="also write the true pose and contacts to this file")
+    p.add_argument("--indent", type=int, default=2)
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("render", help="SVG (and PNG) of a request's hand and its candidates")
+    p.add_argument("file", help="request JSON file")
+    p.add_argument("--response", help="draw these candidates instead of solving")
+    p.add_argument("--truth", help="truth JSON ({object_id, pose}) to draw too")
+    p.add_argument("--out", help="SVG file (default: standard output)")
+    p.add_argument("--png", help="also write a PNG here")
+    p.add_argument("--max", type=int, default=8, help="draw at most this many candidates")
+    p.add_argument("--title")
+    p.set_defaults(func=cmd_render)
+
+    bench = sub.add_parser("bench", help="benchmarks (print figures and write them to files)")
+    bench_sub = bench.add_subparsers(dest="bench_command", required=True, metavar="WHAT")
+    p = bench_sub.add_parser("solver", help="the paper's tables 3.1-3.8, timing and recall")
+    p.add_argument("--quick", action="store_true", help="small counts (CI smoke run)")
+    p.add_argument("--out", default="bench/results", help="results folder")
+    p.add_argument("--seed", type=int, default=2026)
+    p.set_defaults(func=cmd_bench_solver)
+
+    from graspose.calib_cli import add_calib_commands
+    from graspose.serve_cli import add_service_commands
+
+    add_service_commands(sub, bench_sub)
+    add_calib_commands(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code: int = args.func(args)
+    except GrasposeError as exc:
+        print(json.dumps({"error": error_dict(exc)}), file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        return 0
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+__all__ = ["build_parser", "error_dict", "iter_requests", "loads_strict", "main"]
