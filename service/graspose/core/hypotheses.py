@@ -257,8 +257,40 @@ def build_hypotheses(
     pts = hand_points(geo, buried)
     point_ok = np.ones(pts.position.shape[0], dtype=bool) if faces == "all" else pts.primary
     ev = [(p, e) for p in np.nonzero(point_ok)[0] for e in range(n_v)]
+    table = hypothesis_table(
+        geo,
+        vertices,
+        pts,
+        np.array(ve, dtype=np.int64).reshape(-1, 3),
+        np.array(ev, dtype=np.int64).reshape(-1, 2),
+        orientation_slack,
+    )
+    anchored = (
+        np.isin(table.body, list(anchor_bodies))
+        if anchor_bodies
+        else np.zeros(table.size, dtype=bool)
+    )
+    # Search order: anchors, then primary, then the rest (stable within groups).
+    order = np.lexsort((np.arange(table.size), ~table.primary, ~anchored))
+    ordered = table.take(order)
+    return (
+        Hypotheses(**{**ordered.__dict__, "n_anchor": int(np.count_nonzero(anchored))}),
+        pts,
+    )
 
-    n_ve, n_ev = len(ve), len(ev)
+
+def hypothesis_table(
+    geo: HandGeometry,
+    vertices: FloatArray,
+    pts: HandPoints,
+    ve: IntArray,
+    ev: IntArray,
+    orientation_slack: float,
+) -> Hypotheses:
+    """The hypothesis table for chosen VE rows ``(vertex, body, face)`` (n, 3) and
+    EV rows ``(point, edge)`` (m, 2), in that order."""
+    n_v = vertices.shape[0]
+    n_ve, n_ev = ve.shape[0], ev.shape[0]
     n = n_ve + n_ev
     kind = np.array([VE] * n_ve + [EV] * n_ev, dtype=np.int64)
     vertex = np.full(n, -1, dtype=np.int64)
@@ -279,7 +311,7 @@ def build_hypotheses(
     to_prev /= np.linalg.norm(to_prev, axis=1, keepdims=True)
     to_next /= np.linalg.norm(to_next, axis=1, keepdims=True)
     if n_ve:
-        arr = np.array(ve, dtype=np.int64)
+        arr = ve
         vertex[:n_ve], body[:n_ve], face[:n_ve] = arr[:, 0], arr[:, 1], arr[:, 2]
         seg_a[:n_ve] = geo.corners[arr[:, 1], arr[:, 2]]
         seg_b[:n_ve] = geo.corners[arr[:, 1], (arr[:, 2] + 1) % 4]
@@ -292,7 +324,7 @@ def build_hypotheses(
         side_b[:n_ve, 0] = to_prev[arr[:, 0]]
         side_b[:n_ve, 1] = to_next[arr[:, 0]]
     if n_ev:
-        arr = np.array(ev, dtype=np.int64)
+        arr = ev
         sl = slice(n_ve, n)
         point[sl], edge[sl] = arr[:, 0], arr[:, 1]
         body[sl] = pts.body[arr[:, 0]]
@@ -307,10 +339,7 @@ def build_hypotheses(
         side_a[sl] = pts.incident[arr[:, 0]]
         side_b[sl] = m[:, None, :]
     bits = np.all(arc_mask(side_a, side_b, orientation_slack), axis=1)
-    anchored = np.isin(body, list(anchor_bodies)) if anchor_bodies else np.zeros(n, dtype=bool)
-    # Search order: anchors, then primary, then the rest (stable within groups).
-    order = np.lexsort((np.arange(n), ~primary, ~anchored))
-    table = Hypotheses(
+    return Hypotheses(
         kind=kind,
         vertex=vertex,
         body=body,
@@ -328,10 +357,6 @@ def build_hypotheses(
         side_b=side_b,
         theta_bits=bits,
         n_anchor=0,
-    ).take(order)
-    return (
-        Hypotheses(**{**table.__dict__, "n_anchor": int(np.count_nonzero(anchored))}),
-        pts,
     )
 
 

@@ -14,6 +14,7 @@ outer side and the proximal cap, with outward normals ``n, u, -n, -u``
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -107,9 +108,22 @@ def finger_link_corners(finger: Finger, q: FloatArray) -> FloatArray:
     return out
 
 
-def hand_geometry(
-    hand: Hand, joint_angles: tuple[tuple[float, ...], ...] | list[list[float]]
-) -> HandGeometry:
+def finger_link_corners_batch(finger: Finger, q: FloatArray) -> FloatArray:
+    """Corners (R, n, 4, 2) of one finger's links for R rows of joint angles ``q`` (R, n)."""
+    q = np.asarray(q, dtype=float)
+    lengths = np.array([link.length for link in finger.links])
+    widths = np.array([link.width for link in finger.links])
+    angles = finger.base_angle + finger.flex * np.cumsum(q, axis=-1)  # (R, n)
+    u = np.stack([np.cos(angles), np.sin(angles)], axis=-1)  # (R, n, 2)
+    steps = lengths[:, None] * u
+    p1 = np.asarray(finger.base, dtype=float) + np.cumsum(steps, axis=-2)
+    p0 = p1 - steps
+    n = finger.flex * np.stack([-u[..., 1], u[..., 0]], axis=-1)
+    back = widths[:, None] * n
+    return np.stack([p0, p1, p1 - back, p0 - back], axis=-2)
+
+
+def hand_geometry(hand: Hand, joint_angles: Sequence[Sequence[float]]) -> HandGeometry:
     """Forward kinematics of the whole hand: every body's rectangle at ``joint_angles``."""
     corners = [palm_corners(hand)[None]]
     body_finger = [-1]

@@ -118,13 +118,21 @@ def find_contacts(geo: HandGeometry, polygon: FloatArray, eps: float) -> list[Co
     polygon : ndarray, shape (V, 2)
         Object vertices in the palm frame.
     """
-    out: list[Contact] = []
+    return [c for c, _gap in contacts_with_gaps(geo, polygon, eps)]
+
+
+def contacts_with_gaps(
+    geo: HandGeometry, polygon: FloatArray, eps: float
+) -> list[tuple[Contact, float]]:
+    """:func:`find_contacts` with each contact's distance (m)."""
+    out: list[tuple[Contact, float]] = []
     a = geo.corners
     b = np.roll(geo.corners, -1, axis=1)
     # vertices on body edges: (V, B, 4)
     dist_v = point_segment_distance(polygon[:, None, None, :], a[None], b[None])
     for v, body, edge in zip(*np.nonzero(dist_v <= eps), strict=True):
-        out.append(_vertex_contact(geo, int(v), int(body), int(edge)))
+        gap = float(dist_v[v, body, edge])
+        out.append((_vertex_contact(geo, int(v), int(body), int(edge)), gap))
     # body corners on object edges: (B, 4, V)
     pa = polygon
     pb = np.roll(polygon, -1, axis=0)
@@ -135,7 +143,7 @@ def find_contacts(geo: HandGeometry, polygon: FloatArray, eps: float) -> list[Co
         if key in seen:
             continue
         seen.add(key)
-        out.append(_point_contact(geo, int(body), int(corner), int(edge)))
+        out.append((_point_contact(geo, int(body), int(corner), int(edge)), float(dist_c[key])))
     return out
 
 

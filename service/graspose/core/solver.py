@@ -21,9 +21,12 @@ from graspose.core.geometry import world_from_object
 from graspose.core.hypotheses import (
     EV,
     VE,
+    HandPoints,
     Hypotheses,
     build_hypotheses,
     consistent_triples,
+    hand_points,
+    hypothesis_table,
     pair_consistency,
     theta_bin,
 )
@@ -47,6 +50,7 @@ from graspose.core.model import (
     SolveStats,
 )
 from graspose.core.pose3 import determinant_coefficients, determinant_roots, translations
+from graspose.core.simulate import contacts_with_gaps
 from graspose.core.verify import (
     Tolerances,
     VerifyContext,
@@ -366,31 +370,28 @@ def _verify_and_rank(
     ok = verify_poses(ctx, search.vertices, poses)
     poses, triples = poses[ok], triples[ok]
     hyps = search.hyps
-    sigma = max(tol.distance / 3.0, 1e-9 * scale)
     noisy = tol.distance > 1e-6 * scale
-    found: list[tuple[FloatArray, float, IntArray, IntArray]] = []
+    found: list[tuple[FloatArray, float, tuple[Contact, ...], IntArray]] = []
     for group in _group_equivalent(search.vertices, poses, max(0.5 * tol.distance, 1e-6 * scale)):
         support = np.unique(triples[group].ravel())
         fits = np.array([_rms(hyps, support, poses[g], tol) for g in group])
         best_i = int(group[int(np.argmin(fits))])
-        pose, rms = poses[best_i], float(fits.min())
+        pose = poses[best_i]
         if noisy:
             refined = _robust_refine(hyps, support, pose, tol)
             if refined is not None and verify_poses(ctx, search.vertices, refined[None])[0]:
                 pose = refined
-                rms = _rms(hyps, support, pose, tol)
-        members = _satisfied(hyps, pose, tol)
-        score = math.exp(-0.5 * (rms / sigma) ** 2) * (1.0 - 0.5 ** max(support.size - 2, 0))
-        found.append((pose, score, members, triples[best_i]))
+        contacts, score = describe_pose(geo, search.vertices, pose, tol)
+        found.append((pose, score, contacts, triples[best_i]))
     found.sort(key=lambda f: -f[1])
     out = []
-    for pose, score, members, triple in found:
+    for pose, score, contacts, triple in found:
         out.append(
             Candidate(
                 object_id=search.obj.id,
                 pose=Pose(float(pose[0]), float(pose[1]), _wrap(float(pose[2]))),
                 score=round(score, 6),
-                contacts=_unique_contacts([hyps.contact(int(i), geo) for i in members]),
+                contacts=contacts,
                 triple=(
                     hyps.contact(int(triple[0]), geo),
                     hyps.contact(int(triple[1]), geo),
@@ -399,6 +400,25 @@ def _verify_and_rank(
             )
         )
     return out
+
+
+def describe_pose(
+    geo: HandGeometry, vertices: FloatArray, pose: FloatArray, tol: Tolerances
+) -> tuple[tuple[Contact, ...], float]:
+    """The contacts at a pose and its score in (0, 1].
+
+    The score depends on the pose alone (so a memory hit and a fresh solve
+    score a pose alike): it grows with the number of contacts that hold and
+    falls with their RMS gap relative to the noise the tolerance expects.
+    """
+    polygon = world_from_object(vertices, pose)
+    found = contacts_with_gaps(geo, polygon, tol.distance)
+    contacts = _unique_contacts([c for c, _ in found])
+    gaps = np.array([g for _, g in found]) if found else np.zeros(1)
+    sigma = max(tol.distance / 3.0, 1e-9 * max(float(np.max(np.abs(geo.corners))), 1.0))
+    rms = float(np.sqrt(np.mean(gaps**2)))
+    score = math.exp(-0.5 * (rms / sigma) ** 2) * (1.0 - 0.5 ** max(len(contacts) - 2, 0))
+    return contacts, score
 
 
 def _robust_refine(
@@ -493,6 +513,55 @@ def _body_of(contact: Contact, geo: HandGeometry) -> int:
     return int(geo.finger_bodies[f][link])
 
 
+def _table_for_triples(
+    geo: HandGeometry,
+    vertices: FloatArray,
+    pts: HandPoints,
+    triples: Sequence[tuple[Contact, Contact, Contact]],
+    slack: float,
+) -> tuple[Hypotheses, IntArray]:
+    """A hypothesis table holding just the stored triples' contacts, and their index rows."""
+    scale = float(np.max(np.abs(geo.corners))) or 1.0
+    ve: list[tuple[int, int, int]] = []
+    ev: list[tuple[int, int]] = []
+    keys: list[list[tuple[int, int]]] = []  # per triple: (kind, index within its kind)
+    for triple in triples:
+        row: list[tuple[int, int]] = []
+        for contact in triple:
+            try:
+                kind, body, part, feature = _hypothesis_from_contact(contact, geo, vertices)
+            except InvalidInputError:
+                break
+            if kind == VE:
+                item = (feature, body, part)
+                if item not in ve:
+                    ve.append(item)
+                row.append((VE, ve.index(item)))
+            else:
+                at = np.linalg.norm(pts.position - geo.corners[body, part], axis=1) <= 1e-9 * scale
+                if not np.any(at):
+                    break
+                ev_item = (int(np.argmax(at)), feature)
+                if ev_item not in ev:
+                    ev.append(ev_item)
+                row.append((EV, ev.index(ev_item)))
+        else:
+            keys.append(row)
+    table = hypothesis_table(
+        geo,
+        vertices,
+        pts,
+        np.array(ve, dtype=np.int64).reshape(-1, 3),
+        np.array(ev, dtype=np.int64).reshape(-1, 2),
+        slack,
+    )
+    n_ve = len(ve)
+    tri = np.array(
+        [[i if k == VE else n_ve + i for k, i in row] for row in keys], dtype=np.int64
+    ).reshape(-1, 3)
+    return table, tri
+
+
 def resolve(
     hand: Hand,
     objects: Sequence[ObjectModel],
@@ -517,33 +586,17 @@ def resolve(
     for object_id, triple in entries:
         if object_id in by_id:
             grouped.setdefault(object_id, []).append(triple)
+    pts = hand_points(geo, math.inf)
+    slack = orientation_slack(options.joint_noise)
     for object_id, triples in grouped.items():
         obj = by_id[object_id]
         verts = obj.vertex_array
-        hyps, _ = build_hypotheses(geo, verts, "all", set(), math.inf, math.pi)
-        index = {
-            (
-                int(hyps.kind[i]),
-                int(hyps.body[i]),
-                int(hyps.face[i] if hyps.kind[i] == VE else hyps.corner[i]),
-                int(hyps.vertex[i] if hyps.kind[i] == VE else hyps.edge[i]),
-            ): i
-            for i in range(hyps.size)
-        }
-        rows = []
-        for triple in triples:
-            try:
-                keys = [_hypothesis_from_contact(c, geo, verts) for c in triple]
-            except InvalidInputError:
-                continue
-            if all(k in index for k in keys):
-                rows.append([index[k] for k in keys])
-        if not rows:
+        table, tri = _table_for_triples(geo, verts, pts, triples, slack)
+        if tri.shape[0] == 0:
             continue
-        tri = np.array(rows, dtype=np.int64)
-        poses, which = place_triples(hyps, tri, verts, tol, orientation_slack(options.joint_noise))
+        poses, which = place_triples(table, tri, verts, tol, slack)
         stats.generated_poses += poses.shape[0]
-        search = _ObjectSearch(obj, verts, hyps, [], [])
+        search = _ObjectSearch(obj, verts, table, [], [])
         found = _verify_and_rank(search, poses, tri[which], ctx, geo, tol)
         stats.verified_poses += len(found)
         candidates.extend(found)

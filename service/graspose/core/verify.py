@@ -22,10 +22,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.geometry import point_segment_distance, polygon_edge_normals, world_from_object
-from graspose.core.kinematics import body_edge_normals, finger_link_corners, hand_geometry
+from graspose.core.kinematics import body_edge_normals, finger_link_corners_batch, hand_geometry
 from graspose.core.model import GraspReading, Hand
 from graspose.core.overlap import any_overlap, inset_bodies
-from graspose.core.sweep import first_touch
+from graspose.core.sweep import first_touch_batch
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -71,72 +71,124 @@ def tolerances_for(hand: Hand, joint_noise: float) -> Tolerances:
 
 
 @dataclass(frozen=True)
-class JointState:
-    """The hand as it was when one joint moved (for the sweep and block tests)."""
+class JointTable:
+    """Every joint's state when it moved, stacked for batched tests (J joints).
 
-    finger: int
-    joint: int
-    pivot: FloatArray  # (2,)
-    sense: int
-    travel: float  # measured angle minus lower limit
-    start: FloatArray  # (K, 4, 2) moving bodies at the lower limit
-    stopped: FloatArray  # (K, 4, 2) moving bodies at the measured angle
-    flag: bool | None
-    at_upper: bool
+    Bodies are padded to the longest finger by repeating a body, which changes
+    no minimum or "any" below.
+
+    Attributes
+    ----------
+    pivot : ndarray, shape (J, 2)
+    sense : ndarray, shape (J,)
+    travel : ndarray, shape (J,)
+        Measured angle minus lower limit.
+    start : ndarray, shape (J, K, 4, 2)
+        Bodies carried by the joint at its lower limit, inset by the tolerance.
+    stopped : ndarray, shape (J, K, 4, 2)
+        The same bodies at the measured angle (not inset).
+    sweep : ndarray of bool, shape (J,)
+        The joint travelled and has bodies left after the inset.
+    need_block : ndarray of bool, shape (J,)
+        The joint must be blocked at its angle (flag true, or null below the limit).
+    impossible : bool
+        Some joint flagged false is not at its upper limit: no pose explains it.
+    """
+
+    pivot: FloatArray
+    sense: FloatArray
+    travel: FloatArray
+    start: FloatArray
+    stopped: FloatArray
+    sweep: BoolArray
+    need_block: BoolArray
+    impossible: bool
 
 
-def joint_states(hand: Hand, reading: GraspReading, tol: Tolerances) -> list[JointState]:
-    out = []
+def joint_table(hand: Hand, reading: GraspReading, tol: Tolerances) -> JointTable:
+    k_max = max(f.n_joints for f in hand.fingers)
+    pivots, senses, travels, starts, stops, sweeps, needs = [], [], [], [], [], [], []
+    impossible = False
     for f, finger in enumerate(hand.fingers):
+        n = finger.n_joints
+        lo = np.array([a for a, _ in finger.joint_limits])
+        hi = np.array([b for _, b in finger.joint_limits])
         q_meas = np.asarray(reading.joint_angles[f], dtype=float)
-        for j in range(finger.n_joints):
-            lo, hi = finger.joint_limits[j]
-            q = np.array([lo for lo, _ in finger.joint_limits], dtype=float)
-            q[:j] = q_meas[:j]
-            start = finger_link_corners(finger, q)[j:]
-            q[j] = q_meas[j]
-            stopped = finger_link_corners(finger, q)[j:]
-            out.append(
-                JointState(
-                    finger=f,
-                    joint=j,
-                    pivot=start[0, 0].copy(),
-                    sense=finger.flex,
-                    travel=float(q_meas[j] - lo),
-                    start=start,
-                    stopped=stopped,
-                    flag=reading.torque_flags[f][j],
-                    at_upper=bool(q_meas[j] >= hi - tol.angle),
-                )
-            )
-    return out
+        # row j: joints before j measured, joint j and beyond at their lower limits
+        tri = np.tril(np.ones((n, n), dtype=bool), -1)
+        q_start = np.where(tri, q_meas[None, :], lo[None, :])
+        q_stop = np.where(tri | np.eye(n, dtype=bool), q_meas[None, :], lo[None, :])
+        c_start = finger_link_corners_batch(finger, q_start)  # (n, n, 4, 2)
+        c_stop = finger_link_corners_batch(finger, q_stop)
+        at_upper = q_meas >= hi - tol.angle
+        for j in range(n):
+            inner, alive = inset_bodies(c_start[j, j:], tol.distance)
+            inner = inner[alive] if np.any(alive) else c_start[j, j:]
+            starts.append(_pad(inner, k_max))
+            stops.append(_pad(c_stop[j, j:], k_max))
+            pivots.append(c_start[j, j, 0])
+            senses.append(float(finger.flex))
+            travel = float(q_meas[j] - lo[j])
+            travels.append(travel)
+            sweeps.append(bool(travel > tol.angle and np.any(alive)))
+            flag = reading.torque_flags[f][j]
+            needs.append(bool(flag is True or (flag is None and not at_upper[j])))
+            impossible |= flag is False and not at_upper[j]
+    return JointTable(
+        pivot=np.array(pivots),
+        sense=np.array(senses),
+        travel=np.array(travels),
+        start=np.array(starts),
+        stopped=np.array(stops),
+        sweep=np.array(sweeps),
+        need_block=np.array(needs),
+        impossible=bool(impossible),
+    )
 
 
-def _blocked(state: JointState, polygons: FloatArray, tol: Tolerances) -> BoolArray:
-    """Whether turning the joint further drives a near contact into the object, per pose."""
-    c = state.pivot
-    s = float(state.sense)
-    bodies = state.stopped
-    # (i) body corners near object edges, moving into the object.
-    pts = bodies.reshape(-1, 2)  # (M, 2)
+def _pad(bodies: FloatArray, k: int) -> FloatArray:
+    if bodies.shape[0] == k:
+        return bodies
+    return np.concatenate([bodies, np.repeat(bodies[-1:], k - bodies.shape[0], axis=0)])
+
+
+def blocked_batch(
+    bodies: FloatArray, pivot: FloatArray, sense: FloatArray, polygons: FloatArray, tol: Tolerances
+) -> BoolArray:
+    """Whether turning each joint further drives a near contact into the object, (J, P).
+
+    Parameters
+    ----------
+    bodies : ndarray, shape (J, K, 4, 2)
+        Bodies carried by each joint, at the measured angle.
+    pivot : ndarray, shape (J, 2)
+    sense : ndarray, shape (J,)
+    polygons : ndarray, shape (P, V, 2)
+    """
+    n_j = bodies.shape[0]
+    pts = bodies.reshape(n_j, -1, 2)  # (J, M, 2)
     a = polygons
     b = np.roll(polygons, -1, axis=-2)
     m = polygon_edge_normals(polygons)  # (P, V, 2)
-    dist = point_segment_distance(pts[None, :, None, :], a[:, None], b[:, None])  # (P, M, V)
-    vel = s * np.stack([-(pts[:, 1] - c[1]), pts[:, 0] - c[0]], axis=-1)  # (M, 2)
-    speed = np.linalg.norm(vel, axis=-1)
-    into = -np.einsum("mk,pvk->pmv", vel, m) >= -tol.direction * speed[None, :, None]
-    hit1 = np.any((dist <= tol.distance) & into & (speed[None, :, None] > 0), axis=(1, 2))
-    # (ii) object vertices near body edges, the edge moving toward the vertex.
-    ea = bodies.reshape(-1, 2)
-    eb = np.roll(bodies, -1, axis=1).reshape(-1, 2)
-    en = body_edge_normals(bodies).reshape(-1, 2)
-    dist2 = point_segment_distance(polygons[:, :, None, :], ea[None, None], eb[None, None])
-    rel = polygons - c  # (P, V, 2)
-    vq = s * np.stack([-rel[..., 1], rel[..., 0]], axis=-1)  # (P, V, 2)
-    sq = np.linalg.norm(vq, axis=-1)
-    toward = np.einsum("pvk,ek->pve", vq, en) >= -tol.direction * sq[..., None]
-    hit2 = np.any((dist2 <= tol.distance) & toward & (sq[..., None] > 0), axis=(1, 2))
+    # (i) body corners near object edges, moving into the object: (J, P, M, V)
+    dist = point_segment_distance(pts[:, None, :, None, :], a[None, :, None], b[None, :, None])
+    rel = pts - pivot[:, None, :]
+    vel = sense[:, None, None] * np.stack([-rel[..., 1], rel[..., 0]], axis=-1)  # (J, M, 2)
+    speed = np.linalg.norm(vel, axis=-1)[:, None, :, None]
+    into = -np.einsum("jmk,pvk->jpmv", vel, m) >= -tol.direction * speed
+    hit1 = np.any((dist <= tol.distance) & into & (speed > 0), axis=(2, 3))
+    # (ii) object vertices near body edges, the edge moving toward the vertex: (J, P, V, E)
+    ea = pts
+    eb = np.roll(bodies, -1, axis=2).reshape(n_j, -1, 2)
+    en = body_edge_normals(bodies).reshape(n_j, -1, 2)
+    dist2 = point_segment_distance(
+        polygons[None, :, :, None, :], ea[:, None, None], eb[:, None, None]
+    )
+    rq = polygons[None] - pivot[:, None, None, :]  # (J, P, V, 2)
+    vq = sense[:, None, None, None] * np.stack([-rq[..., 1], rq[..., 0]], axis=-1)
+    sq = np.linalg.norm(vq, axis=-1)[..., None]
+    toward = np.einsum("jpvk,jek->jpve", vq, en) >= -tol.direction * sq
+    hit2 = np.any((dist2 <= tol.distance) & toward & (sq > 0), axis=(2, 3))
     return np.asarray(hit1 | hit2)
 
 
@@ -148,7 +200,7 @@ class VerifyContext:
     reading: GraspReading
     tol: Tolerances
     final_corners: FloatArray
-    states: list[JointState]
+    joints: JointTable
 
 
 def make_context(hand: Hand, reading: GraspReading, tol: Tolerances) -> VerifyContext:
@@ -158,35 +210,29 @@ def make_context(hand: Hand, reading: GraspReading, tol: Tolerances) -> VerifyCo
         reading=reading,
         tol=tol,
         final_corners=geo.corners,
-        states=joint_states(hand, reading, tol),
+        joints=joint_table(hand, reading, tol),
     )
 
 
 def verify_poses(ctx: VerifyContext, vertices: FloatArray, poses: FloatArray) -> BoolArray:
     """Which candidate poses (P, 3) of an object (V, 2) survive verification."""
-    if poses.shape[0] == 0:
-        return np.zeros(0, dtype=bool)
+    if poses.shape[0] == 0 or ctx.joints.impossible:
+        return np.zeros(poses.shape[0], dtype=bool)
     polygons = world_from_object(vertices, poses)  # (P, V, 2)
     tol = ctx.tol
     ok = ~any_overlap(polygons, ctx.final_corners, inset=tol.distance)
-    for st in ctx.states:
-        idx = np.nonzero(ok)[0]
-        if idx.size == 0:
-            break
-        poly = polygons[idx]
-        passed = np.ones(idx.size, dtype=bool)
-        if st.travel > tol.angle:
-            inner, alive = inset_bodies(st.start.copy(), tol.distance)
-            if np.any(alive):
-                ft = first_touch(inner[alive], st.pivot, st.sense, poly, st.travel)
-                passed &= ~(ft < st.travel - tol.angle)
-        if st.flag is True:
-            passed &= _blocked(st, poly, tol)
-        elif st.flag is False:
-            passed &= st.at_upper
-        elif not st.at_upper:
-            passed &= _blocked(st, poly, tol)
-        ok[idx] = passed
+    jt = ctx.joints
+    idx = np.nonzero(ok)[0]
+    if idx.size and np.any(jt.sweep):
+        s = jt.sweep
+        ft = first_touch_batch(jt.start[s], jt.pivot[s], jt.sense[s], polygons[idx], jt.travel[s])
+        early = np.any(ft < (jt.travel[s] - tol.angle)[:, None], axis=0)
+        ok[idx[early]] = False
+        idx = idx[~early]
+    if idx.size and np.any(jt.need_block):
+        nb = jt.need_block
+        blocked = blocked_batch(jt.stopped[nb], jt.pivot[nb], jt.sense[nb], polygons[idx], tol)
+        ok[idx[~np.all(blocked, axis=0)]] = False
     if ctx.reading.link_contacts is not None or ctx.reading.palm_contact is not None:
         ok &= _contact_flags_agree(ctx, polygons)
     return ok
