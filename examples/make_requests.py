@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from graspose.core.errors import GraspSimulationError
 from graspose.core.geometry import rotation_matrix
 from graspose.core.kinematics import hand_geometry

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+
 from graspose.core.geometry import point_segment_distance, world_from_object
 from graspose.core.kinematics import hand_geometry
 from graspose.core.model import Contact, Hand, ObjectModel, Pose, hand_from_dict, object_from_dict

@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Set up and run the whole test suite: lint, types, tests.
+# Installs redis-server with apt when it is missing and we are root (the tests
+# start their own redis-server processes on free ports).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if ! command -v redis-server >/dev/null 2>&1; then
+  if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq redis-server >/dev/null
+  else
+    echo "redis-server is missing: install it (apt-get install redis-server)" >&2
+    exit 1
+  fi
+fi
+bash scripts/setup.sh
+.venv/bin/ruff check .
+.venv/bin/ruff format --check .
+.venv/bin/mypy
+.venv/bin/python scripts/gen_openapi.py --check
+.venv/bin/python -m pytest -q "$@"
