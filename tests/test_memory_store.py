@@ -7,7 +7,6 @@ import json
 import time
 
 import pytest
-from redis_server import RedisServer
 
 from memory_store import (
     CircuitBreaker,
@@ -23,6 +22,7 @@ from memory_store import (
 )
 from memory_store.codec import decode_entry, encode_entry, entry_to_json
 from memory_store.keys import canonical_json, quantise
+from redis_server import RedisServer
 
 pytestmark = pytest.mark.anyio
 
@@ -39,7 +39,9 @@ TRIPLE = StoredTriple(
 ENTRY = MemoryEntry(context=CTX, triples=(TRIPLE,), complete=True, created=1.0)
 
 
-def keys_for(angles: list[list[float]], scales: tuple[float, ...] = (0.002, 0.01, 0.05)) -> list[str]:
+def keys_for(
+    angles: list[list[float]], scales: tuple[float, ...] = (0.002, 0.01, 0.05)
+) -> list[str]:
     return memory_keys(NS, CTX, [[[True, False]], None, None], angles, scales)
 
 
@@ -87,23 +89,27 @@ def test_codec_round_trip_and_rejections() -> None:
         assert decode_entry(blob, CTX) is None, bad
 
 
+def state(b: CircuitBreaker) -> str:
+    return b.state
+
+
 def test_breaker_opens_then_half_opens_then_closes() -> None:
     now = [0.0]
     b = CircuitBreaker(failure_threshold=2, cooldown_s=1.0, clock=lambda: now[0])
     assert b.allow()
     b.failure()
-    assert b.state == "closed"
+    assert state(b) == "closed"
     b.failure()
-    assert b.state == "open" and not b.allow()
+    assert state(b) == "open" and not b.allow()
     now[0] = 1.5
-    assert b.state == "half_open"
+    assert state(b) == "half_open"
     assert b.allow() and not b.allow()  # one probe at a time
     b.failure()
-    assert b.state == "open"
+    assert state(b) == "open"
     now[0] = 3.0
     assert b.allow()
     b.success()
-    assert b.state == "closed" and b.allow()
+    assert state(b) == "closed" and b.allow()
 
 
 # ------------------------------------------------------------------- both stores
@@ -227,7 +233,8 @@ async def test_redis_down_fails_fast_and_recovers(fresh_redis: RedisServer) -> N
         fresh_redis.start()
         await asyncio.sleep(0.35)
         await store.put_entry(NS, keys, ENTRY)  # the half-open probe succeeds
-        assert store.breaker.state == "closed"
+        state: str = store.breaker.state
+        assert state == "closed"
         assert len((await store.get_entries(NS, keys, CTX)).entries) == 3
     finally:
         await store.close()

@@ -109,8 +109,31 @@ def pose_to_dict(pose: Pose) -> dict[str, float]:
 
 
 def contact_from_dict(data: Mapping[str, Any]) -> Contact:
-    keys = ("kind", "vertex", "edge", "finger", "link", "face", "end")
-    return Contact(**{k: data.get(k) for k in keys})
+    kind = data.get("kind")
+    if not isinstance(kind, str):
+        raise InvalidInputError("contact.kind", "must be a string", kind)
+
+    def _int(key: str) -> int | None:
+        value = data.get(key)
+        if value is None or (isinstance(value, int) and not isinstance(value, bool)):
+            return value
+        raise InvalidInputError(f"contact.{key}", "must be an integer", value)
+
+    def _str(key: str) -> str | None:
+        value = data.get(key)
+        if value is None or isinstance(value, str):
+            return value
+        raise InvalidInputError(f"contact.{key}", "must be a string", value)
+
+    return Contact(
+        kind=kind,
+        vertex=_int("vertex"),
+        edge=_int("edge"),
+        finger=_int("finger"),
+        link=_int("link"),
+        face=_str("face"),
+        end=_str("end"),
+    )
 
 
 def candidate_to_dict(c: Candidate) -> dict[str, Any]:

@@ -448,6 +448,12 @@ class PoseService:
             raise ServiceUnavailableError(f"the memory store is unavailable: {exc}") from exc
         return namespace, removed
 
+    def refresh_gauges(self) -> None:
+        """Bring gauges up to date before a scrape."""
+        breaker = getattr(self.store, "breaker", None)
+        if isinstance(breaker, CircuitBreaker):
+            self.metrics.breaker_open.set(1.0 if breaker.state == "open" else 0.0)
+
     async def ready(self) -> tuple[bool, dict[str, Any]]:
         reachable = await self.store.ping()
         ok = reachable or not self.settings.ready_requires_store

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import FastAPI
 
@@ -16,6 +17,7 @@ from graspose.app.settings import Settings
 from graspose.rest.middleware import BodyLimitMiddleware, MetricsMiddleware
 from graspose.rest.problems import install_problem_handlers
 from graspose.rest.routes import router
+from graspose.rest.schemas import ProblemSchema
 
 log = logging.getLogger("graspose.rest")
 
@@ -69,4 +71,22 @@ def create_app(settings: Settings | None = None, *, warm_pool: bool = True) -> F
     app.include_router(router)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
+    _document_problems(app)
     return app
+
+
+def _document_problems(app: FastAPI) -> None:
+    """Put the problem schema (referenced by every route's error responses) in the components."""
+    base = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            schema = base()
+            problem = ProblemSchema.model_json_schema(ref_template="#/components/schemas/{model}")
+            components = schema.setdefault("components", {}).setdefault("schemas", {})
+            components.update(problem.pop("$defs", {}))
+            components[ProblemSchema.__name__] = problem
+            app.openapi_schema = schema
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]

@@ -7,6 +7,7 @@ from collections.abc import Callable, Coroutine
 from typing import Any
 
 from fastapi import Request, Response
+from fastapi.responses import JSONResponse
 from fastapi.routing import APIRoute
 from starlette.exceptions import HTTPException
 
@@ -54,7 +55,7 @@ class StrictJSONRoute(APIRoute):
         return strict_handler
 
 
-class CompactJSONResponse(Response):
+class CompactJSONResponse(JSONResponse):
     """JSON without spaces; non-finite numbers are a server bug, not silently emitted."""
 
     media_type = "application/json"

@@ -33,8 +33,9 @@ IdPath = Annotated[str, Path(pattern=_ID_PATTERN, max_length=128, description="R
 
 
 def _problems(*codes: int) -> dict[int | str, dict[str, Any]]:
+    ref = {"$ref": f"#/components/schemas/{ProblemSchema.__name__}"}
     return {
-        code: {"model": ProblemSchema, "content": {PROBLEM_JSON: {}}, "description": "Problem"}
+        code: {"description": "Problem (RFC 9457)", "content": {PROBLEM_JSON: {"schema": ref}}}
         for code in codes
     }
 
@@ -69,8 +70,9 @@ async def readyz(service: ServiceDep) -> CompactJSONResponse:
     response_class=Response,
     responses={200: {"content": {CONTENT_TYPE_LATEST: {}}, "description": "Prometheus text"}},
 )
-async def metrics(metrics: MetricsDep) -> Response:
+async def metrics(metrics: MetricsDep, service: ServiceDep) -> Response:
     """Prometheus metrics of this replica."""
+    service.refresh_gauges()
     return Response(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)
 
 

@@ -1,0 +1,59 @@
+"""Requests for the service tests, built with the grasp simulator on a small hand."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from graspose.core.model import Pose, hand_from_dict, object_from_dict
+from graspose.core.simulate import simulate_grasp
+
+HAND: dict[str, Any] = {
+    "palm": {"start": [-0.05, 0.0], "end": [0.05, 0.0], "width": 0.02},
+    "fingers": [
+        {
+            "name": "left",
+            "base": [-0.05, 0.0],
+            "base_angle": math.pi / 2,
+            "flex": -1,
+            "links": [{"length": 0.06, "width": 0.012}, {"length": 0.03, "width": 0.01}],
+            "joint_limits": [[-0.5, 1.6], [0.0, 1.6]],
+        },
+        {
+            "name": "right",
+            "base": [0.05, 0.0],
+            "base_angle": math.pi / 2,
+            "flex": 1,
+            "links": [{"length": 0.06, "width": 0.012}, {"length": 0.03, "width": 0.01}],
+            "joint_limits": [[-0.5, 1.6], [0.0, 1.6]],
+        },
+    ],
+}
+SQUARE: dict[str, Any] = {
+    "id": "square",
+    "vertices": [[-0.02, -0.02], [0.02, -0.02], [0.02, 0.02], [-0.02, 0.02]],
+}
+WEDGE: dict[str, Any] = {
+    "id": "wedge",
+    "vertices": [[-0.025, -0.015], [0.025, -0.015], [0.0, 0.025]],
+}
+POSES = [(0.0, 0.05, 0.3), (0.005, 0.06, -0.2), (-0.004, 0.055, 0.8), (0.002, 0.045, 0.05)]
+
+
+def pose_request(
+    obj: dict[str, Any] = SQUARE,
+    pose: tuple[float, float, float] = POSES[0],
+    objects: list[dict[str, Any]] | None = None,
+    **extra: Any,
+) -> dict[str, Any]:
+    """A ``POST /v1/poses`` body for ``obj`` grasped at ``pose`` by :data:`HAND`."""
+    hand = hand_from_dict(HAND)
+    grasp = simulate_grasp(hand, object_from_dict(obj), Pose(*pose))
+    body: dict[str, Any] = {
+        "hand": HAND,
+        "objects": objects if objects is not None else [obj],
+        "joint_angles": [list(r) for r in grasp.joint_angles],
+        "torque_flags": [list(r) for r in grasp.torque_flags],
+    }
+    body.update(extra)
+    return body
