@@ -51,15 +51,21 @@ def iter_requests(text: str) -> Iterator[tuple[int, Any]]:
     try:
         yield 1, loads_strict(stripped)
         return
-    except ValueError:
-        pass
+    except ValueError as exc:
+        whole_error = exc
+    parsed: list[tuple[int, Any]] = []
     for number, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
         try:
-            yield number, loads_strict(line)
+            parsed.append((number, loads_strict(line)))
         except ValueError as exc:
-            yield number, exc
+            parsed.append((number, exc))
+    if all(isinstance(item, Exception) for _, item in parsed):
+        # no line is a document: one pretty-printed document whose own error says most
+        yield 1, whole_error
+        return
+    yield from parsed
 
 
 def error_dict(exc: Exception, line: int | None = None) -> dict[str, Any]:
