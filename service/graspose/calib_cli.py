@@ -5,8 +5,10 @@ handler as ``func`` (``args.func(args) -> int``, the process exit code).
 
 - ``calib simulate``: write a simulated calibration request body (JSON) to stdout or ``--out``.
 - ``calib solve FILE|-``: read a request (calibration, or orientation when it holds
-  ``measured_normals``) and print the response JSON; exit code 2 with a problem JSON on stderr
-  for invalid input.
+  ``measured_normals``) and print the response JSON.
+
+Invalid input raises :class:`~graspose.core.errors.InvalidInputError` (naming the field), which
+the main ``graspose`` command turns into its problem document on stderr and exit code 2.
 - ``calib bench``: run ``bench/calibration.py`` (``--quick``, ``--out DIR``).
 """
 
@@ -79,29 +81,30 @@ def add_calib_commands(subparsers: argparse._SubParsersAction[Any]) -> None:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    try:
-        if args.errors is not None:
+    if args.errors is not None:
+        try:
             errors = np.asarray(json.loads(args.errors), dtype=float)
-        else:
-            errors = random_tip_errors(args.tips, args.error, np.random.default_rng(args.seed))
-        request, truth = simulate_wrenches(
-            args.tips,
-            args.samples,
-            args.weight,
-            errors,
-            args.noise,
-            args.bias,
-            args.frame,
-            args.seed,
-            weight_known=not args.unknown_weight,
-            tip_masses=None if args.tip_mass is None else [args.tip_mass] * args.tips,
-            raw=args.raw,
-            method=args.method,
-            loss=args.loss,
-        )
-    except (InvalidInputError, ValueError) as exc:
-        _problem(exc)
-        return 2
+        except (json.JSONDecodeError, ValueError, TypeError) as exc:
+            raise InvalidInputError(
+                "--errors", "must be JSON rotation vectors [[x,y,z],...]"
+            ) from exc
+    else:
+        errors = random_tip_errors(args.tips, args.error, np.random.default_rng(args.seed))
+    request, truth = simulate_wrenches(
+        args.tips,
+        args.samples,
+        args.weight,
+        errors,
+        args.noise,
+        args.bias,
+        args.frame,
+        args.seed,
+        weight_known=not args.unknown_weight,
+        tip_masses=None if args.tip_mass is None else [args.tip_mass] * args.tips,
+        raw=args.raw,
+        method=args.method,
+        loss=args.loss,
+    )
     text = json.dumps(request)
     if args.out is None:
         sys.stdout.write(text + "\n")
@@ -116,23 +119,19 @@ def _solve(args: argparse.Namespace) -> int:
     try:
         text = sys.stdin.read() if args.file == "-" else Path(args.file).read_text()
     except OSError as exc:
-        _problem(InvalidInputError("file", f"cannot read: {exc.strerror}", args.file))
-        return 2
+        raise InvalidInputError("file", f"cannot read: {exc.strerror}", args.file) from exc
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        _problem(InvalidInputError("body", f"is not valid JSON: {exc.msg} at line {exc.lineno}"))
-        return 2
-    try:
-        if isinstance(data, dict) and "measured_normals" in data:
-            response = fit_orientation_dict(data)
-        else:
-            response = calibrate_dict(data)
-    except InvalidInputError as exc:
-        _problem(exc)
-        return 2
+        raise InvalidInputError(
+            "body", f"is not valid JSON: {exc.msg} at line {exc.lineno}"
+        ) from exc
+    if isinstance(data, dict) and "measured_normals" in data:
+        response = fit_orientation_dict(data)
+    else:
+        response = calibrate_dict(data)
     indent = args.indent if args.indent > 0 else None
-    sys.stdout.write(json.dumps(response, indent=indent) + "\n")
+    sys.stdout.write(json.dumps(response, indent=indent, allow_nan=False) + "\n")
     return 0
 
 
@@ -161,11 +160,3 @@ def _find_bench_script() -> Path | None:
         Path(__file__).resolve().parents[2] / "bench" / "calibration.py",
     ]
     return next((c for c in candidates if c.is_file()), None)
-
-
-def _problem(exc: Exception) -> None:
-    """An RFC 9457-style problem document on stderr."""
-    body: dict[str, Any] = {"type": "about:blank", "title": "invalid input", "detail": str(exc)}
-    if isinstance(exc, InvalidInputError):
-        body["field"] = exc.field
-    sys.stderr.write(json.dumps(body) + "\n")
