@@ -23,7 +23,13 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from graspose.core.model import GraspReading, SolveOptions
-from graspose.core.scenarios import Scenario, pose_equivalent, pose_error, random_scenario
+from graspose.core.scenarios import (
+    Scenario,
+    noisy_reading,
+    pose_equivalent,
+    pose_error,
+    random_scenario,
+)
 from graspose.core.solver import solve
 
 SETTINGS = settings(
@@ -59,17 +65,6 @@ def test_noise_free_truth_is_always_found(sc: Scenario) -> None:
     )
 
 
-def _noisy_reading(rng: np.random.Generator, sc: Scenario, sigma: float) -> GraspReading:
-    rows = []
-    for finger, q in zip(sc.hand.fingers, sc.grasp.joint_angles, strict=True):
-        row = []
-        for (lo, hi), value in zip(finger.joint_limits, q, strict=True):
-            v = value + float(rng.normal(0.0, sigma))
-            row.append(min(max(v, lo - 3 * sigma), hi + 3 * sigma))
-        rows.append(tuple(row))
-    return GraspReading(tuple(rows), sc.grasp.torque_flags)
-
-
 WELL_CONDITIONED = 0.05
 
 
@@ -93,7 +88,7 @@ def test_noisy_recall_within_2mm_2deg() -> None:
             continue
         total += 1
         result = solve(
-            sc.hand, [sc.obj], _noisy_reading(rng, sc, sigma), SolveOptions(joint_noise=sigma)
+            sc.hand, [sc.obj], noisy_reading(rng, sc, sigma), SolveOptions(joint_noise=sigma)
         )
         good = any(
             d <= 0.002 and a <= math.radians(2)

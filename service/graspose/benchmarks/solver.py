@@ -25,11 +25,19 @@ from typing import Any
 import numpy as np
 
 from graspose.core.model import GraspReading, Hand, ObjectModel, Pose, SolveOptions
-from graspose.core.scenarios import Scenario, pose_equivalent, pose_error, random_scenario
+from graspose.core.scenarios import (
+    Scenario,
+    noisy_reading,
+    pose_equivalent,
+    pose_error,
+    random_scenario,
+)
 from graspose.core.solver import solve
 from graspose.core.verify import Tolerances, make_context, tolerances_for, verify_poses
 
 SIZES = [(3, 4), (5, 5), (7, 8), (9, 9)]  # (hand faces, object vertices), like the paper's runs
+#: sigma_min / sigma_max of the contact Jacobian from which a grasp counts as well conditioned
+WELL_CONDITIONED = 0.05
 
 
 def _pin_one_core() -> str:
@@ -53,17 +61,6 @@ def _scenarios(rng: np.random.Generator, faces: int, vertices: int, n: int) -> l
     return out
 
 
-def _noisy(rng: np.random.Generator, sc: Scenario, sigma: float) -> GraspReading:
-    rows = []
-    for finger, q in zip(sc.hand.fingers, sc.grasp.joint_angles, strict=True):
-        noisy = []
-        for (lo, hi), value in zip(finger.joint_limits, q, strict=True):
-            v = value + float(rng.normal(0.0, sigma))
-            noisy.append(min(max(v, lo - 3 * sigma), hi + 3 * sigma))
-        rows.append(tuple(noisy))
-    return GraspReading(tuple(rows), sc.grasp.torque_flags)
-
-
 @dataclass
 class SizeRow:
     faces: int
@@ -79,6 +76,8 @@ class SizeRow:
     candidates: float
     recall: float
     noisy_recall: float
+    well_conditioned: float
+    noisy_recall_well: float
     noisy_p50_ms: float
     incomplete: int
 
@@ -101,16 +100,20 @@ def bench_size(
         cands.append(len(res.candidates))
         incomplete += not res.complete
         found += any(pose_equivalent(sc.obj, c.pose, sc.pose, 1e-6) for c in res.candidates)
-    noisy_times, noisy_found = [], 0
+    noisy_times, noisy_found, well, well_found = [], 0, 0, 0
     for sc in scs:
-        reading = _noisy(rng, sc, sigma)
+        reading = noisy_reading(rng, sc, sigma)
         t0 = time.perf_counter()
         res = solve(sc.hand, [sc.obj], reading, SolveOptions(joint_noise=sigma))
         noisy_times.append((time.perf_counter() - t0) * 1000.0)
-        noisy_found += any(
+        good = any(
             d <= 0.002 and a <= math.radians(2)
             for d, a in (pose_error(c.pose, sc.pose) for c in res.candidates)
         )
+        noisy_found += good
+        if sc.conditioning >= WELL_CONDITIONED:
+            well += 1
+            well_found += good
     k = max(len(scs), 1)
     return SizeRow(
         faces=faces,
@@ -126,6 +129,8 @@ def bench_size(
         candidates=float(np.mean(cands)),
         recall=found / k,
         noisy_recall=noisy_found / k,
+        well_conditioned=well / k,
+        noisy_recall_well=well_found / max(well, 1),
         noisy_p50_ms=float(np.percentile(noisy_times, 50)),
         incomplete=incomplete,
     )
@@ -240,8 +245,9 @@ def render_markdown(result: dict[str, Any]) -> str:
         "",
         "| faces | vertices | grasps | p50 ms | p99 ms | max ms | expanded nodes | full tree paths"
         " | generated poses | verified poses | candidates | recall (exact) |"
-        f" recall sigma={result['sigma']} (2 mm/2 deg) | noisy p50 ms | incomplete |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        f" recall sigma={result['sigma']} (2 mm/2 deg) | well-conditioned share"
+        " | recall sigma, well-conditioned | noisy p50 ms | incomplete |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in result["sizes"]:
         lines.append(
@@ -249,7 +255,8 @@ def render_markdown(result: dict[str, Any]) -> str:
             f" {r['p99_ms']:.1f} | {r['max_ms']:.1f} | {r['expanded_nodes']:.0f} |"
             f" {r['full_tree_paths']:.2e} | {r['generated_poses']:.0f} |"
             f" {r['verified_poses']:.1f} | {r['candidates']:.1f} | {100 * r['recall']:.1f} % |"
-            f" {100 * r['noisy_recall']:.1f} % |"
+            f" {100 * r['noisy_recall']:.1f} % | {100 * r['well_conditioned']:.0f} % |"
+            f" {100 * r['noisy_recall_well']:.1f} % |"
             f" {r['noisy_p50_ms']:.1f} | {r['incomplete']} |"
         )
     b = result["baseline"]

@@ -14,6 +14,7 @@ from graspose.core.kinematics import EDGE_NAMES, hand_geometry
 from graspose.core.model import (
     Contact,
     Finger,
+    GraspReading,
     Hand,
     Link,
     ObjectModel,
@@ -204,3 +205,16 @@ def pose_equivalent(obj: ObjectModel, a: Pose, b: Pose, eps: float) -> bool:
     pb = world_from_object(obj.vertex_array, b.as_array())
     d = np.linalg.norm(pa[:, None] - pb[None], axis=-1)
     return bool(d.min(axis=1).max() <= eps and d.min(axis=0).max() <= eps)
+
+
+def noisy_reading(rng: np.random.Generator, sc: Scenario, sigma: float) -> GraspReading:
+    """The scenario's reading with Gaussian joint noise ``sigma`` (rad), kept within 3 sigma
+    of the limits (a real encoder reads near its stop, not far past it)."""
+    rows = []
+    for finger, q in zip(sc.hand.fingers, sc.grasp.joint_angles, strict=True):
+        row = []
+        for (lo, hi), value in zip(finger.joint_limits, q, strict=True):
+            v = value + float(rng.normal(0.0, sigma))
+            row.append(min(max(v, lo - 3 * sigma), hi + 3 * sigma))
+        rows.append(tuple(row))
+    return GraspReading(tuple(rows), sc.grasp.torque_flags)
