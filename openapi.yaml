@@ -229,6 +229,94 @@
             "application/problem+json":
               "schema":
                 "$ref": "#/components/schemas/ProblemSchema"
+  "/v1/calibrations":
+    "post":
+      "tags":
+        - "calibration"
+      "summary": "Post Calibrations"
+      "description": "Fingertip force-sensor corrections from a batch of samples (docs/calibration.md)."
+      "operationId": "post_calibrations_v1_calibrations_post"
+      "requestBody":
+        "content":
+          "application/json":
+            "schema":
+              "$ref": "#/components/schemas/CalibrationRequestSchema"
+        "required": true
+      "responses":
+        "200":
+          "description": "Successful Response"
+          "content":
+            "application/json":
+              "schema":
+                "$ref": "#/components/schemas/CalibrationResponseSchema"
+        "400":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
+        "413":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
+        "415":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
+        "422":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
+  "/v1/orientations":
+    "post":
+      "tags":
+        - "calibration"
+      "summary": "Post Orientations"
+      "description": "The object-to-world rotation that best fits corrected contact normals."
+      "operationId": "post_orientations_v1_orientations_post"
+      "requestBody":
+        "content":
+          "application/json":
+            "schema":
+              "$ref": "#/components/schemas/OrientationRequestSchema"
+        "required": true
+      "responses":
+        "200":
+          "description": "Successful Response"
+          "content":
+            "application/json":
+              "schema":
+                "$ref": "#/components/schemas/OrientationResponseSchema"
+        "400":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
+        "413":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
+        "415":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
+        "422":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
   "/v1/hands/{hand_id}":
     "put":
       "tags":
@@ -576,6 +664,213 @@
                 "$ref": "#/components/schemas/ProblemSchema"
 "components":
   "schemas":
+    "CalibrationRequestSchema":
+      "properties":
+        "samples":
+          "items":
+            "$ref": "#/components/schemas/CalibrationSampleSchema"
+          "type": "array"
+          "maxItems": 20000
+          "minItems": 1
+          "title": "Samples"
+        "weight":
+          "anyOf":
+            - "type": "number"
+            - "type": "null"
+          "title": "Weight"
+          "description": "Object weight (N); null: estimated"
+        "method":
+          "type": "string"
+          "enum":
+            - "lm"
+            - "linear"
+            - "iterated"
+          "title": "Method"
+          "default": "lm"
+        "frame":
+          "type": "string"
+          "enum":
+            - "world"
+            - "hand"
+          "title": "Frame"
+          "default": "world"
+        "loss":
+          "type": "string"
+          "enum":
+            - "linear"
+            - "soft_l1"
+            - "huber"
+          "title": "Loss"
+          "default": "linear"
+        "loss_scale":
+          "anyOf":
+            - "type": "number"
+            - "type": "null"
+          "title": "Loss Scale"
+          "description": "Robust loss scale (N)"
+        "tip_masses":
+          "anyOf":
+            - "items":
+                "type": "number"
+              "type": "array"
+              "maxItems": 16
+            - "type": "null"
+          "title": "Tip Masses"
+          "description": "kg"
+        "max_iterations":
+          "anyOf":
+            - "type": "integer"
+              "maximum": 10000.0
+              "minimum": 1.0
+            - "type": "null"
+          "title": "Max Iterations"
+      "additionalProperties": false
+      "type": "object"
+      "required":
+        - "samples"
+      "title": "CalibrationRequestSchema"
+      "description": "``POST /v1/calibrations``: a batch of samples (docs/calibration.md)."
+    "CalibrationResponseSchema":
+      "properties":
+        "corrections":
+          "items":
+            "$ref": "#/components/schemas/CorrectionSchema"
+          "type": "array"
+          "title": "Corrections"
+        "weight":
+          "anyOf":
+            - "type": "number"
+            - "type": "null"
+          "title": "Weight"
+        "residual_rms":
+          "anyOf":
+            - "type": "number"
+            - "type": "null"
+          "title": "Residual Rms"
+        "residuals":
+          "items":
+            "anyOf":
+              - "type": "number"
+              - "type": "null"
+          "type": "array"
+          "title": "Residuals"
+        "standard_errors":
+          "$ref": "#/components/schemas/StandardErrorsSchema"
+        "converged":
+          "type": "boolean"
+          "title": "Converged"
+        "iterations":
+          "type": "integer"
+          "title": "Iterations"
+        "gauge":
+          "type": "string"
+          "title": "Gauge"
+          "description": "How the unobservable common rotation was fixed"
+        "method":
+          "type": "string"
+          "title": "Method"
+        "frame":
+          "type": "string"
+          "title": "Frame"
+        "loss":
+          "type": "string"
+          "title": "Loss"
+        "n_samples":
+          "type": "integer"
+          "title": "N Samples"
+        "observability":
+          "$ref": "#/components/schemas/ObservabilitySchema"
+        "warnings":
+          "items":
+            "type": "string"
+          "type": "array"
+          "title": "Warnings"
+      "type": "object"
+      "required":
+        - "corrections"
+        - "weight"
+        - "residual_rms"
+        - "residuals"
+        - "standard_errors"
+        - "converged"
+        - "iterations"
+        - "gauge"
+        - "method"
+        - "frame"
+        - "loss"
+        - "n_samples"
+        - "observability"
+        - "warnings"
+      "title": "CalibrationResponseSchema"
+      "description": "Per-tip corrections, weight, residuals, uncertainty and observability (null: non-finite)."
+    "CalibrationSampleSchema":
+      "properties":
+        "forces":
+          "anyOf":
+            - "items":
+                "items":
+                  "type": "number"
+                "type": "array"
+                "maxItems": 3
+                "minItems": 3
+                "description": "[x, y, z]"
+              "type": "array"
+              "maxItems": 16
+              "minItems": 1
+            - "type": "null"
+          "title": "Forces"
+        "raw_forces":
+          "anyOf":
+            - "items":
+                "items":
+                  "type": "number"
+                "type": "array"
+                "maxItems": 3
+                "minItems": 3
+                "description": "[x, y, z]"
+              "type": "array"
+              "maxItems": 16
+              "minItems": 1
+            - "type": "null"
+          "title": "Raw Forces"
+        "tip_rotations":
+          "anyOf":
+            - "items":
+                "items":
+                  "items":
+                    "type": "number"
+                  "type": "array"
+                  "maxItems": 3
+                  "minItems": 3
+                  "description": "[x, y, z]"
+                "type": "array"
+                "maxItems": 3
+                "minItems": 3
+                "description": "3x3, row-major"
+              "type": "array"
+              "maxItems": 16
+              "minItems": 1
+            - "type": "null"
+          "title": "Tip Rotations"
+        "hand_rotation":
+          "anyOf":
+            - "items":
+                "items":
+                  "type": "number"
+                "type": "array"
+                "maxItems": 3
+                "minItems": 3
+                "description": "[x, y, z]"
+              "type": "array"
+              "maxItems": 3
+              "minItems": 3
+              "description": "3x3, row-major"
+            - "type": "null"
+          "title": "Hand Rotation"
+      "additionalProperties": false
+      "type": "object"
+      "title": "CalibrationSampleSchema"
+      "description": "One static pose: per tip, the force the object applies to it (N).\n\n``forces`` in each tip's nominal world frame, or ``raw_forces`` in the tip frame plus the\nnominal ``tip_rotations`` (tip to world).  ``hand_rotation``: the arm's hand-to-world\nrotation (required for ``frame: \"hand\"``)."
     "CandidateSchema":
       "properties":
         "object_id":
@@ -643,6 +938,33 @@
         - "kind"
       "title": "ContactSchema"
       "description": "One contact: a vertex on a hand face, or a hand body point on an object edge."
+    "CorrectionSchema":
+      "properties":
+        "quaternion":
+          "items":
+            "type": "number"
+          "type": "array"
+          "title": "Quaternion"
+          "description": "[x, y, z, w], scalar last, w >= 0"
+        "rotation_vector":
+          "items":
+            "type": "number"
+          "type": "array"
+          "title": "Rotation Vector"
+          "description": "rad"
+        "euler_zyx":
+          "items":
+            "type": "number"
+          "type": "array"
+          "title": "Euler Zyx"
+          "description": "[yaw, pitch, roll] (rad), intrinsic Z-Y'-X''"
+      "type": "object"
+      "required":
+        - "quaternion"
+        - "rotation_vector"
+        - "euler_zyx"
+      "title": "CorrectionSchema"
+      "description": "One tip's correction, nominal to true world frame."
     "FingerSchema":
       "properties":
         "name":
@@ -824,6 +1146,30 @@
         - "vertices"
       "title": "ObjectSchema"
       "description": "A simple counter-clockwise polygon in the object's own frame."
+    "ObservabilitySchema":
+      "properties":
+        "condition":
+          "anyOf":
+            - "type": "number"
+            - "type": "null"
+          "title": "Condition"
+        "weakest_direction":
+          "items":
+            "items":
+              "type": "number"
+            "type": "array"
+          "type": "array"
+          "title": "Weakest Direction"
+        "information_ratio":
+          "anyOf":
+            - "type": "number"
+            - "type": "null"
+          "title": "Information Ratio"
+          "description": "null: infinite (no noise)"
+      "type": "object"
+      "required":
+        - "weakest_direction"
+      "title": "ObservabilitySchema"
     "OptionsSchema":
       "properties":
         "joint_noise":
@@ -863,13 +1209,88 @@
         "faces":
           "type": "string"
           "enum":
+            - "auto"
             - "all"
             - "inner"
           "title": "Faces"
-          "default": "all"
+          "default": "auto"
       "additionalProperties": false
       "type": "object"
       "title": "OptionsSchema"
+    "OrientationRequestSchema":
+      "properties":
+        "measured_normals":
+          "items":
+            "items":
+              "type": "number"
+            "type": "array"
+            "maxItems": 3
+            "minItems": 3
+            "description": "[x, y, z]"
+          "type": "array"
+          "maxItems": 1000
+          "minItems": 3
+          "title": "Measured Normals"
+        "model_normals":
+          "items":
+            "items":
+              "type": "number"
+            "type": "array"
+            "maxItems": 3
+            "minItems": 3
+            "description": "[x, y, z]"
+          "type": "array"
+          "maxItems": 1000
+          "minItems": 3
+          "title": "Model Normals"
+      "additionalProperties": false
+      "type": "object"
+      "required":
+        - "measured_normals"
+        - "model_normals"
+      "title": "OrientationRequestSchema"
+      "description": "``POST /v1/orientations``: measured (world) and model (object) normals of K >= 3 faces."
+    "OrientationResponseSchema":
+      "properties":
+        "quaternion":
+          "items":
+            "type": "number"
+          "type": "array"
+          "title": "Quaternion"
+        "rotation_vector":
+          "items":
+            "type": "number"
+          "type": "array"
+          "title": "Rotation Vector"
+        "euler_zyx":
+          "items":
+            "type": "number"
+          "type": "array"
+          "title": "Euler Zyx"
+        "residuals_rad":
+          "items":
+            "type": "number"
+          "type": "array"
+          "title": "Residuals Rad"
+        "rms_rad":
+          "type": "number"
+          "title": "Rms Rad"
+        "converged":
+          "type": "boolean"
+          "title": "Converged"
+        "iterations":
+          "type": "integer"
+          "title": "Iterations"
+      "type": "object"
+      "required":
+        - "quaternion"
+        - "rotation_vector"
+        - "euler_zyx"
+        - "residuals_rad"
+        - "rms_rad"
+        - "converged"
+        - "iterations"
+      "title": "OrientationResponseSchema"
     "PalmSchema":
       "properties":
         "start":
@@ -1168,6 +1589,31 @@
         - "link_contacts"
         - "palm_contact"
       "title": "SimulateResponseSchema"
+    "StandardErrorsSchema":
+      "properties":
+        "rotation_vector":
+          "items":
+            "items":
+              "anyOf":
+                - "type": "number"
+                - "type": "null"
+            "type": "array"
+          "type": "array"
+          "title": "Rotation Vector"
+        "weight":
+          "anyOf":
+            - "type": "number"
+            - "type": "null"
+          "title": "Weight"
+        "sigma":
+          "anyOf":
+            - "type": "number"
+            - "type": "null"
+          "title": "Sigma"
+      "type": "object"
+      "required":
+        - "rotation_vector"
+      "title": "StandardErrorsSchema"
     "StatsSchema":
       "properties":
         "expanded_nodes":

@@ -18,4 +18,5 @@ bash scripts/setup.sh
 .venv/bin/ruff format --check .
 .venv/bin/mypy
 .venv/bin/python scripts/gen_openapi.py --check
+.venv/bin/python scripts/gen_proto.py --check
 .venv/bin/python -m pytest -q "$@"

@@ -18,7 +18,7 @@ def _settings_from_args(args: argparse.Namespace) -> Any:
     from graspose.app.settings import Settings
 
     overrides: dict[str, Any] = {}
-    for name in ("host", "port", "redis_url", "workers", "log_level"):
+    for name in ("host", "port", "grpc_port", "redis_url", "workers", "log_level"):
         value = getattr(args, name, None)
         if value is not None:
             overrides[name] = value
@@ -38,6 +38,10 @@ def run_serve(args: argparse.Namespace) -> int:
         level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s %(message)s"
     )
     app = create_app(settings)
+    if settings.grpc_port is not None:
+        from graspose.grpc import attach_to_app
+
+        attach_to_app(app, settings)
     uvicorn.run(
         app,
         host=settings.host,
@@ -65,11 +69,20 @@ def run_bench_service(args: argparse.Namespace) -> int:
 def _add_serve(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "serve",
-        help="run the REST service",
-        description="Run the REST service. Every flag is also a GRASPOSE_* environment variable.",
+        help="run the REST (and gRPC) service",
+        description=(
+            "Run the REST service, and the gRPC service beside it with --grpc-port. "
+            "Every flag is also a GRASPOSE_* environment variable."
+        ),
     )
     p.add_argument("--host", default=None, help="bind address (GRASPOSE_HOST, 127.0.0.1)")
     p.add_argument("--port", type=int, default=None, help="REST port (GRASPOSE_PORT, 8080)")
+    p.add_argument(
+        "--grpc-port",
+        type=int,
+        default=None,
+        help="also serve gRPC on this port, same host (GRASPOSE_GRPC_PORT; absent: no gRPC)",
+    )
     p.add_argument(
         "--redis-url",
         default=None,

@@ -11,7 +11,7 @@ import dataclasses
 import logging
 import re
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import AsyncIterator, Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,6 +34,7 @@ from graspose.app.metrics import Metrics
 from graspose.app.pool import SolverPool
 from graspose.app.registry import Registry
 from graspose.app.settings import Settings
+from graspose.core.calibration import CalibrationAccumulator, calibrate_dict
 from graspose.core.errors import GrasposeError, InvalidInputError, UnknownResourceError
 from graspose.core.model import (
     Hand,
@@ -44,6 +45,7 @@ from graspose.core.model import (
     hand_from_dict,
     object_from_dict,
 )
+from graspose.core.orientation import fit_orientation_dict
 from graspose.core.simulate import simulate_grasp
 from graspose.wire_json import PoseRequest, parse_pose_request
 from memory_store import (
@@ -118,6 +120,60 @@ def make_store(settings: Settings, metrics: Metrics | None = None) -> PoseMemory
     )
 
 
+@dataclass(frozen=True)
+class StreamEstimate:
+    """One estimate of a calibration stream: the batch response shape plus the stream's counts."""
+
+    result: dict[str, Any]
+    samples_seen: int
+    samples_in_window: int
+    final: bool
+
+
+class CalibrationStream:
+    """A calibration over a stream of samples, in bounded memory (a sliding window).
+
+    ``add`` answers an estimate every ``every`` samples; ``finish`` the final one (reusing the
+    last estimate when no sample came after it).  Each estimate is the batch calibration of the
+    samples in the window (warm-started from the previous estimate), so it equals
+    ``POST /v1/calibrations`` of those samples to the solver's tolerance.
+    """
+
+    def __init__(self, settings: Mapping[str, Any], every: int, window: int) -> None:
+        if "samples" in settings:
+            raise InvalidInputError("config.settings.samples", "samples come as stream messages")
+        self.every = every
+        self._acc = CalibrationAccumulator(settings, window=window)
+        self._last: StreamEstimate | None = None
+
+    @property
+    def window(self) -> int:
+        return self._acc.window
+
+    @property
+    def samples_seen(self) -> int:
+        return self._acc.n_seen
+
+    async def add(self, sample: Mapping[str, Any]) -> StreamEstimate | None:
+        """Validate and keep one sample (errors name ``samples[k]...``, k its running index)."""
+        self._acc.add(sample)
+        if self._acc.n_seen % self.every == 0:
+            return await self._estimate(final=False)
+        return None
+
+    async def finish(self) -> StreamEstimate:
+        last = self._last
+        if last is not None and last.samples_seen == self._acc.n_seen:
+            return dataclasses.replace(last, final=True)
+        return await self._estimate(final=True)
+
+    async def _estimate(self, final: bool) -> StreamEstimate:
+        result = await asyncio.to_thread(self._acc.estimate)
+        est = StreamEstimate(result.to_dict(), self._acc.n_seen, self._acc.n_samples, final)
+        self._last = est
+        return est
+
+
 class PoseService:
     """Answers pose requests from the memory or the solver, exactly either way."""
 
@@ -138,6 +194,7 @@ class PoseService:
         self._flights: dict[str, asyncio.Future[_Outcome]] = {}
         self._resolve_fn = resolve_fn
         self._scales = tuple(settings.memory_scales)
+        self.active_streams = 0
 
     @property
     def resolve_fn(self) -> ResolveFn:
@@ -406,6 +463,39 @@ class PoseService:
             scores=[c.score for c in result.candidates],
             title=title,
         )
+
+    # ------------------------------------------------------------ calibration
+
+    async def calibrate(self, data: Mapping[str, Any]) -> dict[str, Any]:
+        """A batch fingertip calibration (``calibrate_dict``), off the event loop."""
+        return await asyncio.to_thread(calibrate_dict, data)
+
+    async def orient(self, data: Mapping[str, Any]) -> dict[str, Any]:
+        """The object orientation from contact normals (``fit_orientation_dict``)."""
+        return await asyncio.to_thread(fit_orientation_dict, data)
+
+    @contextlib.asynccontextmanager
+    async def calibration_stream(
+        self, settings: Mapping[str, Any], every: int = 0, window: int = 0
+    ) -> AsyncIterator[CalibrationStream]:
+        """A :class:`CalibrationStream`; ``every`` / ``window`` 0 take the settings' values.
+
+        At most ``calibration_max_streams`` are open at once (then
+        :class:`ServiceUnavailableError`); the window is capped at ``calibration_window``.
+        """
+        s = self.settings
+        if self.active_streams >= s.calibration_max_streams:
+            raise ServiceUnavailableError(
+                f"{self.active_streams} calibration streams are open (the most allowed)",
+                retry_after_s=1.0,
+            )
+        size = s.calibration_window if window <= 0 else min(window, s.calibration_window)
+        stream = CalibrationStream(settings, every if every > 0 else s.calibration_every, size)
+        self.active_streams += 1
+        try:
+            yield stream
+        finally:
+            self.active_streams -= 1
 
     # ----------------------------------------------------------------- memory
 

@@ -51,6 +51,29 @@ class Settings(BaseSettings):
     #: Longest a request waits for a free solver worker (then 503).
     queue_timeout_s: Annotated[float, Field(gt=0)] = 10.0
 
+    # calibration
+    #: Most recent samples a calibration stream keeps (its memory bound); a client asks for less.
+    calibration_window: Annotated[int, Field(ge=1, le=20_000)] = 2000
+    #: Default number of samples between two estimates of a calibration stream.
+    calibration_every: Annotated[int, Field(ge=1)] = 10
+    #: Calibration streams open at once (then UNAVAILABLE).
+    calibration_max_streams: Annotated[int, Field(ge=1)] = 16
+
+    # grpc
+    #: gRPC port beside REST (``graspose serve --grpc-port``); absent: no gRPC server.
+    grpc_port: Annotated[int, Field(ge=0, le=65535)] | None = None
+    #: Largest gRPC message, either way (a 20 000-sample batch is about 2 MiB).
+    grpc_max_message_bytes: Annotated[int, Field(ge=1024)] = 4 << 20
+    #: Server keepalive ping interval and how long a ping may go unanswered.
+    grpc_keepalive_time_s: Annotated[float, Field(gt=0)] = 30.0
+    grpc_keepalive_timeout_s: Annotated[float, Field(gt=0)] = 10.0
+    #: Shortest interval between client pings the server tolerates (faster: GOAWAY).
+    grpc_min_client_ping_s: Annotated[float, Field(gt=0)] = 10.0
+    #: Concurrent RPCs (streams included) one server runs (then RESOURCE_EXHAUSTED).
+    grpc_max_concurrent_rpcs: Annotated[int, Field(ge=1)] = 256
+    #: On shutdown, in-flight RPCs and streams get this long to finish.
+    grpc_grace_s: Annotated[float, Field(ge=0)] = 10.0
+
     # http
     max_body_bytes: Annotated[int, Field(ge=1)] = 1 << 20
     access_log: bool = False

@@ -13,10 +13,14 @@ from graspose.rest.deps import MetricsDep, ServiceDep
 from graspose.rest.jsonio import CompactJSONResponse, StrictJSONRoute
 from graspose.rest.problems import PROBLEM_JSON
 from graspose.rest.schemas import (
+    CalibrationRequestSchema,
+    CalibrationResponseSchema,
     HandSchema,
     HealthSchema,
     MemoryClearedSchema,
     ObjectBodySchema,
+    OrientationRequestSchema,
+    OrientationResponseSchema,
     PoseRequestSchema,
     PoseResponseSchema,
     ProblemSchema,
@@ -115,6 +119,35 @@ async def render_poses(body: PoseRequestSchema, service: ServiceDep) -> Response
 async def simulate(body: SimulateRequestSchema, service: ServiceDep) -> CompactJSONResponse:
     """Close the hand on the object at ``pose`` (move-until-contact) and report the reading."""
     return CompactJSONResponse(await service.simulate(body.model_dump(exclude_unset=True)))
+
+
+# ----------------------------------------------------------------- calibration
+
+
+@router.post(
+    "/v1/calibrations",
+    response_model=CalibrationResponseSchema,
+    responses=_BODY_ERRORS,
+    tags=["calibration"],
+)
+async def post_calibrations(
+    body: CalibrationRequestSchema, service: ServiceDep
+) -> CompactJSONResponse:
+    """Fingertip force-sensor corrections from a batch of samples (docs/calibration.md)."""
+    return CompactJSONResponse(await service.calibrate(body.model_dump(exclude_unset=True)))
+
+
+@router.post(
+    "/v1/orientations",
+    response_model=OrientationResponseSchema,
+    responses=_BODY_ERRORS,
+    tags=["calibration"],
+)
+async def post_orientations(
+    body: OrientationRequestSchema, service: ServiceDep
+) -> CompactJSONResponse:
+    """The object-to-world rotation that best fits corrected contact normals."""
+    return CompactJSONResponse(await service.orient(body.model_dump(exclude_unset=True)))
 
 
 # -------------------------------------------------------------------- registry

@@ -13,7 +13,9 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from graspose.core.calibration import MAX_ITERATIONS, MAX_SAMPLES, MAX_TIPS
 from graspose.core.model import MAX_FINGERS, MAX_LINKS_PER_FINGER, MAX_OBJECT_VERTICES
+from graspose.core.orientation import MAX_FACES
 from graspose.wire_json import MAX_OBJECTS
 
 ResourceId = Annotated[
@@ -97,7 +99,7 @@ class OptionsSchema(Strict):
     max_candidates: int = Field(default=100, ge=1, le=1000)
     deadline_ms: float = Field(default=1000.0, ge=1.0, le=60000.0)
     max_nodes: int = Field(default=2_000_000, ge=1, le=100_000_000)
-    faces: Literal["all", "inner"] = "all"
+    faces: Literal["auto", "all", "inner"] = "auto"
 
 
 # ---------------------------------------------------------------------- requests
@@ -120,6 +122,45 @@ class PoseRequestSchema(Strict):
     link_contacts: list[list[Flag]] | None = Field(default=None, max_length=MAX_FINGERS)
     palm_contact: bool | None = None
     options: OptionsSchema | None = None
+
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3, description="[x, y, z]")]
+Matrix3 = Annotated[list[Vec3], Field(min_length=3, max_length=3, description="3x3, row-major")]
+MaybeFloat = float | None
+
+
+class CalibrationSampleSchema(Strict):
+    """One static pose: per tip, the force the object applies to it (N).
+
+    ``forces`` in each tip's nominal world frame, or ``raw_forces`` in the tip frame plus the
+    nominal ``tip_rotations`` (tip to world).  ``hand_rotation``: the arm's hand-to-world
+    rotation (required for ``frame: "hand"``).
+    """
+
+    forces: list[Vec3] | None = Field(default=None, min_length=1, max_length=MAX_TIPS)
+    raw_forces: list[Vec3] | None = Field(default=None, min_length=1, max_length=MAX_TIPS)
+    tip_rotations: list[Matrix3] | None = Field(default=None, min_length=1, max_length=MAX_TIPS)
+    hand_rotation: Matrix3 | None = None
+
+
+class CalibrationRequestSchema(Strict):
+    """``POST /v1/calibrations``: a batch of samples (docs/calibration.md)."""
+
+    samples: list[CalibrationSampleSchema] = Field(min_length=1, max_length=MAX_SAMPLES)
+    weight: float | None = Field(default=None, description="Object weight (N); null: estimated")
+    method: Literal["lm", "linear", "iterated"] = "lm"
+    frame: Literal["world", "hand"] = "world"
+    loss: Literal["linear", "soft_l1", "huber"] = "linear"
+    loss_scale: float | None = Field(default=None, description="Robust loss scale (N)")
+    tip_masses: list[float] | None = Field(default=None, max_length=MAX_TIPS, description="kg")
+    max_iterations: int | None = Field(default=None, ge=1, le=MAX_ITERATIONS)
+
+
+class OrientationRequestSchema(Strict):
+    """``POST /v1/orientations``: measured (world) and model (object) normals of K >= 3 faces."""
+
+    measured_normals: list[Vec3] = Field(min_length=3, max_length=MAX_FACES)
+    model_normals: list[Vec3] = Field(min_length=3, max_length=MAX_FACES)
 
 
 class SimulateRequestSchema(Strict):
@@ -183,6 +224,55 @@ class SimulateResponseSchema(BaseModel):
     contacts: list[ContactSchema]
     link_contacts: list[list[bool]]
     palm_contact: bool
+
+
+class CorrectionSchema(BaseModel):
+    """One tip's correction, nominal to true world frame."""
+
+    quaternion: list[float] = Field(description="[x, y, z, w], scalar last, w >= 0")
+    rotation_vector: list[float] = Field(description="rad")
+    euler_zyx: list[float] = Field(description="[yaw, pitch, roll] (rad), intrinsic Z-Y'-X''")
+
+
+class StandardErrorsSchema(BaseModel):
+    rotation_vector: list[list[MaybeFloat]]
+    weight: MaybeFloat = None
+    sigma: MaybeFloat = None
+
+
+class ObservabilitySchema(BaseModel):
+    condition: MaybeFloat = None
+    weakest_direction: list[list[float]]
+    information_ratio: MaybeFloat = Field(default=None, description="null: infinite (no noise)")
+
+
+class CalibrationResponseSchema(BaseModel):
+    """Per-tip corrections, weight, residuals, uncertainty and observability (null: non-finite)."""
+
+    corrections: list[CorrectionSchema]
+    weight: MaybeFloat
+    residual_rms: MaybeFloat
+    residuals: list[MaybeFloat]
+    standard_errors: StandardErrorsSchema
+    converged: bool
+    iterations: int
+    gauge: str = Field(description="How the unobservable common rotation was fixed")
+    method: str
+    frame: str
+    loss: str
+    n_samples: int
+    observability: ObservabilitySchema
+    warnings: list[str]
+
+
+class OrientationResponseSchema(BaseModel):
+    quaternion: list[float]
+    rotation_vector: list[float]
+    euler_zyx: list[float]
+    residuals_rad: list[float]
+    rms_rad: float
+    converged: bool
+    iterations: int
 
 
 class RegisteredHandSchema(HandSchema):

@@ -1,0 +1,253 @@
+"""The gRPC wire format: proto messages <-> the JSON contract's dictionaries.
+
+The one conversion module of gRPC.  Requests become the same dictionaries REST hands to the
+application layer (so validation, and its field names, are shared); the application layer's
+response dictionaries become messages.  Nothing is validated here beyond what the message
+types already guarantee: a malformed value is passed on, in its wire shape, to the layer whose
+rules reject it naming the field (e.g. a ``Matrix3`` without 9 values stays a flat list, and the
+calibration core rejects ``samples[k].hand_rotation``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+from graspose.grpc.gen import calibration_pb2 as cpb
+from graspose.grpc.gen import poses_pb2 as ppb
+
+_FLAG_IN: dict[int, bool | None] = {
+    ppb.FLAG_UNKNOWN: None,
+    ppb.FLAG_TRUE: True,
+    ppb.FLAG_FALSE: False,
+}
+_OPTION_FIELDS = ("joint_noise", "mode", "max_candidates", "deadline_ms", "max_nodes", "faces")
+_CONTACT_FIELDS = ("vertex", "finger", "link", "face", "end", "edge")
+_STATS_FIELDS = (
+    "expanded_nodes",
+    "expanded_paths",
+    "generated_poses",
+    "verified_poses",
+    "full_tree_paths",
+    "solve_ms",
+    "hypotheses",
+)
+
+
+# ----------------------------------------------------------------------- poses in
+
+
+def _point(p: ppb.Point) -> list[float]:
+    return [p.x, p.y]
+
+
+def flag_to_json(flag: int) -> bool | None:
+    """A :class:`Flag` as the contract's ``true`` / ``false`` / ``null``."""
+    return _FLAG_IN.get(flag)
+
+
+def hand_to_dict(hand: ppb.Hand) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if hand.HasField("palm"):
+        palm = hand.palm
+        out["palm"] = {
+            "start": _point(palm.start),
+            "end": _point(palm.end),
+            "width": palm.width,
+        }
+    out["fingers"] = [
+        {
+            "name": f.name,
+            "base": _point(f.base),
+            "base_angle": f.base_angle,
+            "flex": f.flex,
+            "links": [{"length": k.length, "width": k.width} for k in f.links],
+            "joint_limits": [[j.lo, j.hi] for j in f.joint_limits],
+        }
+        for f in hand.fingers
+    ]
+    return out
+
+
+def object_to_dict(obj: ppb.ObjectModel) -> dict[str, Any]:
+    out: dict[str, Any] = {"vertices": [_point(v) for v in obj.vertices]}
+    if obj.id:
+        out["id"] = obj.id
+    return out
+
+
+def options_to_dict(options: ppb.Options) -> dict[str, Any]:
+    return {name: getattr(options, name) for name in _OPTION_FIELDS if options.HasField(name)}
+
+
+def pose_request_to_dict(msg: ppb.PoseRequest) -> dict[str, Any]:
+    """A ``PoseRequest`` in the shape of the ``POST /v1/poses`` body."""
+    out: dict[str, Any] = {}
+    source = msg.WhichOneof("hand_source")
+    if source == "hand":
+        out["hand"] = hand_to_dict(msg.hand)
+    elif source == "hand_id":
+        out["hand_id"] = msg.hand_id
+    if msg.objects:
+        out["objects"] = [object_to_dict(o) for o in msg.objects]
+    if msg.object_ids:
+        out["object_ids"] = list(msg.object_ids)
+    out["joint_angles"] = [list(f.angles) for f in msg.joint_angles]
+    out["torque_flags"] = [[flag_to_json(x) for x in f.flags] for f in msg.torque_flags]
+    if msg.link_contacts:
+        out["link_contacts"] = [[flag_to_json(x) for x in f.flags] for f in msg.link_contacts]
+    out["palm_contact"] = flag_to_json(msg.palm_contact)
+    if msg.HasField("options"):
+        out["options"] = options_to_dict(msg.options)
+    return out
+
+
+# ---------------------------------------------------------------------- poses out
+
+
+def contact_from_dict(data: Mapping[str, Any]) -> ppb.Contact:
+    msg = ppb.Contact(kind=data["kind"])
+    for name in _CONTACT_FIELDS:
+        value = data.get(name)
+        if value is not None:
+            setattr(msg, name, value)
+    return msg
+
+
+def pose_response_from_dict(data: Mapping[str, Any]) -> ppb.PoseResponse:
+    """The ``POST /v1/poses`` response dictionary (``result_to_dict``) as a message."""
+    stats = data["stats"]
+    return ppb.PoseResponse(
+        candidates=[
+            ppb.Candidate(
+                object_id=c["object_id"],
+                pose=ppb.Pose(x=c["pose"]["x"], y=c["pose"]["y"], theta=c["pose"]["theta"]),
+                score=c["score"],
+                contacts=[contact_from_dict(k) for k in c["contacts"]],
+            )
+            for c in data["candidates"]
+        ],
+        ambiguous=data["ambiguous"],
+        source=data["source"],
+        complete=data["complete"],
+        stats=ppb.Stats(**{k: stats[k] for k in _STATS_FIELDS if k in stats}),
+        warnings=list(data.get("warnings") or []),
+    )
+
+
+# ----------------------------------------------------------------- calibration in
+
+
+def _vec(v: cpb.Vec3) -> list[float]:
+    return [v.x, v.y, v.z]
+
+
+def matrix_to_list(m: cpb.Matrix3) -> Any:
+    """Row-major 9 values as a 3x3 list; any other count stays flat (and is refused later)."""
+    values = list(m.values)
+    if len(values) == 9:
+        return [values[0:3], values[3:6], values[6:9]]
+    return values
+
+
+def settings_to_dict(msg: cpb.CalibrationSettings) -> dict[str, Any]:
+    """Calibration settings in the request's JSON shape (absent fields: the defaults)."""
+    out: dict[str, Any] = {}
+    for name in ("weight", "method", "frame", "loss", "loss_scale", "max_iterations"):
+        if msg.HasField(name):
+            out[name] = getattr(msg, name)
+    if msg.tip_masses:
+        out["tip_masses"] = list(msg.tip_masses)
+    return out
+
+
+def sample_to_dict(msg: cpb.Sample) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if msg.forces:
+        out["forces"] = [_vec(v) for v in msg.forces]
+    if msg.raw_forces:
+        out["raw_forces"] = [_vec(v) for v in msg.raw_forces]
+    if msg.tip_rotations:
+        out["tip_rotations"] = [matrix_to_list(m) for m in msg.tip_rotations]
+    if msg.HasField("hand_rotation"):
+        out["hand_rotation"] = matrix_to_list(msg.hand_rotation)
+    return out
+
+
+def calibration_request_to_dict(msg: cpb.CalibrationRequest) -> dict[str, Any]:
+    """A ``CalibrationRequest`` in the shape of the ``POST /v1/calibrations`` body."""
+    out = settings_to_dict(msg.settings)
+    out["samples"] = [sample_to_dict(s) for s in msg.samples]
+    return out
+
+
+def orientation_request_to_dict(msg: cpb.OrientationRequest) -> dict[str, Any]:
+    return {
+        "measured_normals": [_vec(v) for v in msg.measured_normals],
+        "model_normals": [_vec(v) for v in msg.model_normals],
+    }
+
+
+# ---------------------------------------------------------------- calibration out
+
+
+def _nan(value: float | None) -> float:
+    return math.nan if value is None else float(value)
+
+
+def _vecs(rows: Iterable[Sequence[float | None]]) -> list[cpb.Vec3]:
+    return [cpb.Vec3(x=_nan(r[0]), y=_nan(r[1]), z=_nan(r[2])) for r in rows]
+
+
+def _optional(msg: Any, name: str, value: float | None) -> None:
+    if value is not None:
+        setattr(msg, name, value)
+
+
+def calibration_result_from_dict(data: Mapping[str, Any]) -> cpb.CalibrationResult:
+    """``CalibrationResult.to_dict()`` as a message (JSON null: absent, or NaN in a list)."""
+    se = data["standard_errors"]
+    obs = data["observability"]
+    errors = cpb.StandardErrors(rotation_vector=_vecs(se["rotation_vector"]))
+    _optional(errors, "weight", se.get("weight"))
+    _optional(errors, "sigma", se.get("sigma"))
+    observability = cpb.Observability(weakest_direction=_vecs(obs["weakest_direction"]))
+    _optional(observability, "condition", obs.get("condition"))
+    _optional(observability, "information_ratio", obs.get("information_ratio"))
+    msg = cpb.CalibrationResult(
+        corrections=[
+            cpb.Correction(
+                quaternion=c["quaternion"],
+                rotation_vector=c["rotation_vector"],
+                euler_zyx=c["euler_zyx"],
+            )
+            for c in data["corrections"]
+        ],
+        residuals=[_nan(r) for r in data["residuals"]],
+        standard_errors=errors,
+        converged=data["converged"],
+        iterations=data["iterations"],
+        gauge=data["gauge"],
+        method=data["method"],
+        frame=data["frame"],
+        loss=data["loss"],
+        n_samples=data["n_samples"],
+        observability=observability,
+        warnings=list(data["warnings"]),
+    )
+    _optional(msg, "weight", data.get("weight"))
+    _optional(msg, "residual_rms", data.get("residual_rms"))
+    return msg
+
+
+def orientation_result_from_dict(data: Mapping[str, Any]) -> cpb.OrientationResult:
+    return cpb.OrientationResult(
+        quaternion=data["quaternion"],
+        rotation_vector=data["rotation_vector"],
+        euler_zyx=data["euler_zyx"],
+        residuals_rad=data["residuals_rad"],
+        rms_rad=data["rms_rad"],
+        converged=data["converged"],
+        iterations=data["iterations"],
+    )

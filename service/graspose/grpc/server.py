@@ -1,0 +1,130 @@
+"""The gRPC server: ``create_server(address, service) -> (server, port)`` and REST's sidecar.
+
+A ``grpc.aio`` server on the running event loop, with the pose and calibration services,
+``grpc.health.v1`` health and server reflection, and deliberate message-size and keepalive
+limits (:func:`server_options`).  :func:`attach_to_app` runs one beside the REST app on the same
+event loop and the same :class:`~graspose.app.service.PoseService` (what
+``graspose serve --grpc-port`` does): it starts after the app's startup and stops, draining
+in-flight calls and streams for ``grpc_grace_s``, before the app's shutdown closes the pool.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+import grpc
+from grpc_health.v1 import health, health_pb2, health_pb2_grpc
+from grpc_reflection.v1alpha import reflection
+
+from graspose.app.service import PoseService
+from graspose.app.settings import Settings
+from graspose.grpc.gen import calibration_pb2, poses_pb2
+from graspose.grpc.gen import calibration_pb2_grpc as cpb_grpc
+from graspose.grpc.gen import poses_pb2_grpc as ppb_grpc
+from graspose.grpc.servicers import CalibrationServicer, PoseServicer
+
+log = logging.getLogger("graspose.grpc")
+
+POSE_SERVICE = poses_pb2.DESCRIPTOR.services_by_name["PoseService"].full_name
+CALIBRATION_SERVICE = calibration_pb2.DESCRIPTOR.services_by_name["CalibrationService"].full_name
+SERVICES = (POSE_SERVICE, CALIBRATION_SERVICE)
+
+
+def server_options(settings: Settings) -> list[tuple[str, int]]:
+    """Channel arguments of the server, each chosen (not left to the library's defaults)."""
+    ms = 1000.0
+    return [
+        ("grpc.max_receive_message_length", settings.grpc_max_message_bytes),
+        ("grpc.max_send_message_length", settings.grpc_max_message_bytes),
+        # Ping idle clients so dead connections (a robot cell powered off) are noticed.
+        ("grpc.keepalive_time_ms", int(settings.grpc_keepalive_time_s * ms)),
+        ("grpc.keepalive_timeout_ms", int(settings.grpc_keepalive_timeout_s * ms)),
+        ("grpc.keepalive_permit_without_calls", 1),
+        # Clients may ping (also without calls), but not more often than this.
+        ("grpc.http2.min_ping_interval_without_data_ms", int(settings.grpc_min_client_ping_s * ms)),
+        ("grpc.http2.max_ping_strikes", 2),
+        ("grpc.http2.max_pings_without_data", 0),
+        ("grpc.so_reuseport", 0),
+    ]
+
+
+class GrpcServer:
+    """A started-or-not ``grpc.aio`` server with its health servicer."""
+
+    def __init__(self, server: Any, port: int, health_servicer: Any) -> None:
+        self.server = server
+        self.port = port
+        self.health = health_servicer
+
+    async def start(self) -> None:
+        await self.server.start()
+
+    async def stop(self, grace_s: float) -> None:
+        """Report NOT_SERVING, refuse new calls, let running ones finish for ``grace_s``."""
+        await self.health.enter_graceful_shutdown()
+        await self.server.stop(grace_s)
+
+
+def create_server(
+    address: str, service: PoseService, settings: Settings | None = None
+) -> tuple[GrpcServer, int]:
+    """A gRPC server (not started) bound to ``address`` (``host:0``: a free port) and its port.
+
+    Call it with the event loop running; ``await server.start()``, later
+    ``await server.stop(grace_s)``.
+    """
+    settings = settings or service.settings
+    server = grpc.aio.server(
+        options=server_options(settings),
+        maximum_concurrent_rpcs=settings.grpc_max_concurrent_rpcs,
+    )
+    ppb_grpc.add_PoseServiceServicer_to_server(  # type: ignore[no-untyped-call]
+        PoseServicer(service), server
+    )
+    cpb_grpc.add_CalibrationServiceServicer_to_server(  # type: ignore[no-untyped-call]
+        CalibrationServicer(service), server
+    )
+    health_servicer = health.aio.HealthServicer()
+    health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
+    reflection.enable_server_reflection(
+        (*SERVICES, health.SERVICE_NAME, reflection.SERVICE_NAME), server
+    )
+    port = server.add_insecure_port(address)
+    if port == 0:
+        raise OSError(f"cannot bind the gRPC server to {address}")
+    wrapped = GrpcServer(server, port, health_servicer)
+    return wrapped, port
+
+
+async def set_serving(server: GrpcServer) -> None:
+    """Mark the whole server and each service SERVING."""
+    for name in ("", *SERVICES):
+        await server.health.set(name, health_pb2.HealthCheckResponse.SERVING)
+
+
+def attach_to_app(app: Any, settings: Settings) -> None:
+    """Run a gRPC server on ``settings.grpc_port`` inside the REST app's lifespan.
+
+    The port actually bound is ``app.state.grpc_port`` once the app has started.
+    """
+    inner = app.router.lifespan_context
+
+    @asynccontextmanager
+    async def lifespan(a: Any) -> AsyncIterator[Any]:
+        async with inner(a) as state:
+            address = f"{settings.host}:{settings.grpc_port}"
+            server, port = create_server(address, a.state.service, settings)
+            await server.start()
+            await set_serving(server)
+            a.state.grpc_port = port
+            log.info("gRPC listening on %s:%d", settings.host, port)
+            try:
+                yield state
+            finally:
+                await server.stop(settings.grpc_grace_s)
+                log.info("gRPC stopped")
+
+    app.router.lifespan_context = lifespan

@@ -1,0 +1,192 @@
+"""The gRPC servicers: unpack (``convert``), call :class:`PoseService` (as REST does), pack.
+
+Errors are translated once, here, to status codes: invalid input is ``INVALID_ARGUMENT``
+with the failing field (in the contract's notation) in the trailing metadata key
+``graspose-field`` and at the start of the details; an unknown id is ``NOT_FOUND``; a busy or
+broken dependency ``UNAVAILABLE``; a solver past its deadline ``DEADLINE_EXCEEDED``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import AsyncIterator, Awaitable, Callable
+from typing import Any, NoReturn, TypeVar
+
+import grpc
+
+from graspose.app.errors import (
+    NotAvailableError,
+    RegistryLimitError,
+    ServiceUnavailableError,
+    SolverTimeoutError,
+    UnknownReferenceError,
+)
+from graspose.app.service import PoseService, StreamEstimate
+from graspose.core.errors import GrasposeError, InvalidInputError, UnknownResourceError
+from graspose.grpc import convert
+from graspose.grpc.gen import calibration_pb2 as cpb
+from graspose.grpc.gen import calibration_pb2_grpc as cpb_grpc
+from graspose.grpc.gen import poses_pb2 as ppb
+from graspose.grpc.gen import poses_pb2_grpc as ppb_grpc
+from graspose.wire_json import result_to_dict
+
+log = logging.getLogger("graspose.grpc")
+
+FIELD_KEY = "graspose-field"
+#: Time kept back from the call's deadline for packing and sending the answer.
+DEADLINE_MARGIN_MS = 20.0
+#: How long a failed stream keeps reading the client's remaining messages (see :func:`drain`).
+DRAIN_LIMIT_S = 1.0
+
+T = TypeVar("T")
+Context = Any  # grpc.aio.ServicerContext (grpc ships no type information)
+Metadata = tuple[tuple[str, str], ...]
+
+
+def status_for(exc: BaseException) -> tuple[Any, str, Metadata]:
+    """The status code, details and trailing metadata that ``exc`` means."""
+    if isinstance(exc, InvalidInputError):
+        return grpc.StatusCode.INVALID_ARGUMENT, str(exc), ((FIELD_KEY, exc.field),)
+    if isinstance(exc, UnknownResourceError):
+        meta = ((FIELD_KEY, exc.field),) if isinstance(exc, UnknownReferenceError) else ()
+        return grpc.StatusCode.NOT_FOUND, str(exc), meta
+    codes = (
+        (ServiceUnavailableError, grpc.StatusCode.UNAVAILABLE),
+        (SolverTimeoutError, grpc.StatusCode.DEADLINE_EXCEEDED),
+        (RegistryLimitError, grpc.StatusCode.RESOURCE_EXHAUSTED),
+        (NotAvailableError, grpc.StatusCode.UNIMPLEMENTED),
+        (GrasposeError, grpc.StatusCode.FAILED_PRECONDITION),
+    )
+    for cls, code in codes:
+        if isinstance(exc, cls):
+            return code, str(exc), ()
+    log.error("unhandled error in a gRPC call", exc_info=exc)
+    return grpc.StatusCode.INTERNAL, f"an internal error occurred ({type(exc).__name__})", ()
+
+
+async def abort_for(context: Context, exc: BaseException) -> NoReturn:
+    """End a unary call with the status that ``exc`` means."""
+    code, details, meta = status_for(exc)
+    await context.abort(code, details, trailing_metadata=meta)
+    raise AssertionError("unreachable")  # context.abort always raises
+
+
+async def drain(messages: AsyncIterator[Any], limit_s: float) -> None:
+    """Read (and drop) what the client still sends, for at most ``limit_s``.
+
+    Ending a bidirectional call while the client is still writing races, in grpc.aio
+    clients, with their writes: the client may then see INTERNAL instead of the status sent
+    (grpc/grpc#36066).  A client that half-closes soon gets the real status.
+    """
+
+    async def consume() -> None:
+        async for _ in messages:
+            pass
+
+    with contextlib.suppress(Exception, TimeoutError):
+        await asyncio.wait_for(consume(), limit_s)
+
+
+async def guarded(context: Context, call: Callable[[], Awaitable[T]]) -> T:
+    """Run ``call``; translate the application layer's errors to a status."""
+    try:
+        return await call()
+    except Exception as exc:
+        if _is_abort(exc):
+            raise
+        await abort_for(context, exc)
+
+
+def _is_abort(exc: BaseException) -> bool:
+    """``context.abort`` raised it: let it through."""
+    return isinstance(exc, grpc.aio.AbortError)
+
+
+def cap_deadline(body: dict[str, Any], context: Context) -> None:
+    """Let the solver stop (``complete: false``) before the call's own gRPC deadline."""
+    remaining = context.time_remaining()
+    if remaining is None:
+        return
+    options = body.setdefault("options", {})
+    given = options.get("deadline_ms", 1000.0)
+    if not isinstance(given, float | int) or not 1.0 <= given <= 60_000.0:
+        return  # invalid: the options' validation names it
+    limit = remaining * 1000.0 - DEADLINE_MARGIN_MS
+    if limit < given:
+        options["deadline_ms"] = max(1.0, limit)
+
+
+class PoseServicer(ppb_grpc.PoseServiceServicer):
+    def __init__(self, service: PoseService) -> None:
+        self.service = service
+
+    async def SolvePoses(  # noqa: N802
+        self, request: ppb.PoseRequest, context: Context
+    ) -> ppb.PoseResponse:
+        body = convert.pose_request_to_dict(request)
+        cap_deadline(body, context)
+
+        async def run() -> dict[str, Any]:
+            _req, result = await self.service.poses(body)
+            return result_to_dict(result)
+
+        return convert.pose_response_from_dict(await guarded(context, run))
+
+
+def _estimate_message(est: StreamEstimate) -> cpb.CalibrationEstimate:
+    return cpb.CalibrationEstimate(
+        result=convert.calibration_result_from_dict(est.result),
+        samples_seen=est.samples_seen,
+        samples_in_window=est.samples_in_window,
+        final=est.final,
+    )
+
+
+class CalibrationServicer(cpb_grpc.CalibrationServiceServicer):
+    def __init__(self, service: PoseService) -> None:
+        self.service = service
+
+    async def Calibrate(  # noqa: N802
+        self, request: cpb.CalibrationRequest, context: Context
+    ) -> cpb.CalibrationResult:
+        body = convert.calibration_request_to_dict(request)
+        data = await guarded(context, lambda: self.service.calibrate(body))
+        return convert.calibration_result_from_dict(data)
+
+    async def FitOrientation(  # noqa: N802
+        self, request: cpb.OrientationRequest, context: Context
+    ) -> cpb.OrientationResult:
+        body = convert.orientation_request_to_dict(request)
+        data = await guarded(context, lambda: self.service.orient(body))
+        return convert.orientation_result_from_dict(data)
+
+    async def StreamCalibration(  # noqa: N802
+        self, request_iterator: AsyncIterator[cpb.CalibrationStreamRequest], context: Context
+    ) -> AsyncIterator[cpb.CalibrationEstimate]:
+        messages = aiter(request_iterator)
+        try:
+            first = await anext(messages, None)
+            if first is None or first.WhichOneof("kind") != "config":
+                raise InvalidInputError("config", "the stream must start with a config message")
+            config = first.config
+            settings = convert.settings_to_dict(config.settings)
+            async with self.service.calibration_stream(
+                settings, config.every, config.window
+            ) as stream:
+                async for msg in messages:
+                    if msg.WhichOneof("kind") != "sample":
+                        raise InvalidInputError(
+                            f"samples[{stream.samples_seen}]",
+                            "only the first message may be a config; send samples",
+                        )
+                    est = await stream.add(convert.sample_to_dict(msg.sample))
+                    if est is not None:
+                        yield _estimate_message(est)
+                yield _estimate_message(await stream.finish())
+        except Exception as exc:
+            if _is_abort(exc):
+                raise
+            await drain(messages, DRAIN_LIMIT_S)
+            await abort_for(context, exc)
