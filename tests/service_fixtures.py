@@ -54,6 +54,7 @@ def pose_request(
         "objects": objects if objects is not None else [obj],
         "joint_angles": [list(r) for r in grasp.joint_angles],
         "torque_flags": [list(r) for r in grasp.torque_flags],
+        "options": {"mode": "memory"},  # the service tests exercise the on-demand memory
     }
     body.update(extra)
     return body

@@ -132,7 +132,6 @@ OPTION_CASES = [
     ({"joint_noise": -0.1}, "options.joint_noise"),
     ({"joint_noise": math.nan}, "options.joint_noise"),
     ({"mode": "fast"}, "options.mode"),
-    ({"mode": "interpolate"}, "options.mode"),
     ({"max_candidates": 0}, "options.max_candidates"),
     ({"max_candidates": 1.5}, "options.max_candidates"),
     ({"deadline_ms": 0}, "options.deadline_ms"),

@@ -82,11 +82,38 @@ def error_dict(exc: Exception, line: int | None = None) -> dict[str, Any]:
     return out
 
 
-def solve_request(data: Any) -> dict[str, Any]:
-    """Validate one request body and answer it with the solver (the contract's response)."""
+def solve_request(data: Any, memory_file: str | None = None) -> dict[str, Any]:
+    """Validate one request body and answer it (the contract's response).
+
+    ``exact`` and ``memory`` are answered by the search (the CLI keeps no memory between
+    runs); ``precomputed`` and ``interpolate`` need an object-space memory file.
+    """
     request = parse_pose_request(data)
+    mode = request.options.mode
+    if mode in ("precomputed", "interpolate"):
+        if memory_file is None:
+            raise InvalidInputError(
+                "options.mode", "needs an object-space memory: graspose solve --memory FILE", mode
+            )
+        from graspose.core.interpolation import build_interpolation, interpolate_answer
+        from graspose.core.precomputed import ObjectSpaceMemory, precomputed_answer
+
+        memory = _load_memory(memory_file, ObjectSpaceMemory.load)
+        args = (request.hand, request.objects, request.reading, request.options)
+        if mode == "precomputed":
+            return result_to_dict(precomputed_answer(memory, *args))
+        return result_to_dict(interpolate_answer(build_interpolation(memory), *args))
     result = solve(request.hand, request.objects, request.reading, request.options)
     return result_to_dict(result)
+
+
+_MEMORIES: dict[str, Any] = {}
+
+
+def _load_memory(path: str, loader: Any) -> Any:
+    if path not in _MEMORIES:
+        _MEMORIES[path] = loader(path)
+    return _MEMORIES[path]
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
@@ -97,7 +124,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
             failed += 1
             continue
         try:
-            out = solve_request(data)
+            out = solve_request(data, args.memory)
         except GrasposeError as exc:
             print(json.dumps({"error": error_dict(exc, line)}))
             failed += 1
@@ -234,6 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("file", help="request file, or - for standard input")
     p.add_argument("--indent", type=int, default=0, help="pretty-print (breaks JSON Lines)")
+    p.add_argument("--memory", help="object-space memory file for mode precomputed/interpolate")
     p.set_defaults(func=cmd_solve)
 
     p = sub.add_parser("simulate", help="simulate a grasp: hand + object + pose -> request body")
@@ -266,10 +294,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_bench_solver)
 
     from graspose.calib_cli import add_calib_commands
+    from graspose.memory_cli import add_memory_commands
     from graspose.serve_cli import add_service_commands
 
     add_service_commands(sub, bench_sub)
     add_calib_commands(sub)
+    add_memory_commands(sub)
     return parser
 
 

@@ -99,7 +99,7 @@ def make_request(
         "objects": [part],
         "joint_angles": angles,
         "torque_flags": [list(r) for r in g.torque_flags],
-        "options": {"joint_noise": noise, "deadline_ms": 2000},
+        "options": {"joint_noise": noise, "deadline_ms": 2000, "mode": "memory"},
     }
 
 

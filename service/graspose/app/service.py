@@ -36,6 +36,7 @@ from graspose.app.registry import Registry
 from graspose.app.settings import Settings
 from graspose.core.calibration import CalibrationAccumulator, calibrate_dict
 from graspose.core.errors import GrasposeError, InvalidInputError, UnknownResourceError
+from graspose.core.interpolation import build_interpolation, interpolate_answer
 from graspose.core.model import (
     Hand,
     ObjectModel,
@@ -46,6 +47,7 @@ from graspose.core.model import (
     object_from_dict,
 )
 from graspose.core.orientation import fit_orientation_dict
+from graspose.core.precomputed import ObjectSpaceMemory, precomputed_answer
 from graspose.core.simulate import simulate_grasp
 from graspose.wire_json import PoseRequest, parse_pose_request
 from memory_store import (
@@ -195,6 +197,8 @@ class PoseService:
         self._resolve_fn = resolve_fn
         self._scales = tuple(settings.memory_scales)
         self.active_streams = 0
+        self.precomputed = [ObjectSpaceMemory.load(p) for p in settings.precomputed_memories]
+        self.interpolators = [build_interpolation(m) for m in self.precomputed]
 
     @property
     def resolve_fn(self) -> ResolveFn:
@@ -237,14 +241,46 @@ class PoseService:
         return req, await self.solve_request(req)
 
     async def solve_request(self, req: PoseRequest) -> SolveResult:
-        """The answer to a validated request: a memory hit re-solved exactly, or a fresh solve."""
-        if not self.settings.memory_enabled:
+        """The answer to a validated request, by ``options.mode``.
+
+        ``exact`` searches; ``memory`` answers a hit in the on-demand memory (re-solved
+        exactly) or searches and stores; ``precomputed`` and ``interpolate`` answer from a
+        loaded object-space memory.  Every answer is verified against the query's hand shape.
+        """
+        mode = req.options.mode
+        if mode in ("precomputed", "interpolate"):
+            return await self._object_space_answer(req)
+        if mode == "exact" or not self.settings.memory_enabled:
             return await self._run_solver(req)
         key = memory_key(req, self._scales)
         hit = await self._lookup(req, key, count=True)
         if hit is not None:
             return hit
         return await self._miss(req, key)
+
+    async def _object_space_answer(self, req: PoseRequest) -> SolveResult:
+        index = next((i for i, m in enumerate(self.precomputed) if m.hand == req.hand), None)
+        if index is None:
+            raise InvalidInputError(
+                "options.mode", "no precomputed memory is loaded for this hand", req.options.mode
+            )
+        if req.options.mode == "precomputed":
+            return await asyncio.to_thread(
+                precomputed_answer,
+                self.precomputed[index],
+                req.hand,
+                req.objects,
+                req.reading,
+                req.options,
+            )
+        return await asyncio.to_thread(
+            interpolate_answer,
+            self.interpolators[index],
+            req.hand,
+            req.objects,
+            req.reading,
+            req.options,
+        )
 
     def resolve_entry(self, req: PoseRequest, entries: list[tuple[str, Triple]]) -> SolveResult:
         """Re-solve stored triples for the request's joint angles (inline: microseconds)."""

@@ -133,7 +133,7 @@ class GraspReading:
 
 SolveMode = Literal["exact", "memory", "precomputed", "interpolate"]
 #: Modes the contract names that this version cannot answer yet.
-UNAVAILABLE_MODES = frozenset({"precomputed", "interpolate"})
+UNAVAILABLE_MODES: frozenset[str] = frozenset()
 FaceSet = Literal["auto", "all", "inner"]
 
 

@@ -1,0 +1,219 @@
+"""``graspose memory build|query`` and ``graspose experiments memory``.
+
+Wire it into the main parser with :func:`add_memory_commands`; every leaf command stores its
+handler as ``func`` (``args.func(args) -> int``, the process exit code).
+
+- ``memory build``: tessellate the object's pose space over the hand's workspace, simulate a
+  grasp at every pose and write the object-space memory (JSON lines) to ``--out``; resumable
+  with ``--resume`` (completed chunks are kept and skipped).  A text progress bar goes to
+  stderr; time, entries and size are printed at the end.
+- ``memory query FILE --memory MEM``: answer a ``POST /v1/poses`` body from a built memory
+  (``options.mode`` ``precomputed``, the default here, or ``interpolate``) and print the
+  response JSON.
+- ``experiments memory --out DIR [--quick]``: the paper's chapter-4 experiments, tables and
+  PNG plots.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from graspose.core.errors import InvalidInputError
+from graspose.core.model import hand_from_dict, object_from_dict
+from graspose.core.precomputed import (
+    DEFAULT_SCALES,
+    ObjectSpaceMemory,
+    build_object_space_memory,
+    precomputed_answer,
+    workspace_grid,
+)
+
+
+def add_memory_commands(subparsers: argparse._SubParsersAction[Any]) -> None:
+    """Add the ``memory`` (``build``, ``query``) and ``experiments`` (``memory``) groups."""
+    memory = subparsers.add_parser("memory", help="the precomputed object-space pose memory")
+    commands = memory.add_subparsers(dest="memory_command", required=True, metavar="COMMAND")
+
+    b = commands.add_parser("build", help="tessellate pose space, simulate grasps, store shapes")
+    b.add_argument("--hand", required=True, help="hand model JSON file")
+    b.add_argument("--object", required=True, action="append", help="object JSON (repeatable)")
+    b.add_argument("--step-xy", type=float, default=0.005, help="grid step in x and y (m)")
+    b.add_argument("--step-theta", type=float, default=10.0, help="grid step in theta (deg)")
+    b.add_argument("--x", type=float, nargs=2, metavar=("LO", "HI"), help="x bounds (m)")
+    b.add_argument("--y", type=float, nargs=2, metavar=("LO", "HI"), help="y bounds (m)")
+    b.add_argument(
+        "--theta",
+        type=float,
+        nargs=2,
+        default=(-180.0, 180.0),
+        metavar=("LO", "HI"),
+        help="theta bounds (deg, upper excluded)",
+    )
+    b.add_argument(
+        "--scales",
+        type=float,
+        nargs="+",
+        default=list(DEFAULT_SCALES),
+        help="bucket widths (rad), finest first",
+    )
+    b.add_argument("--workers", type=int, default=1, help="worker processes (spawn)")
+    b.add_argument("--chunk-size", type=int, default=256, help="grid poses per chunk")
+    b.add_argument("--out", required=True, help="memory file (JSON lines)")
+    b.add_argument("--resume", action="store_true", help="continue an interrupted build of --out")
+    b.set_defaults(func=cmd_build)
+
+    q = commands.add_parser("query", help="answer a request body from a built memory")
+    q.add_argument("file", help="POST /v1/poses body (JSON), - for standard input")
+    q.add_argument("--memory", required=True, help="memory file written by memory build")
+    q.add_argument(
+        "--mode",
+        choices=("precomputed", "interpolate"),
+        default=None,
+        help="override options.mode (default: the body's, else precomputed)",
+    )
+    q.add_argument("--indent", type=int, default=0)
+    q.set_defaults(func=cmd_query)
+
+    exp = subparsers.add_parser("experiments", help="the paper's experiments")
+    exp_sub = exp.add_subparsers(dest="experiments_command", required=True, metavar="WHAT")
+    e = exp_sub.add_parser("memory", help="chapter 4: haptic information, interpolation, memory")
+    e.add_argument("--out", default="bench/results/memory", help="results folder")
+    e.add_argument("--quick", action="store_true", help="small grid (CI, < 60 s)")
+    e.add_argument("--workers", type=int, default=None, help="worker processes")
+    e.add_argument("--seed", type=int, default=2026)
+    e.set_defaults(func=cmd_experiments)
+
+
+def _load(path: str, what: str) -> Any:
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InvalidInputError(what, f"cannot read {path}: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise InvalidInputError(what, f"{path} is not JSON ({exc.msg})") from None
+
+
+class ProgressBar:
+    """A one-line text progress bar on stderr: ``[#####-----] done/total chunks  elapsed``."""
+
+    def __init__(self, width: int = 30) -> None:
+        self.width = width
+        self.t0 = time.perf_counter()
+
+    def __call__(self, done: int, total: int) -> None:
+        filled = int(self.width * done / max(total, 1))
+        bar = "#" * filled + "-" * (self.width - filled)
+        elapsed = time.perf_counter() - self.t0
+        end = "\n" if done >= total else ""
+        sys.stderr.write(f"\r[{bar}] {done}/{total} chunks  {elapsed:6.1f} s{end}")
+        sys.stderr.flush()
+
+
+def cmd_build(args: argparse.Namespace) -> int:
+    hand = hand_from_dict(_load(args.hand, "hand"))
+    objects = [
+        object_from_dict(_load(p, f"objects[{i}]"), f"objects[{i}]")
+        for i, p in enumerate(args.object)
+    ]
+    grid = workspace_grid(
+        hand,
+        args.step_xy,
+        math.radians(args.step_theta),
+        x=tuple(args.x) if args.x else None,
+        y=tuple(args.y) if args.y else None,
+        theta=(math.radians(args.theta[0]), math.radians(args.theta[1])),
+    )
+    out = Path(args.out)
+    if out.exists() and not args.resume:
+        raise InvalidInputError("--out", f"{out} exists: pass --resume to continue it")
+    t0 = time.perf_counter()
+    memory = build_object_space_memory(
+        hand,
+        objects,
+        grid,
+        scales=args.scales,
+        workers=args.workers,
+        progress=ProgressBar(),
+        checkpoint_path=out,
+        chunk_size=args.chunk_size,
+    )
+    seconds = time.perf_counter() - t0
+    summary = {
+        "file": str(out),
+        "grid_poses": len(grid) * len(objects),
+        "entries": len(memory.entries),
+        "with_triple": sum(e.triple is not None for e in memory.entries),
+        "buckets": [len(memory.buckets(i)) for i in range(len(memory.scales))],
+        "scales": list(memory.scales),
+        "bytes": out.stat().st_size,
+        "seconds": round(seconds, 3),
+        "workers": args.workers,
+    }
+    print(json.dumps(summary))
+    return 0
+
+
+def cmd_query(args: argparse.Namespace) -> int:
+    from graspose.core.interpolation import build_interpolation, interpolate_answer
+    from graspose.wire_json import parse_pose_request, result_to_dict
+
+    text = sys.stdin.read() if args.file == "-" else Path(args.file).read_text(encoding="utf-8")
+    try:
+        body = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InvalidInputError("body", f"is not JSON ({exc.msg})") from None
+    if not isinstance(body, dict):
+        raise InvalidInputError("body", "must be a JSON object", type(body).__name__)
+    options = dict(body.get("options") or {})
+    mode = args.mode or options.get("mode") or "precomputed"
+    if mode not in ("precomputed", "interpolate"):
+        raise InvalidInputError("options.mode", "memory query answers precomputed or interpolate")
+    # model.py still refuses these two modes (UNAVAILABLE_MODES): validate as exact, answer here.
+    options["mode"] = "exact"
+    req = parse_pose_request({**body, "options": options})
+    memory = ObjectSpaceMemory.load(args.memory)
+    if mode == "precomputed":
+        result = precomputed_answer(memory, req.hand, req.objects, req.reading, req.options)
+    else:
+        model = build_interpolation(memory)
+        result = interpolate_answer(model, req.hand, req.objects, req.reading, req.options)
+    print(json.dumps(result_to_dict(result), indent=args.indent or None))
+    return 0
+
+
+def cmd_experiments(args: argparse.Namespace) -> int:
+    from graspose.benchmarks.memory_experiments import ExperimentConfig, markdown, run
+
+    if args.quick:
+        cfg = ExperimentConfig.quick(workers=args.workers or 1, seed=args.seed)
+    else:
+        cfg = ExperimentConfig.full(workers=args.workers or 2, seed=args.seed)
+    res = run(cfg, Path(args.out), log=lambda s: print(s, file=sys.stderr))
+    print(markdown(res))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry point (``python -m graspose.memory_cli ...``) until the CLI wires it."""
+    parser = argparse.ArgumentParser(prog="graspose")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    add_memory_commands(sub)
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except InvalidInputError as exc:
+        print(
+            json.dumps({"error": "invalid_input", "field": exc.field, "message": exc.message}),
+            file=sys.stderr,
+        )
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

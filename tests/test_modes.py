@@ -1,0 +1,114 @@
+"""options.mode end to end: exact searches, memory remembers, precomputed / interpolate
+answer from a built object-space memory (REST and CLI), each saying so in ``source``."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import AsyncIterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from graspose.app.settings import Settings
+from graspose.cli import main
+from graspose.core.interpolation import group_by_configuration
+from graspose.core.model import Pose, hand_from_dict, hand_to_dict, object_from_dict
+from graspose.core.precomputed import build_object_space_memory, workspace_grid
+from graspose.core.scenarios import pose_equivalent
+from graspose.rest import create_app
+from graspose.wire_json import reading_to_dict
+
+pytestmark = pytest.mark.anyio
+ROOT = Path(__file__).resolve().parents[1]
+HAND = hand_from_dict(json.loads((ROOT / "examples/hands/two_finger_two_link.json").read_text()))
+OBJ = object_from_dict(json.loads((ROOT / "examples/objects/pentagon.json").read_text()))
+
+
+@pytest.fixture(scope="module")
+def memory_file(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
+    memory = build_object_space_memory(
+        HAND, [OBJ], workspace_grid(HAND, 0.01, math.pi / 6), chunk_size=128
+    )
+    path = tmp_path_factory.mktemp("memory") / "pentagon.jsonl"
+    memory.save(path)
+    # an entry inside the most common contact configuration (well sampled for interpolation)
+    groups = group_by_configuration(memory.entries)
+    determinate = [[i for i in g if memory.entries[i].triple is not None] for g in groups.values()]
+    members = max(determinate, key=len)
+    entry = memory.entries[members[len(members) // 2]]
+    return path, entry
+
+
+def _body(entry: Any, mode: str) -> dict[str, Any]:
+    return {
+        "hand": hand_to_dict(HAND),
+        "objects": [{"id": OBJ.id, "vertices": [list(v) for v in OBJ.vertices]}],
+        **{k: v for k, v in reading_to_dict(entry.reading()).items() if v is not None},
+        "options": {"mode": mode},
+    }
+
+
+@pytest.fixture(scope="module")
+async def client(memory_file: tuple[Path, Any]) -> AsyncIterator[httpx.AsyncClient]:
+    app = create_app(Settings(precomputed_memories=(str(memory_file[0]),)))
+    async with app.router.lifespan_context(app):
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://graspose") as c:
+            yield c
+
+
+def _found(answer: dict[str, Any], pose: Pose) -> bool:
+    return any(pose_equivalent(OBJ, Pose(**c["pose"]), pose, 1e-7) for c in answer["candidates"])
+
+
+@pytest.mark.parametrize(
+    ("mode", "source"),
+    [("exact", "solver"), ("precomputed", "precomputed"), ("interpolate", "interpolate")],
+)
+async def test_each_mode_answers_with_its_source(
+    client: httpx.AsyncClient, memory_file: tuple[Path, Any], mode: str, source: str
+) -> None:
+    entry = memory_file[1]
+    r = await client.post("/v1/poses", json=_body(entry, mode))
+    assert r.status_code == 200, r.text
+    answer = r.json()
+    assert answer["source"] == source
+    assert _found(answer, entry.pose)
+
+
+async def test_exact_never_reads_the_memory_and_memory_remembers(
+    client: httpx.AsyncClient, memory_file: tuple[Path, Any]
+) -> None:
+    entry = memory_file[1]
+    first = (await client.post("/v1/poses", json=_body(entry, "memory"))).json()
+    second = (await client.post("/v1/poses", json=_body(entry, "memory"))).json()
+    exact = (await client.post("/v1/poses", json=_body(entry, "exact"))).json()
+    assert first["source"] == "solver" and second["source"] == "memory"
+    assert exact["source"] == "solver"
+
+
+async def test_precomputed_for_a_hand_without_memory_is_a_clear_error(
+    client: httpx.AsyncClient, memory_file: tuple[Path, Any]
+) -> None:
+    body = _body(memory_file[1], "precomputed")
+    body["hand"]["palm"]["width"] = 0.03  # another hand
+    r = await client.post("/v1/poses", json=body)
+    assert r.status_code == 422
+    assert r.headers["content-type"].startswith("application/problem+json")
+    assert r.json()["field"] == "options.mode"
+
+
+def test_cli_solve_with_a_memory_file(
+    memory_file: tuple[Path, Any], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path, entry = memory_file
+    req = tmp_path / "req.json"
+    req.write_text(json.dumps(_body(entry, "precomputed")))
+    assert main(["solve", str(req), "--memory", str(path)]) == 0
+    answer = json.loads(capsys.readouterr().out)
+    assert answer["source"] == "precomputed" and _found(answer, entry.pose)
+    assert main(["solve", str(req)]) == 1
+    assert json.loads(capsys.readouterr().out)["error"]["field"] == "options.mode"
