@@ -16,24 +16,25 @@ are checked at the pose by the verifier instead of being branched on.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.geometry import (
+    PolygonArrays,
     interior_angles,
+    mod_two_pi,
     point_segment_distance,
     point_segment_max_distance,
-    polygon_edge_normals,
+    polygon_arrays,
     segment_segment_range,
 )
 from graspose.core.kinematics import (
-    CORNER_NAMES,
-    EDGE_NAMES,
-    PALM_CORNER_NAMES,
     HandGeometry,
-    body_edge_normals,
+    body_contact,
+    norm2,
 )
 from graspose.core.model import Contact, FaceSet
 from graspose.core.pose3 import ev_rows, ve_rows
@@ -77,33 +78,51 @@ def hand_points(geo: HandGeometry, buried: float) -> HandPoints:
     corners = geo.corners
     scale = float(np.max(np.abs(corners))) or 1.0
     flat = corners.reshape(-1, 2)  # (4B, 2), row b*4 + k
-    d_prev = (np.roll(corners, 1, axis=1) - corners).reshape(-1, 2)
-    d_next = (np.roll(corners, -1, axis=1) - corners).reshape(-1, 2)
-    d_prev /= np.linalg.norm(d_prev, axis=1, keepdims=True)
-    d_next /= np.linalg.norm(d_next, axis=1, keepdims=True)
+    n_flat = flat.shape[0]
+    prev_c = np.concatenate([corners[:, 3:], corners[:, :3]], axis=1)  # roll by +1
+    next_c = np.concatenate([corners[:, 1:], corners[:, :1]], axis=1)  # roll by -1
+    d_prev = (prev_c - corners).reshape(-1, 2)
+    d_next = (next_c - corners).reshape(-1, 2)
+    d_prev /= norm2(d_prev)[:, None]
+    d_next /= norm2(d_next)[:, None]
     # Merge coincident corners (a knuckle is corner 1 of one link and corner 0 of the next).
-    same = np.linalg.norm(flat[:, None] - flat[None], axis=-1) <= 1e-9 * scale
-    first = np.argmax(same, axis=1)  # first corner at the same position
-    reps = np.nonzero(first == np.arange(flat.shape[0]))[0]
-    incident = np.zeros((reps.size, 4, 2))
-    for r, rep in enumerate(reps):
-        members = np.nonzero(first == rep)[0][:2]
-        dirs = np.concatenate([d_prev[members], d_next[members]])
-        incident[r, : dirs.shape[0]] = dirs
+    same = norm2(flat[:, None] - flat[None]) <= 1e-9 * scale
+    first = np.argmax(same, axis=1).tolist()  # first corner at the same position
+    groups: dict[int, list[int]] = {}
+    for i, r in enumerate(first):
+        groups.setdefault(r, []).append(i)
+    reps_l = [r for r in range(n_flat) if first[r] == r]
+    # incident edge directions: both members' previous edges, then their next edges
+    pick: list[int] = []
+    for rep in reps_l:
+        m = groups[rep]
+        if len(m) >= 2:
+            pick += [m[0], m[1], n_flat + m[0], n_flat + m[1]]
+        else:
+            pick += [m[0], n_flat + m[0], 2 * n_flat, 2 * n_flat]
+    source = np.concatenate([d_prev, d_next, np.zeros((1, 2))])
+    incident = source[pick].reshape(-1, 4, 2)
+    reps = np.array(reps_l, dtype=np.int64)
     position = flat[reps]
-    # A corner strictly inside another body can never touch the object.
-    rel = position[:, None, None, :] - corners[None]  # (P, B, 4, 2)
-    normals = body_edge_normals(corners)  # (B, 4, 2)
-    depth = -np.max(np.sum(rel * normals[None], axis=-1), axis=-1)  # (P, B) > 0 inside
-    keep = ~np.any(depth > buried, axis=1)
     body = reps // 4
     corner = reps % 4
+    primary = corner <= 1
+    if buried == math.inf:  # nothing is buried deeper than that
+        return HandPoints(
+            position=position, body=body, corner=corner, incident=incident, primary=primary
+        )
+    # A corner strictly inside another body can never touch the object.
+    rel = position[:, None, None, :] - corners[None]  # (P, B, 4, 2)
+    normals = geo.normals  # (B, 4, 2)
+    side = rel[..., 0] * normals[None, ..., 0] + rel[..., 1] * normals[None, ..., 1]
+    depth = -np.max(side, axis=-1)  # (P, B) > 0 inside
+    keep = ~np.any(depth > buried, axis=1)
     return HandPoints(
         position=position[keep],
-        body=body[keep].astype(np.int64),
-        corner=corner[keep].astype(np.int64),
+        body=body[keep],
+        corner=corner[keep],
         incident=incident[keep],
-        primary=np.isin(corner, (0, 1))[keep],
+        primary=primary[keep],
     )
 
 
@@ -111,6 +130,9 @@ def hand_points(geo: HandGeometry, buried: float) -> HandPoints:
 THETA_BINS = 128
 _BIN_WIDTH = 2.0 * np.pi / THETA_BINS
 _BIN_CENTRES = (np.arange(THETA_BINS) + 0.5) * _BIN_WIDTH
+#: Width (rad) and centres (THETA_BINS,) of the orientation-mask bins.
+BIN_WIDTH = _BIN_WIDTH
+BIN_CENTRES = _BIN_CENTRES
 
 
 def arc_mask(a: FloatArray, b: FloatArray, slack: float) -> BoolArray:
@@ -124,13 +146,36 @@ def arc_mask(a: FloatArray, b: FloatArray, slack: float) -> BoolArray:
     -------
     ndarray of bool, shape (..., THETA_BINS)
     """
-    dot = np.sum(a * b, axis=-1)
+    dot = a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
     crs = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]  # a . perp(b) == -crs
     phi = np.arctan2(-crs, dot)
-    diff = np.abs(np.mod(_BIN_CENTRES - phi[..., None] + np.pi, 2 * np.pi) - np.pi)
+    # the argument lies in [0, 4 pi): mod_two_pi is np.mod there
+    diff = np.abs(mod_two_pi(_BIN_CENTRES - phi[..., None] + np.pi) - np.pi)
     inside = diff <= 0.5 * np.pi + slack + 0.5 * _BIN_WIDTH
     padding = (np.abs(dot) + np.abs(crs)) == 0
     return np.asarray(inside | padding[..., None])
+
+
+def arc_mask_at(a: FloatArray, b: FloatArray, slack: float, bins: NDArray[np.int64]) -> BoolArray:
+    """:func:`arc_mask` evaluated only at one bin per leading row.
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (n, ..., 2)
+    slack : float
+    bins : ndarray of int, shape (n,)
+
+    Returns
+    -------
+    ndarray of bool, shape (n, ...)
+    """
+    dot = a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
+    crs = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    phi = np.arctan2(-crs, dot)
+    centre = _BIN_CENTRES[bins].reshape((-1,) + (1,) * (phi.ndim - 1))
+    diff = np.abs(mod_two_pi(centre - phi + np.pi) - np.pi)
+    inside = diff <= 0.5 * np.pi + slack + 0.5 * _BIN_WIDTH
+    return np.asarray(inside | ((np.abs(dot) + np.abs(crs)) == 0))
 
 
 def pack_mask(mask: BoolArray) -> NDArray[np.uint64]:
@@ -139,9 +184,16 @@ def pack_mask(mask: BoolArray) -> NDArray[np.uint64]:
     return np.ascontiguousarray(packed).view(np.uint64)
 
 
+_ALL_BINS = np.uint64(np.iinfo(np.uint64).max)
+
+
 def theta_bin(theta: FloatArray) -> NDArray[np.int64]:
     """Mask bin index of angles (any range)."""
-    return np.asarray(np.floor(np.mod(theta, 2 * np.pi) / _BIN_WIDTH).astype(np.int64) % THETA_BINS)
+    if theta.size and -np.pi <= theta.min() and theta.max() < 3.0 * np.pi:
+        wrapped = mod_two_pi(theta)  # np.mod on this range, without the library call
+    else:
+        wrapped = np.mod(theta, 2 * np.pi)
+    return np.asarray(np.floor(wrapped / _BIN_WIDTH).astype(np.int64) % THETA_BINS)
 
 
 @dataclass(frozen=True)
@@ -198,26 +250,8 @@ class Hypotheses:
         """The wire description of hypothesis ``i``."""
         b = int(self.body[i])
         if self.kind[i] == VE:
-            v, k = int(self.vertex[i]), int(self.face[i])
-            if b == 0:
-                return Contact(kind="vertex_on_palm", vertex=v, face=EDGE_NAMES[k])
-            return Contact(
-                kind="vertex_on_link",
-                vertex=v,
-                finger=int(geo.body_finger[b]),
-                link=int(geo.body_link[b]),
-                face=EDGE_NAMES[k],
-            )
-        c, e = int(self.corner[i]), int(self.edge[i])
-        if b == 0:
-            return Contact(kind="palm_point_on_edge", end=PALM_CORNER_NAMES[c], edge=e)
-        return Contact(
-            kind="link_point_on_edge",
-            finger=int(geo.body_finger[b]),
-            link=int(geo.body_link[b]),
-            end=CORNER_NAMES[c],
-            edge=e,
-        )
+            return body_contact(geo, b, int(self.vertex[i]), int(self.face[i]), None, None)
+        return body_contact(geo, b, None, None, int(self.corner[i]), int(self.edge[i]))
 
 
 def build_hypotheses(
@@ -286,9 +320,17 @@ def hypothesis_table(
     ve: IntArray,
     ev: IntArray,
     orientation_slack: float,
+    shape: PolygonArrays | None = None,
+    masks: bool = True,
 ) -> Hypotheses:
     """The hypothesis table for chosen VE rows ``(vertex, body, face)`` (n, 3) and
-    EV rows ``(point, edge)`` (m, 2), in that order."""
+    EV rows ``(point, edge)`` (m, 2), in that order.
+
+    ``shape`` holds the polygon's derived arrays when the caller has them.
+    Without ``masks`` the orientation masks are left empty (``theta_bits`` has
+    no bins, ``theta_mask`` is all ones): :func:`orientation_ok` then
+    evaluates them where asked, and the table cannot feed the search.
+    """
     n_v = vertices.shape[0]
     n_ve, n_ev = ve.shape[0], ev.shape[0]
     n = n_ve + n_ev
@@ -306,10 +348,9 @@ def hypothesis_table(
     rows = np.zeros((n, 3, 3))
     side_a = np.zeros((n, 4, 2))
     side_b = np.zeros((n, 4, 2))
-    to_prev = np.roll(vertices, 1, axis=0) - vertices
-    to_next = np.roll(vertices, -1, axis=0) - vertices
-    to_prev /= np.linalg.norm(to_prev, axis=1, keepdims=True)
-    to_next /= np.linalg.norm(to_next, axis=1, keepdims=True)
+    if shape is None:
+        shape = polygon_arrays(vertices)
+    to_prev, to_next = shape.to_prev, shape.to_next
     if n_ve:
         arr = ve
         vertex[:n_ve], body[:n_ve], face[:n_ve] = arr[:, 0], arr[:, 1], arr[:, 2]
@@ -317,7 +358,8 @@ def hypothesis_table(
         seg_b[:n_ve] = geo.corners[arr[:, 1], (arr[:, 2] + 1) % 4]
         feature[:n_ve] = vertices[arr[:, 0]]
         normal = geo.normals[arr[:, 1], arr[:, 2]]
-        offset = np.sum(normal * seg_a[:n_ve], axis=-1)
+        sa_ve = seg_a[:n_ve]
+        offset = normal[:, 0] * sa_ve[:, 0] + normal[:, 1] * sa_ve[:, 1]
         rows[:n_ve] = ve_rows(feature[:n_ve], normal, offset)
         primary[:n_ve] = arr[:, 2] == 0
         side_a[:n_ve, 0] = side_a[:n_ve, 1] = normal
@@ -332,13 +374,18 @@ def hypothesis_table(
         seg_a[sl] = vertices[arr[:, 1]]
         seg_b[sl] = vertices[(arr[:, 1] + 1) % n_v]
         feature[sl] = pts.position[arr[:, 0]]
-        m = polygon_edge_normals(vertices)[arr[:, 1]]
-        offset = np.sum(m * seg_a[sl], axis=-1)
+        m = shape.normals[arr[:, 1]]
+        offset = m[:, 0] * seg_a[sl, 0] + m[:, 1] * seg_a[sl, 1]
         rows[sl] = ev_rows(feature[sl], m, offset)
         primary[sl] = pts.primary[arr[:, 0]]
         side_a[sl] = pts.incident[arr[:, 0]]
         side_b[sl] = m[:, None, :]
-    bits = np.all(arc_mask(side_a, side_b, orientation_slack), axis=1)
+    if masks:
+        bits = np.all(arc_mask(side_a, side_b, orientation_slack), axis=1)
+        packed = pack_mask(bits)
+    else:
+        bits = np.zeros((n, 0), dtype=bool)
+        packed = np.full((n, 2), _ALL_BINS, dtype=np.uint64)
     return Hypotheses(
         kind=kind,
         vertex=vertex,
@@ -352,12 +399,315 @@ def hypothesis_table(
         seg_b=seg_b,
         feature=feature,
         primary=primary,
-        theta_mask=pack_mask(bits),
+        theta_mask=packed,
         side_a=side_a,
         side_b=side_b,
         theta_bits=bits,
         n_anchor=0,
     )
+
+
+@dataclass(frozen=True)
+class FewTable:
+    """A small hypothesis table as Python lists (floats, ints), N hypotheses.
+
+    The same values as :func:`hypothesis_table` without masks;
+    :meth:`hypotheses` builds that table (once) when arrays are needed.
+
+    Attributes
+    ----------
+    kind, vertex, body, face, corner, point, edge : list of int
+    primary : list of bool
+    rows : list, (N, 3, 3)
+    seg_a, seg_b, feature : list, (N, 2)
+    side_a, side_b : list, (N, 4, 2)
+    sides : list
+        Per hypothesis, ``(a . b, a x b)`` of its open-side pairs that are not
+        padding (padding pairs pass every test).
+    phis : list
+        Per hypothesis, :func:`arc_mask`'s centre angle ``phi`` of the same pairs.
+    """
+
+    kind: list[int]
+    vertex: list[int]
+    body: list[int]
+    face: list[int]
+    corner: list[int]
+    point: list[int]
+    edge: list[int]
+    primary: list[bool]
+    rows: list[list[list[float]]]
+    seg_a: list[list[float]]
+    seg_b: list[list[float]]
+    feature: list[list[float]]
+    side_a: list[list[list[float]]]
+    side_b: list[list[list[float]]]
+    sides: list[list[tuple[float, float]]]
+    phis: list[list[float]]
+    _built: list[Hypotheses] = field(default_factory=list, compare=False, repr=False)
+
+    @property
+    def size(self) -> int:
+        return len(self.kind)
+
+    def contact(self, i: int, geo: HandGeometry) -> Contact:
+        """The wire description of hypothesis ``i`` (:meth:`Hypotheses.contact`)."""
+        if self.kind[i] == VE:
+            return body_contact(geo, self.body[i], self.vertex[i], self.face[i], None, None)
+        return body_contact(geo, self.body[i], None, None, self.corner[i], self.edge[i])
+
+    def hypotheses(self) -> Hypotheses:
+        """The table as a :class:`Hypotheses` (no orientation masks)."""
+        if not self._built:
+            self._built.append(self._build())
+        return self._built[0]
+
+    def _build(self) -> Hypotheses:
+        n = len(self.kind)
+        ints = np.array(
+            [self.kind, self.vertex, self.body, self.face, self.corner, self.point, self.edge],
+            dtype=np.int64,
+        ).reshape(7, n)
+        # one (n, 31) block of floats: rows 9, seg_a 2, seg_b 2, feature 2, side_a 8, side_b 8
+        flat = np.array(
+            [
+                [
+                    *r[0],
+                    *r[1],
+                    *r[2],
+                    *a,
+                    *b,
+                    *f,
+                    *(x for pair in sa for x in pair),
+                    *(x for pair in sb for x in pair),
+                ]
+                for r, a, b, f, sa, sb in zip(
+                    self.rows,
+                    self.seg_a,
+                    self.seg_b,
+                    self.feature,
+                    self.side_a,
+                    self.side_b,
+                    strict=True,
+                )
+            ],
+            dtype=float,
+        ).reshape(n, 31)
+        return Hypotheses(
+            kind=ints[0],
+            vertex=ints[1],
+            body=ints[2],
+            face=ints[3],
+            corner=ints[4],
+            point=ints[5],
+            edge=ints[6],
+            rows=flat[:, 0:9].reshape(n, 3, 3),
+            seg_a=flat[:, 9:11],
+            seg_b=flat[:, 11:13],
+            feature=flat[:, 13:15],
+            primary=np.array(self.primary, dtype=bool),
+            theta_mask=np.full((n, 2), _ALL_BINS, dtype=np.uint64),
+            side_a=flat[:, 15:23].reshape(n, 4, 2),
+            side_b=flat[:, 23:31].reshape(n, 4, 2),
+            theta_bits=np.zeros((n, 0), dtype=bool),
+            n_anchor=0,
+        )
+
+
+@dataclass(frozen=True)
+class HandLists:
+    """A hand shape's bodies and points as Python lists, for small tables.
+
+    Attributes
+    ----------
+    corners, normals : list, (B, 4, 2)
+    position : list, (P, 2)
+    incident : list, (P, 4, 2)
+    body, corner : list of int, (P,)
+    primary : list of bool, (P,)
+    point_of : dict
+        ``(body, corner)`` to the first hand point at that corner's position
+        (within ``1e-9`` of the hand's extent); corners with none are absent.
+    """
+
+    corners: list[list[list[float]]]
+    normals: list[list[list[float]]]
+    position: list[list[float]]
+    incident: list[list[list[float]]]
+    body: list[int]
+    corner: list[int]
+    primary: list[bool]
+    point_of: dict[tuple[int, int], int]
+
+
+def hand_lists(geo: HandGeometry, pts: HandPoints) -> HandLists:
+    """The :class:`HandLists` of a hand shape and its points."""
+    scale = float(np.abs(geo.corners).max()) or 1.0
+    flat = geo.corners.reshape(-1, 2)
+    at = norm2(pts.position[None] - flat[:, None]) <= 1e-9 * scale  # (4B, P)
+    first = np.argmax(at, axis=1).tolist() if at.shape[1] else [0] * flat.shape[0]
+    hits = [bool(x) for x in np.any(at, axis=1).tolist()]
+    point_of = {(k // 4, k % 4): p for k, (h, p) in enumerate(zip(hits, first, strict=True)) if h}
+    return HandLists(
+        corners=geo.corners.tolist(),
+        normals=geo.normals.tolist(),
+        position=pts.position.tolist(),
+        incident=pts.incident.tolist(),
+        body=pts.body.tolist(),
+        corner=pts.corner.tolist(),
+        primary=[bool(x) for x in pts.primary.tolist()],
+        point_of=point_of,
+    )
+
+
+def few_table(
+    hand: HandLists,
+    shape: PolygonArrays,
+    ve: list[tuple[int, int, int]],
+    ev: list[tuple[int, int]],
+) -> FewTable:
+    """:func:`hypothesis_table` without masks (``masks=False``) for a few hypotheses.
+
+    The same values, computed on Python floats with the arithmetic of
+    :func:`~graspose.core.pose3.ve_rows` and :func:`~graspose.core.pose3.ev_rows`.
+    """
+    verts_l, prev_l, next_l, m_all = shape.lists or (
+        shape.vertices.tolist(),
+        shape.to_prev.tolist(),
+        shape.to_next.tolist(),
+        shape.normals.tolist(),
+    )
+    n_v = len(verts_l)
+    zero = [0.0, 0.0]
+    kind: list[int] = []
+    vertex: list[int] = []
+    body: list[int] = []
+    face: list[int] = []
+    corner: list[int] = []
+    point: list[int] = []
+    edge: list[int] = []
+    seg_a: list[list[float]] = []
+    seg_b: list[list[float]] = []
+    feature: list[list[float]] = []
+    primary: list[bool] = []
+    rows: list[list[list[float]]] = []
+    side_a: list[list[list[float]]] = []
+    side_b: list[list[list[float]]] = []
+    if ve:
+        starts = [hand.corners[b][k] for _, b, k in ve]
+        ends = [hand.corners[b][(k + 1) % 4] for _, b, k in ve]
+        normals = [hand.normals[b][k] for _, b, k in ve]
+        verts = [verts_l[v] for v, _, _ in ve]
+        prev = [prev_l[v] for v, _, _ in ve]
+        nxt = [next_l[v] for v, _, _ in ve]
+        for j, (v, b, k) in enumerate(ve):
+            (nx, ny), (ax, ay), (px, py) = normals[j], starts[j], verts[j]
+            offset = nx * ax + ny * ay
+            kind.append(VE)
+            vertex.append(v)
+            body.append(b)
+            face.append(k)
+            corner.append(-1)
+            point.append(-1)
+            edge.append(-1)
+            seg_a.append(starts[j])
+            seg_b.append(ends[j])
+            feature.append(verts[j])
+            primary.append(k == 0)
+            rows.append(
+                [
+                    [nx, 0.0, 0.0],
+                    [ny, 0.0, 0.0],
+                    [offset, -(nx * px + ny * py), -(ny * px - nx * py)],
+                ]
+            )
+            side_a.append([normals[j], normals[j], zero, zero])
+            side_b.append([prev[j], nxt[j], zero, zero])
+    if ev:
+        starts = [verts_l[e] for _, e in ev]
+        ends = [verts_l[(e + 1) % n_v] for _, e in ev]
+        m_l = [m_all[e] for _, e in ev]
+        pos = [hand.position[q] for q, _ in ev]
+        inc = [hand.incident[q] for q, _ in ev]
+        pb = [hand.body[q] for q, _ in ev]
+        pc = [hand.corner[q] for q, _ in ev]
+        pp = [hand.primary[q] for q, _ in ev]
+        for j, (q, e) in enumerate(ev):
+            (mx, my), (ax, ay), (px, py) = m_l[j], starts[j], pos[j]
+            offset = mx * ax + my * ay
+            kind.append(EV)
+            vertex.append(-1)
+            body.append(pb[j])
+            face.append(-1)
+            corner.append(pc[j])
+            point.append(q)
+            edge.append(e)
+            seg_a.append(starts[j])
+            seg_b.append(ends[j])
+            feature.append(pos[j])
+            primary.append(pp[j])
+            rows.append(
+                [
+                    [0.0, mx, -my],
+                    [0.0, my, mx],
+                    [-offset, mx * px + my * py, -my * px + mx * py],
+                ]
+            )
+            side_a.append(inc[j])
+            side_b.append([m_l[j]] * 4)
+    # the open-side pairs' dot and cross products (padding pairs are all zero)
+    sides: list[list[tuple[float, float]]] = []
+    for sa, sb in zip(side_a, side_b, strict=True):
+        sides.append(
+            [
+                (ux * wx + uy * wy, ux * wy - uy * wx)
+                for (ux, uy), (wx, wy) in zip(sa, sb, strict=True)
+                if (ux * wx + uy * wy) != 0.0 or (ux * wy - uy * wx) != 0.0
+            ]
+        )
+    flat_pairs = [p for pairs in sides for p in pairs]
+    if flat_pairs:
+        dc = np.array(flat_pairs)
+        phi_all = np.arctan2(-dc[:, 1], dc[:, 0]).tolist()  # as arc_mask computes it
+    else:
+        phi_all = []
+    phis: list[list[float]] = []
+    at = 0
+    for pairs in sides:
+        phis.append(phi_all[at : at + len(pairs)])
+        at += len(pairs)
+    return FewTable(
+        kind,
+        vertex,
+        body,
+        face,
+        corner,
+        point,
+        edge,
+        primary,
+        rows,
+        seg_a,
+        seg_b,
+        feature,
+        side_a,
+        side_b,
+        sides,
+        phis,
+    )
+
+
+def orientation_ok(
+    hyps: Hypotheses, index: IntArray, bins: NDArray[np.int64], slack: float
+) -> BoolArray:
+    """Whether hypotheses ``index`` (n, k) all allow the orientation bins ``bins`` (n,), (n,).
+
+    Reads the table's masks, or evaluates them (with ``slack``, the table's
+    orientation slack) when the table was built without.
+    """
+    if hyps.theta_bits.shape[1]:
+        return np.asarray(hyps.theta_bits[index, bins[:, None]].all(axis=1))
+    ok = arc_mask_at(hyps.side_a[index], hyps.side_b[index], slack, bins)  # (n, k, 4)
+    return np.asarray(ok.all(axis=(1, 2)))
 
 
 def pair_consistency(h: Hypotheses, slack: float) -> BoolArray:

@@ -2,11 +2,23 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.geometry import points_in_polygon, segments_intersect
-from graspose.core.kinematics import body_edge_normals
+from graspose.core.geometry import (
+    F_D,
+    F_DXX,
+    F_ONE,
+    F_X,
+    N_FEATURES,
+    PlacedPolygons,
+    placed_polygons,
+    points_in_polygon,
+    segments_intersect,
+)
+from graspose.core.kinematics import body_edge_normals, norm2
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -22,21 +34,17 @@ def inset_bodies(corners: FloatArray, inset: float) -> tuple[FloatArray, BoolArr
         False where the inset consumed the whole body.
     """
     c0, c1, c3 = corners[:, 0], corners[:, 1], corners[:, 3]
-    length = np.linalg.norm(c1 - c0, axis=-1)
-    width = np.linalg.norm(c3 - c0, axis=-1)
-    u = (c1 - c0) / length[:, None]
-    v = (c3 - c0) / width[:, None]
-    du = inset * u
-    dv = inset * v
-    out = np.stack(
-        [
-            corners[:, 0] + du + dv,
-            corners[:, 1] - du + dv,
-            corners[:, 2] - du - dv,
-            corners[:, 3] + du - dv,
-        ],
-        axis=1,
-    )
+    e1 = c1 - c0
+    e3 = c3 - c0
+    length = norm2(e1)
+    width = norm2(e3)
+    du = inset * (e1 / length[:, None])
+    dv = inset * (e3 / width[:, None])
+    out = np.empty(corners.shape)
+    np.add(c0 + du, dv, out=out[:, 0])
+    np.add(c1 - du, dv, out=out[:, 1])
+    np.subtract(corners[:, 2] - du, dv, out=out[:, 2])
+    np.subtract(c3 + du, dv, out=out[:, 3])
     alive = (length > 2 * inset) & (width > 2 * inset)
     return out, alive
 
@@ -79,32 +87,101 @@ def bodies_overlap(polygon: FloatArray, corners: FloatArray, inset: float = 0.0)
     return np.asarray((vert_in | corner_in | cross) & alive)
 
 
+@dataclass(frozen=True)
+class BodySet:
+    """Hand bodies prepared for :func:`overlap_any` (B bodies left after the inset).
+
+    Edge ``4 b + k`` of body ``b`` runs from its corner ``k`` to corner ``k + 1``.
+
+    Attributes
+    ----------
+    body : ndarray, shape (B, 4, 2)
+        Inset corners.
+    factor : ndarray, shape (N_FEATURES, 8B)
+        With :attr:`~graspose.core.geometry.PlacedPolygons.features`: first
+        ``n . x - n . corner`` for each body edge (signed distance of each
+        object vertex to its line), then ``d x (corner - x)`` for each body
+        corner (the side of the object edge ``x -> x + d`` it lies on).
+    corner_y : ndarray, shape (4B,)
+    next_corner : ndarray, shape (4B,)
+        Index of the next corner of the same body.
+    """
+
+    body: FloatArray
+    factor: FloatArray
+    corner_y: FloatArray
+    next_corner: NDArray[np.int64]
+
+
+def body_set(corners: FloatArray, inset: float) -> BodySet:
+    """Bodies (B, 4, 2) inset by ``inset``, those the inset consumed left out."""
+    body, alive = inset_bodies(corners, inset)
+    body = body[alive]
+    normals = body_edge_normals(body).reshape(-1, 2)
+    pts = body.reshape(-1, 2)
+    n_e = pts.shape[0]
+    factor = np.zeros((N_FEATURES, 2 * n_e))
+    factor[F_X, :n_e] = normals[:, 0]
+    factor[F_X + 1, :n_e] = normals[:, 1]
+    factor[F_ONE, :n_e] = -(normals[:, 0] * pts[:, 0] + normals[:, 1] * pts[:, 1])
+    factor[F_D, n_e:] = pts[:, 1]
+    factor[F_D + 1, n_e:] = -pts[:, 0]
+    factor[F_DXX, n_e:] = -1.0
+    k = np.arange(n_e)
+    return BodySet(
+        body=body,
+        factor=factor,
+        corner_y=pts[:, 1].copy(),
+        next_corner=(k // 4 * 4 + (k + 1) % 4).astype(np.int64),
+    )
+
+
+def overlap_any(bodies: BodySet, placed: PlacedPolygons) -> BoolArray:
+    """Whether each object placement's interior meets any prepared body, (P,).
+
+    The three tests of :func:`bodies_overlap` (an object vertex strictly inside
+    a body, a body corner inside the object by crossing number, a proper edge
+    crossing) with every coefficient from one matrix product:
+
+    * ``side = n . x - offset`` is each vertex's signed distance to each body
+      edge line;
+    * an object edge and a body edge cross properly when the edge's ends lie
+      strictly on both sides of the body edge line (``side`` at ``v`` and
+      ``v + 1``) and the body edge's ends strictly on both sides of the object
+      edge line (``d x (corner - x)``);
+    * a body corner's ray crosses an object edge that straddles it when
+      ``d x (corner - x)`` has the sign of ``d_y``.
+    """
+    n_p = placed.size
+    hit = np.zeros(n_p, dtype=bool)
+    n_e = bodies.corner_y.shape[0]
+    if n_e == 0 or n_p == 0:
+        return hit
+    n_v = placed.points.shape[1]
+    both = placed.features @ bodies.factor  # (P V, 2E)
+    side, cross = both[:, :n_e], both[:, n_e:]
+    neg = (side < 0).reshape(n_p, n_v, n_e // 4, 4)
+    hit |= neg.all(axis=-1).reshape(n_p, -1).any(axis=1)
+    if hit.all():
+        return hit
+    side3 = side.reshape(n_p, n_v, n_e)
+    side_end = np.concatenate([side3[:, 1:], side3[:, :1]], axis=1).reshape(-1, n_e)
+    crossing = (side * side_end < 0) & (cross * cross[:, bodies.next_corner] < 0)
+    hit |= crossing.reshape(n_p, -1).any(axis=1)
+    # body corners inside the object (crossing number of a ray in +x)
+    y0 = placed.points_f[:, 1:2]
+    y1 = placed.nxt.reshape(-1, 2)[:, 1:2]
+    straddle = (y0 > bodies.corner_y) != (y1 > bodies.corner_y)  # (P V, H)
+    ray = straddle & (cross * placed.direction_f[:, 1:2] > 0)
+    inside = ray.reshape(n_p, n_v, n_e).sum(axis=1) % 2 == 1
+    hit |= inside.any(axis=1)
+    return hit
+
+
 def any_overlap(polygon: FloatArray, corners: FloatArray, inset: float = 0.0) -> BoolArray:
     """Whether each object placement (P, V, 2) meets any (inset) hand body; shape (P,).
 
-    The same test as :func:`bodies_overlap` reduced over bodies, staged so the
-    cheap vertex-containment test settles most placements before the edge
-    crossings are computed.
+    The same test as :func:`bodies_overlap` reduced over bodies.
     """
-    body, alive = inset_bodies(corners, inset)
-    body = body[alive]
     poly = np.asarray(polygon, dtype=float)
-    n_p = poly.shape[0]
-    hit = np.zeros(n_p, dtype=bool)
-    if body.shape[0] == 0 or n_p == 0:
-        return hit
-    normals = body_edge_normals(body)  # (B, 4, 2)
-    offsets = np.sum(normals * body, axis=-1)  # (B, 4)
-    side = np.einsum("pvk,bek->pvbe", poly, normals) - offsets  # (P, V, B, 4)
-    hit |= np.any(np.all(side < 0, axis=-1), axis=(1, 2))
-    rest = np.nonzero(~hit)[0]
-    if rest.size:
-        flat = body.reshape(-1, 2)
-        pts = np.broadcast_to(flat, (rest.size, flat.shape[0], 2))
-        hit[rest] |= points_in_polygon(pts, poly[rest]).any(axis=-1)
-    rest = np.nonzero(~hit)[0]
-    if rest.size:
-        pa = poly[rest][:, :, None, None, :]
-        pb = np.roll(poly[rest], -1, axis=-2)[:, :, None, None, :]
-        hit[rest] |= segments_intersect(pa, pb, body, np.roll(body, -1, axis=1)).any(axis=(1, 2, 3))
-    return hit
+    return overlap_any(body_set(corners, inset), placed_polygons(poly))

@@ -16,12 +16,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.errors import GraspSimulationError
-from graspose.core.geometry import point_segment_distance, world_from_object
+from graspose.core.geometry import (
+    F_M,
+    F_MX,
+    F_ONE,
+    F_X,
+    N_FEATURES,
+    point_segment_distance,
+    point_segment_distance_1,
+    polygon_edge_normals,
+    world_from_object,
+)
 from graspose.core.kinematics import (
-    CORNER_NAMES,
-    EDGE_NAMES,
-    PALM_CORNER_NAMES,
     HandGeometry,
+    body_contact,
     finger_link_corners,
     hand_geometry,
     open_angles,
@@ -121,51 +129,101 @@ def find_contacts(geo: HandGeometry, polygon: FloatArray, eps: float) -> list[Co
     return [c for c, _gap in contacts_with_gaps(geo, polygon, eps)]
 
 
+def contact_factor(geo: HandGeometry) -> FloatArray:
+    """The factor (N_FEATURES, 8B) of :func:`contacts_with_gaps`' line distances.
+
+    With a placement's :attr:`~graspose.core.geometry.PlacedPolygons.features`
+    (V rows), columns ``[0, 4B)`` give each object vertex's signed distance to
+    each body edge line and columns ``[4B, 8B)`` each body corner's signed
+    distance to each object edge line.
+    """
+    corners = geo.corners.reshape(-1, 2)
+    normals = geo.normals.reshape(-1, 2)
+    n_e = corners.shape[0]
+    factor = np.zeros((N_FEATURES, 2 * n_e))
+    factor[F_X, :n_e], factor[F_X + 1, :n_e] = normals[:, 0], normals[:, 1]
+    factor[F_ONE, :n_e] = -(normals[:, 0] * corners[:, 0] + normals[:, 1] * corners[:, 1])
+    factor[F_M, n_e:], factor[F_M + 1, n_e:], factor[F_MX, n_e:] = corners[:, 0], corners[:, 1], -1
+    return factor
+
+
 def contacts_with_gaps(
-    geo: HandGeometry, polygon: FloatArray, eps: float
+    geo: HandGeometry,
+    polygon: FloatArray,
+    eps: float,
+    edges: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+    features: tuple[FloatArray, FloatArray] | None = None,
+    corner_lists: tuple[list[list[float]], list[list[float]]] | None = None,
 ) -> list[tuple[Contact, float]]:
-    """:func:`find_contacts` with each contact's distance (m)."""
+    """:func:`find_contacts` with each contact's distance (m).
+
+    A point is within ``eps`` of a segment only if it is within ``eps`` of the
+    segment's line; the line distances come from matrix products and only the
+    pairs near a line get the exact point-segment distance.  ``edges`` are the
+    polygon's edge ends (V, 2), unit normals (V, 2) and ``normal . start`` (V,)
+    when the caller has them; ``features`` the placement's feature rows
+    (V, N_FEATURES) and :func:`contact_factor` of ``geo``
+    (:class:`~graspose.core.geometry.PlacedPolygons`); ``corner_lists`` the
+    body corners (4B, 2) and their edges' end corners (4B, 2) as lists.
+    """
     out: list[tuple[Contact, float]] = []
-    a = geo.corners
-    b = np.roll(geo.corners, -1, axis=1)
-    # vertices on body edges: (V, B, 4)
-    dist_v = point_segment_distance(polygon[:, None, None, :], a[None], b[None])
-    for v, body, edge in zip(*np.nonzero(dist_v <= eps), strict=True):
-        gap = float(dist_v[v, body, edge])
-        out.append((_vertex_contact(geo, int(v), int(body), int(edge)), gap))
-    # body corners on object edges: (B, 4, V)
-    pa = polygon
-    pb = np.roll(polygon, -1, axis=0)
-    dist_c = point_segment_distance(geo.corners[:, :, None, :], pa, pb)
-    seen: set[tuple[int, int, int]] = set()
-    for body, corner, edge in zip(*np.nonzero(dist_c <= eps), strict=True):
-        key = (int(body), int(corner), int(edge))
-        if key in seen:
-            continue
-        seen.add(key)
-        out.append((_point_contact(geo, int(body), int(corner), int(edge)), float(dist_c[key])))
+    corners = geo.corners.reshape(-1, 2)  # (4B, 2); edge k of a body runs from corner k
+    ends = np.concatenate([geo.corners[:, 1:], geo.corners[:, :1]], axis=1).reshape(-1, 2)
+    near_line = eps * (1.0 + 1e-6) + 1e-300
+    n_e = corners.shape[0]
+    if edges is None:
+        pb = np.concatenate([polygon[1:], polygon[:1]], axis=0)
+        m = polygon_edge_normals(polygon, pb)
+        m_off = m[:, 0] * polygon[:, 0] + m[:, 1] * polygon[:, 1]
+    else:
+        pb, m, m_off = edges
+    if features is not None:
+        near = np.abs(features[0] @ features[1]) <= near_line  # (V, 8B)
+        vs, es = np.nonzero(near[:, :n_e])
+        hs, ps = np.nonzero(near[:, n_e:].T)
+    else:
+        normals = geo.normals.reshape(-1, 2)
+        offset = normals[:, 0] * corners[:, 0] + normals[:, 1] * corners[:, 1]
+        vs, es = np.nonzero(np.abs(polygon @ normals.T - offset) <= near_line)
+        hs, ps = np.nonzero(np.abs(corners @ m.T - m_off) <= near_line)
+    if corner_lists is not None and vs.size + hs.size <= 16:  # a few pairs: on floats
+        c_l, e_l = corner_lists
+        poly_l, pb_l = polygon.tolist(), np.asarray(pb).tolist()
+        gaps_v = [
+            point_segment_distance_1(*poly_l[v], *c_l[e], *e_l[e])
+            for v, e in zip(vs.tolist(), es.tolist(), strict=True)
+        ]
+        gaps_c = [
+            point_segment_distance_1(*c_l[h], *poly_l[e], *pb_l[e])
+            for h, e in zip(hs.tolist(), ps.tolist(), strict=True)
+        ]
+    else:
+        gaps_v = _distances(polygon[vs], corners[es], ends[es]) if vs.size else []
+        gaps_c = _distances(corners[hs], polygon[ps], pb[ps]) if hs.size else []
+    # vertices on body edges, in (vertex, body, edge) order
+    for v, e, gap in zip(vs.tolist(), es.tolist(), gaps_v, strict=True):
+        if gap <= eps:
+            out.append((_vertex_contact(geo, v, e // 4, e % 4), gap))
+    # body corners on object edges, in (body, corner, edge) order
+    for h, e, gap in zip(hs.tolist(), ps.tolist(), gaps_c, strict=True):
+        if gap <= eps:
+            out.append((_point_contact(geo, h // 4, h % 4, e), gap))
     return out
 
 
+def _distances(p: FloatArray, a: FloatArray, b: FloatArray) -> list[float]:
+    """:func:`point_segment_distance` of n points and segments (n, 2), as floats."""
+    if p.shape[0] > 16:
+        return list(point_segment_distance(p, a, b).tolist())
+    return [
+        point_segment_distance_1(px, py, ax, ay, bx, by)
+        for (px, py), (ax, ay), (bx, by) in zip(p.tolist(), a.tolist(), b.tolist(), strict=True)
+    ]
+
+
 def _vertex_contact(geo: HandGeometry, v: int, body: int, edge: int) -> Contact:
-    if body == 0:
-        return Contact(kind="vertex_on_palm", vertex=v, face=EDGE_NAMES[edge])
-    return Contact(
-        kind="vertex_on_link",
-        vertex=v,
-        finger=int(geo.body_finger[body]),
-        link=int(geo.body_link[body]),
-        face=EDGE_NAMES[edge],
-    )
+    return body_contact(geo, body, v, edge, None, None)
 
 
 def _point_contact(geo: HandGeometry, body: int, corner: int, edge: int) -> Contact:
-    if body == 0:
-        return Contact(kind="palm_point_on_edge", end=PALM_CORNER_NAMES[corner], edge=edge)
-    return Contact(
-        kind="link_point_on_edge",
-        finger=int(geo.body_finger[body]),
-        link=int(geo.body_link[body]),
-        end=CORNER_NAMES[corner],
-        edge=edge,
-    )
+    return body_contact(geo, body, None, None, corner, edge)

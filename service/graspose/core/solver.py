@@ -9,6 +9,7 @@ angles (the memory's hit path) through the same verification.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -17,16 +18,30 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.errors import InvalidInputError
-from graspose.core.geometry import world_from_object
+from graspose.core.geometry import (
+    SCALAR_TRIG,
+    TWO_PI,
+    PolygonArrays,
+    placed_polygons,
+    polygon_arrays,
+    world_from_object,
+)
 from graspose.core.hypotheses import (
+    BIN_CENTRES,
+    BIN_WIDTH,
     EV,
+    THETA_BINS,
     VE,
+    FewTable,
+    HandLists,
     HandPoints,
     Hypotheses,
     build_hypotheses,
     consistent_triples,
+    few_table,
+    hand_lists,
     hand_points,
-    hypothesis_table,
+    orientation_ok,
     pair_consistency,
     theta_bin,
 )
@@ -35,7 +50,10 @@ from graspose.core.kinematics import (
     EDGE_NAMES,
     PALM_CORNER_NAMES,
     HandGeometry,
+    frozen_hand,
+    hand_arrays,
     hand_geometry,
+    norm2,
 )
 from graspose.core.model import (
     Candidate,
@@ -49,14 +67,20 @@ from graspose.core.model import (
     SolveResult,
     SolveStats,
 )
-from graspose.core.pose3 import determinant_coefficients, determinant_roots, translations
-from graspose.core.simulate import contacts_with_gaps
+from graspose.core.pose3 import (
+    determinant_coefficients,
+    determinant_roots,
+    few_roots,
+    translations,
+)
+from graspose.core.simulate import contact_factor, contacts_with_gaps
 from graspose.core.verify import (
     Tolerances,
     VerifyContext,
     make_context,
     tolerances_for,
-    verify_poses,
+    verify_placed,
+    verify_polygons,
 )
 
 FloatArray = NDArray[np.float64]
@@ -66,6 +90,8 @@ IntArray = NDArray[np.int64]
 _CHUNK_PAIRS = 4000
 #: Most raw placements kept for verification per object (beyond: complete=false).
 _MAX_PLACEMENTS = 200_000
+#: Arrays up to this size take plain-Python paths (numpy's per-call overhead dominates).
+_SMALL = 64
 
 
 @dataclass
@@ -74,9 +100,135 @@ class _ObjectSearch:
 
     obj: ObjectModel
     vertices: FloatArray
-    hyps: Hypotheses
+    hyps_: Hypotheses | None
     poses: list[FloatArray]
     triples: list[IntArray]
+    shape: PolygonArrays | None = None
+    few: FewTable | None = None
+
+    @property
+    def hyps(self) -> Hypotheses:
+        """The hypothesis table (a small one is built from :attr:`few` on demand)."""
+        if self.hyps_ is None:
+            assert self.few is not None
+            return self.few.hypotheses()
+        return self.hyps_
+
+
+@dataclass
+class RequestState:
+    """What one (hand, reading, joint noise) needs before any object: computed once.
+
+    Attributes
+    ----------
+    hand, reading : Hand, GraspReading
+    joint_noise : float
+    tol : Tolerances
+    geo : HandGeometry
+        The hand at the reading's joint angles.
+    ctx : VerifyContext
+    """
+
+    hand: Hand
+    reading: GraspReading
+    joint_noise: float
+    tol: Tolerances
+    geo: HandGeometry
+    ctx: VerifyContext
+    _points: HandPoints | None = None
+    _lists: HandLists | None = None
+    _factor: FloatArray | None = None
+    _corner_lists: tuple[list[list[float]], list[list[float]]] | None = None
+
+    def points(self) -> HandPoints:
+        """Every distinct body corner of the hand (none left out as buried)."""
+        if self._points is None:
+            self._points = hand_points(self.geo, math.inf)
+        return self._points
+
+    def contact_factor(self) -> FloatArray:
+        """:func:`~graspose.core.simulate.contact_factor` of :attr:`geo`."""
+        if self._factor is None:
+            self._factor = contact_factor(self.geo)
+        return self._factor
+
+    def corner_lists(self) -> tuple[list[list[float]], list[list[float]]]:
+        """The body corners (4B, 2) and each edge's end corner (4B, 2), as lists."""
+        if self._corner_lists is None:
+            c = self.geo.corners
+            ends = np.concatenate([c[:, 1:], c[:, :1]], axis=1)
+            self._corner_lists = (c.reshape(-1, 2).tolist(), ends.reshape(-1, 2).tolist())
+        return self._corner_lists
+
+    def lists(self) -> HandLists:
+        """The bodies and :meth:`points` as Python lists."""
+        if self._lists is None:
+            self._lists = hand_lists(self.geo, self.points())
+        return self._lists
+
+
+#: Recent request states by the identity of their (hand, reading) objects.
+_STATES: dict[tuple[int, int, float], RequestState] = {}
+_STATES_MAX = 8
+_STATES_LOCK = threading.Lock()
+
+
+def request_state(hand: Hand, reading: GraspReading, joint_noise: float) -> RequestState:
+    """The :class:`RequestState` of a request, memoised per (hand, reading) object.
+
+    Hands and readings are frozen and built of tuples, so everything derived
+    from one pair of objects stays valid; the memo keeps a reference to both
+    (an id is never reused while its entry lives) and holds a few entries.  A
+    memory lookup re-solves the entries of several bucket scales for one
+    request, and a miss solves it: all share the state.
+    """
+    key = (id(hand), id(reading), joint_noise)
+    hit = _STATES.get(key)
+    if hit is not None and hit.hand is hand and hit.reading is reading:
+        return hit
+    tol = tolerances_for(hand, joint_noise)
+    geo = hand_geometry(hand, reading.joint_angles)
+    state = RequestState(
+        hand=hand,
+        reading=reading,
+        joint_noise=joint_noise,
+        tol=tol,
+        geo=geo,
+        ctx=make_context(hand, reading, tol, geo),
+    )
+    if frozen_hand(hand) and _immutable(reading):
+        with _STATES_LOCK:
+            if len(_STATES) >= _STATES_MAX:
+                _STATES.pop(next(iter(_STATES)))
+            _STATES[key] = state
+    return state
+
+
+def _immutable(reading: GraspReading) -> bool:
+    """Whether a reading is built of tuples all the way down (so it cannot change)."""
+    rows = [reading.joint_angles, reading.torque_flags]
+    if reading.link_contacts is not None:
+        rows.append(reading.link_contacts)
+    return all(isinstance(r, tuple) and all(isinstance(x, tuple) for x in r) for r in rows)
+
+
+#: Polygon arrays of recently seen object models, by identity (objects are immutable).
+_SHAPES: dict[int, tuple[ObjectModel, PolygonArrays]] = {}
+_SHAPES_MAX = 64
+
+
+def object_shape(obj: ObjectModel) -> PolygonArrays:
+    """The :class:`PolygonArrays` of an object model, memoised per object."""
+    hit = _SHAPES.get(id(obj))
+    if hit is not None and hit[0] is obj:
+        return hit[1]
+    shape = polygon_arrays(obj.vertex_array)
+    if isinstance(obj.vertices, tuple) and all(isinstance(v, tuple) for v in obj.vertices):
+        with _STATES_LOCK:
+            if len(_SHAPES) >= _SHAPES_MAX:
+                _SHAPES.pop(next(iter(_SHAPES)))
+            _SHAPES[id(obj)] = (obj, shape)
+    return shape
 
 
 def anchor_bodies(hand: Hand, geo: HandGeometry, reading: GraspReading) -> set[int]:
@@ -166,9 +318,8 @@ def _search(
     deadline: float,
 ) -> SolveResult:
     """One interpretation-tree search over the given hand faces."""
-    tol = tolerances_for(hand, options.joint_noise)
-    geo = hand_geometry(hand, reading.joint_angles)
-    ctx = make_context(hand, reading, tol)
+    state = request_state(hand, reading, options.joint_noise)
+    tol, geo, ctx = state.tol, state.geo, state.ctx
     anchors = anchor_bodies(hand, geo, reading)
     stats = SolveStats()
     complete = True
@@ -247,6 +398,15 @@ def place_triples(
     keeps each contact's bodies on their open sides (within ``side_slack`` rad).
     """
     del vertices
+    if triples.shape[0] <= _FEW_TRIPLES:
+        return _place_few(hyps, triples, tol, side_slack)
+    return _place_batched(hyps, triples, tol, side_slack)
+
+
+def _place_batched(
+    hyps: Hypotheses, triples: IntArray, tol: Tolerances, side_slack: float
+) -> tuple[FloatArray, IntArray]:
+    """:func:`place_triples` on arrays (any number of triples)."""
     rows = hyps.rows[triples]  # (T, 3, 3, 3)
     coef = determinant_coefficients(rows)
     ref = np.max(np.abs(rows), axis=(1, 2, 3))
@@ -255,38 +415,211 @@ def place_triples(
     theta = theta_all[ti, ri]
     # orientation masks first: cheap and prunes most roots
     bins = theta_bin(theta)
-    keep = np.ones(ti.size, dtype=bool)
-    for m in range(3):
-        keep &= hyps.theta_bits[triples[ti, m], bins]
+    keep = orientation_ok(hyps, triples[ti], bins, side_slack)
     ti, theta = ti[keep], theta[keep]
     t, res, ok = translations(rows[ti], theta[:, None])
     t, res, ok = t[:, 0], res[:, 0], ok[:, 0]
     ok &= res <= tol.distance + 1e-12 * ref[ti]
-    c, s = np.cos(theta), np.sin(theta)
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]  # (n, 1)
     floor = -math.sin(min(side_slack, math.pi / 2))
-    for m in range(3):
-        h = triples[ti, m]
-        is_ve = hyps.kind[h] == VE
-        a, b, p = hyps.seg_a[h], hyps.seg_b[h], hyps.feature[h]
-        seg = b - a
-        seg_len2 = np.sum(seg * seg, axis=-1)
-        # VE: vertex into the palm frame; EV: hand point into the object frame.
-        vx = c * p[:, 0] - s * p[:, 1] + t[:, 0]
-        vy = s * p[:, 0] + c * p[:, 1] + t[:, 1]
-        dx = p[:, 0] - t[:, 0]
-        dy = p[:, 1] - t[:, 1]
-        qx = np.where(is_ve, vx, c * dx + s * dy)
-        qy = np.where(is_ve, vy, -s * dx + c * dy)
-        u = ((qx - a[:, 0]) * seg[:, 0] + (qy - a[:, 1]) * seg[:, 1]) / seg_len2
-        margin = tol.distance / np.sqrt(seg_len2) + 1e-9
-        ok &= (u >= -margin) & (u <= 1.0 + margin)
-        # open sides: a . R(theta) b >= -sin(slack) for each stored pair
-        sa, sb = hyps.side_a[h], hyps.side_b[h]
-        dot = np.sum(sa * sb, axis=-1)
-        crs = sa[..., 0] * sb[..., 1] - sa[..., 1] * sb[..., 0]
-        ok &= np.all(c[:, None] * dot - s[:, None] * crs >= floor, axis=1)
-    poses = np.stack([t[ok, 0], t[ok, 1], theta[ok]], axis=-1)
+    # the three contacts of each placement at once, (n, 3)
+    h = triples[ti]
+    is_ve = hyps.kind[h] == VE
+    a, b, p = hyps.seg_a[h], hyps.seg_b[h], hyps.feature[h]  # (n, 3, 2)
+    seg = b - a
+    seg_len2 = seg[..., 0] * seg[..., 0] + seg[..., 1] * seg[..., 1]
+    tx, ty = t[:, 0, None], t[:, 1, None]
+    px, py = p[..., 0], p[..., 1]
+    # VE: vertex into the palm frame; EV: hand point into the object frame.
+    vx = c * px - s * py + tx
+    vy = s * px + c * py + ty
+    dx = px - tx
+    dy = py - ty
+    qx = np.where(is_ve, vx, c * dx + s * dy)
+    qy = np.where(is_ve, vy, -s * dx + c * dy)
+    u = ((qx - a[..., 0]) * seg[..., 0] + (qy - a[..., 1]) * seg[..., 1]) / seg_len2
+    margin = tol.distance / np.sqrt(seg_len2) + 1e-9
+    on_seg = (u >= -margin) & (u <= 1.0 + margin)
+    # open sides: a . R(theta) b >= -sin(slack) for each stored pair
+    sa, sb = hyps.side_a[h], hyps.side_b[h]  # (n, 3, 4, 2)
+    dot = sa[..., 0] * sb[..., 0] + sa[..., 1] * sb[..., 1]
+    crs = sa[..., 0] * sb[..., 1] - sa[..., 1] * sb[..., 0]
+    open_side = np.all(c[..., None] * dot - s[..., None] * crs >= floor, axis=2)
+    ok &= np.all(on_seg & open_side, axis=1)
+    poses = np.empty((int(np.count_nonzero(ok)), 3))
+    poses[:, :2] = t[ok]
+    poses[:, 2] = theta[ok]
     return poses, ti[ok].astype(np.int64)
+
+
+#: Up to this many triples, :func:`place_triples` works on plain floats.
+_FEW_TRIPLES = 8
+
+
+def _place_few(
+    hyps: Hypotheses | None,
+    triples: IntArray,
+    tol: Tolerances,
+    side_slack: float,
+    lists: FewTable | None = None,
+) -> tuple[FloatArray, IntArray]:
+    """:func:`place_triples` for a few triples, bit for bit.
+
+    The determinants, their roots and every cosine and sine come from the same
+    numpy calls; the per-root arithmetic (translation, orientation masks,
+    segment and open-side tests) runs on Python floats in the batched code's
+    order, so the placements are the same to the last bit.
+    """
+    if hyps is None:
+        assert lists is not None
+        rows = np.array([[lists.rows[h] for h in t] for t in triples.tolist()])  # (T, 3, 3, 3)
+    else:
+        rows = hyps.rows[triples]
+    coef = determinant_coefficients(rows)
+    ref = np.abs(rows).max(axis=(1, 2, 3))
+    roots = few_roots(coef, 1e-12 * ref)  # per triple, finite roots in [-pi, pi)
+    owner = [i for i, r in enumerate(roots) for _ in r]
+    flat = [t for r in roots for t in r]
+    if not flat:
+        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+    if SCALAR_TRIG:
+        cos_l, sin_l = [math.cos(t) for t in flat], [math.sin(t) for t in flat]
+    else:
+        theta = np.array(flat)
+        cos_l, sin_l = np.cos(theta).tolist(), np.sin(theta).tolist()
+    # theta_bin, on floats (theta lies in [-pi, pi): Python's % is np.mod)
+    bins = [math.floor((t % TWO_PI) / BIN_WIDTH) % THETA_BINS for t in flat]
+    tri = triples.tolist()
+    used = sorted({h for i in set(owner) for h in tri[i]})
+    ui = np.array(used, dtype=np.int64)
+    if lists is not None and hyps is None:
+        kind_l = [lists.kind[h] for h in used]
+        seg_a_l = [lists.seg_a[h] for h in used]
+        seg_b_l = [lists.seg_b[h] for h in used]
+        feat_l = [lists.feature[h] for h in used]
+        side_a_l = [lists.side_a[h] for h in used]
+        side_b_l = [lists.side_b[h] for h in used]
+    else:
+        assert hyps is not None
+        kind_l = hyps.kind[ui].tolist()
+        seg_a_l = hyps.seg_a[ui].tolist()
+        seg_b_l = hyps.seg_b[ui].tolist()
+        feat_l = hyps.feature[ui].tolist()
+        side_a_l = hyps.side_a[ui].tolist()
+        side_b_l = hyps.side_b[ui].tolist()
+    dist = tol.distance
+    # per hypothesis, what does not depend on the root: its segment, feature and margin,
+    # and the (dot, cross) of each open-side pair (all-zero padding pairs always pass)
+    segs: dict[int, tuple[bool, float, float, float, float, float, float, float, float]] = {}
+    sides: dict[int, list[tuple[float, float]]] = {}
+    for h, k, (ax, ay), (bx, by), (px, py), sa, sb in zip(
+        used, kind_l, seg_a_l, seg_b_l, feat_l, side_a_l, side_b_l, strict=True
+    ):
+        sx, sy = bx - ax, by - ay
+        seg_len2 = sx * sx + sy * sy
+        if not seg_len2 > 0.0:  # a degenerate segment: keep numpy's inf / nan arithmetic
+            table = hyps if hyps is not None else lists.hypotheses() if lists else None
+            assert table is not None
+            return _place_batched(table, triples, tol, side_slack)
+        margin = dist / math.sqrt(seg_len2) + 1e-9
+        segs[h] = (k == VE, ax, ay, sx, sy, seg_len2, margin, px, py)
+        if lists is not None and hyps is None:
+            sides[h] = lists.sides[h]
+            continue
+        pairs = []
+        for (ux, uy), (wx, wy) in zip(sa, sb, strict=True):
+            dot_, crs_ = ux * wx + uy * wy, ux * wy - uy * wx
+            if dot_ != 0.0 or crs_ != 0.0:
+                pairs.append((dot_, crs_))
+        sides[h] = pairs
+    phis: dict[int, list[float]] = {}
+    allowed: dict[int, list[bool]] = {}
+    if hyps is None:
+        assert lists is not None
+        phis = {h: lists.phis[h] for h in used}
+    elif hyps.theta_bits.shape[1]:
+        allowed = dict(zip(used, hyps.theta_bits[ui].tolist(), strict=True))
+    else:
+        sa_a, sb_a = hyps.side_a[ui], hyps.side_b[ui]
+        dot = sa_a[..., 0] * sb_a[..., 0] + sa_a[..., 1] * sb_a[..., 1]
+        crs = sa_a[..., 0] * sb_a[..., 1] - sa_a[..., 1] * sb_a[..., 0]
+        phi = np.arctan2(-crs, dot).tolist()
+        pad = ((np.abs(dot) + np.abs(crs)) == 0).tolist()
+        # padding pairs allow every bin
+        phis = {
+            h: [p for p, q in zip(phi[k], pad[k], strict=True) if not q] for k, h in enumerate(used)
+        }
+    half = 0.5 * np.pi + side_slack + 0.5 * BIN_WIDTH
+    centres = BIN_CENTRES
+    rows_l = rows.tolist()
+    ref_l = ref.tolist()
+    floor = -math.sin(min(side_slack, math.pi / 2))
+    out_pose: list[list[float]] = []
+    out_tri: list[int] = []
+    for i, th, c, s, b in zip(owner, flat, cos_l, sin_l, bins, strict=True):
+        hs = tri[i]
+        # orientation masks at the root's bin
+        if allowed:
+            if not all(allowed[h][b] for h in hs):
+                continue
+        else:
+            centre = float(centres[b])
+            ok_side = True
+            for h in hs:
+                for ph in phis[h]:
+                    x = centre - ph + np.pi
+                    x = x - TWO_PI if x >= TWO_PI else x + 0.0  # np.mod on [0, 4 pi)
+                    if not abs(x - np.pi) <= half:
+                        ok_side = False
+                        break
+                if not ok_side:
+                    break
+            if not ok_side:
+                continue
+        # least-squares translation (pose3.translations at one root)
+        vals = [[r[0] + r[1] * c + r[2] * s for r in row] for row in rows_l[i]]
+        (x0, y0, b0), (x1, y1, b1), (x2, y2, b2) = vals
+        a00 = x0 * x0 + x1 * x1 + x2 * x2
+        a01 = x0 * y0 + x1 * y1 + x2 * y2
+        a10 = y0 * x0 + y1 * x1 + y2 * x2
+        a11 = y0 * y0 + y1 * y1 + y2 * y2
+        v0 = x0 * b0 + x1 * b1 + x2 * b2
+        v1 = y0 * b0 + y1 * b1 + y2 * b2
+        det = a00 * a11 - a01 * a10
+        if not det > 1e-10:
+            continue
+        tx = (a11 * v0 - a01 * v1) / det
+        ty = (a00 * v1 - a10 * v0) / det
+        res = max(abs(x0 * tx + y0 * ty - b0), abs(x1 * tx + y1 * ty - b1))
+        res = max(res, abs(x2 * tx + y2 * ty - b2))
+        if not res <= dist + 1e-12 * ref_l[i]:
+            continue
+        good = True
+        for h in hs:
+            is_ve, ax, ay, sx, sy, seg_len2, margin, px, py = segs[h]
+            if is_ve:  # vertex into the palm frame
+                qx = c * px - s * py + tx
+                qy = s * px + c * py + ty
+            else:  # hand point into the object frame
+                dx, dy = px - tx, py - ty
+                qx = c * dx + s * dy
+                qy = -s * dx + c * dy
+            u = ((qx - ax) * sx + (qy - ay) * sy) / seg_len2
+            if not (u >= -margin and u <= 1.0 + margin):
+                good = False
+                break
+            for dot_, crs_ in sides[h]:
+                if not c * dot_ - s * crs_ >= floor:
+                    good = False
+                    break
+            if not good:
+                break
+        if good:
+            out_pose.append([tx, ty, th])
+            out_tri.append(i)
+    if not out_pose:
+        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+    return np.array(out_pose), np.array(out_tri, dtype=np.int64)
 
 
 def _unique_rows(poses: FloatArray, resolution: FloatArray) -> IntArray:
@@ -294,6 +627,11 @@ def _unique_rows(poses: FloatArray, resolution: FloatArray) -> IntArray:
     if poses.shape[0] == 0:
         return np.zeros(0, dtype=np.int64)
     keys = np.round(poses / resolution).astype(np.int64)
+    if keys.shape[0] <= _SMALL:  # a dict beats a sort on a few rows
+        seen: dict[tuple[int, ...], int] = {}
+        for i, key in enumerate(keys.tolist()):
+            seen.setdefault(tuple(key), i)
+        return np.array(list(seen.values()), dtype=np.int64)
     _, first = np.unique(keys, axis=0, return_index=True)
     return np.sort(first).astype(np.int64)
 
@@ -353,8 +691,12 @@ def _verify_and_rank(
     ctx: VerifyContext,
     geo: HandGeometry,
     tol: Tolerances,
+    factor: FloatArray | None = None,
+    corner_lists: tuple[list[list[float]], list[list[float]]] | None = None,
 ) -> list[Candidate]:
     """Verify placements, merge equivalent ones, pick and score one pose per group.
+
+    ``factor``: :func:`~graspose.core.simulate.contact_factor` of ``geo``, if known.
 
     Placements that put the object on the same points (within the tolerance)
     form one group: the same contacts seen through different triples, or the
@@ -363,27 +705,53 @@ def _verify_and_rank(
     best, refined by least squares over the support when the joint noise is
     not zero.
     """
-    scale = ctx.hand.scale
+    scale = hand_arrays(ctx.hand).scale
     res_xy = max(tol.distance, 1e-7 * scale)
-    first = _unique_rows(poses, np.array([res_xy, res_xy, res_xy / scale]))
-    poses, triples = poses[first], triples[first]
-    ok = verify_poses(ctx, search.vertices, poses)
-    poses, triples = poses[ok], triples[ok]
-    hyps = search.hyps
+    if poses.shape[0] > 1:
+        first = _unique_rows(poses, np.array([res_xy, res_xy, res_xy / scale]))
+        poses, triples = poses[first], triples[first]
+    polygons = world_from_object(search.vertices, poses)  # (P, V, 2)
+    placed = placed_polygons(polygons) if poses.shape[0] <= _SMALL else None
+    ok = verify_placed(ctx, placed) if placed is not None else verify_polygons(ctx, polygons)
+    kept = np.flatnonzero(ok)
+    if kept.size < ok.size:
+        poses, triples, polygons = poses[ok], triples[ok], polygons[ok]
+    n_v = search.vertices.shape[0]
     noisy = tol.distance > 1e-6 * scale
     found: list[tuple[FloatArray, float, tuple[Contact, ...], IntArray]] = []
-    for group in _group_equivalent(search.vertices, poses, max(0.5 * tol.distance, 1e-6 * scale)):
-        support = np.unique(triples[group].ravel())
-        fits = np.array([_rms(hyps, support, poses[g], tol) for g in group])
-        best_i = int(group[int(np.argmin(fits))])
+    eps = max(0.5 * tol.distance, 1e-6 * scale)
+    mids = search.shape.mids if search.shape is not None else None
+    for group in _group_equivalent(search.vertices, poses, eps, mids):
+        if group.size > 1 or noisy:
+            members = triples[group].ravel()
+            if members.size <= _SMALL:
+                support = np.array(sorted(set(members.tolist())), dtype=np.int64)
+            else:
+                support = np.unique(members)
+        if group.size == 1:  # argmin of one fit
+            best_i = int(group[0])
+        else:
+            fits = np.array([_rms(search.hyps, support, poses[g], tol) for g in group])
+            best_i = int(group[int(np.argmin(fits))])
         pose = poses[best_i]
+        polygon = polygons[best_i]
+        edges = features = None
+        if placed is not None:  # the placed polygon's edge data, from verification
+            k = int(kept[best_i])
+            rows = slice(k * n_v, (k + 1) * n_v)
+            edges = (placed.nxt[k], placed.normals[k], placed.normal_dot_start[rows])
+            if factor is not None:
+                features = (placed.features[rows], factor)
         if noisy:
-            refined = _robust_refine(hyps, support, pose, tol)
-            if refined is not None and verify_poses(ctx, search.vertices, refined[None])[0]:
-                pose = refined
-        contacts, score = describe_pose(geo, search.vertices, pose, tol)
+            refined = _robust_refine(search.hyps, support, pose, tol)
+            if refined is not None:
+                moved = world_from_object(search.vertices, refined)
+                if verify_polygons(ctx, moved[None])[0]:
+                    pose, polygon, edges, features = refined, moved, None, None
+        contacts, score = _describe_polygon(geo, polygon, tol, edges, features, corner_lists)
         found.append((pose, score, contacts, triples[best_i]))
     found.sort(key=lambda f: -f[1])
+    describe = search.few.contact if search.few is not None else search.hyps.contact
     out = []
     for pose, score, contacts, triple in found:
         out.append(
@@ -393,9 +761,9 @@ def _verify_and_rank(
                 score=round(score, 6),
                 contacts=contacts,
                 triple=(
-                    hyps.contact(int(triple[0]), geo),
-                    hyps.contact(int(triple[1]), geo),
-                    hyps.contact(int(triple[2]), geo),
+                    describe(int(triple[0]), geo),
+                    describe(int(triple[1]), geo),
+                    describe(int(triple[2]), geo),
                 ),
             )
         )
@@ -411,12 +779,28 @@ def describe_pose(
     score a pose alike): it grows with the number of contacts that hold and
     falls with their RMS gap relative to the noise the tolerance expects.
     """
-    polygon = world_from_object(vertices, pose)
-    found = contacts_with_gaps(geo, polygon, tol.distance)
+    return _describe_polygon(geo, world_from_object(vertices, pose), tol)
+
+
+def _describe_polygon(
+    geo: HandGeometry,
+    polygon: FloatArray,
+    tol: Tolerances,
+    edges: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+    features: tuple[FloatArray, FloatArray] | None = None,
+    corner_lists: tuple[list[list[float]], list[list[float]]] | None = None,
+) -> tuple[tuple[Contact, ...], float]:
+    """:func:`describe_pose` of the object placed at ``polygon`` (V, 2), palm frame.
+
+    ``edges``, ``features``, ``corner_lists``: the placement's and the hand's
+    data, as :func:`contacts_with_gaps` takes them.
+    """
+    found = contacts_with_gaps(geo, polygon, tol.distance, edges, features, corner_lists)
     contacts = _unique_contacts([c for c, _ in found])
-    gaps = np.array([g for _, g in found]) if found else np.zeros(1)
-    sigma = max(tol.distance / 3.0, 1e-9 * max(float(np.max(np.abs(geo.corners))), 1.0))
-    rms = float(np.sqrt(np.mean(gaps**2)))
+    gaps = [g for _, g in found] or [0.0]
+    sigma = max(tol.distance / 3.0, 1e-9 * max(float(np.abs(geo.corners).max()), 1.0))
+    sq = np.array(gaps)
+    rms = math.sqrt(float(np.add.reduce(sq * sq)) / len(gaps))  # as np.sqrt(np.mean(gaps**2))
     score = math.exp(-0.5 * (rms / sigma) ** 2) * (1.0 - 0.5 ** max(len(contacts) - 2, 0))
     return contacts, score
 
@@ -446,19 +830,27 @@ def _rms(hyps: Hypotheses, members: IntArray, pose: FloatArray, tol: Tolerances)
     return float(np.sqrt(np.mean(res**2))) if res.size else tol.distance
 
 
-def _group_equivalent(vertices: FloatArray, poses: FloatArray, eps: float) -> list[IntArray]:
-    """Greedy groups of poses that put the object's vertices and edge midpoints on one set."""
+def _group_equivalent(
+    vertices: FloatArray, poses: FloatArray, eps: float, mids: FloatArray | None = None
+) -> list[IntArray]:
+    """Greedy groups of poses that put the object's vertices and edge midpoints on one set.
+
+    ``mids`` are the edge midpoints (V, 2) when the caller has them.
+    """
     if poses.shape[0] == 0:
         return []
-    mids = 0.5 * (vertices + np.roll(vertices, -1, axis=0))
-    marks = world_from_object(np.vstack([vertices, mids]), poses)  # (P, M, 2)
+    if poses.shape[0] == 1 and eps >= 0 and np.isfinite(poses).all():  # its own group
+        return [np.zeros(1, dtype=np.int64)]
+    if mids is None:
+        mids = 0.5 * (vertices + np.concatenate([vertices[1:], vertices[:1]]))
+    marks = world_from_object(np.concatenate([vertices, mids]), poses)  # (P, M, 2)
     unassigned = np.ones(poses.shape[0], dtype=bool)
     groups: list[IntArray] = []
     for seed in range(poses.shape[0]):
         if not unassigned[seed]:
             continue
-        cand = np.nonzero(unassigned)[0]
-        d = np.linalg.norm(marks[cand][:, :, None] - marks[seed][None, None], axis=-1)
+        cand = np.flatnonzero(unassigned)
+        d = norm2(marks[cand][:, :, None] - marks[seed][None, None])
         same = (d.min(axis=2).max(axis=1) <= eps) & (d.min(axis=1).max(axis=1) <= eps)
         members = cand[same]
         unassigned[members] = False
@@ -471,11 +863,8 @@ def _wrap(theta: float) -> float:
 
 
 def _unique_contacts(contacts: list[Contact]) -> tuple[Contact, ...]:
-    seen: list[Contact] = []
-    for c in contacts:
-        if c not in seen:
-            seen.append(c)
-    return tuple(seen)
+    """The distinct contacts, first occurrences in order."""
+    return tuple(dict.fromkeys(contacts))
 
 
 # ----------------------------------------------------------------- memory hit path
@@ -515,18 +904,23 @@ def _body_of(contact: Contact, geo: HandGeometry) -> int:
 
 def _table_for_triples(
     geo: HandGeometry,
-    vertices: FloatArray,
-    pts: HandPoints,
+    hand: HandLists,
+    shape: PolygonArrays,
     triples: Sequence[tuple[Contact, Contact, Contact]],
-    slack: float,
-) -> tuple[Hypotheses, IntArray]:
-    """A hypothesis table holding just the stored triples' contacts, and their index rows."""
-    scale = float(np.max(np.abs(geo.corners))) or 1.0
+) -> tuple[FewTable, IntArray]:
+    """A hypothesis table holding just the stored triples' contacts, and their index rows.
+
+    The table carries no orientation masks (:func:`place_triples` evaluates
+    them at the roots it finds).
+    """
+    vertices = shape.vertices
     ve: list[tuple[int, int, int]] = []
     ev: list[tuple[int, int]] = []
+    ve_at: dict[tuple[int, int, int], int] = {}
+    ev_at: dict[tuple[int, int], int] = {}
     keys: list[list[tuple[int, int]]] = []  # per triple: (kind, index within its kind)
     for triple in triples:
-        row: list[tuple[int, int]] = []
+        key: list[tuple[int, int]] = []
         for contact in triple:
             try:
                 kind, body, part, feature = _hypothesis_from_contact(contact, geo, vertices)
@@ -534,32 +928,28 @@ def _table_for_triples(
                 break
             if kind == VE:
                 item = (feature, body, part)
-                if item not in ve:
+                if item not in ve_at:
+                    ve_at[item] = len(ve)
                     ve.append(item)
-                row.append((VE, ve.index(item)))
+                key.append((VE, ve_at[item]))
             else:
-                at = np.linalg.norm(pts.position - geo.corners[body, part], axis=1) <= 1e-9 * scale
-                if not np.any(at):
+                # the first hand point at the body corner's position
+                point = hand.point_of.get((body, part))
+                if point is None:
                     break
-                ev_item = (int(np.argmax(at)), feature)
-                if ev_item not in ev:
+                ev_item = (point, feature)
+                if ev_item not in ev_at:
+                    ev_at[ev_item] = len(ev)
                     ev.append(ev_item)
-                row.append((EV, ev.index(ev_item)))
+                key.append((EV, ev_at[ev_item]))
         else:
-            keys.append(row)
-    table = hypothesis_table(
-        geo,
-        vertices,
-        pts,
-        np.array(ve, dtype=np.int64).reshape(-1, 3),
-        np.array(ev, dtype=np.int64).reshape(-1, 2),
-        slack,
-    )
+            keys.append(key)
+    few = few_table(hand, shape, ve, ev)
     n_ve = len(ve)
     tri = np.array(
         [[i if k == VE else n_ve + i for k, i in row] for row in keys], dtype=np.int64
     ).reshape(-1, 3)
-    return table, tri
+    return few, tri
 
 
 def resolve(
@@ -576,9 +966,8 @@ def resolve(
     naming an unknown object or an impossible contact are skipped.
     """
     t0 = time.perf_counter()
-    tol = tolerances_for(hand, options.joint_noise)
-    geo = hand_geometry(hand, reading.joint_angles)
-    ctx = make_context(hand, reading, tol)
+    state = request_state(hand, reading, options.joint_noise)
+    tol, geo, ctx = state.tol, state.geo, state.ctx
     by_id = {o.id: o for o in objects}
     stats = SolveStats()
     candidates: list[Candidate] = []
@@ -586,18 +975,32 @@ def resolve(
     for object_id, triple in entries:
         if object_id in by_id:
             grouped.setdefault(object_id, []).append(triple)
-    pts = hand_points(geo, math.inf)
+    hand_l = state.lists() if grouped else None
     slack = orientation_slack(options.joint_noise)
     for object_id, triples in grouped.items():
         obj = by_id[object_id]
-        verts = obj.vertex_array
-        table, tri = _table_for_triples(geo, verts, pts, triples, slack)
+        shape = object_shape(obj)
+        verts = shape.vertices
+        assert hand_l is not None
+        few, tri = _table_for_triples(geo, hand_l, shape, triples)
         if tri.shape[0] == 0:
             continue
-        poses, which = place_triples(table, tri, verts, tol, slack)
+        if tri.shape[0] <= _FEW_TRIPLES:
+            poses, which = _place_few(None, tri, tol, slack, few)
+        else:
+            poses, which = place_triples(few.hypotheses(), tri, verts, tol, slack)
         stats.generated_poses += poses.shape[0]
-        search = _ObjectSearch(obj, verts, table, [], [])
-        found = _verify_and_rank(search, poses, tri[which], ctx, geo, tol)
+        search = _ObjectSearch(obj, verts, None, [], [], shape, few)
+        found = _verify_and_rank(
+            search,
+            poses,
+            tri[which],
+            ctx,
+            geo,
+            tol,
+            state.contact_factor(),
+            state.corner_lists(),
+        )
         stats.verified_poses += len(found)
         candidates.extend(found)
     candidates.sort(key=lambda c: -c.score)

@@ -9,15 +9,30 @@ in closed form, so the angle is exact to float precision (no stepping).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.geometry import polygon_edge_normals
+from graspose.core.geometry import (
+    F_D,
+    F_D2,
+    F_DX,
+    F_M,
+    F_MX,
+    F_ONE,
+    F_X,
+    N_FEATURES,
+    TWO_PI,
+    PlacedPolygons,
+    mod_two_pi,
+    polygon_edge_normals,
+)
 from graspose.core.kinematics import body_edge_normals
 
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
-TWO_PI = 2.0 * np.pi
 #: A contact this close (m) at the start of a sweep counts as touching.
 TOUCH_EPS = 1e-10
 _ANGLE_EPS = 1e-12
@@ -36,13 +51,33 @@ def _entering_roots(K: FloatArray, A: FloatArray, B: FloatArray, touch_eps: floa
         ratio = -K / rho
         alpha = np.arccos(np.clip(ratio, -1.0, 1.0))
     phi = np.arctan2(B, A)
-    delta = np.mod(phi + alpha, TWO_PI)
+    delta = mod_two_pi(phi + alpha)
     delta = np.where(delta > TWO_PI - _ANGLE_EPS, delta - TWO_PI, delta)
     ok = (rho > 0) & (np.abs(ratio) <= 1.0)
     delta = np.where(ok, np.maximum(delta, 0.0), np.inf)
     f0 = K + A
     start = (np.abs(f0) <= touch_eps) & (B < 0)
     return np.asarray(np.where(start, 0.0, delta))
+
+
+def _early_roots(
+    K: FloatArray, A: FloatArray, B: FloatArray, limit: FloatArray, touch_eps: float
+) -> tuple[FloatArray, BoolArray]:
+    """The entering roots of :func:`_entering_roots` below ``limit`` (n,) (each > 0).
+
+    Returns the roots (those marked early are exact; the rest are not
+    meaningful) and which ones are below the limit.  The same roots as
+    :func:`_entering_roots`: a root just short of a full turn wraps to 0, a
+    point starting on the line and moving inward enters at 0.
+    """
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = -K / np.hypot(A, B)
+        raw = np.arctan2(B, A) + np.arccos(ratio)  # in [-pi, 2 pi]
+    delta = np.where(raw < 0.0, raw + TWO_PI, raw)
+    wrap = delta > TWO_PI - _ANGLE_EPS  # just short of a full turn: 0
+    start = (np.abs(K + A) <= touch_eps) & (B < 0)
+    early = start | ((np.abs(ratio) <= 1.0) & ((delta < limit) | wrap))
+    return np.where(start | wrap, 0.0, delta), early
 
 
 def first_touch(
@@ -206,3 +241,178 @@ def first_touch_batch(
     best = np.minimum(best, np.min(d2, axis=(-2, -1)))
     limit = delta_max[:, None]
     return np.asarray(np.where(best <= limit + _ANGLE_EPS, np.minimum(best, limit), np.inf))
+
+
+@dataclass(frozen=True)
+class SweepRows:
+    """The moving features of a set of joint sweeps, flattened to R rows.
+
+    Rows ``[0, n_corner)`` are body corners (they enter the object through an
+    object edge); rows ``[n_corner, R)`` are body edges (an object vertex
+    enters the body through them).  Every row carries its joint's pivot, turn
+    sense and limit, so all joints are tested in one pass.  The root and
+    segment coefficients are bilinear in (object feature, row): they are
+    ``features @ factor`` (:class:`~graspose.core.geometry.PlacedPolygons`).
+
+    Attributes
+    ----------
+    n_corner : int
+    limit : ndarray, shape (R,)
+        A first touch below this angle (rad) counts.
+    roots : ndarray, shape (N_FEATURES, 3R)
+        Columns ``3 r + (0, 1, 2)``: ``K, A, B`` of row r's crossing function
+        ``K + A cos(delta) + B sin(delta)`` (signed distance of the rotating
+        point to the line, ``delta`` the joint's turn).
+    segment : ndarray, shape (N_FEATURES, 4R)
+        Columns ``4 r + (0, 1, 2, 3)``: ``G, U, W, L`` with ``(q(delta) - a) . d
+        = G + U cos(delta) + W sin(delta)`` and ``L = |d|^2`` for the segment
+        ``a -> a + d`` the point crosses.
+    """
+
+    n_corner: int
+    limit: FloatArray
+    roots: FloatArray
+    segment: FloatArray
+
+    @property
+    def size(self) -> int:
+        return int(self.limit.shape[0])
+
+
+def sweep_rows(
+    bodies: FloatArray,
+    owner: list[int],
+    pivot: FloatArray,
+    sense: FloatArray,
+    limit: FloatArray,
+) -> SweepRows:
+    """Flatten joints' moving bodies into :class:`SweepRows`.
+
+    Parameters
+    ----------
+    bodies : ndarray, shape (N, 4, 2)
+        The bodies the joints carry.
+    owner : list of int
+        The joint (0..J-1) of each body.
+    pivot : ndarray, shape (J, 2)
+    sense : ndarray, shape (J,)
+    limit : ndarray, shape (J,)
+    """
+    owner4 = np.repeat(np.array(owner, dtype=np.int64), 4)  # joint of each corner / edge
+    corners = bodies.reshape(-1, 2)
+    piv = pivot[owner4]
+    sen = sense[owner4]
+    lim = limit[owner4]
+    r1 = corners.shape[0]
+    n_r = 2 * r1
+    # corners: the point rel = corner - pivot turns by sense * delta about the pivot
+    rel = corners - piv
+    prx, pry = sen * -rel[:, 1], sen * rel[:, 0]  # sense * perp(rel)
+    # body edges: in the body frame the vertex turns by -sense * delta about the pivot
+    eb = np.concatenate([bodies[:, 1:], bodies[:, :1]], axis=1).reshape(-1, 2)
+    n = body_edge_normals(bodies).reshape(-1, 2)
+    d = eb - corners
+    dp = piv - corners
+    sig = -sen
+    cn = piv[:, 0] * n[:, 0] + piv[:, 1] * n[:, 1]
+    c_rot_n = piv[:, 0] * n[:, 1] - piv[:, 1] * n[:, 0]  # pivot . rot(n), rot(u) = (u_y, -u_x)
+    cd = piv[:, 0] * d[:, 0] + piv[:, 1] * d[:, 1]
+    c_rot_d = piv[:, 0] * d[:, 1] - piv[:, 1] * d[:, 0]
+    one = np.ones(r1)
+    # (feature, block, values) of the corner columns, then of the edge columns:
+    # K, A, B (blocks 0-2), G, U, W, |d|^2 (blocks 3-6), as in the class docstring
+    corner_part = [
+        (F_M, 0, piv[:, 0]),  # K: m . pivot - m . x
+        (F_M + 1, 0, piv[:, 1]),
+        (F_MX, 0, -one),
+        (F_M, 1, rel[:, 0]),  # A: m . rel
+        (F_M + 1, 1, rel[:, 1]),
+        (F_M, 2, prx),  # B: sense m . perp(rel)
+        (F_M + 1, 2, pry),
+        (F_D, 3, piv[:, 0]),  # G: d . pivot - d . x
+        (F_D + 1, 3, piv[:, 1]),
+        (F_DX, 3, -one),
+        (F_D, 4, rel[:, 0]),  # U: d . rel
+        (F_D + 1, 4, rel[:, 1]),
+        (F_D, 5, prx),  # W: sense d . perp(rel)
+        (F_D + 1, 5, pry),
+        (F_D2, 6, one),  # |d|^2 of the object edge
+    ]
+    edge_part = [
+        (F_ONE, 0, n[:, 0] * dp[:, 0] + n[:, 1] * dp[:, 1]),  # K: n . (pivot - start)
+        (F_X, 1, n[:, 0]),  # A: (x - pivot) . n
+        (F_X + 1, 1, n[:, 1]),
+        (F_ONE, 1, -cn),
+        (F_X, 2, sig * n[:, 1]),  # B: -sense (x - pivot) . rot(n)
+        (F_X + 1, 2, -sig * n[:, 0]),
+        (F_ONE, 2, -sig * c_rot_n),
+        (F_ONE, 3, d[:, 0] * dp[:, 0] + d[:, 1] * dp[:, 1]),  # G: d . (pivot - start)
+        (F_X, 4, d[:, 0]),  # U: (x - pivot) . d
+        (F_X + 1, 4, d[:, 1]),
+        (F_ONE, 4, -cd),
+        (F_X, 5, sig * d[:, 1]),  # W: -sense (x - pivot) . rot(d)
+        (F_X + 1, 5, -sig * d[:, 0]),
+        (F_ONE, 5, -sig * c_rot_d),
+        (F_ONE, 6, d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]),  # |d|^2 of the body edge
+    ]
+    f = np.zeros((N_FEATURES, 7, n_r))
+    for part, cols in ((corner_part, slice(0, r1)), (edge_part, slice(r1, n_r))):
+        feat = [q[0] for q in part]
+        block = [q[1] for q in part]
+        f[feat, block, cols] = np.stack([q[2] for q in part])
+    return SweepRows(
+        n_corner=r1,
+        limit=np.concatenate([lim, lim]),
+        roots=np.ascontiguousarray(f[:, :3].transpose(0, 2, 1)).reshape(N_FEATURES, 3 * n_r),
+        segment=np.ascontiguousarray(f[:, 3:].transpose(0, 2, 1)).reshape(N_FEATURES, 4 * n_r),
+    )
+
+
+_GUWL = np.arange(4)[None, :]
+
+
+def touches_before(
+    rows: SweepRows, placed: PlacedPolygons, touch_eps: float = TOUCH_EPS
+) -> BoolArray:
+    """Whether any row's sweep touches each object placement below the row's limit, (P,).
+
+    The test of :func:`first_touch_batch` reduced to the question verification
+    asks (a first touch below ``limit``): the same entering roots and segment
+    test, with every coefficient from one matrix product.  Only (row, object
+    feature) pairs whose line the point's circle can reach go through the
+    trigonometry.
+    """
+    n_p = placed.size
+    n_v = placed.points.shape[1]
+    n_r = rows.size
+    kab = (placed.features @ rows.roots).reshape(-1, n_r, 3)  # (P V, R, 3)
+    k_, a_, b_ = kab[..., 0], kab[..., 1], kab[..., 2]
+    # A root exists where |K| <= hypot(A, B), or where the point starts on the line
+    # (|K + A| <= touch_eps, so |K| <= hypot(A, B) + touch_eps).  The squared test,
+    # widened relatively (float error) and absolutely (the start case: the largest
+    # 2 rho eps + eps^2 - 1e-9 rho^2 over rho is eps^2 (1e9 + 1)), keeps every such
+    # pair; the exact test follows.
+    slack = touch_eps * touch_eps * (1e9 + 1.0) * 2.0
+    reach = (a_ * a_ + b_ * b_) * (1.0 + 1e-9) + slack
+    at = np.flatnonzero(k_ * k_ <= reach)  # pv * R + col
+    if at.size == 0:
+        return np.zeros(n_p, dtype=bool)
+    col = at % n_r
+    k_a_b = np.ascontiguousarray(kab.reshape(-1, 3)[at].T)  # (3, n)
+    delta, early = _early_roots(k_a_b[0], k_a_b[1], k_a_b[2], rows.limit[col], touch_eps)
+    at, delta = at[early], delta[early]
+    if at.size == 0:
+        return np.zeros(n_p, dtype=bool)
+    # segment test at the root: (q - a) . d = G + U cos(delta) + W sin(delta), over |d|^2
+    pv = at // n_r
+    if placed.features.shape[0] <= 64:
+        guwl = (placed.features @ rows.segment).reshape(-1, 4)[at]  # (n, 4)
+    else:  # many placements: only the candidates' rows
+        cols = (at % n_r)[:, None] * 4 + _GUWL  # (n, 4)
+        guwl = np.einsum("ni,ink->nk", placed.features[pv], rows.segment[:, cols])
+    g, u, w, ab2 = guwl.T
+    t = (g + np.cos(delta) * u + np.sin(delta) * w) / ab2
+    hit = (t >= -_SEG_EPS) & (t <= 1 + _SEG_EPS)
+    out = np.zeros(n_p, dtype=bool)
+    out[pv[hit] // n_v] = True
+    return out

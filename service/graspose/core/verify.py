@@ -16,19 +16,45 @@ A pose survives when
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.geometry import point_segment_distance, polygon_edge_normals, world_from_object
-from graspose.core.kinematics import body_edge_normals, finger_link_corners_batch, hand_geometry
+from graspose.core.geometry import (
+    F_M,
+    F_MX,
+    F_ONE,
+    F_X,
+    N_FEATURES,
+    PlacedPolygons,
+    placed_polygons,
+    point_segment_distance,
+    point_segment_distance_1,
+    polygon_edge_normals,
+    world_from_object,
+)
+from graspose.core.kinematics import (
+    HandArrays,
+    HandGeometry,
+    body_edge_normals,
+    hand_arrays,
+    hand_geometry,
+    link_corners_rows,
+    norm2,
+    padded_angles,
+)
 from graspose.core.model import GraspReading, Hand
-from graspose.core.overlap import any_overlap, inset_bodies
-from graspose.core.sweep import first_touch_batch
+from graspose.core.overlap import BodySet, body_set, inset_bodies, overlap_any
+from graspose.core.sweep import SweepRows, sweep_rows, touches_before
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
+
+#: Placements verified per batch (bounds the temporaries).
+_CHUNK = 64
 
 
 @dataclass(frozen=True)
@@ -57,17 +83,24 @@ def tolerances_for(hand: Hand, joint_noise: float) -> Tolerances:
     fingertip, ``sigma * sqrt(sum_i r_i^2)`` with ``r_i`` the lever from joint
     ``i`` to the tip, plus a float floor relative to the hand's size.
     """
+    memo = hand_arrays(hand).memo
+    key = ("tolerances", joint_noise)
+    hit = memo.get(key)
+    if isinstance(hit, Tolerances):
+        return hit
     lever = 0.0
     for f in hand.fingers:
         lengths = np.array([lk.length for lk in f.links])
         r = np.cumsum(lengths[::-1])[::-1]  # distance bound from joint i to the tip
         lever = max(lever, float(np.sqrt(np.sum(r * r))))
-    floor = 1e-9 * hand.scale
-    return Tolerances(
+    floor = 1e-9 * hand_arrays(hand).scale
+    tol = Tolerances(
         distance=floor + 3.0 * joint_noise * lever,
         angle=1e-9 + 4.0 * joint_noise,
         direction=1e-6 + 3.0 * joint_noise,
     )
+    memo[key] = tol
+    return tol
 
 
 @dataclass(frozen=True)
@@ -105,45 +138,110 @@ class JointTable:
     impossible: bool
 
 
-def joint_table(hand: Hand, reading: GraspReading, tol: Tolerances) -> JointTable:
-    k_max = max(f.n_joints for f in hand.fingers)
-    pivots, senses, travels, starts, stops, sweeps, needs = [], [], [], [], [], [], []
+def joint_table(
+    hand: Hand, reading: GraspReading, tol: Tolerances, arrays: HandArrays | None = None
+) -> JointTable:
+    """Every joint's state when it moved (all fingers' rows in one batch)."""
+    return _joint_rows(hand, reading, tol, arrays)[0]
+
+
+@dataclass(frozen=True)
+class _JointBodies:
+    """The unpadded bodies behind a :class:`JointTable`.
+
+    Attributes
+    ----------
+    start : ndarray, shape (N, 4, 2)
+        Candidate start bodies (inset ones, then raw ones).
+    stopped : ndarray, shape (M, 4, 2)
+    start_sel, stop_sel : list of list of int
+        Per joint, its bodies' rows in ``start`` (inset and alive, or all raw
+        when none is alive) and in ``stopped``.
+    """
+
+    start: FloatArray
+    stopped: FloatArray
+    start_sel: list[list[int]]
+    stop_sel: list[list[int]]
+
+
+def _joint_rows(
+    hand: Hand, reading: GraspReading, tol: Tolerances, arrays: HandArrays | None = None
+) -> tuple[JointTable, _JointBodies]:
+    """The :class:`JointTable` and the unpadded bodies of each joint."""
+    ha = arrays if arrays is not None else hand_arrays(hand)
+    k_max = ha.k_max
+    q = padded_angles(ha, reading.joint_angles)  # (F, K)
+    lo = ha.lower
+    # row j: joints before j measured, joint j and beyond at their lower limits
+    # (start); joint j measured too (stopped)
+    rows = np.where(_measured_mask(k_max), q[:, None, :], lo[:, None, :])  # (F, 2K, K)
+    corners = link_corners_rows(ha, rows)  # (F, 2K, K, 4, 2)
+    c_start = corners[:, :k_max].reshape(-1, 4, 2)  # row (f, j, body i) at (f * K + j) * K + i
+    c_stop = corners[:, k_max:].reshape(-1, 4, 2)
+    inner, alive = inset_bodies(c_start, tol.distance)
+    n_flat = c_start.shape[0]
+    source = np.concatenate([inner, c_start])  # inset bodies, then the raw ones
+    alive_l = alive.tolist()
+    at_upper = (q >= ha.upper - tol.angle).tolist()
+    travel_all = (q - lo).tolist()
+    start_idx: list[int] = []
+    stop_idx: list[int] = []
+    pivot_idx: list[int] = []
+    start_sel: list[list[int]] = []
+    stop_sel: list[list[int]] = []
+    travels: list[float] = []
+    sweeps: list[bool] = []
+    needs: list[bool] = []
+    senses: list[float] = []
     impossible = False
-    for f, finger in enumerate(hand.fingers):
-        n = finger.n_joints
-        lo = np.array([a for a, _ in finger.joint_limits])
-        hi = np.array([b for _, b in finger.joint_limits])
-        q_meas = np.asarray(reading.joint_angles[f], dtype=float)
-        # row j: joints before j measured, joint j and beyond at their lower limits
-        tri = np.tril(np.ones((n, n), dtype=bool), -1)
-        q_start = np.where(tri, q_meas[None, :], lo[None, :])
-        q_stop = np.where(tri | np.eye(n, dtype=bool), q_meas[None, :], lo[None, :])
-        c_start = finger_link_corners_batch(finger, q_start)  # (n, n, 4, 2)
-        c_stop = finger_link_corners_batch(finger, q_stop)
-        at_upper = q_meas >= hi - tol.angle
+    angle = tol.angle
+    for f, n in enumerate(ha.n_links):
+        flex = float(hand.fingers[f].flex)
+        flags = reading.torque_flags[f]
         for j in range(n):
-            inner, alive = inset_bodies(c_start[j, j:], tol.distance)
-            inner = inner[alive] if np.any(alive) else c_start[j, j:]
-            starts.append(_pad(inner, k_max))
-            stops.append(_pad(c_stop[j, j:], k_max))
-            pivots.append(c_start[j, j, 0])
-            senses.append(float(finger.flex))
-            travel = float(q_meas[j] - lo[j])
+            base = (f * k_max + j) * k_max
+            every = list(range(base + j, base + n))
+            live = [i for i in every if alive_l[i]]
+            # the inset bodies still alive, or (none alive: the joint does not sweep) the raw ones
+            sel = live or [n_flat + i for i in every]
+            pad = k_max - len(sel)
+            start_idx += sel + sel[-1:] * pad
+            stop_idx += every + every[-1:] * pad
+            start_sel.append(sel)
+            stop_sel.append(every)
+            pivot_idx.append(base + j)
+            senses.append(flex)
+            travel = travel_all[f][j]
             travels.append(travel)
-            sweeps.append(bool(travel > tol.angle and np.any(alive)))
-            flag = reading.torque_flags[f][j]
-            needs.append(bool(flag is True or (flag is None and not at_upper[j])))
-            impossible |= flag is False and not at_upper[j]
-    return JointTable(
-        pivot=np.array(pivots),
+            sweeps.append(travel > angle and bool(live))
+            flag = flags[j]
+            upper = at_upper[f][j]
+            needs.append(flag is True or (flag is None and not upper))
+            impossible |= flag is False and not upper
+    n_j = len(travels)
+    table = JointTable(
+        pivot=c_start[pivot_idx, 0],
         sense=np.array(senses),
         travel=np.array(travels),
-        start=np.array(starts),
-        stopped=np.array(stops),
-        sweep=np.array(sweeps),
-        need_block=np.array(needs),
+        start=source[start_idx].reshape(n_j, k_max, 4, 2),
+        stopped=c_stop[stop_idx].reshape(n_j, k_max, 4, 2),
+        sweep=np.array(sweeps, dtype=bool),
+        need_block=np.array(needs, dtype=bool),
         impossible=bool(impossible),
     )
+    return table, _JointBodies(source, c_stop, start_sel, stop_sel)
+
+
+_MEASURED: dict[int, BoolArray] = {}
+
+
+def _measured_mask(k: int) -> BoolArray:
+    """Which joints (columns, K) are at their measured angle in the start rows (K) and the
+    stopped rows (K) of a finger, shape (2K, K)."""
+    if k not in _MEASURED:
+        _MEASURED[k] = np.concatenate([np.tri(k, k, -1, dtype=bool), np.tri(k, k, 0, dtype=bool)])
+    return _MEASURED[k]
 
 
 def _pad(bodies: FloatArray, k: int) -> FloatArray:
@@ -192,25 +290,279 @@ def blocked_batch(
     return np.asarray(hit1 | hit2)
 
 
+@dataclass(frozen=True)
+class BlockRows:
+    """The bodies of the joints that must be blocked, flattened to R rows.
+
+    Rows ``[0, n_corner)`` are body corners (tested against object edges),
+    rows ``[n_corner, R)`` body edges (tested against object vertices).
+
+    Attributes
+    ----------
+    n_corner : int
+    joint : ndarray, shape (R,)
+        The joint (0..J-1) of each row.
+    n_joints : int
+    factor : ndarray, shape (N_FEATURES, R)
+        With :attr:`~graspose.core.geometry.PlacedPolygons.features`, each row's
+        signed distance to the line it is tested against: a corner's to each
+        object edge line, an object vertex's to a body edge line.
+    corner : ndarray, shape (n_corner, 2)
+    velocity : ndarray, shape (n_corner, 2)
+        The corner's velocity per unit joint rate.
+    speed : ndarray, shape (n_corner,)
+    start, end : ndarray, shape (R - n_corner, 2)
+        Body edge ends.
+    normal : ndarray, shape (R - n_corner, 2)
+        Outward body edge normal.
+    pivot : ndarray, shape (R - n_corner, 2)
+    sense : ndarray, shape (R - n_corner,)
+    """
+
+    n_corner: int
+    joint: NDArray[np.int64]
+    n_joints: int
+    factor: FloatArray
+    corner: FloatArray
+    velocity: FloatArray
+    speed: FloatArray
+    start: FloatArray
+    end: FloatArray
+    normal: FloatArray
+    pivot: FloatArray
+    sense: FloatArray
+    _lists: list[_BlockLists] = field(default_factory=list, compare=False, repr=False)
+
+    def lists(self) -> _BlockLists:
+        """The per-row data as Python lists (built once)."""
+        if not self._lists:
+            self._lists.append(
+                _BlockLists(
+                    joint=self.joint.tolist(),
+                    corner=self.corner.tolist(),
+                    velocity=self.velocity.tolist(),
+                    speed=self.speed.tolist(),
+                    start=self.start.tolist(),
+                    end=self.end.tolist(),
+                    normal=self.normal.tolist(),
+                    pivot=self.pivot.tolist(),
+                    sense=self.sense.tolist(),
+                )
+            )
+        return self._lists[0]
+
+
+@dataclass(frozen=True)
+class _BlockLists:
+    """:class:`BlockRows`' per-row arrays as lists."""
+
+    joint: list[int]
+    corner: list[list[float]]
+    velocity: list[list[float]]
+    speed: list[float]
+    start: list[list[float]]
+    end: list[list[float]]
+    normal: list[list[float]]
+    pivot: list[list[float]]
+    sense: list[float]
+
+
+def block_rows(
+    bodies: FloatArray, owner: list[int], pivot: FloatArray, sense: FloatArray
+) -> BlockRows:
+    """Flatten the stopped bodies of J joints.
+
+    Parameters
+    ----------
+    bodies : ndarray, shape (N, 4, 2)
+        The joints' bodies.
+    owner : list of int
+        The joint (0..J-1) of each body.
+    pivot : ndarray, shape (J, 2)
+    sense : ndarray, shape (J,)
+    """
+    pts = bodies.reshape(-1, 2)
+    owner4 = np.repeat(np.array(owner, dtype=np.int64), 4)
+    piv = pivot[owner4]
+    sen = sense[owner4]
+    rel = pts - piv
+    vel = np.empty_like(rel)
+    np.multiply(sen, -rel[:, 1], out=vel[:, 0])
+    np.multiply(sen, rel[:, 0], out=vel[:, 1])
+    nxt = np.concatenate([bodies[:, 1:], bodies[:, :1]], axis=1).reshape(-1, 2)
+    normal = body_edge_normals(bodies).reshape(-1, 2)
+    r1 = pts.shape[0]
+    factor = np.zeros((N_FEATURES, 2 * r1))
+    factor[F_M, :r1], factor[F_M + 1, :r1], factor[F_MX, :r1] = pts[:, 0], pts[:, 1], -1.0
+    factor[F_X, r1:], factor[F_X + 1, r1:] = normal[:, 0], normal[:, 1]
+    factor[F_ONE, r1:] = -(normal[:, 0] * pts[:, 0] + normal[:, 1] * pts[:, 1])
+    return BlockRows(
+        n_corner=r1,
+        joint=np.concatenate([owner4, owner4]),
+        n_joints=int(pivot.shape[0]),
+        factor=factor,
+        corner=pts,
+        velocity=vel,
+        speed=norm2(vel),
+        start=pts,
+        end=nxt,
+        normal=normal,
+        pivot=piv,
+        sense=sen,
+    )
+
+
+def all_blocked(rows: BlockRows, placed: PlacedPolygons, tol: Tolerances) -> BoolArray:
+    """Whether every joint of ``rows`` is blocked at each object placement, (P,).
+
+    :func:`blocked_batch` reduced over the joints.  A pair can only be near
+    when the point is near the segment's line; the line distances come from
+    matrix products, and the pairs within the tolerance of the line (the
+    contacts) get the exact tests of :func:`blocked_batch`.
+    """
+    n_p = placed.size
+    n_v = placed.points.shape[1]
+    r1 = rows.n_corner
+    near_line = tol.distance * (1.0 + 1e-6) + 1e-300
+    blocked = np.zeros((n_p, rows.n_joints), dtype=bool)
+    near = np.abs(placed.features @ rows.factor) <= near_line  # (P V, R) near the line
+    # (i) body corners near object edges, moving into the object
+    pv, r = np.nonzero(near[:, :r1])
+    # (ii) object vertices near body edges, the edge moving toward the vertex
+    pv2, r2 = np.nonzero(near[:, r1:])
+    if pv.size + pv2.size <= _FEW_PAIRS:
+        return _all_blocked_few(rows, placed, tol, pv, r, pv2, r2)
+    if pv.size:
+        p_ = rows.corner[r]
+        dist = point_segment_distance(p_, placed.points_f[pv], placed.nxt.reshape(-1, 2)[pv])
+        vel = rows.velocity[r]
+        m = placed.normals_f[pv]
+        speed = rows.speed[r]
+        into = -(vel[:, 0] * m[:, 0] + vel[:, 1] * m[:, 1]) >= -tol.direction * speed
+        hit = (dist <= tol.distance) & into & (speed > 0)
+        blocked[pv[hit] // n_v, rows.joint[r[hit]]] = True
+    # (ii) object vertices near body edges, the edge moving toward the vertex
+    pv, r = pv2, r2
+    if pv.size:
+        x = placed.points_f[pv]
+        dist = point_segment_distance(x, rows.start[r], rows.end[r])
+        sense = rows.sense[r]
+        rq = x - rows.pivot[r]
+        vqx = sense * -rq[:, 1]
+        vqy = sense * rq[:, 0]
+        sq = np.sqrt(vqx * vqx + vqy * vqy)
+        n = rows.normal[r]
+        toward = vqx * n[:, 0] + vqy * n[:, 1] >= -tol.direction * sq
+        hit = (dist <= tol.distance) & toward & (sq > 0)
+        blocked[pv[hit] // n_v, rows.joint[r1 + r[hit]]] = True
+    return np.asarray(blocked.all(axis=1))
+
+
+#: Up to this many candidate pairs, the exact tests run on plain floats.
+_FEW_PAIRS = 32
+
+
+def _all_blocked_few(
+    rows: BlockRows,
+    placed: PlacedPolygons,
+    tol: Tolerances,
+    pv: IntArray,
+    r: IntArray,
+    pv2: IntArray,
+    r2: IntArray,
+) -> BoolArray:
+    """:func:`all_blocked`'s exact tests on a few candidate pairs, on floats (same arithmetic)."""
+    n_v = placed.points.shape[1]
+    blocked = [[False] * rows.n_joints for _ in range(placed.size)]
+    dist_tol, dir_tol = tol.distance, tol.direction
+    rl = rows.lists()
+    pts = placed.points_f.tolist()
+    if pv.size:
+        nxt = placed.nxt.reshape(-1, 2).tolist()
+        normals = placed.normals_f.tolist()
+        for k, j in zip(pv.tolist(), r.tolist(), strict=True):
+            hx, hy = rl.corner[j]
+            ax, ay = pts[k]
+            bx, by = nxt[k]
+            vx, vy = rl.velocity[j]
+            mx, my = normals[k]
+            speed = rl.speed[j]
+            if (
+                point_segment_distance_1(hx, hy, ax, ay, bx, by) <= dist_tol
+                and -(vx * mx + vy * my) >= -dir_tol * speed
+                and speed > 0
+            ):
+                blocked[k // n_v][rl.joint[j]] = True
+    if pv2.size:
+        r1 = rows.n_corner
+        for k, j in zip(pv2.tolist(), r2.tolist(), strict=True):
+            x, y = pts[k]
+            ax, ay = rl.start[j]
+            bx, by = rl.end[j]
+            cx, cy = rl.pivot[j]
+            sense = rl.sense[j]
+            nx, ny = rl.normal[j]
+            vqx = sense * -(y - cy)
+            vqy = sense * (x - cx)
+            sq = math.sqrt(vqx * vqx + vqy * vqy)
+            if (
+                point_segment_distance_1(x, y, ax, ay, bx, by) <= dist_tol
+                and vqx * nx + vqy * ny >= -dir_tol * sq
+                and sq > 0
+            ):
+                blocked[k // n_v][rl.joint[r1 + j]] = True
+    return np.array([all(b) for b in blocked], dtype=bool)
+
+
 @dataclass
 class VerifyContext:
-    """Everything about one request that verification needs, computed once."""
+    """Everything about one request that verification needs, computed once.
+
+    ``overlap``, ``sweeps`` and ``blocks`` are the final bodies (inset), the
+    sweeping joints' moving features and the blocked joints' bodies, prepared
+    for the batched tests (None: no joint sweeps / must be blocked).
+    """
 
     hand: Hand
     reading: GraspReading
     tol: Tolerances
     final_corners: FloatArray
     joints: JointTable
+    overlap: BodySet | None = None
+    sweeps: SweepRows | None = None
+    blocks: BlockRows | None = None
 
 
-def make_context(hand: Hand, reading: GraspReading, tol: Tolerances) -> VerifyContext:
-    geo = hand_geometry(hand, reading.joint_angles)
+def make_context(
+    hand: Hand, reading: GraspReading, tol: Tolerances, geo: HandGeometry | None = None
+) -> VerifyContext:
+    """The verification context of one request (``geo``: the hand at the reading, if known)."""
+    arrays = hand_arrays(hand)
+    if geo is None:
+        geo = hand_geometry(hand, reading.joint_angles, arrays)
+    jt, bodies = _joint_rows(hand, reading, tol, arrays)
+    sweeps = blocks = None
+    sw = [j for j, on in enumerate(jt.sweep.tolist()) if on]
+    if sw:
+        sel = [i for j in sw for i in bodies.start_sel[j]]
+        owner = [k for k, j in enumerate(sw) for _ in bodies.start_sel[j]]
+        sweeps = sweep_rows(
+            bodies.start[sel], owner, jt.pivot[sw], jt.sense[sw], jt.travel[sw] - tol.angle
+        )
+    nb = [j for j, on in enumerate(jt.need_block.tolist()) if on]
+    if nb:
+        sel = [i for j in nb for i in bodies.stop_sel[j]]
+        owner = [k for k, j in enumerate(nb) for _ in bodies.stop_sel[j]]
+        blocks = block_rows(bodies.stopped[sel], owner, jt.pivot[nb], jt.sense[nb])
     return VerifyContext(
         hand=hand,
         reading=reading,
         tol=tol,
         final_corners=geo.corners,
-        joints=joint_table(hand, reading, tol),
+        joints=jt,
+        overlap=body_set(geo.corners, tol.distance),
+        sweeps=sweeps,
+        blocks=blocks,
     )
 
 
@@ -218,24 +570,58 @@ def verify_poses(ctx: VerifyContext, vertices: FloatArray, poses: FloatArray) ->
     """Which candidate poses (P, 3) of an object (V, 2) survive verification."""
     if poses.shape[0] == 0 or ctx.joints.impossible:
         return np.zeros(poses.shape[0], dtype=bool)
-    polygons = world_from_object(vertices, poses)  # (P, V, 2)
-    tol = ctx.tol
-    ok = ~any_overlap(polygons, ctx.final_corners, inset=tol.distance)
-    jt = ctx.joints
-    idx = np.nonzero(ok)[0]
-    if idx.size and np.any(jt.sweep):
-        s = jt.sweep
-        ft = first_touch_batch(jt.start[s], jt.pivot[s], jt.sense[s], polygons[idx], jt.travel[s])
-        early = np.any(ft < (jt.travel[s] - tol.angle)[:, None], axis=0)
-        ok[idx[early]] = False
-        idx = idx[~early]
-    if idx.size and np.any(jt.need_block):
-        nb = jt.need_block
-        blocked = blocked_batch(jt.stopped[nb], jt.pivot[nb], jt.sense[nb], polygons[idx], tol)
-        ok[idx[~np.all(blocked, axis=0)]] = False
+    return verify_polygons(ctx, world_from_object(vertices, poses))
+
+
+def verify_polygons(ctx: VerifyContext, polygons: FloatArray) -> BoolArray:
+    """:func:`verify_poses` of the object already placed: vertices (P, V, 2), palm frame."""
+    if polygons.shape[0] == 0 or ctx.joints.impossible:
+        return np.zeros(polygons.shape[0], dtype=bool)
+    if ctx.overlap is None:  # a context built by hand: prepare it
+        ctx = make_context(ctx.hand, ctx.reading, ctx.tol)
+    assert ctx.overlap is not None
+    ok = np.ones(polygons.shape[0], dtype=bool)
+    for lo in range(0, polygons.shape[0], _CHUNK):
+        ok[lo : lo + _CHUNK] = _verify_chunk(ctx, placed_polygons(polygons[lo : lo + _CHUNK]))
     if ctx.reading.link_contacts is not None or ctx.reading.palm_contact is not None:
-        ok &= _contact_flags_agree(ctx, polygons)
+        idx = np.flatnonzero(ok)
+        ok[idx] = _contact_flags_agree(ctx, polygons[idx])
     return ok
+
+
+def verify_placed(ctx: VerifyContext, placed: PlacedPolygons) -> BoolArray:
+    """:func:`verify_polygons` of placements already prepared (at most a few dozen)."""
+    if placed.size > _CHUNK or ctx.overlap is None:
+        return verify_polygons(ctx, placed.points)
+    if placed.size == 0 or ctx.joints.impossible:
+        return np.zeros(placed.size, dtype=bool)
+    ok = _verify_chunk(ctx, placed)
+    if ctx.reading.link_contacts is not None or ctx.reading.palm_contact is not None:
+        idx = np.flatnonzero(ok)
+        ok[idx] = _contact_flags_agree(ctx, placed.points[idx])
+    return ok
+
+
+def _verify_chunk(ctx: VerifyContext, placed: PlacedPolygons) -> BoolArray:
+    """Overlap, early-touch and blocking tests of up to ``_CHUNK`` placements, (P,)."""
+    assert ctx.overlap is not None
+    if placed.size == 1:  # one placement: the tests in turn, each only if the last passed
+        ok = not overlap_any(ctx.overlap, placed)[0]
+        if ok and ctx.sweeps is not None:
+            ok = not touches_before(ctx.sweeps, placed)[0]
+        if ok and ctx.blocks is not None:
+            ok = bool(all_blocked(ctx.blocks, placed, ctx.tol)[0])
+        return np.array([ok])
+    good = ~overlap_any(ctx.overlap, placed)
+    if ctx.sweeps is not None and good.any():
+        keep = np.flatnonzero(good)
+        part = placed if keep.size == placed.size else placed.take(keep)
+        good[keep] = ~touches_before(ctx.sweeps, part)
+    if ctx.blocks is not None and good.any():
+        keep = np.flatnonzero(good)
+        part = placed if keep.size == placed.size else placed.take(keep)
+        good[keep] = all_blocked(ctx.blocks, part, ctx.tol)
+    return good
 
 
 def body_distances(corners: FloatArray, polygons: FloatArray) -> FloatArray:

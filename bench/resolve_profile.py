@@ -1,0 +1,62 @@
+"""Latency of the memory-hit path, :func:`graspose.core.solver.resolve`.
+
+A 9-vertex object in a hand of 9 bodies (palm + 2 fingers x 4 links); each
+determinate scenario is solved once and its candidates' triples re-solved five
+times.  Prints p50 / p99 (ms) and writes ``bench/results/resolve.json``.
+
+Run: ``.venv/bin/python bench/resolve_profile.py``
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from graspose.core.model import GraspReading, SolveOptions
+from graspose.core.scenarios import random_scenario
+from graspose.core.solver import resolve, solve
+
+
+def main() -> None:
+    rng = np.random.default_rng(0)
+    times = []
+    n_entries = []
+    for i in range(40):
+        sc = random_scenario(rng, 2, 4, 9, convex=bool(i % 2))
+        if not sc.determinate:
+            continue
+        r = GraspReading(sc.grasp.joint_angles, sc.grasp.torque_flags)
+        res = solve(sc.hand, [sc.obj], r, SolveOptions())
+        entries = [(c.object_id, c.triple) for c in res.candidates]
+        n_entries.append(len(entries))
+        for _ in range(5):
+            t = time.perf_counter()
+            resolve(sc.hand, [sc.obj], r, SolveOptions(), entries)
+            times.append(time.perf_counter() - t)
+    p50 = float(np.median(times) * 1e3)
+    p99 = float(np.percentile(times, 99) * 1e3)
+    print(f"resolve p50 {p50:.3f} ms  p99 {p99:.3f} ms  ({len(times)} calls)")
+    out = Path(__file__).resolve().parent / "results" / "resolve.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(
+        json.dumps(
+            {
+                "benchmark": "resolve",
+                "hand": "palm + 2 fingers x 4 links",
+                "object_vertices": 9,
+                "calls": len(times),
+                "entries_per_call": {"min": min(n_entries), "max": max(n_entries)},
+                "p50_ms": round(p50, 4),
+                "p99_ms": round(p99, 4),
+            },
+            indent=2,
+        )
+        + "\n"
+    )
+
+
+if __name__ == "__main__":
+    main()
