@@ -161,10 +161,18 @@ def placed_polygons(
     feat[:, F_M : F_M + 2] = normals.reshape(n_pv, 2)
     feat[:, F_D : F_D + 2] = d.reshape(n_pv, 2)
     pf, nf, df = feat[:, F_X : F_X + 2], feat[:, F_M : F_M + 2], feat[:, F_D : F_D + 2]
-    np.add(nf[:, 0] * pf[:, 0], nf[:, 1] * pf[:, 1], out=feat[:, F_MX])
-    np.add(df[:, 0] * pf[:, 0], df[:, 1] * pf[:, 1], out=feat[:, F_DX])
-    np.subtract(df[:, 0] * pf[:, 1], df[:, 1] * pf[:, 0], out=feat[:, F_DXX])
-    np.add(df[:, 0] * df[:, 0], df[:, 1] * df[:, 1], out=feat[:, F_D2])
+    # m . x, d . x, d x x = (d_y, -d_x) . x and |d|^2, in two products (the tests use
+    # them only through the prefilters and the root coefficients, not bit for bit)
+    pairs = np.empty((n_pv, 4, 2))
+    pairs[:, 0] = nf
+    pairs[:, 1] = df
+    pairs[:, 2, 0] = -df[:, 1]  # d x x = d_x x_y - d_y x_x
+    pairs[:, 2, 1] = df[:, 0]
+    pairs[:, 3] = df
+    rhs = np.empty((n_pv, 4, 2))
+    rhs[:, :3] = pf[:, None, :]
+    rhs[:, 3] = df
+    np.einsum("ikj,ikj->ik", pairs, rhs, out=feat[:, F_MX : F_D2 + 1])
     feat[:, F_ONE] = 1.0
     return PlacedPolygons(
         points=points,

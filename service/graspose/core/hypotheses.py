@@ -75,6 +75,11 @@ def hand_points(geo: HandGeometry, buried: float) -> HandPoints:
     Corners that coincide (a knuckle is corner 1 of one link and corner 0 of
     the next) are merged; ``incident`` keeps the edge directions of both.
     """
+    return _hand_points(geo, buried)[0]
+
+
+def _hand_points(geo: HandGeometry, buried: float) -> tuple[HandPoints, BoolArray]:
+    """:func:`hand_points` and the coincidence matrix (4B, 4B) of the body corners."""
     corners = geo.corners
     scale = float(np.max(np.abs(corners))) or 1.0
     flat = corners.reshape(-1, 2)  # (4B, 2), row b*4 + k
@@ -108,8 +113,11 @@ def hand_points(geo: HandGeometry, buried: float) -> HandPoints:
     corner = reps % 4
     primary = corner <= 1
     if buried == math.inf:  # nothing is buried deeper than that
-        return HandPoints(
-            position=position, body=body, corner=corner, incident=incident, primary=primary
+        return (
+            HandPoints(
+                position=position, body=body, corner=corner, incident=incident, primary=primary
+            ),
+            same,
         )
     # A corner strictly inside another body can never touch the object.
     rel = position[:, None, None, :] - corners[None]  # (P, B, 4, 2)
@@ -117,12 +125,15 @@ def hand_points(geo: HandGeometry, buried: float) -> HandPoints:
     side = rel[..., 0] * normals[None, ..., 0] + rel[..., 1] * normals[None, ..., 1]
     depth = -np.max(side, axis=-1)  # (P, B) > 0 inside
     keep = ~np.any(depth > buried, axis=1)
-    return HandPoints(
-        position=position[keep],
-        body=body[keep],
-        corner=corner[keep],
-        incident=incident[keep],
-        primary=primary[keep],
+    return (
+        HandPoints(
+            position=position[keep],
+            body=body[keep],
+            corner=corner[keep],
+            incident=incident[keep],
+            primary=primary[keep],
+        ),
+        same,
     )
 
 
@@ -290,7 +301,7 @@ def build_hypotheses(
     ve = [(v, b, k) for b in range(n_b) for k in ks for v in range(n_v) if convex[v]]
     pts = hand_points(geo, buried)
     point_ok = np.ones(pts.position.shape[0], dtype=bool) if faces == "all" else pts.primary
-    ev = [(p, e) for p in np.nonzero(point_ok)[0] for e in range(n_v)]
+    ev = [(p, e) for p in point_ok.nonzero()[0] for e in range(n_v)]
     table = hypothesis_table(
         geo,
         vertices,
@@ -540,11 +551,21 @@ class HandLists:
     point_of: dict[tuple[int, int], int]
 
 
-def hand_lists(geo: HandGeometry, pts: HandPoints) -> HandLists:
-    """The :class:`HandLists` of a hand shape and its points."""
-    scale = float(np.abs(geo.corners).max()) or 1.0
+def hand_lists(geo: HandGeometry, pts: HandPoints | None = None) -> HandLists:
+    """The :class:`HandLists` of a hand shape and its points (``hand_points(geo, inf)``).
+
+    Without ``pts`` the points are computed here, sharing the corners'
+    coincidence test with the lookup of each corner's point.
+    """
     flat = geo.corners.reshape(-1, 2)
-    at = norm2(pts.position[None] - flat[:, None]) <= 1e-9 * scale  # (4B, P)
+    if pts is None:
+        pts, same = _hand_points(geo, math.inf)
+        # |point - corner| <= 1e-9 scale, each point being a corner (a representative)
+        reps = (pts.body * 4 + pts.corner).tolist()
+        at = same[:, reps]
+    else:
+        scale = float(np.abs(geo.corners).max()) or 1.0
+        at = norm2(pts.position[None] - flat[:, None]) <= 1e-9 * scale  # (4B, P)
     first = np.argmax(at, axis=1).tolist() if at.shape[1] else [0] * flat.shape[0]
     hits = [bool(x) for x in np.any(at, axis=1).tolist()]
     point_of = {(k // 4, k % 4): p for k, (h, p) in enumerate(zip(hits, first, strict=True)) if h}
@@ -725,8 +746,8 @@ def pair_consistency(h: Hypotheses, slack: float) -> BoolArray:
     n = h.size
     ok = np.zeros((n, n), dtype=bool)
     is_ve = h.kind == VE
-    i_ve = np.nonzero(is_ve)[0]
-    i_ev = np.nonzero(~is_ve)[0]
+    i_ve = is_ve.nonzero()[0]
+    i_ev = (~is_ve).nonzero()[0]
     # VE features: object vertex (feature) and hand face (seg) per hypothesis.
     face_key = h.body * 4 + h.face
     uf, f_first, f_inv = np.unique(face_key[i_ve], return_index=True, return_inverse=True)
@@ -792,11 +813,11 @@ def consistent_triples(
     pairs = 0
     i = start
     while i < stop and pairs < chunk_pairs:
-        js = np.nonzero(upper[i])[0]
+        js = upper[i].nonzero()[0]
         pairs += js.size
         if js.size:
             common = upper[js] & upper[i][None, :]  # (J, N): k adjacent to both, k > j
-            jj, kk = np.nonzero(common)
+            jj, kk = common.nonzero()
             if jj.size:
                 j_idx = js[jj]
                 mi = masks[i]

@@ -117,7 +117,12 @@ def body_set(corners: FloatArray, inset: float) -> BodySet:
     """Bodies (B, 4, 2) inset by ``inset``, those the inset consumed left out."""
     body, alive = inset_bodies(corners, inset)
     body = body[alive]
-    normals = body_edge_normals(body).reshape(-1, 2)
+    return body_set_of(body, body_edge_normals(body))
+
+
+def body_set_of(body: FloatArray, edge_normals: FloatArray) -> BodySet:
+    """The :class:`BodySet` of bodies (B, 4, 2) with their edge normals (B, 4, 2)."""
+    normals = edge_normals.reshape(-1, 2)
     pts = body.reshape(-1, 2)
     n_e = pts.shape[0]
     factor = np.zeros((N_FEATURES, 2 * n_e))

@@ -103,6 +103,19 @@ def _det3(m: FloatArray) -> FloatArray:
     )
 
 
+def _det3_samples(v: list[list[list[float]]]) -> list[float]:
+    """:func:`_det3` of the 3x3 matrices ``v[:][:][k]`` (rows, cols, samples), on floats."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = v
+    return [
+        a00 * (a11 * a22 - a12 * a21)
+        - a01 * (a10 * a22 - a12 * a20)
+        + a02 * (a10 * a21 - a11 * a20)
+        for a00, a01, a02, a10, a11, a12, a20, a21, a22 in zip(
+            m00, m01, m02, m10, m11, m12, m20, m21, m22, strict=True
+        )
+    ]
+
+
 _K = np.arange(1, 4)
 _COS_K = np.cos(np.outer(_K, _SAMPLE_THETA))  # (3, 7)
 _SIN_K = np.sin(np.outer(_K, _SAMPLE_THETA))
@@ -118,8 +131,10 @@ def determinant_coefficients(triple_rows: FloatArray) -> FloatArray:
         Three hypothesis rows per triple (see :func:`ve_rows`).
     """
     vals = triple_rows @ _BASIS  # (N, 3 rows, 3 cols, 7)
-    mats = vals.transpose(0, 3, 1, 2)  # (N, 7, 3, 3)
-    d = _det3(mats)  # (N, 7)
+    if vals.shape[0] <= 8:  # the determinants on floats (numpy's per-call overhead dominates)
+        d = np.array([_det3_samples(v) for v in vals.tolist()]).reshape(-1, _N_SAMPLES)
+    else:
+        d = _det3(vals.transpose(0, 3, 1, 2))  # (N, 7)
     a0 = np.add.reduce(d, axis=1) / _N_SAMPLES  # d.mean(axis=1)
     ak = (2.0 / _N_SAMPLES) * d @ _COS_K.T  # (N, 3)
     bk = (2.0 / _N_SAMPLES) * d @ _SIN_K.T
@@ -180,7 +195,7 @@ def determinant_roots(
     high = np.where(mag[:, 6], 3, np.where(mag[:, 5], 2, np.where(mag[:, 4], 1, 0)))
     high = np.where(degenerate, 0, high)
     for deg in (1, 2, 3):
-        sel = np.flatnonzero(high == deg)
+        sel = (high == deg).ravel().nonzero()[0]
         if sel.size == 0:
             continue
         poly = c[sel][:, 3 - deg : 3 + deg + 1][:, ::-1]  # highest power first, degree 2*deg
@@ -193,7 +208,7 @@ def determinant_roots(
         theta[sel, :m] = np.where(on_circle, np.angle(z), np.nan)
     # Newton polish of the real-theta roots, guarded: keep the eigenvalue root if
     # Newton wanders off.
-    ri, ci = np.nonzero(np.isfinite(theta))
+    ri, ci = np.isfinite(theta).nonzero()
     if ri.size:
         t0 = theta[ri, ci]
         cf = coef[ri]
@@ -256,10 +271,14 @@ def few_roots(coef: FloatArray, zero_tol: FloatArray, rel_zero: float = 1e-12) -
         sel = groups.get(deg)
         if not sel:
             continue
-        poly = c[sel][:, 3 - deg : 3 + deg + 1][:, ::-1]
         m = 2 * deg
+        rows = c[sel] if len(sel) < n else c
+        # the companion matrix of c_{3+deg} z^(2 deg) + ... + c_{3-deg}, highest power first
         comp = np.zeros((len(sel), m, m), dtype=complex)
-        comp[:, 0, :] = -poly[:, 1:] / poly[:, 0:1]
+        comp[:, 0, :] = (
+            -rows[:, 3 + deg - 1 : 3 - deg - 1 if deg < 3 else None : -1]
+            / rows[:, 3 + deg : 3 + deg + 1]
+        )
         comp[:, _SUB[m][0], _SUB[m][1]] = 1.0
         z = np.linalg.eigvals(comp)
         on_circle = (np.abs(np.abs(z) - 1.0) <= UNIT_CIRCLE_TOL).tolist()

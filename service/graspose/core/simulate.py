@@ -179,13 +179,13 @@ def contacts_with_gaps(
         pb, m, m_off = edges
     if features is not None:
         near = np.abs(features[0] @ features[1]) <= near_line  # (V, 8B)
-        vs, es = np.nonzero(near[:, :n_e])
-        hs, ps = np.nonzero(near[:, n_e:].T)
+        vs, es = near[:, :n_e].nonzero()
+        hs, ps = near[:, n_e:].T.nonzero()
     else:
         normals = geo.normals.reshape(-1, 2)
         offset = normals[:, 0] * corners[:, 0] + normals[:, 1] * corners[:, 1]
-        vs, es = np.nonzero(np.abs(polygon @ normals.T - offset) <= near_line)
-        hs, ps = np.nonzero(np.abs(corners @ m.T - m_off) <= near_line)
+        vs, es = (np.abs(polygon @ normals.T - offset) <= near_line).nonzero()
+        hs, ps = (np.abs(corners @ m.T - m_off) <= near_line).nonzero()
     if corner_lists is not None and vs.size + hs.size <= 16:  # a few pairs: on floats
         c_l, e_l = corner_lists
         poly_l, pb_l = polygon.tolist(), np.asarray(pb).tolist()

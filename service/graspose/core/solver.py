@@ -13,6 +13,7 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -163,7 +164,7 @@ class RequestState:
     def lists(self) -> HandLists:
         """The bodies and :meth:`points` as Python lists."""
         if self._lists is None:
-            self._lists = hand_lists(self.geo, self.points())
+            self._lists = hand_lists(self.geo, self._points)
         return self._lists
 
 
@@ -411,7 +412,7 @@ def _place_batched(
     coef = determinant_coefficients(rows)
     ref = np.max(np.abs(rows), axis=(1, 2, 3))
     theta_all, _degenerate = determinant_roots(coef, zero_tol=1e-12 * ref)
-    ti, ri = np.nonzero(np.isfinite(theta_all))
+    ti, ri = np.isfinite(theta_all).nonzero()
     theta = theta_all[ti, ri]
     # orientation masks first: cheap and prunes most roots
     bins = theta_bin(theta)
@@ -662,7 +663,7 @@ def _satisfied(hyps: Hypotheses, pose: FloatArray, tol: Tolerances) -> IntArray:
     seg_len = np.linalg.norm(hyps.seg_b - hyps.seg_a, axis=-1)
     margin = tol.distance / seg_len + 1e-9
     good = (np.abs(res) <= tol.distance) & (u >= -margin) & (u <= 1 + margin)
-    return np.nonzero(good)[0].astype(np.int64)
+    return np.asarray(good.nonzero()[0], dtype=np.int64)
 
 
 def refine_pose(hyps: Hypotheses, members: IntArray, pose: FloatArray) -> FloatArray:
@@ -713,7 +714,7 @@ def _verify_and_rank(
     polygons = world_from_object(search.vertices, poses)  # (P, V, 2)
     placed = placed_polygons(polygons) if poses.shape[0] <= _SMALL else None
     ok = verify_placed(ctx, placed) if placed is not None else verify_polygons(ctx, polygons)
-    kept = np.flatnonzero(ok)
+    kept = ok.ravel().nonzero()[0]
     if kept.size < ok.size:
         poses, triples, polygons = poses[ok], triples[ok], polygons[ok]
     n_v = search.vertices.shape[0]
@@ -849,7 +850,7 @@ def _group_equivalent(
     for seed in range(poses.shape[0]):
         if not unassigned[seed]:
             continue
-        cand = np.flatnonzero(unassigned)
+        cand = unassigned.ravel().nonzero()[0]
         d = norm2(marks[cand][:, :, None] - marks[seed][None, None])
         same = (d.min(axis=2).max(axis=1) <= eps) & (d.min(axis=1).max(axis=1) <= eps)
         members = cand[same]
@@ -902,11 +903,31 @@ def _body_of(contact: Contact, geo: HandGeometry) -> int:
     return int(geo.finger_bodies[f][link])
 
 
+def _parsed_contact(
+    contact: Contact,
+    geo: HandGeometry,
+    vertices: FloatArray,
+    memo: dict[object, object],
+) -> tuple[int, int, int, int]:
+    """:func:`_hypothesis_from_contact`, remembered per hand in ``memo`` (contacts are
+    frozen values; the answer depends on the hand's fingers and the object's size)."""
+    try:
+        key = ("contact", contact, vertices.shape[0])
+        hit = memo.get(key)
+    except TypeError:  # an unhashable field: parse every time
+        return _hypothesis_from_contact(contact, geo, vertices)
+    if hit is None:
+        hit = _hypothesis_from_contact(contact, geo, vertices)
+        memo[key] = hit
+    return cast(tuple[int, int, int, int], hit)
+
+
 def _table_for_triples(
     geo: HandGeometry,
     hand: HandLists,
     shape: PolygonArrays,
     triples: Sequence[tuple[Contact, Contact, Contact]],
+    memo: dict[object, object] | None = None,
 ) -> tuple[FewTable, IntArray]:
     """A hypothesis table holding just the stored triples' contacts, and their index rows.
 
@@ -923,7 +944,10 @@ def _table_for_triples(
         key: list[tuple[int, int]] = []
         for contact in triple:
             try:
-                kind, body, part, feature = _hypothesis_from_contact(contact, geo, vertices)
+                if memo is None:
+                    kind, body, part, feature = _hypothesis_from_contact(contact, geo, vertices)
+                else:
+                    kind, body, part, feature = _parsed_contact(contact, geo, vertices, memo)
             except InvalidInputError:
                 break
             if kind == VE:
@@ -982,7 +1006,7 @@ def resolve(
         shape = object_shape(obj)
         verts = shape.vertices
         assert hand_l is not None
-        few, tri = _table_for_triples(geo, hand_l, shape, triples)
+        few, tri = _table_for_triples(geo, hand_l, shape, triples, hand_arrays(hand).memo)
         if tri.shape[0] == 0:
             continue
         if tri.shape[0] <= _FEW_TRIPLES:

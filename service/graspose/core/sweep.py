@@ -285,6 +285,7 @@ def sweep_rows(
     pivot: FloatArray,
     sense: FloatArray,
     limit: FloatArray,
+    normals: FloatArray | None = None,
 ) -> SweepRows:
     """Flatten joints' moving bodies into :class:`SweepRows`.
 
@@ -297,6 +298,8 @@ def sweep_rows(
     pivot : ndarray, shape (J, 2)
     sense : ndarray, shape (J,)
     limit : ndarray, shape (J,)
+    normals : ndarray, shape (N, 4, 2), optional
+        :func:`~graspose.core.kinematics.body_edge_normals` of ``bodies``, if known.
     """
     owner4 = np.repeat(np.array(owner, dtype=np.int64), 4)  # joint of each corner / edge
     corners = bodies.reshape(-1, 2)
@@ -310,7 +313,7 @@ def sweep_rows(
     prx, pry = sen * -rel[:, 1], sen * rel[:, 0]  # sense * perp(rel)
     # body edges: in the body frame the vertex turns by -sense * delta about the pivot
     eb = np.concatenate([bodies[:, 1:], bodies[:, :1]], axis=1).reshape(-1, 2)
-    n = body_edge_normals(bodies).reshape(-1, 2)
+    n = (body_edge_normals(bodies) if normals is None else normals).reshape(-1, 2)
     d = eb - corners
     dp = piv - corners
     sig = -sen
@@ -355,16 +358,15 @@ def sweep_rows(
         (F_ONE, 5, -sig * c_rot_d),
         (F_ONE, 6, d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]),  # |d|^2 of the body edge
     ]
-    f = np.zeros((N_FEATURES, 7, n_r))
+    f = np.zeros((N_FEATURES, n_r, 7))  # (feature, row, block): the factors' final layout
     for part, cols in ((corner_part, slice(0, r1)), (edge_part, slice(r1, n_r))):
-        feat = [q[0] for q in part]
-        block = [q[1] for q in part]
-        f[feat, block, cols] = np.stack([q[2] for q in part])
+        for feature, block, values in part:
+            f[feature, cols, block] = values
     return SweepRows(
         n_corner=r1,
         limit=np.concatenate([lim, lim]),
-        roots=np.ascontiguousarray(f[:, :3].transpose(0, 2, 1)).reshape(N_FEATURES, 3 * n_r),
-        segment=np.ascontiguousarray(f[:, 3:].transpose(0, 2, 1)).reshape(N_FEATURES, 4 * n_r),
+        roots=np.ascontiguousarray(f[:, :, :3]).reshape(N_FEATURES, 3 * n_r),
+        segment=np.ascontiguousarray(f[:, :, 3:]).reshape(N_FEATURES, 4 * n_r),
     )
 
 
@@ -394,7 +396,7 @@ def touches_before(
     # pair; the exact test follows.
     slack = touch_eps * touch_eps * (1e9 + 1.0) * 2.0
     reach = (a_ * a_ + b_ * b_) * (1.0 + 1e-9) + slack
-    at = np.flatnonzero(k_ * k_ <= reach)  # pv * R + col
+    at = (k_ * k_ <= reach).ravel().nonzero()[0]  # pv * R + col
     if at.size == 0:
         return np.zeros(n_p, dtype=bool)
     col = at % n_r

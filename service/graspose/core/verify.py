@@ -46,7 +46,7 @@ from graspose.core.kinematics import (
     padded_angles,
 )
 from graspose.core.model import GraspReading, Hand
-from graspose.core.overlap import BodySet, body_set, inset_bodies, overlap_any
+from graspose.core.overlap import BodySet, body_set_of, inset_bodies, overlap_any
 from graspose.core.sweep import SweepRows, sweep_rows, touches_before
 
 FloatArray = NDArray[np.float64]
@@ -166,9 +166,14 @@ class _JointBodies:
 
 
 def _joint_rows(
-    hand: Hand, reading: GraspReading, tol: Tolerances, arrays: HandArrays | None = None
-) -> tuple[JointTable, _JointBodies]:
-    """The :class:`JointTable` and the unpadded bodies of each joint."""
+    hand: Hand,
+    reading: GraspReading,
+    tol: Tolerances,
+    arrays: HandArrays | None = None,
+    extra: FloatArray | None = None,
+) -> tuple[JointTable, _JointBodies, tuple[FloatArray, BoolArray] | None]:
+    """The :class:`JointTable`, the unpadded bodies of each joint, and ``extra``
+    bodies (E, 4, 2) inset by the tolerance (with their "alive" flags), if given."""
     ha = arrays if arrays is not None else hand_arrays(hand)
     k_max = ha.k_max
     q = padded_angles(ha, reading.joint_angles)  # (F, K)
@@ -179,8 +184,14 @@ def _joint_rows(
     corners = link_corners_rows(ha, rows)  # (F, 2K, K, 4, 2)
     c_start = corners[:, :k_max].reshape(-1, 4, 2)  # row (f, j, body i) at (f * K + j) * K + i
     c_stop = corners[:, k_max:].reshape(-1, 4, 2)
-    inner, alive = inset_bodies(c_start, tol.distance)
     n_flat = c_start.shape[0]
+    if extra is None:
+        inner, alive = inset_bodies(c_start, tol.distance)
+        extra_inset = None
+    else:  # one inset for both
+        both, alive_both = inset_bodies(np.concatenate([c_start, extra]), tol.distance)
+        inner, alive = both[:n_flat], alive_both[:n_flat]
+        extra_inset = (both[n_flat:], alive_both[n_flat:])
     source = np.concatenate([inner, c_start])  # inset bodies, then the raw ones
     alive_l = alive.tolist()
     at_upper = (q >= ha.upper - tol.angle).tolist()
@@ -230,7 +241,7 @@ def _joint_rows(
         need_block=np.array(needs, dtype=bool),
         impossible=bool(impossible),
     )
-    return table, _JointBodies(source, c_stop, start_sel, stop_sel)
+    return table, _JointBodies(source, c_stop, start_sel, stop_sel), extra_inset
 
 
 _MEASURED: dict[int, BoolArray] = {}
@@ -242,12 +253,6 @@ def _measured_mask(k: int) -> BoolArray:
     if k not in _MEASURED:
         _MEASURED[k] = np.concatenate([np.tri(k, k, -1, dtype=bool), np.tri(k, k, 0, dtype=bool)])
     return _MEASURED[k]
-
-
-def _pad(bodies: FloatArray, k: int) -> FloatArray:
-    if bodies.shape[0] == k:
-        return bodies
-    return np.concatenate([bodies, np.repeat(bodies[-1:], k - bodies.shape[0], axis=0)])
 
 
 def blocked_batch(
@@ -336,39 +341,40 @@ class BlockRows:
     def lists(self) -> _BlockLists:
         """The per-row data as Python lists (built once)."""
         if not self._lists:
-            self._lists.append(
-                _BlockLists(
-                    joint=self.joint.tolist(),
-                    corner=self.corner.tolist(),
-                    velocity=self.velocity.tolist(),
-                    speed=self.speed.tolist(),
-                    start=self.start.tolist(),
-                    end=self.end.tolist(),
-                    normal=self.normal.tolist(),
-                    pivot=self.pivot.tolist(),
-                    sense=self.sense.tolist(),
-                )
-            )
+            corner_rows = np.concatenate(
+                [self.corner, self.velocity, self.speed[:, None]], axis=1
+            ).tolist()
+            edge_rows = np.concatenate(
+                [self.start, self.end, self.pivot, self.sense[:, None], self.normal], axis=1
+            ).tolist()
+            self._lists.append(_BlockLists(self.joint.tolist(), corner_rows, edge_rows))
         return self._lists[0]
 
 
 @dataclass(frozen=True)
 class _BlockLists:
-    """:class:`BlockRows`' per-row arrays as lists."""
+    """:class:`BlockRows`' per-row data as lists.
+
+    Attributes
+    ----------
+    joint : list of int, (R,)
+    corner_rows : list, (n_corner, 5)
+        ``corner_x, corner_y, velocity_x, velocity_y, speed``.
+    edge_rows : list, (R - n_corner, 9)
+        ``start (2), end (2), pivot (2), sense, normal (2)``.
+    """
 
     joint: list[int]
-    corner: list[list[float]]
-    velocity: list[list[float]]
-    speed: list[float]
-    start: list[list[float]]
-    end: list[list[float]]
-    normal: list[list[float]]
-    pivot: list[list[float]]
-    sense: list[float]
+    corner_rows: list[list[float]]
+    edge_rows: list[list[float]]
 
 
 def block_rows(
-    bodies: FloatArray, owner: list[int], pivot: FloatArray, sense: FloatArray
+    bodies: FloatArray,
+    owner: list[int],
+    pivot: FloatArray,
+    sense: FloatArray,
+    normals: FloatArray | None = None,
 ) -> BlockRows:
     """Flatten the stopped bodies of J joints.
 
@@ -380,6 +386,8 @@ def block_rows(
         The joint (0..J-1) of each body.
     pivot : ndarray, shape (J, 2)
     sense : ndarray, shape (J,)
+    normals : ndarray, shape (N, 4, 2), optional
+        :func:`body_edge_normals` of ``bodies``, if known.
     """
     pts = bodies.reshape(-1, 2)
     owner4 = np.repeat(np.array(owner, dtype=np.int64), 4)
@@ -390,7 +398,7 @@ def block_rows(
     np.multiply(sen, -rel[:, 1], out=vel[:, 0])
     np.multiply(sen, rel[:, 0], out=vel[:, 1])
     nxt = np.concatenate([bodies[:, 1:], bodies[:, :1]], axis=1).reshape(-1, 2)
-    normal = body_edge_normals(bodies).reshape(-1, 2)
+    normal = (body_edge_normals(bodies) if normals is None else normals).reshape(-1, 2)
     r1 = pts.shape[0]
     factor = np.zeros((N_FEATURES, 2 * r1))
     factor[F_M, :r1], factor[F_M + 1, :r1], factor[F_MX, :r1] = pts[:, 0], pts[:, 1], -1.0
@@ -427,9 +435,9 @@ def all_blocked(rows: BlockRows, placed: PlacedPolygons, tol: Tolerances) -> Boo
     blocked = np.zeros((n_p, rows.n_joints), dtype=bool)
     near = np.abs(placed.features @ rows.factor) <= near_line  # (P V, R) near the line
     # (i) body corners near object edges, moving into the object
-    pv, r = np.nonzero(near[:, :r1])
+    pv, r = near[:, :r1].nonzero()
     # (ii) object vertices near body edges, the edge moving toward the vertex
-    pv2, r2 = np.nonzero(near[:, r1:])
+    pv2, r2 = near[:, r1:].nonzero()
     if pv.size + pv2.size <= _FEW_PAIRS:
         return _all_blocked_few(rows, placed, tol, pv, r, pv2, r2)
     if pv.size:
@@ -481,12 +489,10 @@ def _all_blocked_few(
         nxt = placed.nxt.reshape(-1, 2).tolist()
         normals = placed.normals_f.tolist()
         for k, j in zip(pv.tolist(), r.tolist(), strict=True):
-            hx, hy = rl.corner[j]
+            hx, hy, vx, vy, speed = rl.corner_rows[j]
             ax, ay = pts[k]
             bx, by = nxt[k]
-            vx, vy = rl.velocity[j]
             mx, my = normals[k]
-            speed = rl.speed[j]
             if (
                 point_segment_distance_1(hx, hy, ax, ay, bx, by) <= dist_tol
                 and -(vx * mx + vy * my) >= -dir_tol * speed
@@ -497,11 +503,7 @@ def _all_blocked_few(
         r1 = rows.n_corner
         for k, j in zip(pv2.tolist(), r2.tolist(), strict=True):
             x, y = pts[k]
-            ax, ay = rl.start[j]
-            bx, by = rl.end[j]
-            cx, cy = rl.pivot[j]
-            sense = rl.sense[j]
-            nx, ny = rl.normal[j]
+            ax, ay, bx, by, cx, cy, sense, nx, ny = rl.edge_rows[j]
             vqx = sense * -(y - cy)
             vqy = sense * (x - cx)
             sq = math.sqrt(vqx * vqx + vqy * vqy)
@@ -540,27 +542,39 @@ def make_context(
     arrays = hand_arrays(hand)
     if geo is None:
         geo = hand_geometry(hand, reading.joint_angles, arrays)
-    jt, bodies = _joint_rows(hand, reading, tol, arrays)
-    sweeps = blocks = None
+    jt, bodies, final = _joint_rows(hand, reading, tol, arrays, extra=geo.corners)
+    assert final is not None
     sw = [j for j, on in enumerate(jt.sweep.tolist()) if on]
+    nb = [j for j, on in enumerate(jt.need_block.tolist()) if on]
+    sweep_bodies = bodies.start[[i for j in sw for i in bodies.start_sel[j]]]
+    block_bodies = bodies.stopped[[i for j in nb for i in bodies.stop_sel[j]]]
+    final_bodies = final[0][final[1]]
+    # the outward edge normals of all three sets of bodies at once
+    n_s, n_b = sweep_bodies.shape[0], block_bodies.shape[0]
+    normals = body_edge_normals(np.concatenate([sweep_bodies, block_bodies, final_bodies]))
+    sweeps = blocks = None
     if sw:
-        sel = [i for j in sw for i in bodies.start_sel[j]]
         owner = [k for k, j in enumerate(sw) for _ in bodies.start_sel[j]]
         sweeps = sweep_rows(
-            bodies.start[sel], owner, jt.pivot[sw], jt.sense[sw], jt.travel[sw] - tol.angle
+            sweep_bodies,
+            owner,
+            jt.pivot[sw],
+            jt.sense[sw],
+            jt.travel[sw] - tol.angle,
+            normals[:n_s],
         )
-    nb = [j for j, on in enumerate(jt.need_block.tolist()) if on]
     if nb:
-        sel = [i for j in nb for i in bodies.stop_sel[j]]
         owner = [k for k, j in enumerate(nb) for _ in bodies.stop_sel[j]]
-        blocks = block_rows(bodies.stopped[sel], owner, jt.pivot[nb], jt.sense[nb])
+        blocks = block_rows(
+            block_bodies, owner, jt.pivot[nb], jt.sense[nb], normals[n_s : n_s + n_b]
+        )
     return VerifyContext(
         hand=hand,
         reading=reading,
         tol=tol,
         final_corners=geo.corners,
         joints=jt,
-        overlap=body_set(geo.corners, tol.distance),
+        overlap=body_set_of(final_bodies, normals[n_s + n_b :]),
         sweeps=sweeps,
         blocks=blocks,
     )
@@ -584,7 +598,7 @@ def verify_polygons(ctx: VerifyContext, polygons: FloatArray) -> BoolArray:
     for lo in range(0, polygons.shape[0], _CHUNK):
         ok[lo : lo + _CHUNK] = _verify_chunk(ctx, placed_polygons(polygons[lo : lo + _CHUNK]))
     if ctx.reading.link_contacts is not None or ctx.reading.palm_contact is not None:
-        idx = np.flatnonzero(ok)
+        idx = ok.ravel().nonzero()[0]
         ok[idx] = _contact_flags_agree(ctx, polygons[idx])
     return ok
 
@@ -597,7 +611,7 @@ def verify_placed(ctx: VerifyContext, placed: PlacedPolygons) -> BoolArray:
         return np.zeros(placed.size, dtype=bool)
     ok = _verify_chunk(ctx, placed)
     if ctx.reading.link_contacts is not None or ctx.reading.palm_contact is not None:
-        idx = np.flatnonzero(ok)
+        idx = ok.ravel().nonzero()[0]
         ok[idx] = _contact_flags_agree(ctx, placed.points[idx])
     return ok
 
@@ -614,11 +628,11 @@ def _verify_chunk(ctx: VerifyContext, placed: PlacedPolygons) -> BoolArray:
         return np.array([ok])
     good = ~overlap_any(ctx.overlap, placed)
     if ctx.sweeps is not None and good.any():
-        keep = np.flatnonzero(good)
+        keep = good.ravel().nonzero()[0]
         part = placed if keep.size == placed.size else placed.take(keep)
         good[keep] = ~touches_before(ctx.sweeps, part)
     if ctx.blocks is not None and good.any():
-        keep = np.flatnonzero(good)
+        keep = good.ravel().nonzero()[0]
         part = placed if keep.size == placed.size else placed.take(keep)
         good[keep] = all_blocked(ctx.blocks, part, ctx.tol)
     return good
