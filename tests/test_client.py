@@ -100,7 +100,7 @@ def test_rest_and_grpc_sync_clients(live: Live) -> None:
         assert rest.put_object("c-square", SQUARE["vertices"])["id"] == "c-square"
         full = pose_request(SQUARE, POSES[1])
         body = {k: full[k] for k in ("joint_angles", "torque_flags")}
-        body |= {"hand_id": "c-hand", "object_ids": ["c-square"]}
+        body |= {"hand_id": "c-hand", "object_ids": ["c-square"], "options": {"mode": "memory"}}
         first = rest.poses(body)
         via_grpc, via_rest = rpc.poses(body), rest.poses(body)
         assert via_grpc["source"] == via_rest["source"] == "memory"

@@ -121,7 +121,7 @@ async def test_unary_poses_equal_rest(stack: Stack) -> None:
 async def test_unary_poses_equal_rest_with_false_flags(stack: Stack) -> None:
     body = json.loads((ROOT / "examples/requests/thumb_finger__nonagon.json").read_text())
     assert any(flag is False for row in body["torque_flags"] for flag in row)
-    body["options"] = {**body.get("options", {}), "deadline_ms": 5000.0}
+    body["options"] = {**body.get("options", {}), "deadline_ms": 5000.0, "mode": "memory"}
     first = (await stack.rest.post("/v1/poses", json=body)).json()
     via_grpc = await stack.grpc.poses(body)
     assert via_grpc["source"] == "memory", "same reading, so the same memory key"
