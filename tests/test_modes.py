@@ -14,6 +14,7 @@ import pytest
 
 from graspose.app.settings import Settings
 from graspose.cli import main
+from graspose.core.errors import InvalidInputError
 from graspose.core.interpolation import group_by_configuration
 from graspose.core.model import Pose, hand_from_dict, hand_to_dict, object_from_dict
 from graspose.core.precomputed import build_object_space_memory, workspace_grid
@@ -112,3 +113,37 @@ def test_cli_solve_with_a_memory_file(
     assert answer["source"] == "precomputed" and _found(answer, entry.pose)
     assert main(["solve", str(req)]) == 1
     assert json.loads(capsys.readouterr().out)["error"]["field"] == "options.mode"
+
+
+def test_object_space_memory_round_trips_through_redis(
+    memory_file: tuple[Path, Any], redis_server: Any
+) -> None:
+    from graspose.core.precomputed import ObjectSpaceMemory
+    from memory_store.object_space import load_memory, save_to_redis
+
+    path, _entry = memory_file
+    memory = ObjectSpaceMemory.load(path)
+    url = f"redis://127.0.0.1:{redis_server.port}/0"
+    assert save_to_redis(memory, url, "two-link-pentagon") > 0
+    again = load_memory(f"{url}#two-link-pentagon")
+    assert again.lines() == memory.lines()
+    with pytest.raises(InvalidInputError):
+        load_memory(f"{url}#absent")
+
+
+async def test_service_loads_a_memory_from_redis(
+    memory_file: tuple[Path, Any], redis_server: Any
+) -> None:
+    from graspose.core.precomputed import ObjectSpaceMemory
+    from memory_store.object_space import save_to_redis
+
+    path, entry = memory_file
+    url = f"redis://127.0.0.1:{redis_server.port}/0"
+    save_to_redis(ObjectSpaceMemory.load(path), url, "shared")
+    app = create_app(Settings(precomputed_memories=(f"{url}#shared",)))
+    async with app.router.lifespan_context(app):
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://graspose") as c:
+            r = await c.post("/v1/poses", json=_body(entry, "precomputed"))
+    assert r.status_code == 200 and r.json()["source"] == "precomputed"
+    assert _found(r.json(), entry.pose)

@@ -66,6 +66,11 @@ def add_memory_commands(subparsers: argparse._SubParsersAction[Any]) -> None:
     b.add_argument("--chunk-size", type=int, default=256, help="grid poses per chunk")
     b.add_argument("--out", required=True, help="memory file (JSON lines)")
     b.add_argument("--resume", action="store_true", help="continue an interrupted build of --out")
+    b.add_argument(
+        "--redis",
+        metavar="URL#NAME",
+        help="also store the built memory in Redis (e.g. redis://host:6379/0#gripper-a)",
+    )
     b.set_defaults(func=cmd_build)
 
     q = commands.add_parser("query", help="answer a request body from a built memory")
@@ -155,6 +160,13 @@ def cmd_build(args: argparse.Namespace) -> int:
         "seconds": round(seconds, 3),
         "workers": args.workers,
     }
+    if args.redis:
+        from memory_store.object_space import save_to_redis
+
+        url, sep, name = str(args.redis).partition("#")
+        if not sep or not name:
+            raise InvalidInputError("--redis", "needs URL#NAME", args.redis)
+        summary["redis"] = {"name": name, "bytes": save_to_redis(memory, url, name)}
     print(json.dumps(summary))
     return 0
 

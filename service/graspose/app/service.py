@@ -47,7 +47,7 @@ from graspose.core.model import (
     object_from_dict,
 )
 from graspose.core.orientation import fit_orientation_dict
-from graspose.core.precomputed import ObjectSpaceMemory, precomputed_answer
+from graspose.core.precomputed import precomputed_answer
 from graspose.core.simulate import simulate_grasp
 from graspose.wire_json import PoseRequest, parse_pose_request
 from memory_store import (
@@ -58,6 +58,7 @@ from memory_store import (
     RedisStore,
     StoreUnavailableError,
 )
+from memory_store.object_space import load_memory
 
 log = logging.getLogger("graspose.service")
 
@@ -197,7 +198,7 @@ class PoseService:
         self._resolve_fn = resolve_fn
         self._scales = tuple(settings.memory_scales)
         self.active_streams = 0
-        self.precomputed = [ObjectSpaceMemory.load(p) for p in settings.precomputed_memories]
+        self.precomputed = [load_memory(p) for p in settings.precomputed_memories]
         self.interpolators = [build_interpolation(m) for m in self.precomputed]
 
     @property

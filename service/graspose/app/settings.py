@@ -27,8 +27,9 @@ class Settings(BaseSettings):
     memory_ttl_s: Annotated[float, Field(gt=0)] = 7 * 24 * 3600.0
     #: Bucket widths (rad) of the quantised joint angles, finest first.
     memory_scales: tuple[float, ...] = (0.002, 0.01, 0.05)
-    #: Object-space memory files (``graspose memory build``) for ``mode: precomputed`` and
-    #: ``mode: interpolate``; each serves the hand it was built for.
+    #: Object-space memories (``graspose memory build``) for ``mode: precomputed`` and
+    #: ``mode: interpolate``: file paths or ``redis://host:port/db#name``; each serves the
+    #: hand it was built for.
     precomputed_memories: tuple[str, ...] = ()
     registry_max: Annotated[int, Field(ge=1)] = 10_000
     #: TTL of registered hands / objects in Redis (absent: they do not expire).

@@ -507,18 +507,30 @@ class ObjectSpaceMemory:
 
     # ------------------------------------------------------------------ files
 
-    def save(self, path: str | os.PathLike[str]) -> int:
-        """Write the memory as JSON lines (header, then one line per chunk); returns bytes."""
+    def lines(self) -> list[str]:
+        """The memory as JSON lines: the header, then one line per grid chunk."""
         by_chunk: dict[int, list[dict[str, Any]]] = {c: [] for c in self.done_chunks}
         for e in self.entries:
             by_chunk.setdefault(e.index // self.chunk_size, []).append(e.to_dict())
+        out = [_dumps(self.header())]
+        out.extend(_dumps({"chunk": c, "entries": by_chunk[c]}) for c in sorted(by_chunk))
+        return out
+
+    def save(self, path: str | os.PathLike[str]) -> int:
+        """Write the memory as JSON lines (header, then one line per chunk); returns bytes."""
         tmp = Path(f"{os.fspath(path)}.tmp")
         with tmp.open("w", encoding="utf-8") as fh:
-            fh.write(_dumps(self.header()) + "\n")
-            for chunk in sorted(by_chunk):
-                fh.write(_dumps({"chunk": chunk, "entries": by_chunk[chunk]}) + "\n")
+            for line in self.lines():
+                fh.write(line + "\n")
         tmp.replace(path)
         return Path(path).stat().st_size
+
+    @classmethod
+    def from_lines(cls, lines: Sequence[bytes | str], source: str = "memory") -> ObjectSpaceMemory:
+        """Read a memory from the JSON lines of :meth:`lines` (e.g. as kept in Redis)."""
+        raw = b"\n".join(x.encode() if isinstance(x, str) else x for x in lines) + b"\n"
+        memory, _good = _read_bytes(raw, source)
+        return memory
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> ObjectSpaceMemory:
@@ -579,7 +591,11 @@ def _memory_from_header(data: Any) -> ObjectSpaceMemory:
 
 def _read_file(path: Path) -> tuple[ObjectSpaceMemory, int]:
     """The memory in ``path`` and the byte length of its complete lines."""
-    raw = path.read_bytes()
+    return _read_bytes(path.read_bytes(), str(path))
+
+
+def _read_bytes(raw: bytes, path: str) -> tuple[ObjectSpaceMemory, int]:
+    """The memory in JSON-lines ``raw`` (named ``path`` in errors) and its good byte length."""
     lines = raw.split(b"\n")
     if not lines or not lines[0].strip():
         raise InvalidInputError("memory", f"{path} is empty")
