@@ -215,8 +215,8 @@ class Candidate:
     pose: Pose
     score: float
     contacts: tuple[Contact, ...]
-    #: Indices (into the solver's hypothesis list) of the triple that generated it,
-    #: as stable descriptors, so a memory hit can re-solve it exactly.
+    #: The three contacts whose hypotheses generated this pose, as wire descriptors that do
+    #: not depend on the solver's internal tables, so a memory hit can re-solve it exactly.
     triple: tuple[Contact, Contact, Contact] | None = None
 
 
