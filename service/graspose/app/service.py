@@ -36,7 +36,11 @@ from graspose.app.registry import Registry
 from graspose.app.settings import Settings
 from graspose.core.calibration import CalibrationAccumulator, calibrate_dict
 from graspose.core.errors import GrasposeError, InvalidInputError, UnknownResourceError
-from graspose.core.interpolation import build_interpolation, interpolate_answer
+from graspose.core.interpolation import (
+    InterpolationModel,
+    build_interpolation,
+    interpolate_answer,
+)
 from graspose.core.model import (
     Hand,
     ObjectModel,
@@ -47,7 +51,7 @@ from graspose.core.model import (
     object_from_dict,
 )
 from graspose.core.orientation import fit_orientation_dict
-from graspose.core.precomputed import precomputed_answer
+from graspose.core.precomputed import find_memory, precomputed_answer
 from graspose.core.simulate import simulate_grasp
 from graspose.wire_json import PoseRequest, parse_pose_request
 from memory_store import (
@@ -199,7 +203,8 @@ class PoseService:
         self._scales = tuple(settings.memory_scales)
         self.active_streams = 0
         self.precomputed = [load_memory(p) for p in settings.precomputed_memories]
-        self.interpolators = [build_interpolation(m) for m in self.precomputed]
+        #: Interpolation fits, built on first use and kept per memory (by identity).
+        self._interpolators: dict[int, InterpolationModel] = {}
 
     @property
     def resolve_fn(self) -> ResolveFn:
@@ -260,28 +265,19 @@ class PoseService:
         return await self._miss(req, key)
 
     async def _object_space_answer(self, req: PoseRequest) -> SolveResult:
-        index = next((i for i, m in enumerate(self.precomputed) if m.hand == req.hand), None)
-        if index is None:
+        memory = find_memory(self.precomputed, req.hand)
+        if memory is None:
             raise InvalidInputError(
                 "options.mode", "no precomputed memory is loaded for this hand", req.options.mode
             )
+        args = (req.hand, req.objects, req.reading, req.options)
         if req.options.mode == "precomputed":
-            return await asyncio.to_thread(
-                precomputed_answer,
-                self.precomputed[index],
-                req.hand,
-                req.objects,
-                req.reading,
-                req.options,
-            )
-        return await asyncio.to_thread(
-            interpolate_answer,
-            self.interpolators[index],
-            req.hand,
-            req.objects,
-            req.reading,
-            req.options,
-        )
+            return await asyncio.to_thread(precomputed_answer, memory, *args)
+        model = self._interpolators.get(id(memory))
+        if model is None:
+            model = await asyncio.to_thread(build_interpolation, memory)
+            self._interpolators[id(memory)] = model
+        return await asyncio.to_thread(interpolate_answer, model, *args)
 
     def resolve_entry(self, req: PoseRequest, entries: list[tuple[str, Triple]]) -> SolveResult:
         """Re-solve stored triples for the request's joint angles (inline: microseconds)."""
