@@ -188,12 +188,6 @@ def placed_polygons(
     )
 
 
-def rotation_matrix(theta: float) -> FloatArray:
-    """The 2x2 rotation ``R(theta)``."""
-    c, s = np.cos(theta), np.sin(theta)
-    return np.array([[c, -s], [s, c]])
-
-
 def world_from_object(vertices: FloatArray, pose: FloatArray) -> FloatArray:
     """Object-frame points (..., V, 2) to the palm frame under poses (..., 3) = (x, y, theta)."""
     pose = np.asarray(pose, dtype=float)
@@ -205,11 +199,6 @@ def world_from_object(vertices: FloatArray, pose: FloatArray) -> FloatArray:
     out[..., 0] = x
     np.add(s * vx + c * vy, pose[..., 1, None], out=out[..., 1])
     return out
-
-
-def left_normal(d: FloatArray) -> FloatArray:
-    """The left normal of direction vectors (..., 2) (not normalised)."""
-    return np.stack([-d[..., 1], d[..., 0]], axis=-1)
 
 
 def cross2(a: FloatArray, b: FloatArray) -> FloatArray:

@@ -143,11 +143,6 @@ def conditioning(jac: FloatArray) -> float:
     return float(s[2] / s[0]) if s[0] > 0 else 0.0
 
 
-def is_determinate(jac: FloatArray, rel: float = 1e-6) -> bool:
-    """Whether the contacts fix all three degrees of freedom."""
-    return conditioning(jac) > rel
-
-
 @dataclass(frozen=True)
 class Scenario:
     hand: Hand

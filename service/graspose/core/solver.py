@@ -658,14 +658,6 @@ def hypothesis_residuals(hyps: Hypotheses, pose: FloatArray) -> tuple[FloatArray
     return np.asarray(res), np.asarray(u)
 
 
-def _satisfied(hyps: Hypotheses, pose: FloatArray, tol: Tolerances) -> IntArray:
-    res, u = hypothesis_residuals(hyps, pose)
-    seg_len = np.linalg.norm(hyps.seg_b - hyps.seg_a, axis=-1)
-    margin = tol.distance / seg_len + 1e-9
-    good = (np.abs(res) <= tol.distance) & (u >= -margin) & (u <= 1 + margin)
-    return np.asarray(good.nonzero()[0], dtype=np.int64)
-
-
 def refine_pose(hyps: Hypotheses, members: IntArray, pose: FloatArray) -> FloatArray:
     """Gauss-Newton least squares of the contacts ``members`` from ``pose`` (3,)."""
     x = pose.astype(float).copy()

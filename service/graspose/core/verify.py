@@ -138,13 +138,6 @@ class JointTable:
     impossible: bool
 
 
-def joint_table(
-    hand: Hand, reading: GraspReading, tol: Tolerances, arrays: HandArrays | None = None
-) -> JointTable:
-    """Every joint's state when it moved (all fingers' rows in one batch)."""
-    return _joint_rows(hand, reading, tol, arrays)[0]
-
-
 @dataclass(frozen=True)
 class _JointBodies:
     """The unpadded bodies behind a :class:`JointTable`.
