@@ -68,6 +68,11 @@ class RedisStore:
         breaker: CircuitBreaker | None = None,
         on_error: ErrorHook | None = None,
         max_connections: int = 64,
+        cluster: bool = False,
+        password: str | None = None,
+        ssl_ca_certs: str | None = None,
+        ssl_certfile: str | None = None,
+        ssl_keyfile: str | None = None,
     ) -> None:
         self.url = url
         self.ttl_ms = max(1, int(ttl_s * 1000))

@@ -285,8 +285,9 @@ async def run_inprocess(redis_url: str | None, cfg: dict[str, Any]) -> dict[str,
     """Server time of a hit: ``PoseService.solve_request`` on a stored answer (lookup + resolve)."""
     from graspose.app.metrics import Metrics
     from graspose.app.pool import SolverPool
-    from graspose.app.service import PoseService, make_store
+    from graspose.app.service import PoseService
     from graspose.app.settings import Settings
+    from graspose.app.stores import make_store
 
     settings = Settings(redis_url=redis_url)
     metrics = Metrics()

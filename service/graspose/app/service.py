@@ -56,10 +56,8 @@ from graspose.core.simulate import simulate_grasp
 from graspose.wire_json import PoseRequest, parse_pose_request
 from memory_store import (
     CircuitBreaker,
-    EmbeddedStore,
     MemoryEntry,
     PoseMemory,
-    RedisStore,
     StoreUnavailableError,
 )
 from memory_store.object_space import load_memory
@@ -99,32 +97,6 @@ class _Outcome:
     request: PoseRequest
     result: SolveResult | None
     error: BaseException | None = None
-
-
-def make_store(settings: Settings, metrics: Metrics | None = None) -> PoseMemory:
-    """The store the settings ask for: Redis when ``redis_url`` is set, else embedded."""
-    if settings.redis_url is None:
-        return EmbeddedStore(
-            max_entries=settings.memory_max_entries,
-            ttl_s=settings.memory_ttl_s,
-            max_resources=settings.registry_max,
-        )
-    breaker = CircuitBreaker(settings.breaker_failures, settings.breaker_cooldown_s)
-
-    def on_error(op: str) -> None:
-        if metrics is not None:
-            metrics.redis_errors.labels(op).inc()
-            metrics.breaker_open.set(1.0 if breaker.state == "open" else 0.0)
-
-    return RedisStore(
-        settings.redis_url,
-        ttl_s=settings.memory_ttl_s,
-        registry_ttl_s=settings.registry_ttl_s,
-        socket_timeout_s=settings.redis_socket_timeout_ms / 1000.0,
-        connect_timeout_s=settings.redis_connect_timeout_ms / 1000.0,
-        breaker=breaker,
-        on_error=on_error,
-    )
 
 
 @dataclass(frozen=True)

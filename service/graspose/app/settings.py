@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import Field, field_validator
+from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -18,8 +18,18 @@ class Settings(BaseSettings):
 
     host: str = "127.0.0.1"
     port: Annotated[int, Field(ge=0, le=65535)] = 8080
-    #: Redis URL of the shared memory; absent: the embedded in-process store.
+    #: Redis URL of the shared memory (``redis://`` or, with TLS, ``rediss://``); absent: the
+    #: embedded in-process store.  With ``redis_cluster`` it names one node of a Redis Cluster.
     redis_url: str | None = None
+    #: ``redis_url`` is a seed node of a Redis Cluster (redis-py's cluster client).
+    redis_cluster: bool = False
+    #: Redis password (a secret: give it as ``GRASPOSE_REDIS_PASSWORD``, never as a flag).
+    redis_password: SecretStr | None = None
+    #: TLS files for ``rediss://``: the CA that signed Redis's certificate, and this client's
+    #: certificate and key when Redis asks for one (``tls-auth-clients``).
+    redis_tls_ca_file: str | None = None
+    redis_tls_cert_file: str | None = None
+    redis_tls_key_file: str | None = None
 
     # memory
     memory_enabled: bool = True
@@ -62,6 +72,15 @@ class Settings(BaseSettings):
     calibration_every: Annotated[int, Field(ge=1)] = 10
     #: Calibration streams open at once (then UNAVAILABLE).
     calibration_max_streams: Annotated[int, Field(ge=1)] = 16
+    #: Most samples one calibration stream may send (then RESOURCE_EXHAUSTED).
+    calibration_max_stream_samples: Annotated[int, Field(ge=1)] = 1_000_000
+
+    # access control
+    #: API keys per robot cell, ``cell=key,cell=key`` (a secret: ``GRASPOSE_API_KEYS`` only).
+    #: Absent: no access control, one shared memory.  Present: every ``/v1`` call and every
+    #: gRPC call needs a key (``X-API-Key`` header, ``x-api-key`` metadata), and each cell has its
+    #: own memory namespace and registry.
+    api_keys: SecretStr | None = None
 
     # grpc
     #: gRPC port beside REST (``graspose serve --grpc-port``); absent: no gRPC server.
@@ -77,9 +96,16 @@ class Settings(BaseSettings):
     grpc_max_concurrent_rpcs: Annotated[int, Field(ge=1)] = 256
     #: On shutdown, in-flight RPCs and streams get this long to finish.
     grpc_grace_s: Annotated[float, Field(ge=0)] = 10.0
+    #: TLS for gRPC: the server's certificate chain and key (PEM files); with a client CA,
+    #: clients must present a certificate it signed (mutual TLS).  Absent: plaintext.
+    grpc_tls_cert_file: str | None = None
+    grpc_tls_key_file: str | None = None
+    grpc_tls_client_ca_file: str | None = None
 
     # http
     max_body_bytes: Annotated[int, Field(ge=1)] = 1 << 20
+    #: On SIGTERM, in-flight HTTP requests get this long to finish before the server stops.
+    shutdown_grace_s: Annotated[float, Field(ge=0)] = 10.0
     access_log: bool = False
     log_level: str = "info"
 

@@ -12,8 +12,9 @@ from fastapi import FastAPI
 import graspose
 from graspose.app.metrics import Metrics
 from graspose.app.pool import SolverPool
-from graspose.app.service import PoseService, make_store
+from graspose.app.service import PoseService
 from graspose.app.settings import Settings
+from graspose.app.stores import make_store
 from graspose.rest.middleware import BodyLimitMiddleware, MetricsMiddleware
 from graspose.rest.problems import install_problem_handlers
 from graspose.rest.routes import router
