@@ -29,6 +29,7 @@ TYPE_PREFIX = "urn:graspose:problem:"
 #: status -> (type slug, title) of the problems the API returns.
 PROBLEM_TYPES: dict[str, tuple[int, str]] = {
     "invalid-json": (400, "The body is not valid JSON"),
+    "unauthorized": (401, "Missing or unknown API key"),
     "not-found": (404, "Not found"),
     "unknown-resource": (404, "Unknown resource"),
     "method-not-allowed": (405, "Method not allowed"),
