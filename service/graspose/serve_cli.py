@@ -8,10 +8,19 @@ works on its own too.
 from __future__ import annotations
 
 import argparse
+import asyncio
+import contextlib
 import logging
+import signal
+import socket
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import AsyncIterator, Iterator, Sequence
+from types import FrameType
 from typing import Any
+
+HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+log = logging.getLogger("graspose.serve")
 
 
 def _settings_from_args(args: argparse.Namespace) -> Any:
@@ -28,7 +37,110 @@ def _settings_from_args(args: argparse.Namespace) -> Any:
     return Settings(**overrides)
 
 
+class _GrpcSidecar:
+    """The gRPC server beside REST, built from :func:`graspose.grpc.server.create_server`.
+
+    ``begin_drain`` (called the moment uvicorn starts shutting down) reports NOT_SERVING,
+    sends GOAWAY and stops accepting calls, while running calls and streams go on for
+    ``grpc_grace_s``; ``finish`` (the lifespan's shutdown, before the solver pool closes)
+    waits for that drain.  Both drains thus run at once: a replica that is draining REST
+    refuses new gRPC calls too, and the longest shutdown is ``max(shutdown_grace_s,
+    grpc_grace_s)`` plus closing the pool, not their sum.
+    """
+
+    def __init__(self, settings: Any) -> None:
+        self.settings = settings
+        self.server: Any = None
+        self._drain: asyncio.Task[None] | None = None
+
+    def wrap(self, app: Any) -> None:
+        from graspose.grpc.server import create_server, set_serving
+
+        inner = app.router.lifespan_context
+        settings = self.settings
+
+        @contextlib.asynccontextmanager
+        async def lifespan(a: Any) -> AsyncIterator[Any]:
+            async with inner(a) as state:
+                address = f"{settings.host}:{settings.grpc_port}"
+                server, port = create_server(address, a.state.service, settings)
+                await server.start()
+                await set_serving(server)
+                a.state.grpc_port = port
+                self.server = server
+                log.info("gRPC listening on %s:%d", settings.host, port)
+                try:
+                    yield state
+                finally:
+                    await self.finish()
+                    log.info("gRPC stopped")
+
+        app.router.lifespan_context = lifespan
+
+    def begin_drain(self) -> None:
+        if self.server is not None and self._drain is None:
+            log.info("gRPC draining (grace %.1f s)", self.settings.grpc_grace_s)
+            self._drain = asyncio.get_running_loop().create_task(
+                self.server.stop(self.settings.grpc_grace_s)
+            )
+
+    async def finish(self) -> None:
+        self.begin_drain()
+        if self._drain is not None:
+            await self._drain
+
+
+def _graceful_server_class() -> type[Any]:
+    import uvicorn
+
+    class GracefulServer(uvicorn.Server):
+        """uvicorn's server, with a gRPC drain that starts with REST's and a clean SIGTERM exit.
+
+        uvicorn (>= 0.29) re-raises the signal that stopped it once it has shut down, so a
+        drained server dies of SIGTERM (exit status -15 / 143).  Here a SIGTERM that led to a
+        complete graceful shutdown ends the process with status 0; SIGINT keeps uvicorn's
+        behaviour (KeyboardInterrupt).
+        """
+
+        sidecar: _GrpcSidecar | None = None
+        signals: list[int]
+
+        def handle_exit(self, sig: int, frame: FrameType | None) -> None:
+            self.signals.append(sig)
+            super().handle_exit(sig, frame)
+
+        @contextlib.contextmanager
+        def capture_signals(self) -> Iterator[None]:
+            if threading.current_thread() is not threading.main_thread():
+                yield
+                return
+            self.signals = []
+            original = {s: signal.signal(s, self.handle_exit) for s in HANDLED_SIGNALS}
+            try:
+                yield
+            finally:
+                for s, handler in original.items():
+                    signal.signal(s, handler)
+            if signal.SIGINT in self.signals:
+                signal.raise_signal(signal.SIGINT)
+
+        async def shutdown(self, sockets: list[socket.socket] | None = None) -> None:
+            if self.sidecar is not None:
+                self.sidecar.begin_drain()
+            await super().shutdown(sockets)
+
+    return GracefulServer
+
+
 def run_serve(args: argparse.Namespace) -> int:
+    """Serve until SIGTERM / SIGINT, then drain (see ``docs/operations.md``).
+
+    On SIGTERM: REST stops accepting (the listening socket closes, idle keep-alive
+    connections close), in-flight requests get ``shutdown_grace_s`` to finish (then they are
+    cancelled); gRPC, at the same moment, refuses new calls and gives running calls and
+    streams ``grpc_grace_s``; then the lifespan's shutdown waits for the gRPC drain and
+    closes the solver pool and the store.
+    """
     import uvicorn
 
     from graspose.rest.app import create_app
@@ -38,18 +150,28 @@ def run_serve(args: argparse.Namespace) -> int:
         level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s %(message)s"
     )
     app = create_app(settings)
+    server_class = _graceful_server_class()
+    sidecar = None
     if settings.grpc_port is not None:
-        from graspose.grpc import attach_to_app
-
-        attach_to_app(app, settings)
-    uvicorn.run(
+        sidecar = _GrpcSidecar(settings)
+        sidecar.wrap(app)
+    config = uvicorn.Config(
         app,
         host=settings.host,
         port=settings.port,
         log_level=settings.log_level,
         access_log=settings.access_log,
         lifespan="on",
+        timeout_graceful_shutdown=settings.shutdown_grace_s,
     )
+    server = server_class(config)
+    server.sidecar = sidecar
+    try:
+        server.run()
+    except KeyboardInterrupt:
+        return 130
+    if not server.started:
+        return 3  # uvicorn's STARTUP_FAILURE
     return 0
 
 
