@@ -1,29 +1,48 @@
 """The Redis store (``redis.asyncio``): shared by replicas and robots.
 
-Every call is bounded (socket / connect timeouts, no client-side retries, an
-overall asyncio timeout) and goes through a :class:`CircuitBreaker`, so a slow or
-dead Redis costs at most a few timeouts before calls fail fast with
-:class:`StoreUnavailableError`; the breaker's half-open probe lets the store
-recover by itself once Redis is back.
+One Redis (``redis://`` / ``rediss://``) or a Redis Cluster (``cluster=True``: the URL names
+a seed node).  Every call is bounded (socket / connect timeouts, no client-side retries, an
+overall asyncio timeout) and goes through a :class:`CircuitBreaker`, so a slow or dead Redis
+costs at most a few timeouts before calls fail fast with :class:`StoreUnavailableError`; the
+breaker's half-open probe lets the store recover by itself once Redis is back.
+
+On a cluster there is one breaker per master (by ``host:port``, taken from the client's
+slot map before the call), plus :attr:`RedisStore.breaker` for topology discovery: with one
+master down only the namespaces on that master fail fast, the others keep hitting.  Every
+namespace is one hash slot (``gp:{<namespace>}:...``), so a lookup, a write, a lock and a
+namespace clear each talk to one master.
+
+The password never appears in :attr:`RedisStore.url`, in :meth:`RedisStore.stats` or in an
+error message (URLs with credentials are redacted, the password itself is masked).
 """
 
 from __future__ import annotations
 
 import asyncio
+import hashlib
+import re
 import secrets
 import time
 from collections.abc import Awaitable, Callable, Sequence
 from typing import Any, TypeVar
+from urllib.parse import urlsplit, urlunsplit
 
 import redis.asyncio as aioredis
+from redis.asyncio.cluster import ClusterNode, RedisCluster
 from redis.asyncio.retry import Retry
 from redis.backoff import NoBackoff
-from redis.exceptions import RedisError
+from redis.exceptions import (
+    MaxConnectionsError,
+    NoScriptError,
+    RedisClusterException,
+    RedisError,
+    SlotNotCoveredError,
+)
 
 from memory_store.base import LookupResult, MemoryEntry, ResourceKind, StoreUnavailableError
 from memory_store.breaker import CircuitBreaker
 from memory_store.codec import decode_entry, decode_resource, encode_entry, encode_resource
-from memory_store.keys import lock_key, namespace_pattern, resource_key
+from memory_store.keys import lock_key, namespace_pattern, namespace_prefix, resource_key
 
 T = TypeVar("T")
 
@@ -34,25 +53,60 @@ if redis.call('get', KEYS[1]) == ARGV[1] then
 end
 return 0
 """
+_RELEASE_SHA = hashlib.sha1(_RELEASE_LUA.encode()).hexdigest()
+
+#: What a Redis call may raise when Redis is down, slow or refuses us.
+_STORE_ERRORS = (RedisError, RedisClusterException, OSError, TimeoutError)
 
 ErrorHook = Callable[[str], None]
 
+_URL_CREDENTIALS = re.compile(r"(?P<scheme>[a-zA-Z][a-zA-Z0-9+.-]*://)(?P<userinfo>[^/@\s]*)@")
+
+
+def redact_url(url: str) -> str:
+    """``url`` with any password replaced by ``***`` (``redis://user:***@host:port/db``)."""
+
+    def sub(m: re.Match[str]) -> str:
+        user, sep, _password = m.group("userinfo").partition(":")
+        return f"{m.group('scheme')}{user}{':***' if sep else ''}@"
+
+    return _URL_CREDENTIALS.sub(sub, url)
+
+
+def _strip_password(url: str) -> str:
+    """``url`` without the password of its userinfo (the explicit ``password`` wins)."""
+    parts = urlsplit(url)
+    if parts.password is None:
+        return url
+    host = parts.netloc.rpartition("@")[2]
+    user = parts.username or ""
+    return urlunsplit(parts._replace(netloc=f"{user}@{host}" if user else host))
+
 
 class RedisStore:
-    """The pose memory and registry in Redis.
+    """The pose memory and registry in Redis, or in a Redis Cluster.
 
     Parameters
     ----------
     url : str
-        ``redis://host:port/db``.
+        ``redis://[user:password@]host:port/db``; ``rediss://`` for TLS.  With ``cluster``
+        one node of the cluster (db 0).
     ttl_s : float
         TTL of every memory key.
     socket_timeout_s, connect_timeout_s : float
         Bounds of one command and of one connection attempt.
     breaker : CircuitBreaker
-        Shared by every call of this store.
+        Single Redis: shared by every call.  Cluster: guards topology discovery, and its
+        threshold and cool-down are those of the per-master breakers.
     on_error : callable, optional
         Called with the operation's name on each Redis failure (metrics).
+    cluster : bool
+        ``url`` is a seed node of a Redis Cluster (``redis.asyncio.cluster.RedisCluster``).
+    password : str, optional
+        Redis ``AUTH`` password; wins over a password in ``url``.
+    ssl_ca_certs, ssl_certfile, ssl_keyfile : str, optional
+        TLS (``rediss://`` only): the CA that signed the server's certificate, and this
+        client's certificate and key when the server asks for one (``tls-auth-clients``).
     """
 
     kind = "redis"
@@ -74,56 +128,149 @@ class RedisStore:
         ssl_certfile: str | None = None,
         ssl_keyfile: str | None = None,
     ) -> None:
-        self.url = url
+        parts = urlsplit(url)
+        self._secrets = [s for s in (password, parts.password) if s]
+        self.url = redact_url(url)
+        self.cluster = cluster
+        self.tls = parts.scheme == "rediss"
         self.ttl_ms = max(1, int(ttl_s * 1000))
         self.registry_ttl_ms = (
             None if registry_ttl_s is None else max(1, int(registry_ttl_s * 1000))
         )
         self.breaker = breaker or CircuitBreaker()
+        #: Cluster: one breaker per master, by node name (``host:port``).
+        self.node_breakers: dict[str, CircuitBreaker] = {}
         self._on_error = on_error
-        # Overall bound of one call: a command may need a connect and a round trip.
-        self._call_timeout = connect_timeout_s + 2 * socket_timeout_s
-        self._client: aioredis.Redis = aioredis.Redis.from_url(
-            url,
-            socket_timeout=socket_timeout_s,
-            socket_connect_timeout=connect_timeout_s,
-            retry=Retry(NoBackoff(), 0),
-            retry_on_timeout=False,
-            health_check_interval=0,
-            max_connections=max_connections,
-        )
-        self._release = self._client.register_script(_RELEASE_LUA)
+        tls_files = {"ssl_ca_certs": ssl_ca_certs, "ssl_certfile": ssl_certfile,
+                     "ssl_keyfile": ssl_keyfile}  # fmt: skip
+        if any(tls_files.values()) and not self.tls:
+            raise ValueError(
+                f"TLS files are given but {self.url} is not a rediss:// URL (TLS is off)"
+            )
+        kwargs: dict[str, Any] = {
+            "socket_timeout": socket_timeout_s,
+            "socket_connect_timeout": connect_timeout_s,
+            "retry": Retry(NoBackoff(), 0),
+            "health_check_interval": 0,
+            "max_connections": max_connections,
+        }
+        if password is not None:
+            url = _strip_password(url)
+            kwargs["password"] = password
+        if self.tls:
+            kwargs.update({k: v for k, v in tls_files.items() if v is not None})
+        self._client: aioredis.Redis | RedisCluster
+        if cluster:
+            # No command retries (``retry``: 0); a connection error asks for a topology
+            # refresh, which the client runs at most once per second
+            # (``topology_refresh_min_interval``), inline in the next command.  A slot
+            # map with holes (a master down, no replica) still serves the other slots.
+            self._client = RedisCluster.from_url(url, require_full_coverage=False, **kwargs)
+            # A command may first run that refresh: a connect and a round trip more.
+            self._call_timeout = 2 * connect_timeout_s + 3 * socket_timeout_s
+            # The first discovery also reads the command table (COMMAND, ~100 KB).
+            self._topology_timeout = 2 * connect_timeout_s + 10 * socket_timeout_s
+        else:
+            self._client = aioredis.Redis.from_url(url, retry_on_timeout=False, **kwargs)
+            # Overall bound of one call: a command may need a connect and a round trip.
+            self._call_timeout = connect_timeout_s + 2 * socket_timeout_s
+            self._topology_timeout = self._call_timeout
         self.errors = 0
         self.corrupt_resources = 0
 
     @property
-    def client(self) -> aioredis.Redis:
+    def client(self) -> aioredis.Redis | RedisCluster:
         return self._client
 
-    async def _call(self, op: str, fn: Callable[[], Awaitable[T]]) -> T:
-        if not self.breaker.allow():
-            raise StoreUnavailableError(f"redis circuit open ({op})")
+    # ------------------------------------------------------------------ calls
+
+    def _scrub(self, text: str) -> str:
+        text = redact_url(text)
+        for secret in self._secrets:
+            text = text.replace(secret, "***")
+        return text
+
+    def _node_breaker(self, name: str) -> CircuitBreaker:
+        b = self.node_breakers.get(name)
+        if b is None:
+            b = CircuitBreaker(self.breaker.failure_threshold, self.breaker.cooldown_s)
+            self.node_breakers[name] = b
+        return b
+
+    async def _call(
+        self,
+        op: str,
+        fn: Callable[[], Awaitable[T]],
+        *,
+        breaker: CircuitBreaker | None = None,
+        where: str = "",
+        timeout: float | None = None,
+    ) -> T:
+        breaker = breaker or self.breaker
+        if not breaker.allow():
+            raise StoreUnavailableError(f"redis circuit open ({op}{where})")
+        probe = breaker.state == "half_open"
         try:
-            async with asyncio.timeout(self._call_timeout):
+            async with asyncio.timeout(timeout or self._call_timeout):
                 result = await fn()
-        except (RedisError, OSError, TimeoutError) as exc:
-            self.breaker.failure()
+        except MaxConnectionsError as exc:
+            # Our own pool is exhausted (load), not Redis failing: a miss, no breaker count
+            # (unless this was the half-open probe, which must end).
+            if probe:
+                breaker.failure()
+            raise StoreUnavailableError(f"redis {op} failed{where}: connection pool full") from exc
+        except _STORE_ERRORS as exc:
+            breaker.failure()
             self.errors += 1
             if self._on_error is not None:
                 self._on_error(op)
-            raise StoreUnavailableError(f"redis {op} failed: {type(exc).__name__}: {exc}") from exc
+            detail = self._scrub(f"{type(exc).__name__}: {exc}")
+            raise StoreUnavailableError(f"redis {op} failed{where}: {detail}") from exc
         except BaseException:
             # Cancelled mid-call: the breaker must not keep a half-open probe forever.
-            self.breaker.failure()
+            breaker.failure()
             raise
-        self.breaker.success()
+        breaker.success()
         return result
+
+    async def _cluster(self) -> RedisCluster:
+        """The cluster client with a slot map (discovered now if it has none yet)."""
+        client = self._client
+        assert isinstance(client, RedisCluster)
+        if not client.nodes_manager.slots_cache:
+            await self._call("topology", client.initialize, timeout=self._topology_timeout)
+        return client
+
+    async def _owner(self, key: str) -> ClusterNode:
+        client = await self._cluster()
+        try:
+            node = client.get_node_from_key(key)
+        except SlotNotCoveredError as exc:
+            raise StoreUnavailableError(f"redis slot of {key[:48]!r} is not covered") from exc
+        assert node is not None
+        return node
+
+    async def _key_call(self, op: str, key: str, fn: Callable[[], Awaitable[T]]) -> T:
+        """``fn`` touches only ``key``'s slot: on a cluster, under its master's breaker."""
+        if not self.cluster:
+            return await self._call(op, fn)
+        node = await self._owner(key)
+        return await self._call(
+            op, fn, breaker=self._node_breaker(node.name), where=f" on {node.name}"
+        )
+
+    async def _node_call(self, op: str, node: ClusterNode, fn: Callable[[], Awaitable[T]]) -> T:
+        return await self._call(
+            op, fn, breaker=self._node_breaker(node.name), where=f" on {node.name}"
+        )
 
     # ------------------------------------------------------------------ memory
 
     async def get_entries(self, namespace: str, keys: Sequence[str], context: str) -> LookupResult:
-        raws: list[bytes | str | None] = await self._call(
-            "get", lambda: self._client.mget(list(keys))
+        if not keys:
+            return LookupResult()
+        raws: list[bytes | str | None] = await self._key_call(
+            "get", keys[0], lambda: self._client.mget(list(keys))
         )
         out = LookupResult()
         for i, raw in enumerate(raws):
@@ -137,6 +284,8 @@ class RedisStore:
         return out
 
     async def put_entry(self, namespace: str, keys: Sequence[str], entry: MemoryEntry) -> None:
+        if not keys:
+            return
         value = encode_entry(entry)
 
         async def run() -> None:
@@ -145,29 +294,39 @@ class RedisStore:
                 pipe.set(key, value, px=self.ttl_ms)
             await pipe.execute()
 
-        await self._call("put", run)
+        await self._key_call("put", keys[0], run)
 
     async def acquire_lock(self, namespace: str, key: str, ttl_ms: int) -> str | None:
         token = secrets.token_hex(16)
-        ok = await self._call(
-            "lock", lambda: self._client.set(lock_key(key), token, nx=True, px=max(1, ttl_ms))
+        lk = lock_key(key)
+        ok = await self._key_call(
+            "lock", lk, lambda: self._client.set(lk, token, nx=True, px=max(1, ttl_ms))
         )
         return token if ok else None
 
     async def release_lock(self, namespace: str, key: str, token: str) -> None:
         lk = lock_key(key)
-        await self._call("unlock", lambda: self._release(keys=[lk], args=[token]))
+
+        async def run() -> Any:
+            # EVALSHA, then EVAL where the node has not cached the script yet: routed by
+            # the key alone (SCRIPT LOAD would go to every master, a dead one included).
+            try:
+                return await self._client.evalsha(_RELEASE_SHA, 1, lk, token)
+            except NoScriptError:
+                return await self._client.eval(_RELEASE_LUA, 1, lk, token)
+
+        await self._key_call("unlock", lk, run)
 
     async def lock_held(self, namespace: str, key: str) -> bool:
-        n = await self._call("lock_held", lambda: self._client.exists(lock_key(key)))
+        lk = lock_key(key)
+        n = await self._key_call("lock_held", lk, lambda: self._client.exists(lk))
         return bool(n)
 
     # ---------------------------------------------------------------- registry
 
     async def get_resource(self, kind: ResourceKind, resource_id: str) -> dict[str, Any] | None:
-        raw = await self._call(
-            "registry_get", lambda: self._client.get(resource_key(kind, resource_id))
-        )
+        key = resource_key(kind, resource_id)
+        raw = await self._key_call("registry_get", key, lambda: self._client.get(key))
         if raw is None:
             return None
         data = decode_resource(raw, kind, resource_id)
@@ -178,24 +337,23 @@ class RedisStore:
     async def put_resource(
         self, kind: ResourceKind, resource_id: str, data: dict[str, Any]
     ) -> None:
+        key = resource_key(kind, resource_id)
         value = encode_resource(kind, resource_id, data)
-        await self._call(
-            "registry_put",
-            lambda: self._client.set(
-                resource_key(kind, resource_id), value, px=self.registry_ttl_ms
-            ),
+        await self._key_call(
+            "registry_put", key, lambda: self._client.set(key, value, px=self.registry_ttl_ms)
         )
 
     async def delete_resource(self, kind: ResourceKind, resource_id: str) -> bool:
-        n = await self._call(
-            "registry_delete", lambda: self._client.delete(resource_key(kind, resource_id))
-        )
+        key = resource_key(kind, resource_id)
+        n = await self._key_call("registry_delete", key, lambda: self._client.delete(key))
         return bool(n)
 
     # ------------------------------------------------------------------ admin
 
     async def clear_namespace(self, namespace: str) -> int:
         pattern = namespace_pattern(namespace)
+        if self.cluster:
+            return await self._clear_on_owner(namespace, pattern)
         removed = 0
         cursor: int = 0
         while True:
@@ -208,15 +366,47 @@ class RedisStore:
             if cursor == 0:
                 return removed
 
+    async def _clear_on_owner(self, namespace: str, pattern: str) -> int:
+        """A namespace is one slot: SCAN only the master that owns it, UNLINK what matches."""
+        node = await self._owner(namespace_prefix(namespace))
+        client = self._client
+        removed = 0
+        cursor = 0
+
+        async def scan() -> tuple[dict[str, int], list[bytes]]:
+            # Cluster SCAN answers {node name: cursor} and the keys.
+            reply: Any = await client.scan(
+                cursor=cursor, match=pattern, count=500, target_nodes=node
+            )
+            return reply  # type: ignore[no-any-return]
+
+        while True:
+            cursors, batch = await self._node_call("clear", node, scan)
+            cursor = int(cursors[node.name])
+            if batch:
+
+                async def unlink(b: list[bytes] = batch) -> int:
+                    return int(await client.unlink(*b))
+
+                removed += await self._node_call("clear", node, unlink)
+            if cursor == 0:
+                return removed
+
     async def stats(self) -> dict[str, Any]:
         out: dict[str, Any] = {
             "kind": self.kind,
+            "cluster": self.cluster,
+            "tls": self.tls,
+            "url": self.url,
             "breaker": self.breaker.state,
             "breaker_opened": self.breaker.opened_count,
             "errors": self.errors,
             "corrupt_resources": self.corrupt_resources,
             "ttl_s": self.ttl_ms / 1000.0,
         }
+        if self.cluster:
+            await self._cluster_stats(out)
+            return out
         try:
             t0 = time.perf_counter()
             keys = await self._call("stats", self._client.dbsize)
@@ -231,9 +421,65 @@ class RedisStore:
             out.update(reachable=False, error=str(exc))
         return out
 
-    async def ping(self) -> bool:
+    async def _node_stats(self, node: ClusterNode) -> dict[str, Any]:
+        client = self._client
+        row: dict[str, Any] = {"node": node.name}
         try:
-            return bool(await self._call("ping", self._client.ping))
+            t0 = time.perf_counter()
+            keys = await self._node_call(
+                "stats", node, lambda: client.execute_command("DBSIZE", target_nodes=node)
+            )
+            info = await self._node_call(
+                "stats", node, lambda: client.execute_command("INFO", "memory", target_nodes=node)
+            )
+            row.update(
+                reachable=True,
+                keys=int(keys),
+                used_memory=int(info.get("used_memory", 0)),
+                rtt_ms=(time.perf_counter() - t0) * 500.0,
+            )
+        except StoreUnavailableError as exc:
+            row.update(reachable=False, error=str(exc))
+        b = self._node_breaker(node.name)
+        row.update(breaker=b.state, breaker_opened=b.opened_count)
+        return row
+
+    async def _cluster_stats(self, out: dict[str, Any]) -> None:
+        try:
+            client = await self._cluster()
+        except StoreUnavailableError as exc:
+            out.update(reachable=False, error=str(exc), nodes=[])
+            return
+        rows = list(await asyncio.gather(*(self._node_stats(n) for n in client.get_primaries())))
+        up = [r for r in rows if r["reachable"]]
+        out.update(
+            reachable=bool(rows) and len(up) == len(rows),
+            primaries=len(rows),
+            primaries_reachable=len(up),
+            keys=sum(r["keys"] for r in up),
+            used_memory=sum(r["used_memory"] for r in up),
+            nodes=sorted(rows, key=lambda r: str(r["node"])),
+        )
+        if len(up) < len(rows):
+            out["error"] = next(r["error"] for r in rows if not r["reachable"])
+
+    async def ping(self) -> bool:
+        """Single Redis: it answers.  Cluster: every master answers (the whole memory)."""
+        try:
+            if not self.cluster:
+                return bool(await self._call("ping", self._client.ping))
+            client = await self._cluster()
+            primaries = client.get_primaries()
+
+            async def one(node: ClusterNode) -> bool:
+                return bool(
+                    await self._node_call(
+                        "ping", node, lambda: client.execute_command("PING", target_nodes=node)
+                    )
+                )
+
+            answers = await asyncio.gather(*(one(n) for n in primaries), return_exceptions=True)
+            return bool(primaries) and all(a is True for a in answers)
         except StoreUnavailableError:
             return False
 
