@@ -71,6 +71,12 @@
             "application/json":
               "schema":
                 "$ref": "#/components/schemas/PoseResponseSchema"
+        "401":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
         "400":
           "description": "Problem (RFC 9457)"
           "content":
@@ -113,6 +119,9 @@
             "application/problem+json":
               "schema":
                 "$ref": "#/components/schemas/ProblemSchema"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
   "/v1/poses:render":
     "post":
       "tags":
@@ -131,6 +140,12 @@
           "description": "SVG picture"
           "content":
             "image/svg+xml": {}
+        "401":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
         "400":
           "description": "Problem (RFC 9457)"
           "content":
@@ -179,6 +194,9 @@
             "application/problem+json":
               "schema":
                 "$ref": "#/components/schemas/ProblemSchema"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
   "/v1/grasps:simulate":
     "post":
       "tags":
@@ -199,6 +217,12 @@
             "application/json":
               "schema":
                 "$ref": "#/components/schemas/SimulateResponseSchema"
+        "401":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
         "400":
           "description": "Problem (RFC 9457)"
           "content":
@@ -229,6 +253,9 @@
             "application/problem+json":
               "schema":
                 "$ref": "#/components/schemas/ProblemSchema"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
   "/v1/calibrations":
     "post":
       "tags":
@@ -249,6 +276,12 @@
             "application/json":
               "schema":
                 "$ref": "#/components/schemas/CalibrationResponseSchema"
+        "401":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
         "400":
           "description": "Problem (RFC 9457)"
           "content":
@@ -273,6 +306,9 @@
             "application/problem+json":
               "schema":
                 "$ref": "#/components/schemas/ProblemSchema"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
   "/v1/orientations":
     "post":
       "tags":
@@ -293,6 +329,12 @@
             "application/json":
               "schema":
                 "$ref": "#/components/schemas/OrientationResponseSchema"
+        "401":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
         "400":
           "description": "Problem (RFC 9457)"
           "content":
@@ -317,13 +359,19 @@
             "application/problem+json":
               "schema":
                 "$ref": "#/components/schemas/ProblemSchema"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
   "/v1/hands/{hand_id}":
     "put":
       "tags":
         - "registry"
       "summary": "Put Hand"
-      "description": "Register (or replace) a hand model."
+      "description": "Register (or replace) a hand model (in the caller's cell)."
       "operationId": "put_hand_v1_hands__hand_id__put"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
       "parameters":
         - "name": "hand_id"
           "in": "path"
@@ -348,6 +396,12 @@
             "application/json":
               "schema":
                 "$ref": "#/components/schemas/RegisteredHandSchema"
+        "401":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
         "400":
           "description": "Problem (RFC 9457)"
           "content":
@@ -389,6 +443,9 @@
         - "registry"
       "summary": "Get Hand"
       "operationId": "get_hand_v1_hands__hand_id__get"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
       "parameters":
         - "name": "hand_id"
           "in": "path"
@@ -407,6 +464,12 @@
             "application/json":
               "schema":
                 "$ref": "#/components/schemas/RegisteredHandSchema"
+        "401":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
         "404":
           "description": "Problem (RFC 9457)"
           "content":
@@ -430,6 +493,9 @@
         - "registry"
       "summary": "Delete Hand"
       "operationId": "delete_hand_v1_hands__hand_id__delete"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
       "parameters":
         - "name": "hand_id"
           "in": "path"
@@ -444,6 +510,12 @@
       "responses":
         "204":
           "description": "Successful Response"
+        "401":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
         "404":
           "description": "Problem (RFC 9457)"
           "content":
@@ -467,8 +539,11 @@
       "tags":
         - "registry"
       "summary": "Put Object"
-      "description": "Register (or replace) an object model; its id is the path's."
+      "description": "Register (or replace) an object model (in the caller's cell); its id is the path's."
       "operationId": "put_object_v1_objects__object_id__put"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
       "parameters":
         - "name": "object_id"
           "in": "path"
@@ -493,6 +568,12 @@
             "application/json":
               "schema":
                 "$ref": "#/components/schemas/RegisteredObjectSchema"
+        "401":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
         "400":
           "description": "Problem (RFC 9457)"
           "content":
@@ -534,6 +615,9 @@
         - "registry"
       "summary": "Get Object"
       "operationId": "get_object_v1_objects__object_id__get"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
       "parameters":
         - "name": "object_id"
           "in": "path"
@@ -552,6 +636,12 @@
             "application/json":
               "schema":
                 "$ref": "#/components/schemas/RegisteredObjectSchema"
+        "401":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
         "404":
           "description": "Problem (RFC 9457)"
           "content":
@@ -575,6 +665,9 @@
         - "registry"
       "summary": "Delete Object"
       "operationId": "delete_object_v1_objects__object_id__delete"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
       "parameters":
         - "name": "object_id"
           "in": "path"
@@ -589,6 +682,12 @@
       "responses":
         "204":
           "description": "Successful Response"
+        "401":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
         "404":
           "description": "Problem (RFC 9457)"
           "content":
@@ -620,13 +719,25 @@
           "content":
             "application/json":
               "schema": {}
+        "401":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
   "/v1/memory/hands/{hand}":
     "delete":
       "tags":
         - "memory"
       "summary": "Clear Hand Memory"
-      "description": "Forget every stored answer of one hand (its namespace)."
+      "description": "Forget every stored answer of one hand (its namespace in the caller's cell)."
       "operationId": "clear_hand_memory_v1_memory_hands__hand__delete"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
       "parameters":
         - "name": "hand"
           "in": "path"
@@ -644,6 +755,12 @@
             "application/json":
               "schema":
                 "$ref": "#/components/schemas/MemoryClearedSchema"
+        "401":
+          "description": "Problem (RFC 9457)"
+          "content":
+            "application/problem+json":
+              "schema":
+                "$ref": "#/components/schemas/ProblemSchema"
         "404":
           "description": "Problem (RFC 9457)"
           "content":
@@ -1708,3 +1825,13 @@
         - "detail"
       "title": "ProblemSchema"
       "type": "object"
+  "securitySchemes":
+    "ApiKey":
+      "type": "apiKey"
+      "description": "Needed when the service runs with API keys (GRASPOSE_API_KEYS); names the robot cell."
+      "in": "header"
+      "name": "X-API-Key"
+    "Bearer":
+      "type": "http"
+      "description": "Needed when the service runs with API keys (GRASPOSE_API_KEYS); names the robot cell."
+      "scheme": "bearer"

@@ -31,3 +31,15 @@ class UnknownReferenceError(UnknownResourceError):
     def __init__(self, kind: str, resource_id: str, field: str) -> None:
         super().__init__(kind, resource_id)
         self.field = field
+
+
+class AuthenticationError(GrasposeError):
+    """Access control is on and the call presents no API key, or an unknown one."""
+
+
+class LimitExceededError(GrasposeError):
+    """A call went past a configured limit (e.g. the samples of one calibration stream)."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field

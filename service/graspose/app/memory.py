@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import graspose
+from graspose.app.access import SHARED, Cell
 from graspose.core.model import (
     Contact,
     Hand,
@@ -25,7 +26,7 @@ Triple = tuple[Contact, Contact, Contact]
 
 @dataclass(frozen=True)
 class MemoryKey:
-    """Where one request's answer lives: the hand's namespace, its context and one key per scale."""
+    """Where one request's answer lives: namespace (cell and hand), context, one key per scale."""
 
     namespace: str
     context: str
@@ -54,9 +55,11 @@ def context_fingerprint(
     )
 
 
-def memory_key(req: PoseRequest, scales: Sequence[float]) -> MemoryKey:
-    ns = hand_fingerprint(req.hand)
-    ctx = context_fingerprint(ns, req.objects, req.options)
+def memory_key(req: PoseRequest, scales: Sequence[float], cell: Cell = SHARED) -> MemoryKey:
+    """The keys of ``req``'s answer in ``cell``'s namespace of the request's hand."""
+    hand_fp = hand_fingerprint(req.hand)
+    ns = cell.namespace(hand_fp)
+    ctx = context_fingerprint(hand_fp, req.objects, req.options)
     r = req.reading
     flags = [r.torque_flags, r.link_contacts, r.palm_contact]
     return MemoryKey(

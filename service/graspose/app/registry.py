@@ -11,6 +11,7 @@ import re
 from collections import OrderedDict
 from typing import Any
 
+from graspose.app.access import SHARED, Cell
 from graspose.app.errors import RegistryLimitError, ServiceUnavailableError
 from graspose.app.memory import hand_fingerprint
 from graspose.core.errors import InvalidInputError, UnknownResourceError
@@ -43,7 +44,11 @@ def check_resource_id(resource_id: str, field: str = "id") -> str:
 
 
 class Registry:
-    """Hands and objects by id, with a fallback cache for store outages."""
+    """Hands and objects by id, with a fallback cache for store outages.
+
+    Every method takes the caller's :class:`~graspose.app.access.Cell`: a cell's ids are
+    stored under its own prefix, so cells never see (or replace) each other's resources.
+    """
 
     def __init__(self, store: PoseMemory, cache_size: int = 1024) -> None:
         self.store = store
@@ -71,15 +76,18 @@ class Registry:
                 f"the registry store is unavailable: {exc}", retry_after_s=1.0
             ) from exc
 
-    async def put_hand(self, resource_id: str, raw: Any) -> tuple[Hand, str]:
+    async def put_hand(self, resource_id: str, raw: Any, cell: Cell = SHARED) -> tuple[Hand, str]:
         check_resource_id(resource_id)
         hand = hand_from_dict(raw, "hand")
         data = hand_to_dict(hand)
-        await self._put("hand", resource_id, data)
-        self._remember("hand", resource_id, data, hand)
+        stored_id = cell.resource_id(resource_id)
+        await self._put("hand", stored_id, data)
+        self._remember("hand", stored_id, data, hand)
         return hand, hand_fingerprint(hand)
 
-    async def put_object(self, resource_id: str, raw: Any) -> tuple[ObjectModel, str]:
+    async def put_object(
+        self, resource_id: str, raw: Any, cell: Cell = SHARED
+    ) -> tuple[ObjectModel, str]:
         check_resource_id(resource_id)
         if isinstance(raw, dict) and raw.get("id") not in (None, resource_id):
             raise InvalidInputError("id", "must match the id in the path", raw.get("id"))
@@ -88,14 +96,16 @@ class Registry:
             body["id"] = resource_id
         obj = object_from_dict(body, "object")
         data = object_to_dict(obj)
-        await self._put("object", resource_id, data)
-        self._remember("object", resource_id, data, obj)
+        stored_id = cell.resource_id(resource_id)
+        await self._put("object", stored_id, data)
+        self._remember("object", stored_id, data, obj)
         return obj, fingerprint(data)
 
-    async def _get(self, kind: ResourceKind, resource_id: str) -> Parsed:
-        key = (kind, resource_id)
+    async def _get(self, kind: ResourceKind, resource_id: str, cell: Cell) -> Parsed:
+        stored_id = cell.resource_id(resource_id)
+        key = (kind, stored_id)
         try:
-            data = await self.store.get_resource(kind, resource_id)
+            data = await self.store.get_resource(kind, stored_id)
         except StoreUnavailableError as exc:
             cached = self._cache.get(key)
             if cached is not None:
@@ -120,23 +130,24 @@ class Registry:
             self.corrupt += 1
             log.warning("ignoring an invalid stored %s %r", kind, resource_id)
             raise UnknownResourceError(kind, resource_id) from None
-        self._remember(kind, resource_id, data, parsed)
+        self._remember(kind, stored_id, data, parsed)
         return parsed
 
-    async def get_hand(self, resource_id: str) -> Hand:
-        hand = await self._get("hand", resource_id)
+    async def get_hand(self, resource_id: str, cell: Cell = SHARED) -> Hand:
+        hand = await self._get("hand", resource_id, cell)
         assert isinstance(hand, Hand)
         return hand
 
-    async def get_object(self, resource_id: str) -> ObjectModel:
-        obj = await self._get("object", resource_id)
+    async def get_object(self, resource_id: str, cell: Cell = SHARED) -> ObjectModel:
+        obj = await self._get("object", resource_id, cell)
         assert isinstance(obj, ObjectModel)
         return obj
 
-    async def delete(self, kind: ResourceKind, resource_id: str) -> None:
-        self._cache.pop((kind, resource_id), None)
+    async def delete(self, kind: ResourceKind, resource_id: str, cell: Cell = SHARED) -> None:
+        stored_id = cell.resource_id(resource_id)
+        self._cache.pop((kind, stored_id), None)
         try:
-            found = await self.store.delete_resource(kind, resource_id)
+            found = await self.store.delete_resource(kind, stored_id)
         except StoreUnavailableError as exc:
             raise ServiceUnavailableError(
                 f"the registry store is unavailable: {exc}", retry_after_s=1.0

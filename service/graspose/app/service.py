@@ -15,7 +15,9 @@ from collections.abc import AsyncIterator, Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from graspose.app.access import SHARED, AccessPolicy, Cell
 from graspose.app.errors import (
+    LimitExceededError,
     NotAvailableError,
     ServiceUnavailableError,
     SolverTimeoutError,
@@ -118,10 +120,13 @@ class CalibrationStream:
     ``POST /v1/calibrations`` of those samples to the solver's tolerance.
     """
 
-    def __init__(self, settings: Mapping[str, Any], every: int, window: int) -> None:
+    def __init__(
+        self, settings: Mapping[str, Any], every: int, window: int, max_samples: int = 1_000_000
+    ) -> None:
         if "samples" in settings:
             raise InvalidInputError("config.settings.samples", "samples come as stream messages")
         self.every = every
+        self.max_samples = max_samples
         self._acc = CalibrationAccumulator(settings, window=window)
         self._last: StreamEstimate | None = None
 
@@ -134,7 +139,19 @@ class CalibrationStream:
         return self._acc.n_seen
 
     async def add(self, sample: Mapping[str, Any]) -> StreamEstimate | None:
-        """Validate and keep one sample (errors name ``samples[k]...``, k its running index)."""
+        """Validate and keep one sample (errors name ``samples[k]...``, k its running index).
+
+        Raises
+        ------
+        LimitExceededError
+            The stream already had ``max_samples`` samples.
+        """
+        if self._acc.n_seen >= self.max_samples:
+            raise LimitExceededError(
+                f"samples[{self._acc.n_seen}]",
+                f"a calibration stream may send at most {self.max_samples} samples; "
+                "finish this one and open another",
+            )
         self._acc.add(sample)
         if self._acc.n_seen % self.every == 0:
             return await self._estimate(final=False)
@@ -169,6 +186,8 @@ class PoseService:
         self.pool = pool
         self.metrics = metrics
         self.registry = Registry(store, settings.registry_cache_size)
+        keys = settings.api_keys
+        self.access = AccessPolicy.from_text(None if keys is None else keys.get_secret_value())
         self.counters = Counters()
         self._flights: dict[str, asyncio.Future[_Outcome]] = {}
         self._resolve_fn = resolve_fn
@@ -186,39 +205,41 @@ class PoseService:
 
     # ----------------------------------------------------------------- parsing
 
-    async def parse_pose_request(self, data: Mapping[str, Any]) -> PoseRequest:
+    async def parse_pose_request(self, data: Mapping[str, Any], cell: Cell = SHARED) -> PoseRequest:
         """Validate a request in the contract's shape, fetching ``hand_id`` / ``object_ids``."""
         hands: dict[str, Hand] = {}
         objects: dict[str, ObjectModel] = {}
         hand_id = data.get("hand_id")
         if isinstance(hand_id, str) and data.get("hand") is None:
-            hands[hand_id] = await self._fetch_hand(hand_id, "hand_id")
+            hands[hand_id] = await self._fetch_hand(hand_id, "hand_id", cell)
         ids = data.get("object_ids")
         if isinstance(ids, list):
             for i, oid in enumerate(ids):
                 if isinstance(oid, str) and oid not in objects:
-                    objects[oid] = await self._fetch_object(oid, f"object_ids[{i}]")
+                    objects[oid] = await self._fetch_object(oid, f"object_ids[{i}]", cell)
         return parse_pose_request(data, hands.__getitem__, objects.__getitem__)
 
-    async def _fetch_hand(self, hand_id: str, field: str) -> Hand:
+    async def _fetch_hand(self, hand_id: str, field: str, cell: Cell) -> Hand:
         try:
-            return await self.registry.get_hand(hand_id)
+            return await self.registry.get_hand(hand_id, cell)
         except UnknownResourceError:
             raise UnknownReferenceError("hand", hand_id, field) from None
 
-    async def _fetch_object(self, object_id: str, field: str) -> ObjectModel:
+    async def _fetch_object(self, object_id: str, field: str, cell: Cell) -> ObjectModel:
         try:
-            return await self.registry.get_object(object_id)
+            return await self.registry.get_object(object_id, cell)
         except UnknownResourceError:
             raise UnknownReferenceError("object", object_id, field) from None
 
     # ------------------------------------------------------------------ poses
 
-    async def poses(self, data: Mapping[str, Any]) -> tuple[PoseRequest, SolveResult]:
-        req = await self.parse_pose_request(data)
-        return req, await self.solve_request(req)
+    async def poses(
+        self, data: Mapping[str, Any], cell: Cell = SHARED
+    ) -> tuple[PoseRequest, SolveResult]:
+        req = await self.parse_pose_request(data, cell)
+        return req, await self.solve_request(req, cell)
 
-    async def solve_request(self, req: PoseRequest) -> SolveResult:
+    async def solve_request(self, req: PoseRequest, cell: Cell = SHARED) -> SolveResult:
         """The answer to a validated request, by ``options.mode``.
 
         ``exact`` searches; ``memory`` answers a hit in the on-demand memory (re-solved
@@ -230,7 +251,7 @@ class PoseService:
             return await self._object_space_answer(req)
         if mode == "exact" or not self.settings.memory_enabled:
             return await self._run_solver(req)
-        key = memory_key(req, self._scales)
+        key = memory_key(req, self._scales, cell)
         hit = await self._lookup(req, key, count=True)
         if hit is not None:
             return hit
@@ -418,18 +439,18 @@ class PoseService:
 
     # ------------------------------------------------------------- simulation
 
-    async def simulate(self, data: Mapping[str, Any]) -> dict[str, Any]:
+    async def simulate(self, data: Mapping[str, Any], cell: Cell = SHARED) -> dict[str, Any]:
         """Close the hand on the object at ``pose`` (move-until-contact)."""
         if data.get("hand") is not None:
             hand = hand_from_dict(data["hand"], "hand")
         elif isinstance(data.get("hand_id"), str):
-            hand = await self._fetch_hand(data["hand_id"], "hand_id")
+            hand = await self._fetch_hand(data["hand_id"], "hand_id", cell)
         else:
             raise InvalidInputError("hand", "is required (or hand_id)")
         if data.get("object") is not None:
             obj = object_from_dict(data["object"], "object")
         elif isinstance(data.get("object_id"), str):
-            obj = await self._fetch_object(data["object_id"], "object_id")
+            obj = await self._fetch_object(data["object_id"], "object_id", cell)
         else:
             raise InvalidInputError("object", "is required (or object_id)")
         raw_pose = data.get("pose")
@@ -451,13 +472,13 @@ class PoseService:
 
     # -------------------------------------------------------------- rendering
 
-    async def render(self, data: Mapping[str, Any]) -> str:
+    async def render(self, data: Mapping[str, Any], cell: Cell = SHARED) -> str:
         """An SVG picture of the hand and every candidate of the request's answer."""
         try:
             from graspose.render import render_svg
         except ImportError as exc:
             raise NotAvailableError("the renderer is not available in this build") from exc
-        req, result = await self.poses(data)
+        req, result = await self.poses(data, cell)
         by_id = {o.id: o for o in req.objects}
         shown = [(by_id[c.object_id], c.pose) for c in result.candidates if c.object_id in by_id]
         title = f"{len(result.candidates)} candidate(s), source {result.source}"
@@ -495,7 +516,12 @@ class PoseService:
                 retry_after_s=1.0,
             )
         size = s.calibration_window if window <= 0 else min(window, s.calibration_window)
-        stream = CalibrationStream(settings, every if every > 0 else s.calibration_every, size)
+        stream = CalibrationStream(
+            settings,
+            every if every > 0 else s.calibration_every,
+            size,
+            max_samples=s.calibration_max_stream_samples,
+        )
         self.active_streams += 1
         try:
             yield stream
@@ -525,18 +551,19 @@ class PoseService:
             "pool_restarts": self.pool.restarts,
         }
 
-    async def clear_hand(self, fingerprint_or_id: str) -> tuple[str, int]:
-        """Drop one hand's namespace, named by its fingerprint or its registered id."""
-        namespace: str | None = None
+    async def clear_hand(self, fingerprint_or_id: str, cell: Cell = SHARED) -> tuple[str, int]:
+        """Drop one hand's namespace (in ``cell``), named by its fingerprint or registered id."""
+        hand_fp: str | None = None
         try:
-            hand = await self.registry.get_hand(fingerprint_or_id)
-            namespace = hand_fingerprint(hand)
+            hand = await self.registry.get_hand(fingerprint_or_id, cell)
+            hand_fp = hand_fingerprint(hand)
         except UnknownResourceError:
             pass
-        if namespace is None:
+        if hand_fp is None:
             if not _FINGERPRINT_RE.match(fingerprint_or_id):
                 raise UnknownReferenceError("hand", fingerprint_or_id, "hand")
-            namespace = fingerprint_or_id
+            hand_fp = fingerprint_or_id
+        namespace = cell.namespace(hand_fp)
         try:
             removed = await self.store.clear_namespace(namespace)
         except StoreUnavailableError as exc:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import Field, SecretStr, field_validator
+from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -14,7 +14,10 @@ class Settings(BaseSettings):
     Build it in the app factory (``create_app(Settings())``), never at import time.
     """
 
-    model_config = SettingsConfigDict(env_prefix="GRASPOSE_", extra="forbid", frozen=True)
+    #: Inputs are kept out of error messages: some settings are secrets.
+    model_config = SettingsConfigDict(
+        env_prefix="GRASPOSE_", extra="forbid", frozen=True, hide_input_in_errors=True
+    )
 
     host: str = "127.0.0.1"
     port: Annotated[int, Field(ge=0, le=65535)] = 8080
@@ -117,3 +120,24 @@ class Settings(BaseSettings):
         if list(v) != sorted(v):
             raise ValueError("memory_scales: give them finest first")
         return v
+
+    @field_validator("api_keys")
+    @classmethod
+    def _api_keys(cls, v: SecretStr | None) -> SecretStr | None:
+        if v is not None:
+            from graspose.app.access import parse_api_keys
+
+            parse_api_keys(v.get_secret_value())  # its messages never contain a key
+        return v
+
+    @model_validator(mode="after")
+    def _tls_pairs(self) -> Settings:
+        if (self.grpc_tls_cert_file is None) != (self.grpc_tls_key_file is None):
+            raise ValueError("give both grpc_tls_cert_file and grpc_tls_key_file, or neither")
+        if self.grpc_tls_client_ca_file is not None and self.grpc_tls_cert_file is None:
+            raise ValueError(
+                "grpc_tls_client_ca_file needs grpc_tls_cert_file and grpc_tls_key_file"
+            )
+        if (self.redis_tls_cert_file is None) != (self.redis_tls_key_file is None):
+            raise ValueError("give both redis_tls_cert_file and redis_tls_key_file, or neither")
+        return self

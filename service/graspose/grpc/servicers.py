@@ -16,7 +16,10 @@ from typing import Any, NoReturn, TypeVar
 
 import grpc
 
+from graspose.app.access import Cell, key_from_headers
 from graspose.app.errors import (
+    AuthenticationError,
+    LimitExceededError,
     NotAvailableError,
     RegistryLimitError,
     ServiceUnavailableError,
@@ -52,6 +55,11 @@ def status_for(exc: BaseException) -> tuple[Any, str, Metadata]:
     if isinstance(exc, UnknownResourceError):
         meta = ((FIELD_KEY, exc.field),) if isinstance(exc, UnknownReferenceError) else ()
         return grpc.StatusCode.NOT_FOUND, str(exc), meta
+    if isinstance(exc, LimitExceededError):
+        return grpc.StatusCode.RESOURCE_EXHAUSTED, str(exc), ((FIELD_KEY, exc.field),)
+    if isinstance(exc, AuthenticationError):
+        details = f"{exc}: send it as metadata x-api-key (or authorization: Bearer <key>)"
+        return grpc.StatusCode.UNAUTHENTICATED, details, ((FIELD_KEY, "x-api-key"),)
     codes = (
         (ServiceUnavailableError, grpc.StatusCode.UNAVAILABLE),
         (SolverTimeoutError, grpc.StatusCode.DEADLINE_EXCEEDED),
@@ -104,6 +112,12 @@ def _is_abort(exc: BaseException) -> bool:
     return isinstance(exc, grpc.aio.AbortError)
 
 
+def cell_of(service: PoseService, context: Context) -> Cell:
+    """The caller's robot cell, from its ``x-api-key`` metadata (raises AuthenticationError)."""
+    metadata = context.invocation_metadata() or ()
+    return service.access.authenticate(key_from_headers((str(k), str(v)) for k, v in metadata))
+
+
 def cap_deadline(body: dict[str, Any], context: Context) -> None:
     """Let the solver stop (``complete: false``) before the call's own gRPC deadline."""
     remaining = context.time_remaining()
@@ -129,7 +143,8 @@ class PoseServicer(ppb_grpc.PoseServiceServicer):
         cap_deadline(body, context)
 
         async def run() -> dict[str, Any]:
-            _req, result = await self.service.poses(body)
+            cell = cell_of(self.service, context)
+            _req, result = await self.service.poses(body, cell)
             return result_to_dict(result)
 
         return convert.pose_response_from_dict(await guarded(context, run))
@@ -152,14 +167,24 @@ class CalibrationServicer(cpb_grpc.CalibrationServiceServicer):
         self, request: cpb.CalibrationRequest, context: Context
     ) -> cpb.CalibrationResult:
         body = convert.calibration_request_to_dict(request)
-        data = await guarded(context, lambda: self.service.calibrate(body))
+
+        async def run() -> dict[str, Any]:
+            cell_of(self.service, context)
+            return await self.service.calibrate(body)
+
+        data = await guarded(context, run)
         return convert.calibration_result_from_dict(data)
 
     async def FitOrientation(  # noqa: N802
         self, request: cpb.OrientationRequest, context: Context
     ) -> cpb.OrientationResult:
         body = convert.orientation_request_to_dict(request)
-        data = await guarded(context, lambda: self.service.orient(body))
+
+        async def run() -> dict[str, Any]:
+            cell_of(self.service, context)
+            return await self.service.orient(body)
+
+        data = await guarded(context, run)
         return convert.orientation_result_from_dict(data)
 
     async def StreamCalibration(  # noqa: N802
@@ -167,6 +192,7 @@ class CalibrationServicer(cpb_grpc.CalibrationServiceServicer):
     ) -> AsyncIterator[cpb.CalibrationEstimate]:
         messages = aiter(request_iterator)
         try:
+            cell_of(self.service, context)
             first = await anext(messages, None)
             if first is None or first.WhichOneof("kind") != "config":
                 raise InvalidInputError("config", "the stream must start with a config message")

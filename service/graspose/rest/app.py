@@ -17,7 +17,7 @@ from graspose.app.settings import Settings
 from graspose.app.stores import make_store
 from graspose.rest.middleware import BodyLimitMiddleware, MetricsMiddleware
 from graspose.rest.problems import install_problem_handlers
-from graspose.rest.routes import router
+from graspose.rest.routes import router, v1
 from graspose.rest.schemas import ProblemSchema
 
 log = logging.getLogger("graspose.rest")
@@ -70,6 +70,7 @@ def create_app(settings: Settings | None = None, *, warm_pool: bool = True) -> F
     app.state.metrics = metrics
     install_problem_handlers(app)
     app.include_router(router)
+    app.include_router(v1)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     _document_problems(app)

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Path, Response, status
+from fastapi import APIRouter, Depends, Path, Response, status
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
 from graspose.app.memory import hand_fingerprint
 from graspose.core.model import hand_to_dict, object_to_dict
-from graspose.rest.deps import MetricsDep, ServiceDep
+from graspose.rest.deps import CellDep, MetricsDep, ServiceDep, get_cell
 from graspose.rest.jsonio import CompactJSONResponse, StrictJSONRoute
 from graspose.rest.problems import PROBLEM_JSON
 from graspose.rest.schemas import (
@@ -46,7 +46,15 @@ def _problems(*codes: int) -> dict[int | str, dict[str, Any]]:
 
 _BODY_ERRORS = _problems(400, 413, 415, 422)
 
+#: Health and metrics: open, for probes and scrapers.
 router = APIRouter(route_class=StrictJSONRoute, default_response_class=CompactJSONResponse)
+#: The API: every route resolves the caller's cell (401 without a valid key when keys are on).
+v1 = APIRouter(
+    route_class=StrictJSONRoute,
+    default_response_class=CompactJSONResponse,
+    dependencies=[Depends(get_cell)],
+    responses=_problems(401),
+)
 
 
 # ---------------------------------------------------------------------- health
@@ -83,19 +91,21 @@ async def metrics(metrics: MetricsDep, service: ServiceDep) -> Response:
 # ----------------------------------------------------------------------- poses
 
 
-@router.post(
+@v1.post(
     "/v1/poses",
     response_model=PoseResponseSchema,
     responses=_problems(400, 404, 413, 415, 422, 503, 504),
     tags=["poses"],
 )
-async def post_poses(body: PoseRequestSchema, service: ServiceDep) -> CompactJSONResponse:
+async def post_poses(
+    body: PoseRequestSchema, service: ServiceDep, cell: CellDep
+) -> CompactJSONResponse:
     """Every object pose consistent with the hand shape (DESIGN.md §3)."""
-    _req, result = await service.poses(body.model_dump(exclude_unset=True))
+    _req, result = await service.poses(body.model_dump(exclude_unset=True), cell)
     return CompactJSONResponse(result_to_dict(result))
 
 
-@router.post(
+@v1.post(
     "/v1/poses:render",
     response_class=Response,
     responses={
@@ -104,27 +114,29 @@ async def post_poses(body: PoseRequestSchema, service: ServiceDep) -> CompactJSO
     },
     tags=["poses"],
 )
-async def render_poses(body: PoseRequestSchema, service: ServiceDep) -> Response:
+async def render_poses(body: PoseRequestSchema, service: ServiceDep, cell: CellDep) -> Response:
     """The hand and every candidate of the answer to the same body as ``POST /v1/poses``."""
-    svg = await service.render(body.model_dump(exclude_unset=True))
+    svg = await service.render(body.model_dump(exclude_unset=True), cell)
     return Response(svg, media_type="image/svg+xml")
 
 
-@router.post(
+@v1.post(
     "/v1/grasps:simulate",
     response_model=SimulateResponseSchema,
     responses=_problems(400, 404, 413, 415, 422),
     tags=["poses"],
 )
-async def simulate(body: SimulateRequestSchema, service: ServiceDep) -> CompactJSONResponse:
+async def simulate(
+    body: SimulateRequestSchema, service: ServiceDep, cell: CellDep
+) -> CompactJSONResponse:
     """Close the hand on the object at ``pose`` (move-until-contact) and report the reading."""
-    return CompactJSONResponse(await service.simulate(body.model_dump(exclude_unset=True)))
+    return CompactJSONResponse(await service.simulate(body.model_dump(exclude_unset=True), cell))
 
 
 # ----------------------------------------------------------------- calibration
 
 
-@router.post(
+@v1.post(
     "/v1/calibrations",
     response_model=CalibrationResponseSchema,
     responses=_BODY_ERRORS,
@@ -137,7 +149,7 @@ async def post_calibrations(
     return CompactJSONResponse(await service.calibrate(body.model_dump(exclude_unset=True)))
 
 
-@router.post(
+@v1.post(
     "/v1/orientations",
     response_model=OrientationResponseSchema,
     responses=_BODY_ERRORS,
@@ -157,89 +169,93 @@ def _hand_out(resource_id: str, data: dict[str, Any], fp: str) -> dict[str, Any]
     return {"id": resource_id, "fingerprint": fp, **data}
 
 
-@router.put(
+@v1.put(
     "/v1/hands/{hand_id}",
     response_model=RegisteredHandSchema,
     responses={**_BODY_ERRORS, **_problems(503, 507)},
     tags=["registry"],
 )
-async def put_hand(hand_id: IdPath, body: HandSchema, service: ServiceDep) -> CompactJSONResponse:
-    """Register (or replace) a hand model."""
-    hand, fp = await service.registry.put_hand(hand_id, body.model_dump(exclude_unset=True))
+async def put_hand(
+    hand_id: IdPath, body: HandSchema, service: ServiceDep, cell: CellDep
+) -> CompactJSONResponse:
+    """Register (or replace) a hand model (in the caller's cell)."""
+    raw = body.model_dump(exclude_unset=True)
+    hand, fp = await service.registry.put_hand(hand_id, raw, cell)
     return CompactJSONResponse(_hand_out(hand_id, hand_to_dict(hand), fp))
 
 
-@router.get(
+@v1.get(
     "/v1/hands/{hand_id}",
     response_model=RegisteredHandSchema,
     responses=_problems(404, 422, 503),
     tags=["registry"],
 )
-async def get_hand(hand_id: IdPath, service: ServiceDep) -> CompactJSONResponse:
-    hand = await service.registry.get_hand(hand_id)
+async def get_hand(hand_id: IdPath, service: ServiceDep, cell: CellDep) -> CompactJSONResponse:
+    hand = await service.registry.get_hand(hand_id, cell)
     return CompactJSONResponse(_hand_out(hand_id, hand_to_dict(hand), hand_fingerprint(hand)))
 
 
-@router.delete(
+@v1.delete(
     "/v1/hands/{hand_id}",
     status_code=204,
     response_class=Response,
     responses=_problems(404, 422, 503),
     tags=["registry"],
 )
-async def delete_hand(hand_id: IdPath, service: ServiceDep) -> Response:
-    await service.registry.delete("hand", hand_id)
+async def delete_hand(hand_id: IdPath, service: ServiceDep, cell: CellDep) -> Response:
+    await service.registry.delete("hand", hand_id, cell)
     return Response(status_code=204)
 
 
-@router.put(
+@v1.put(
     "/v1/objects/{object_id}",
     response_model=RegisteredObjectSchema,
     responses={**_BODY_ERRORS, **_problems(503, 507)},
     tags=["registry"],
 )
 async def put_object(
-    object_id: IdPath, body: ObjectBodySchema, service: ServiceDep
+    object_id: IdPath, body: ObjectBodySchema, service: ServiceDep, cell: CellDep
 ) -> CompactJSONResponse:
-    """Register (or replace) an object model; its id is the path's."""
-    obj, fp = await service.registry.put_object(object_id, body.model_dump(exclude_unset=True))
+    """Register (or replace) an object model (in the caller's cell); its id is the path's."""
+    raw = body.model_dump(exclude_unset=True)
+    obj, fp = await service.registry.put_object(object_id, raw, cell)
     return CompactJSONResponse({**object_to_dict(obj), "fingerprint": fp})
 
 
-@router.get(
+@v1.get(
     "/v1/objects/{object_id}",
     response_model=RegisteredObjectSchema,
     responses=_problems(404, 422, 503),
     tags=["registry"],
 )
-async def get_object(object_id: IdPath, service: ServiceDep) -> CompactJSONResponse:
-    obj = await service.registry.get_object(object_id)
+async def get_object(object_id: IdPath, service: ServiceDep, cell: CellDep) -> CompactJSONResponse:
+    obj = await service.registry.get_object(object_id, cell)
     data = object_to_dict(obj)
     return CompactJSONResponse({**data, "fingerprint": fingerprint(data)})
 
 
-@router.delete(
+@v1.delete(
     "/v1/objects/{object_id}",
     status_code=204,
     response_class=Response,
     responses=_problems(404, 422, 503),
     tags=["registry"],
 )
-async def delete_object(object_id: IdPath, service: ServiceDep) -> Response:
-    await service.registry.delete("object", object_id)
+async def delete_object(object_id: IdPath, service: ServiceDep, cell: CellDep) -> Response:
+    await service.registry.delete("object", object_id, cell)
     return Response(status_code=204)
 
 
 # ---------------------------------------------------------------------- memory
 
 
-@router.get("/v1/memory/stats", tags=["memory"])
+@v1.get("/v1/memory/stats", tags=["memory"])
 async def memory_stats(service: ServiceDep) -> CompactJSONResponse:
     """This replica's memory counters (hits, misses, solver calls...) and the store's figures."""
     return CompactJSONResponse(await service.memory_stats())
 
 
-@router.delete(
+@v1.delete(
     "/v1/memory/hands/{hand}",
     response_model=MemoryClearedSchema,
     responses=_problems(404, 422, 503),
@@ -248,7 +264,8 @@ async def memory_stats(service: ServiceDep) -> CompactJSONResponse:
 async def clear_hand_memory(
     hand: Annotated[str, Path(max_length=128, description="A hand fingerprint or a hand id")],
     service: ServiceDep,
+    cell: CellDep,
 ) -> CompactJSONResponse:
-    """Forget every stored answer of one hand (its namespace)."""
-    namespace, removed = await service.clear_hand(hand)
+    """Forget every stored answer of one hand (its namespace in the caller's cell)."""
+    namespace, removed = await service.clear_hand(hand, cell)
     return CompactJSONResponse({"namespace": namespace, "removed_keys": removed})
