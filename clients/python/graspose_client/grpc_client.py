@@ -5,14 +5,21 @@ The same dictionaries as the REST client in and out (the JSON contract's shapes)
 together and are retried on ``UNAVAILABLE`` with backoff; a stream is not retried.  Errors
 raise :class:`GrasposeClientError` with ``code`` (the status name) and ``field`` (from the
 ``graspose-field`` trailing metadata).  ``transport=`` takes a ready channel (sync:
-``grpc.Channel``; async: ``grpc.aio.Channel``), e.g. with interceptors or TLS credentials.
+``grpc.Channel``; async: ``grpc.aio.Channel``), e.g. with interceptors.
+
+``api_key`` (default: the ``GRASPOSE_API_KEY`` environment variable) is sent as ``x-api-key``
+metadata on every call; ``tls=True`` (or any of the TLS files) opens a TLS channel, trusting
+``ca_file`` (default: the system roots) and presenting ``cert_file``/``key_file`` when the
+server asks for a client certificate.
 """
 
 from __future__ import annotations
 
 import asyncio
+import os
 import time
 from collections.abc import AsyncIterable, AsyncIterator, Callable, Iterable, Iterator, Mapping
+from pathlib import Path
 from typing import Any
 
 import grpc
@@ -68,10 +75,35 @@ def _stream_messages(
         yield cpb.CalibrationStreamRequest(sample=convert.sample_message(sample))
 
 
+def channel_credentials(
+    ca_file: str | None = None, cert_file: str | None = None, key_file: str | None = None
+) -> grpc.ChannelCredentials:
+    """TLS credentials: trust ``ca_file`` (else the system roots), present a cert if given."""
+    if (cert_file is None) != (key_file is None):
+        raise ValueError("give both cert_file and key_file, or neither")
+
+    def read(path: str | None) -> bytes | None:
+        return None if path is None else Path(path).read_bytes()
+
+    return grpc.ssl_channel_credentials(
+        root_certificates=read(ca_file),
+        private_key=read(key_file),
+        certificate_chain=read(cert_file),
+    )
+
+
+def _metadata(api_key: str | None) -> tuple[tuple[str, str], ...] | None:
+    key = api_key if api_key is not None else os.environ.get("GRASPOSE_API_KEY")
+    return (("x-api-key", key),) if key else None
+
+
 class _Base:
-    def __init__(self, deadline_s: float | None, retry: RetryPolicy | None) -> None:
+    def __init__(
+        self, deadline_s: float | None, retry: RetryPolicy | None, api_key: str | None
+    ) -> None:
         self.deadline_s = deadline_s
         self.retry = retry or RetryPolicy()
+        self.metadata = _metadata(api_key)
 
     def _deadline(self, deadline_s: float | None) -> Deadline:
         return Deadline(self.deadline_s if deadline_s is None else deadline_s)
@@ -95,11 +127,21 @@ class GrpcClient(_Base):
         retry: RetryPolicy | None = None,
         transport: Any = None,
         max_message_bytes: int = 4 << 20,
+        api_key: str | None = None,
+        tls: bool = False,
+        ca_file: str | None = None,
+        cert_file: str | None = None,
+        key_file: str | None = None,
     ) -> None:
-        super().__init__(deadline_s, retry)
+        super().__init__(deadline_s, retry, api_key)
         self._own = transport is None
-        self.channel: Any = transport or grpc.insecure_channel(
-            target, options=channel_options(max_message_bytes)
+        secure = tls or any(f is not None for f in (ca_file, cert_file, key_file))
+        creds = channel_credentials(ca_file, cert_file, key_file) if secure else None
+        options = channel_options(max_message_bytes)
+        self.channel: Any = transport or (
+            grpc.insecure_channel(target, options=options)
+            if creds is None
+            else grpc.secure_channel(target, creds, options=options)
         )
         ch = self.channel
         self._poses = ch.unary_unary(
@@ -133,7 +175,7 @@ class GrpcClient(_Base):
         while True:
             attempt += 1
             try:
-                return method(request, timeout=self._timeout(deadline))
+                return method(request, timeout=self._timeout(deadline), metadata=self.metadata)
             except grpc.RpcError as exc:
                 err = error_of(exc)
                 wait = self.retry.delay(attempt)
@@ -171,7 +213,9 @@ class GrpcClient(_Base):
         client's default: streams are long).
         """
         call = self._stream(
-            _stream_messages(samples, settings or {}, every, window), timeout=deadline_s
+            _stream_messages(samples, settings or {}, every, window),
+            timeout=deadline_s,
+            metadata=self.metadata,
         )
         try:
             for msg in call:
@@ -193,11 +237,21 @@ class AsyncGrpcClient(_Base):
         retry: RetryPolicy | None = None,
         transport: Any = None,
         max_message_bytes: int = 4 << 20,
+        api_key: str | None = None,
+        tls: bool = False,
+        ca_file: str | None = None,
+        cert_file: str | None = None,
+        key_file: str | None = None,
     ) -> None:
-        super().__init__(deadline_s, retry)
+        super().__init__(deadline_s, retry, api_key)
         self._own = transport is None
-        self.channel: Any = transport or grpc.aio.insecure_channel(
-            target, options=channel_options(max_message_bytes)
+        secure = tls or any(f is not None for f in (ca_file, cert_file, key_file))
+        creds = channel_credentials(ca_file, cert_file, key_file) if secure else None
+        options = channel_options(max_message_bytes)
+        self.channel: Any = transport or (
+            grpc.aio.insecure_channel(target, options=options)
+            if creds is None
+            else grpc.aio.secure_channel(target, creds, options=options)
         )
         ch = self.channel
         self._poses = ch.unary_unary(
@@ -233,7 +287,9 @@ class AsyncGrpcClient(_Base):
         while True:
             attempt += 1
             try:
-                return await method(request, timeout=self._timeout(deadline))
+                return await method(
+                    request, timeout=self._timeout(deadline), metadata=self.metadata
+                )
             except grpc.RpcError as exc:
                 err = error_of(exc)
                 wait = self.retry.delay(attempt)
@@ -278,7 +334,7 @@ class AsyncGrpcClient(_Base):
                 for s in samples:
                     yield cpb.CalibrationStreamRequest(sample=convert.sample_message(s))
 
-        call = self._stream(messages(), timeout=deadline_s)
+        call = self._stream(messages(), timeout=deadline_s, metadata=self.metadata)
         try:
             async for msg in call:
                 yield convert.estimate_dict(msg)

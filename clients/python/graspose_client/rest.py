@@ -5,12 +5,14 @@ deadline (``deadline_s``, else the client's default) that bounds all its attempt
 transport failures and 502/503 answers are retried with backoff (honouring ``Retry-After``)
 while the deadline allows.  Errors raise :class:`GrasposeClientError` carrying the problem
 document and its ``field``.  ``transport=`` takes any httpx transport (tests pass
-``httpx.ASGITransport(app)`` or ``httpx.MockTransport``).
+``httpx.ASGITransport(app)`` or ``httpx.MockTransport``).  ``api_key`` (default: the
+``GRASPOSE_API_KEY`` environment variable) is sent as the ``X-API-Key`` header.
 """
 
 from __future__ import annotations
 
 import asyncio
+import os
 import time
 from typing import Any
 
@@ -52,6 +54,14 @@ def _retry_after(response: httpx.Response) -> float | None:
         return None if value is None else float(value)
     except ValueError:
         return None
+
+
+def _headers(headers: dict[str, str] | None, api_key: str | None) -> dict[str, str]:
+    out = dict(headers or {})
+    key = api_key if api_key is not None else os.environ.get("GRASPOSE_API_KEY")
+    if key:
+        out["X-API-Key"] = key
+    return out
 
 
 class _Base:
@@ -101,9 +111,12 @@ class RestClient(_Base):
         retry: RetryPolicy | None = None,
         transport: httpx.BaseTransport | None = None,
         headers: dict[str, str] | None = None,
+        api_key: str | None = None,
     ) -> None:
         super().__init__(base_url, deadline_s, retry)
-        self._http = httpx.Client(base_url=self.base_url, transport=transport, headers=headers)
+        self._http = httpx.Client(
+            base_url=self.base_url, transport=transport, headers=_headers(headers, api_key)
+        )
 
     def __enter__(self) -> RestClient:
         return self
@@ -188,9 +201,12 @@ class AsyncRestClient(_Base):
         retry: RetryPolicy | None = None,
         transport: httpx.AsyncBaseTransport | None = None,
         headers: dict[str, str] | None = None,
+        api_key: str | None = None,
     ) -> None:
         super().__init__(base_url, deadline_s, retry)
-        self._http = httpx.AsyncClient(base_url=self.base_url, transport=transport, headers=headers)
+        self._http = httpx.AsyncClient(
+            base_url=self.base_url, transport=transport, headers=_headers(headers, api_key)
+        )
 
     async def __aenter__(self) -> AsyncRestClient:
         return self

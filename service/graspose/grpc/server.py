@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 from typing import Any
 
 import grpc
@@ -51,6 +52,42 @@ def server_options(settings: Settings) -> list[tuple[str, int]]:
     ]
 
 
+def _read_pem(path: str, what: str) -> bytes:
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise ValueError(f"gRPC TLS: cannot read the {what} {path!r}: {exc.strerror}") from None
+    if b"-----BEGIN " not in data:
+        raise ValueError(f"gRPC TLS: the {what} {path!r} is not a PEM file")
+    return data
+
+
+def server_credentials(settings: Settings) -> Any | None:
+    """TLS credentials from the settings' PEM files; ``None``: plaintext.
+
+    With ``grpc_tls_client_ca_file`` clients must present a certificate that CA signed.
+
+    Raises
+    ------
+    ValueError
+        A file is missing, unreadable or not PEM, or only one of certificate and key is given.
+    """
+    cert, key = settings.grpc_tls_cert_file, settings.grpc_tls_key_file
+    client_ca = settings.grpc_tls_client_ca_file
+    if cert is None and key is None:
+        if client_ca is not None:
+            raise ValueError("gRPC TLS: a client CA needs the server certificate and key too")
+        return None
+    if cert is None or key is None:
+        raise ValueError("gRPC TLS: give both grpc_tls_cert_file and grpc_tls_key_file")
+    chain = _read_pem(cert, "certificate chain")
+    private_key = _read_pem(key, "private key")
+    roots = None if client_ca is None else _read_pem(client_ca, "client CA")
+    return grpc.ssl_server_credentials(
+        [(private_key, chain)], root_certificates=roots, require_client_auth=roots is not None
+    )
+
+
 class GrpcServer:
     """A started-or-not ``grpc.aio`` server with its health servicer."""
 
@@ -74,9 +111,11 @@ def create_server(
     """A gRPC server (not started) bound to ``address`` (``host:0``: a free port) and its port.
 
     Call it with the event loop running; ``await server.start()``, later
-    ``await server.stop(grace_s)``.
+    ``await server.stop(grace_s)``.  TLS when the settings name a certificate and key
+    (:func:`server_credentials`).
     """
     settings = settings or service.settings
+    credentials = server_credentials(settings)
     server = grpc.aio.server(
         options=server_options(settings),
         maximum_concurrent_rpcs=settings.grpc_max_concurrent_rpcs,
@@ -92,7 +131,10 @@ def create_server(
     reflection.enable_server_reflection(
         (*SERVICES, health.SERVICE_NAME, reflection.SERVICE_NAME), server
     )
-    port = server.add_insecure_port(address)
+    if credentials is None:
+        port = server.add_insecure_port(address)
+    else:
+        port = server.add_secure_port(address, credentials)
     if port == 0:
         raise OSError(f"cannot bind the gRPC server to {address}")
     wrapped = GrpcServer(server, port, health_servicer)
@@ -120,7 +162,8 @@ def attach_to_app(app: Any, settings: Settings) -> None:
             await server.start()
             await set_serving(server)
             a.state.grpc_port = port
-            log.info("gRPC listening on %s:%d", settings.host, port)
+            tls = "TLS" if settings.grpc_tls_cert_file else "plaintext"
+            log.info("gRPC (%s) listening on %s:%d", tls, settings.host, port)
             try:
                 yield state
             finally:
