@@ -19,6 +19,10 @@ services:
     environment:
       GRASPOSE_REDIS_URL: redis://redis:6379/0
       GRASPOSE_WORKERS: "1"
+      # API keys per robot cell, from the host's environment (never written here):
+      #   GRASPOSE_API_KEYS='cellA=<key>,cellB=<key>' docker compose ... up
+      # Empty or unset: no access control.
+      GRASPOSE_API_KEYS: ${GRASPOSE_API_KEYS:-}
     depends_on:
       redis:
         condition: service_healthy

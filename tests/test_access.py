@@ -99,6 +99,8 @@ def test_keys_come_from_the_environment_and_stay_secret(monkeypatch: pytest.Monk
     shown = repr(s) + str(s) + s.model_dump_json()
     for secret in (KEY_A, KEY_B, "redis-secret-123"):
         assert secret not in shown
+    monkeypatch.setenv("GRASPOSE_API_KEYS", "")  # compose's ${GRASPOSE_API_KEYS:-}
+    assert Settings().api_keys is None
     monkeypatch.setenv("GRASPOSE_API_KEYS", "cellA=short")
     with pytest.raises(ValidationError, match="at least 16") as info:
         Settings()

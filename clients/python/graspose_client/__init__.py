@@ -10,7 +10,7 @@ Every answer is a dictionary in the shape of the REST contract (``openapi.yaml``
 """
 
 from graspose_client.errors import DeadlineExceededError, GrasposeClientError
-from graspose_client.grpc_client import AsyncGrpcClient, GrpcClient
+from graspose_client.grpc_client import AsyncGrpcClient, GrpcClient, channel_credentials
 from graspose_client.rest import AsyncRestClient, RestClient
 from graspose_client.retry import NO_RETRY, RetryPolicy
 
@@ -26,4 +26,5 @@ __all__ = [
     "RestClient",
     "RetryPolicy",
     "__version__",
+    "channel_credentials",
 ]

@@ -121,6 +121,12 @@ class Settings(BaseSettings):
             raise ValueError("memory_scales: give them finest first")
         return v
 
+    @field_validator("api_keys", "redis_password")
+    @classmethod
+    def _empty_secret_is_none(cls, v: SecretStr | None) -> SecretStr | None:
+        """An empty variable (``GRASPOSE_API_KEYS=`` in a compose file) means "not set"."""
+        return None if v is None or not v.get_secret_value().strip() else v
+
     @field_validator("api_keys")
     @classmethod
     def _api_keys(cls, v: SecretStr | None) -> SecretStr | None:
