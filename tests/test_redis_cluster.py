@@ -172,7 +172,7 @@ async def test_cluster_with_password() -> None:
         settings = Settings(
             redis_url=cluster.url,
             redis_cluster=True,
-            redis_password="cl-pass-7f3a",  # type: ignore[arg-type]  # coerced to SecretStr
+            redis_password=SecretStr("cl-pass-7f3a"),
         )
         store = make_store(settings)
         assert isinstance(store, RedisStore) and store.cluster
