@@ -32,6 +32,9 @@ MAX_LINKS_PER_FINGER = 8
 LIMIT_SIGMAS = 4.0
 #: Slack for float error when checking angles against limits (rad).
 LIMIT_SLACK = 1e-9
+#: Smallest length of a body (link length and width, palm face and width), in metres: below a
+#: micrometre a body is no physical part, and the solver's tolerances cannot resolve it.
+MIN_DIMENSION = 1e-6
 
 
 @dataclass(frozen=True)
@@ -286,6 +289,14 @@ def check_positive(value: Any, field_name: str) -> float:
     return out
 
 
+def check_dimension(value: Any, field_name: str) -> float:
+    """A body dimension (m): finite and at least :data:`MIN_DIMENSION`."""
+    out = check_positive(value, field_name)
+    if out < MIN_DIMENSION:
+        raise InvalidInputError(field_name, f"must be at least {MIN_DIMENSION:g} m", value)
+    return out
+
+
 def _check_list(
     value: Any, field_name: str, min_len: int = 0, max_len: int | None = None
 ) -> list[Any]:
@@ -310,9 +321,11 @@ def _get(data: Mapping[str, Any], key: str, field_name: str) -> Any:
 def palm_from_dict(data: Mapping[str, Any], field_name: str = "hand.palm") -> Palm:
     start = check_point(_get(data, "start", field_name), f"{field_name}.start")
     end = check_point(_get(data, "end", field_name), f"{field_name}.end")
-    if math.dist(start, end) <= 1e-9:
-        raise InvalidInputError(f"{field_name}.end", "palm face has zero length", end)
-    width = check_positive(_get(data, "width", field_name), f"{field_name}.width")
+    if math.dist(start, end) < MIN_DIMENSION:
+        raise InvalidInputError(
+            f"{field_name}.end", f"palm face is shorter than {MIN_DIMENSION:g} m", end
+        )
+    width = check_dimension(_get(data, "width", field_name), f"{field_name}.width")
     return Palm(start=start, end=end, width=width)
 
 
@@ -333,8 +346,8 @@ def finger_from_dict(data: Mapping[str, Any], field_name: str) -> Finger:
         lf = f"{field_name}.links[{i}]"
         links.append(
             Link(
-                length=check_positive(_get(link, "length", lf), f"{lf}.length"),
-                width=check_positive(_get(link, "width", lf), f"{lf}.width"),
+                length=check_dimension(_get(link, "length", lf), f"{lf}.length"),
+                width=check_dimension(_get(link, "width", lf), f"{lf}.width"),
             )
         )
     limits_raw = _check_list(_get(data, "joint_limits", field_name), f"{field_name}.joint_limits")
@@ -417,6 +430,11 @@ def object_to_dict(obj: ObjectModel) -> dict[str, Any]:
 def check_simple_ccw_polygon(vertices: Any, field_name: str) -> FloatArray:
     """Check that ``vertices`` (V, 2) is a simple counter-clockwise polygon.
 
+    The tests run on the polygon centred on its bounding box and divided by its extent, so
+    tolerances are relative to the polygon's own size (not to its distance from the origin)
+    and no product overflows, however large the coordinates.  Every pair of edges is tested at
+    once (vectorised): the check costs microseconds, not a Python loop over V^2 / 2 pairs.
+
     Raises
     ------
     InvalidInputError
@@ -429,24 +447,30 @@ def check_simple_ccw_polygon(vertices: Any, field_name: str) -> FloatArray:
     if not np.all(np.isfinite(v)):
         raise InvalidInputError(field_name, "must be finite")
     n = v.shape[0]
-    nxt = np.roll(v, -1, axis=0)
-    edge_len = np.linalg.norm(nxt - v, axis=1)
-    scale = float(np.max(np.abs(v))) or 1.0
-    if np.any(edge_len <= 1e-12 * scale):
-        i = int(np.argmax(edge_len <= 1e-12 * scale))
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    half = float(np.max(hi / 2 - lo / 2))  # halves first: finite even near the float limit
+    if half <= 0.0:
+        raise InvalidInputError(field_name, "polygon has zero area")
+    u = (v - (lo / 2 + hi / 2)) / half / 2  # within [-0.5, 0.5]^2
+    nxt = np.roll(u, -1, axis=0)
+    eps = 1e-12
+    edge_len = np.linalg.norm(nxt - u, axis=1)
+    if np.any(edge_len <= eps):
+        i = int(np.argmax(edge_len <= eps))
         raise InvalidInputError(f"{field_name}[{i}]", "repeats the next vertex", v[i].tolist())
     # Non-adjacent edge pairs must not touch or cross.
-    a, b = v, nxt
-    for i in range(n):
-        for j in range(i + 2, n):
-            if i == 0 and j == n - 1:
-                continue
-            if _segments_touch(a[i], b[i], a[j], b[j], 1e-12 * scale):
-                raise InvalidInputError(
-                    field_name, f"polygon is self-intersecting (edges {i} and {j} meet)"
-                )
-    area = 0.5 * float(np.sum(v[:, 0] * nxt[:, 1] - nxt[:, 0] * v[:, 1]))
-    if abs(area) <= 1e-12 * scale * scale:
+    i_idx, j_idx = np.triu_indices(n, k=2)
+    keep = ~((i_idx == 0) & (j_idx == n - 1))
+    i_idx, j_idx = i_idx[keep], j_idx[keep]
+    hits = _segments_touch(u[i_idx], nxt[i_idx], u[j_idx], nxt[j_idx], eps)
+    if np.any(hits):
+        k = int(np.argmax(hits))
+        raise InvalidInputError(
+            field_name,
+            f"polygon is self-intersecting (edges {int(i_idx[k])} and {int(j_idx[k])} meet)",
+        )
+    area = 0.5 * float(np.sum(u[:, 0] * nxt[:, 1] - nxt[:, 0] * u[:, 1]))
+    if abs(area) <= eps:
         raise InvalidInputError(field_name, "polygon has zero area")
     if area < 0:
         raise InvalidInputError(field_name, "vertices must be counter-clockwise (area < 0)")
@@ -455,28 +479,33 @@ def check_simple_ccw_polygon(vertices: Any, field_name: str) -> FloatArray:
 
 def _segments_touch(
     p1: FloatArray, p2: FloatArray, q1: FloatArray, q2: FloatArray, eps: float
-) -> bool:
-    def orient(a: FloatArray, b: FloatArray, c: FloatArray) -> float:
-        return float((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+) -> NDArray[np.bool_]:
+    """Whether segments ``p1 p2`` and ``q1 q2`` (arrays of shape (K, 2)) cross or touch."""
 
-    def on_seg(a: FloatArray, b: FloatArray, c: FloatArray) -> bool:
-        return bool(
-            min(a[0], b[0]) - eps <= c[0] <= max(a[0], b[0]) + eps
-            and min(a[1], b[1]) - eps <= c[1] <= max(a[1], b[1]) + eps
+    def orient(a: FloatArray, b: FloatArray, c: FloatArray) -> FloatArray:
+        out: FloatArray = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (
+            c[:, 0] - a[:, 0]
         )
+        return out
+
+    def on_seg(a: FloatArray, b: FloatArray, c: FloatArray) -> NDArray[np.bool_]:
+        lo, hi = np.minimum(a, b) - eps, np.maximum(a, b) + eps
+        inside: NDArray[np.bool_] = np.all((lo <= c) & (c <= hi), axis=1)
+        return inside
 
     d1, d2 = orient(q1, q2, p1), orient(q1, q2, p2)
     d3, d4 = orient(p1, p2, q1), orient(p1, p2, q2)
-    if ((d1 > eps and d2 < -eps) or (d1 < -eps and d2 > eps)) and (
-        (d3 > eps and d4 < -eps) or (d3 < -eps and d4 > eps)
-    ):
-        return True
-    return (
-        (abs(d1) <= eps and on_seg(q1, q2, p1))
-        or (abs(d2) <= eps and on_seg(q1, q2, p2))
-        or (abs(d3) <= eps and on_seg(p1, p2, q1))
-        or (abs(d4) <= eps and on_seg(p1, p2, q2))
+    proper = (((d1 > eps) & (d2 < -eps)) | ((d1 < -eps) & (d2 > eps))) & (
+        ((d3 > eps) & (d4 < -eps)) | ((d3 < -eps) & (d4 > eps))
     )
+    touching: NDArray[np.bool_] = (
+        proper
+        | ((np.abs(d1) <= eps) & on_seg(q1, q2, p1))
+        | ((np.abs(d2) <= eps) & on_seg(q1, q2, p2))
+        | ((np.abs(d3) <= eps) & on_seg(p1, p2, q1))
+        | ((np.abs(d4) <= eps) & on_seg(p1, p2, q2))
+    )
+    return touching
 
 
 def _flag(value: Any, field_name: str) -> TorqueFlag:
