@@ -1,16 +1,21 @@
 """Object-space memories (``graspose memory build``) kept in Redis, shared by replicas.
 
 A memory is stored as a Redis list of its JSON lines (header first) under
-``gp:objmem:{<name>}``; a save writes a temporary key and renames it, so readers
-never see half a memory.  The numeric core stays free of Redis: this module
-only moves the lines.
+``gp:objmem:{<name>}``; a save writes a temporary key (same hash slot) and renames it, so
+readers never see half a memory.  The numeric core stays free of Redis: this module
+only moves the lines.  ``RedisOptions`` carries what the service's store uses too (a
+cluster client, the password, TLS files), so a memory in a secured Redis loads the same way.
 """
 
 from __future__ import annotations
 
+import contextlib
 import uuid
+from dataclasses import dataclass
+from typing import Any
 
 import redis
+from redis.cluster import RedisCluster
 
 from graspose.core.precomputed import ObjectSpaceMemory
 
@@ -19,26 +24,57 @@ def memory_key(name: str) -> str:
     return f"gp:objmem:{{{name}}}"
 
 
-def save_to_redis(memory: ObjectSpaceMemory, url: str, name: str) -> int:
+@dataclass(frozen=True)
+class RedisOptions:
+    """How to reach the Redis that holds the memories (as the service's store does)."""
+
+    cluster: bool = False
+    password: str | None = None
+    ssl_ca_certs: str | None = None
+    ssl_certfile: str | None = None
+    ssl_keyfile: str | None = None
+
+    def client(self, url: str) -> Any:
+        """A synchronous client (``RedisCluster`` for a cluster) for ``url``."""
+        kwargs: dict[str, Any] = {"socket_timeout": 30.0, "socket_connect_timeout": 5.0}
+        if self.password is not None:
+            kwargs["password"] = self.password
+        if url.startswith("rediss://"):
+            for name in ("ssl_ca_certs", "ssl_certfile", "ssl_keyfile"):
+                value = getattr(self, name)
+                if value is not None:
+                    kwargs[name] = value
+        if self.cluster:
+            return RedisCluster.from_url(url, **kwargs)
+        return redis.Redis.from_url(url, **kwargs)
+
+
+def save_to_redis(
+    memory: ObjectSpaceMemory, url: str, name: str, options: RedisOptions | None = None
+) -> int:
     """Store ``memory`` under ``name``; returns the bytes written."""
     lines = memory.lines()
     key = memory_key(name)
     tmp = f"{key}:tmp:{uuid.uuid4().hex}"
-    client = redis.Redis.from_url(url)
+    client = (options or RedisOptions()).client(url)
     try:
-        pipe = client.pipeline(transaction=True)
+        pipe = client.pipeline(transaction=False)
         for start in range(0, len(lines), 256):
             pipe.rpush(tmp, *lines[start : start + 256])
-        pipe.rename(tmp, key)
         pipe.execute()
+        client.rename(tmp, key)  # atomic: readers see the old memory or the whole new one
+    except BaseException:
+        with contextlib.suppress(Exception):
+            client.delete(tmp)
+        raise
     finally:
         client.close()
     return sum(len(line) + 1 for line in lines)
 
 
-def load_from_redis(url: str, name: str) -> ObjectSpaceMemory:
+def load_from_redis(url: str, name: str, options: RedisOptions | None = None) -> ObjectSpaceMemory:
     """The memory stored under ``name`` (a missing or foreign value raises InvalidInputError)."""
-    client = redis.Redis.from_url(url)
+    client = (options or RedisOptions()).client(url)
     try:
         lines = client.lrange(memory_key(name), 0, -1)
     finally:
@@ -46,7 +82,7 @@ def load_from_redis(url: str, name: str) -> ObjectSpaceMemory:
     return ObjectSpaceMemory.from_lines(list(lines), f"redis {name}")
 
 
-def load_memory(location: str) -> ObjectSpaceMemory:
+def load_memory(location: str, options: RedisOptions | None = None) -> ObjectSpaceMemory:
     """A memory from a file path, or from ``redis[s]://host:port/db#name``."""
     if location.startswith(("redis://", "rediss://", "unix://")):
         url, sep, name = location.partition("#")
@@ -56,5 +92,5 @@ def load_memory(location: str) -> ObjectSpaceMemory:
             raise InvalidInputError(
                 "precomputed_memories", "a Redis memory needs URL#name", location
             )
-        return load_from_redis(url, name)
+        return load_from_redis(url, name, options)
     return ObjectSpaceMemory.load(location)

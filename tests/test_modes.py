@@ -147,3 +147,38 @@ async def test_service_loads_a_memory_from_redis(
             r = await c.post("/v1/poses", json=_body(entry, "precomputed"))
     assert r.status_code == 200 and r.json()["source"] == "precomputed"
     assert _found(r.json(), entry.pose)
+
+
+async def test_service_loads_a_memory_from_a_secured_cluster(memory_file: tuple[Path, Any]) -> None:
+    """A password-protected Redis Cluster: built with `memory build`'s saver, loaded by a replica.
+
+    The replica reaches it with the same settings as its store (cluster flag, password).
+    """
+    from redis.exceptions import RedisClusterException
+
+    from graspose.core.precomputed import ObjectSpaceMemory
+    from memory_store.object_space import RedisOptions, load_memory, save_to_redis
+    from redis_cluster import RedisClusterServers
+
+    path, entry = memory_file
+    password = "cluster-secret-0123"
+    with RedisClusterServers(password=password) as cluster:
+        options = RedisOptions(cluster=True, password=password)
+        assert save_to_redis(ObjectSpaceMemory.load(path), cluster.url, "gripper", options) > 0
+        with pytest.raises(RedisClusterException, match="authenticated"):  # no password
+            load_memory(f"{cluster.url}#gripper", RedisOptions(cluster=True))
+        settings = Settings(
+            redis_url=cluster.url,
+            redis_cluster=True,
+            redis_password=password,  # type: ignore[arg-type]  # coerced to SecretStr
+            precomputed_memories=(f"{cluster.url}#gripper",),
+        )
+        app = create_app(settings, warm_pool=False)
+        async with app.router.lifespan_context(app):
+            transport = httpx.ASGITransport(app=app)
+            async with httpx.AsyncClient(transport=transport, base_url="http://graspose") as c:
+                r = await c.post("/v1/poses", json=_body(entry, "precomputed"))
+                ready = await c.get("/readyz")
+    assert r.status_code == 200 and r.json()["source"] == "precomputed", r.text
+    assert _found(r.json(), entry.pose)
+    assert ready.status_code == 200

@@ -331,6 +331,13 @@ async def test_service_on_cluster_survives_a_master_down(two_apps: Any) -> None:
     assert (await a.get("/readyz")).status_code == 503  # not every master answers
     store_stats = (await a.get("/v1/memory/stats")).json()["store"]
     assert store_stats["primaries_reachable"] == 2 and store_stats["primaries"] == 3
+    # The dead master's breaker is open, and only its own: one gauge per master.
+    scrape = (await a.get("/metrics")).text
+    dead_node = f'graspose_redis_node_breaker_open{{node="127.0.0.1:{cluster.ports[dead]}"}} 1.0'
+    assert dead_node in scrape, scrape
+    for i in (0, 2):
+        alive = f'graspose_redis_node_breaker_open{{node="127.0.0.1:{cluster.ports[i]}"}} 0.0'
+        assert alive in scrape
 
     cluster.start_node(dead)  # same port and folder: rejoins, empty
     cluster.wait_ok()

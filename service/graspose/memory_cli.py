@@ -161,12 +161,16 @@ def cmd_build(args: argparse.Namespace) -> int:
         "workers": args.workers,
     }
     if args.redis:
+        from graspose.app.settings import Settings
+        from graspose.app.stores import redis_options
         from memory_store.object_space import save_to_redis
 
         url, sep, name = str(args.redis).partition("#")
         if not sep or not name:
             raise InvalidInputError("--redis", "needs URL#NAME", args.redis)
-        summary["redis"] = {"name": name, "bytes": save_to_redis(memory, url, name)}
+        # The password, TLS files and cluster flag come from GRASPOSE_* as for the service.
+        options = redis_options(Settings())
+        summary["redis"] = {"name": name, "bytes": save_to_redis(memory, url, name, options)}
     print(json.dumps(summary))
     return 0
 

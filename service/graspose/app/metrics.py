@@ -61,3 +61,9 @@ class Metrics:
         self.breaker_open = Gauge(
             "graspose_redis_breaker_open", "1 while the Redis circuit breaker is open", registry=r
         )
+        self.node_breaker_open = Gauge(
+            "graspose_redis_node_breaker_open",
+            "1 while the circuit breaker of one Redis Cluster master is open",
+            ["node"],
+            registry=r,
+        )

@@ -36,6 +36,7 @@ from graspose.app.metrics import Metrics
 from graspose.app.pool import SolverPool
 from graspose.app.registry import Registry
 from graspose.app.settings import Settings
+from graspose.app.stores import redis_options
 from graspose.core.calibration import CalibrationAccumulator, calibrate_dict
 from graspose.core.errors import GrasposeError, InvalidInputError, UnknownResourceError
 from graspose.core.interpolation import (
@@ -193,7 +194,8 @@ class PoseService:
         self._resolve_fn = resolve_fn
         self._scales = tuple(settings.memory_scales)
         self.active_streams = 0
-        self.precomputed = [load_memory(p) for p in settings.precomputed_memories]
+        options = redis_options(settings)
+        self.precomputed = [load_memory(p, options) for p in settings.precomputed_memories]
         #: Interpolation fits, built on first use and kept per memory (by identity).
         self._interpolators: dict[int, InterpolationModel] = {}
 
@@ -575,6 +577,11 @@ class PoseService:
         breaker = getattr(self.store, "breaker", None)
         if isinstance(breaker, CircuitBreaker):
             self.metrics.breaker_open.set(1.0 if breaker.state == "open" else 0.0)
+        # A Redis Cluster store keeps one breaker per master (memory_store.redis_store).
+        nodes: dict[str, CircuitBreaker] = getattr(self.store, "node_breakers", {})
+        for node, node_breaker in nodes.items():
+            is_open = node_breaker.state == "open"
+            self.metrics.node_breaker_open.labels(node).set(1.0 if is_open else 0.0)
 
     async def ready(self) -> tuple[bool, dict[str, Any]]:
         reachable = await self.store.ping()

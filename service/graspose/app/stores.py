@@ -5,6 +5,19 @@ from __future__ import annotations
 from graspose.app.metrics import Metrics
 from graspose.app.settings import Settings
 from memory_store import CircuitBreaker, EmbeddedStore, PoseMemory, RedisStore
+from memory_store.object_space import RedisOptions
+
+
+def redis_options(settings: Settings) -> RedisOptions:
+    """The cluster flag, password and TLS files of the settings, for object-space memories."""
+    password = settings.redis_password
+    return RedisOptions(
+        cluster=settings.redis_cluster,
+        password=None if password is None else password.get_secret_value(),
+        ssl_ca_certs=settings.redis_tls_ca_file,
+        ssl_certfile=settings.redis_tls_cert_file,
+        ssl_keyfile=settings.redis_tls_key_file,
+    )
 
 
 def make_store(settings: Settings, metrics: Metrics | None = None) -> PoseMemory:
