@@ -964,11 +964,6 @@ async def test_search_explosion_is_cut(
     assert elapsed < budget_s + SLACK_S
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="core/solver.py full_tree_paths: math.exp overflows (OverflowError, a 500) once "
-    "(faces+1)^vertices * (edges+1)^points passes 1.8e308, e.g. a 64-gon in an 8x8-link hand",
-)
 async def test_tree_size_overflow_is_not_a_server_error(client: httpx.AsyncClient) -> None:
     body = explosion(1, 64, 8, 8, {"max_nodes": 20, "faces": "inner"})
     r, elapsed = await post_timed(client, "/v1/poses", body)
@@ -976,12 +971,6 @@ async def test_tree_size_overflow_is_not_a_server_error(client: httpx.AsyncClien
     assert r.json()["complete"] is False and elapsed < SLACK_S
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="core/solver.py checks the deadline only inside the tree search: building the "
-    "hypotheses of 16 objects x 64 vertices over every face of a 6x4 hand takes ~10 s for a "
-    "50 ms deadline, so the pool's timeout answers 504 (and the pool is replaced)",
-)
 async def test_preparation_honours_the_deadline(client: httpx.AsyncClient) -> None:
     body = explosion(16, 64, 6, 4, {"deadline_ms": 50.0, "faces": "all"})
     r, elapsed = await post_timed(client, "/v1/poses", body)
@@ -989,13 +978,6 @@ async def test_preparation_honours_the_deadline(client: httpx.AsyncClient) -> No
     assert r.json()["complete"] is False and elapsed < 0.05 + SLACK_S
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="app/registry.py validates registry bodies with object_from_dict(body, 'object') "
-    "and hand_from_dict(raw, 'hand'): a domain error names 'object.vertices' / "
-    "'hand.fingers[0]...' while the body's field (and the schema errors) are 'vertices' / "
-    "'fingers[0]...'; it should pass field_name='' prefixes matching the body",
-)
 async def test_registry_domain_errors_name_the_body_field(client: httpx.AsyncClient) -> None:
     bowtie = {"vertices": [[0, 0], [1, 1], [1, 0], [0, 1]]}
     r = await client.put("/v1/objects/adv-bowtie", json=bowtie)

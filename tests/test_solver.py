@@ -173,3 +173,54 @@ def test_resolve_skips_entries_that_do_not_fit() -> None:
         HAND, [obj], GraspReading(grasp.joint_angles, grasp.torque_flags), SolveOptions(), entries
     )
     assert result.candidates == []
+
+
+def _many_gon(n: int, radius: float) -> ObjectModel:
+    step = 2 * math.pi / n
+    vertices = [[radius * math.cos(i * step), radius * math.sin(i * step)] for i in range(n)]
+    return gallery_object({"id": f"gon{n}", "vertices": vertices})
+
+
+def test_an_oversized_object_is_skipped_not_the_others() -> None:
+    """An object whose hypotheses pass MAX_PAIRWISE_HYPOTHESES is cut (complete: false) while the
+    grasped part beside it is still found: the big table never costs the small answer."""
+    from graspose.core import solver as solver_module
+
+    obj = gallery_object(PENTAGON)
+    pose = Pose(0.0, 0.045, 0.2)
+    grasp = simulate_grasp(HAND, obj, pose)
+    reading = GraspReading(grasp.joint_angles, grasp.torque_flags)
+    big = _many_gon(64, 0.03)
+    options = SolveOptions(faces="all")
+    alone = solve(HAND, [big], reading, options)
+    assert alone.stats.hypotheses > 0
+    limit = solver_module.MAX_PAIRWISE_HYPOTHESES
+    try:
+        solver_module.MAX_PAIRWISE_HYPOTHESES = alone.stats.hypotheses - 1
+        both = solve(HAND, [big, obj], reading, options)
+    finally:
+        solver_module.MAX_PAIRWISE_HYPOTHESES = limit
+    assert both.complete is False
+    assert any(c.object_id == obj.id and pose_equivalent(obj, c.pose, pose, 1e-6)
+               for c in both.candidates)  # fmt: skip
+    assert all(c.object_id == obj.id for c in both.candidates)
+
+
+def test_building_hypotheses_counts_against_the_deadline() -> None:
+    """Many large objects with a 1 ms deadline: the search stops between objects."""
+    obj = gallery_object(PENTAGON)
+    grasp = simulate_grasp(HAND, obj, Pose(0.0, 0.045, 0.2))
+    reading = GraspReading(grasp.joint_angles, grasp.torque_flags)
+    objects = [_many_gon(64, 0.02 + 0.001 * i) for i in range(16)]
+    full = solve(HAND, objects[:1], reading, SolveOptions(faces="all"))
+    cut = solve(HAND, objects, reading, SolveOptions(faces="all", deadline_ms=1.0))
+    assert cut.complete is False
+    # Fewer tables were built than a full preparation of 16 objects would build.
+    assert cut.stats.hypotheses < 16 * full.stats.hypotheses
+
+
+def test_tree_size_saturates_instead_of_overflowing() -> None:
+    from graspose.core.solver import full_tree_paths
+
+    assert full_tree_paths(2, 3, 0, 3) == 27.0
+    assert full_tree_paths(260, 64, 130, 64) == 1e300

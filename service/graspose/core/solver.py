@@ -91,6 +91,12 @@ IntArray = NDArray[np.int64]
 _CHUNK_PAIRS = 4000
 #: Most raw placements kept for verification per object (beyond: complete=false).
 _MAX_PLACEMENTS = 200_000
+#: Most hypotheses of one object the pairwise test takes on: its table is N x N, so past
+#: this (about 1 s and a few hundred MB at 3000) the object is skipped and the answer is
+#: ``complete: false``.  The example requests make 30-200 (faces auto) and 100-650 (all).
+MAX_PAIRWISE_HYPOTHESES = 3000
+#: ``full_tree_paths`` saturates here (a 64-gon in an 8 x 8-link hand passes 1e308).
+_MAX_TREE_PATHS = 1e300
 #: Arrays up to this size take plain-Python paths (numpy's per-call overhead dominates).
 _SMALL = 64
 
@@ -259,8 +265,12 @@ def orientation_slack(joint_noise: float) -> float:
 
 
 def full_tree_paths(n_faces: int, n_vertices: int, n_points: int, n_edges: int) -> float:
-    """Size of the fully expanded tree, ``(faces+1)^vertices * (edges+1)^points``."""
-    return float(math.exp(n_vertices * math.log(n_faces + 1) + n_points * math.log(n_edges + 1)))
+    """Size of the fully expanded tree, ``(faces+1)^vertices * (edges+1)^points``.
+
+    Saturates at ``1e300`` so that it stays a finite number (JSON has no infinity).
+    """
+    log_size = n_vertices * math.log(n_faces + 1) + n_points * math.log(n_edges + 1)
+    return _MAX_TREE_PATHS if log_size >= math.log(_MAX_TREE_PATHS) else math.exp(log_size)
 
 
 def solve(
@@ -326,13 +336,18 @@ def _search(
     complete = True
     searches: list[_ObjectSearch] = []
     for obj in objects:
+        if time.perf_counter() > deadline:  # building the tables is part of the budget
+            complete = False
+            break
         verts = obj.vertex_array
         hyps, pts = build_hypotheses(
             geo, verts, faces, anchors, tol.distance, orientation_slack(options.joint_noise)
         )
         n_faces = geo.n_bodies * (4 if faces == "all" else 1)
-        stats.full_tree_paths += full_tree_paths(
-            n_faces, verts.shape[0], int(pts.position.shape[0]), verts.shape[0]
+        stats.full_tree_paths = min(
+            _MAX_TREE_PATHS,
+            stats.full_tree_paths
+            + full_tree_paths(n_faces, verts.shape[0], int(pts.position.shape[0]), verts.shape[0]),
         )
         stats.hypotheses += hyps.size
         searches.append(_ObjectSearch(obj, verts, hyps, [], []))
@@ -341,14 +356,21 @@ def _search(
         hyps = search.hyps
         if hyps.size < 3:
             continue
+        if hyps.size > MAX_PAIRWISE_HYPOTHESES:
+            complete = False
+            continue  # other (smaller) objects may still be searched within the budget
+        if time.perf_counter() > deadline:
+            complete = False
+            break
         adj = pair_consistency(hyps, slack=2.0 * tol.distance)
         start = 0
         n_generated = 0
+        cut = False
         stop = hyps.n_anchor if hyps.n_anchor > 0 else hyps.size
         stats.expanded_nodes += stop
         while start < stop:
             if time.perf_counter() > deadline or stats.expanded_nodes >= options.max_nodes:
-                complete = False
+                cut = True
                 break
             triples, start, pairs = consistent_triples(
                 adj, hyps.theta_mask, hyps.n_anchor, start, _CHUNK_PAIRS
@@ -364,9 +386,10 @@ def _search(
             search.triples.append(triples[which])
             n_generated += poses.shape[0]
             if n_generated > _MAX_PLACEMENTS:
-                complete = False
+                cut = True
                 break
-        if not complete:
+        if cut:
+            complete = False
             break
 
     candidates: list[Candidate] = []
