@@ -243,7 +243,7 @@ async def test_registry_and_ids_only_requests(client: httpx.AsyncClient) -> None
 
 async def test_registry_rejects_bad_models(client: httpx.AsyncClient) -> None:
     cw = {"vertices": list(reversed(SQUARE["vertices"]))}
-    assert_problem(await client.put("/v1/objects/cw", json=cw), 422, "object.vertices")
+    assert_problem(await client.put("/v1/objects/cw", json=cw), 422, "vertices")
     assert_problem(
         await client.put("/v1/objects/a", json={"id": "b", "vertices": SQUARE["vertices"]}),
         422,
@@ -252,7 +252,7 @@ async def test_registry_rejects_bad_models(client: httpx.AsyncClient) -> None:
     bad_hand = json.loads(json.dumps(HAND))
     bad_hand["fingers"][0]["joint_limits"] = [[0.0, 1.0]]
     assert_problem(
-        await client.put("/v1/hands/h", json=bad_hand), 422, "hand.fingers[0].joint_limits"
+        await client.put("/v1/hands/h", json=bad_hand), 422, "fingers[0].joint_limits"
     )
     assert_problem(await client.put("/v1/hands/bad%20id", json=HAND), 422, "hand_id")
 

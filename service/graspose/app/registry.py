@@ -35,6 +35,21 @@ _ID_RE = re.compile(RESOURCE_ID_PATTERN)
 Parsed = Hand | ObjectModel
 
 
+def _parse_body(kind: ResourceKind, raw: Any) -> Parsed:
+    """Validate a registry body; errors name the field as the body spells it (``vertices``).
+
+    The domain validators name fields from a request's point of view (``hand.fingers[0]``,
+    ``object.vertices``); here the body *is* the hand or the object.
+    """
+    try:
+        return hand_from_dict(raw, "hand") if kind == "hand" else object_from_dict(raw, "object")
+    except InvalidInputError as exc:
+        prefix = f"{kind}."
+        if not exc.field.startswith(prefix):
+            raise
+        raise InvalidInputError(exc.field.removeprefix(prefix), exc.message, exc.value) from None
+
+
 def check_resource_id(resource_id: str, field: str = "id") -> str:
     if not _ID_RE.match(resource_id):
         raise InvalidInputError(
@@ -78,7 +93,8 @@ class Registry:
 
     async def put_hand(self, resource_id: str, raw: Any, cell: Cell = SHARED) -> tuple[Hand, str]:
         check_resource_id(resource_id)
-        hand = hand_from_dict(raw, "hand")
+        hand = _parse_body("hand", raw)
+        assert isinstance(hand, Hand)
         data = hand_to_dict(hand)
         stored_id = cell.resource_id(resource_id)
         await self._put("hand", stored_id, data)
@@ -94,7 +110,8 @@ class Registry:
         body = dict(raw) if isinstance(raw, dict) else raw
         if isinstance(body, dict):
             body["id"] = resource_id
-        obj = object_from_dict(body, "object")
+        obj = _parse_body("object", body)
+        assert isinstance(obj, ObjectModel)
         data = object_to_dict(obj)
         stored_id = cell.resource_id(resource_id)
         await self._put("object", stored_id, data)
