@@ -21,6 +21,7 @@ from graspose.core.model import (
     Pose,
     SolveOptions,
     SolveResult,
+    check_resource_id,
     hand_from_dict,
     object_from_dict,
     options_from_dict,
@@ -64,7 +65,8 @@ def parse_pose_request(
             raise InvalidInputError("hand_id", "give either hand or hand_id, not both")
         hand = hand_from_dict(data["hand"], "hand")
     elif hand_id is not None:
-        if not isinstance(hand_id, str) or resolve_hand is None:
+        check_resource_id(hand_id, "hand_id")
+        if resolve_hand is None:
             raise InvalidInputError("hand_id", "must name a registered hand", hand_id)
         hand = resolve_hand(hand_id)
     else:
@@ -81,7 +83,8 @@ def parse_pose_request(
         if not isinstance(raw_ids, Sequence) or isinstance(raw_ids, (str, bytes)):
             raise InvalidInputError("object_ids", "must be a list of ids", raw_ids)
         for i, oid in enumerate(raw_ids):
-            if not isinstance(oid, str) or resolve_object is None:
+            check_resource_id(oid, f"object_ids[{i}]")
+            if resolve_object is None:
                 raise InvalidInputError(f"object_ids[{i}]", "must name a registered object", oid)
             objects.append(resolve_object(oid))
     if not objects:

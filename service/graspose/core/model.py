@@ -12,6 +12,7 @@ Conventions (see ``docs/conventions.md``): SI units, radians, the palm frame
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -32,6 +33,9 @@ MAX_LINKS_PER_FINGER = 8
 LIMIT_SIGMAS = 4.0
 #: Slack for float error when checking angles against limits (rad).
 LIMIT_SLACK = 1e-9
+#: Longest finger name, and the form of a resource id (object ids; the REST schema's rule too).
+MAX_NAME_LENGTH = 64
+RESOURCE_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._:-]{0,127}")
 #: Smallest length of a body (link length and width, palm face and width), in metres: below a
 #: micrometre a body is no physical part, and the solver's tolerances cannot resolve it.
 MIN_DIMENSION = 1e-6
@@ -289,6 +293,16 @@ def check_positive(value: Any, field_name: str) -> float:
     return out
 
 
+def check_resource_id(value: Any, field_name: str) -> str:
+    """A resource id: 1-128 letters, digits and ``. _ : -``, starting with a letter or digit."""
+    if not isinstance(value, str) or RESOURCE_ID.fullmatch(value) is None:
+        shown = value[:40] + "..." if isinstance(value, str) and len(value) > 40 else value
+        raise InvalidInputError(
+            field_name, "must be 1-128 letters, digits and . _ : - (a letter or digit first)", shown
+        )
+    return value
+
+
 def check_dimension(value: Any, field_name: str) -> float:
     """A body dimension (m): finite and at least :data:`MIN_DIMENSION`."""
     out = check_positive(value, field_name)
@@ -333,6 +347,10 @@ def finger_from_dict(data: Mapping[str, Any], field_name: str) -> Finger:
     name = data.get("name", "") if isinstance(data, Mapping) else ""
     if not isinstance(name, str):
         raise InvalidInputError(f"{field_name}.name", "must be a string", name)
+    if len(name) > MAX_NAME_LENGTH:
+        raise InvalidInputError(
+            f"{field_name}.name", f"allows at most {MAX_NAME_LENGTH} characters", len(name)
+        )
     base = check_point(_get(data, "base", field_name), f"{field_name}.base")
     base_angle = check_finite(_get(data, "base_angle", field_name), f"{field_name}.base_angle")
     flex_raw = _get(data, "flex", field_name)
@@ -413,8 +431,7 @@ def hand_to_dict(hand: Hand) -> dict[str, Any]:
 def object_from_dict(data: Mapping[str, Any], field_name: str = "objects[0]") -> ObjectModel:
     """Build and validate an :class:`ObjectModel` (simple, counter-clockwise polygon)."""
     obj_id = data.get("id", "object") if isinstance(data, Mapping) else "object"
-    if not isinstance(obj_id, str) or not obj_id:
-        raise InvalidInputError(f"{field_name}.id", "must be a non-empty string", obj_id)
+    check_resource_id(obj_id, f"{field_name}.id")
     verts_raw = _check_list(
         _get(data, "vertices", field_name), f"{field_name}.vertices", 3, MAX_OBJECT_VERTICES
     )

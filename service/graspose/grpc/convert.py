@@ -42,9 +42,13 @@ def _point(p: ppb.Point) -> list[float]:
     return [p.x, p.y]
 
 
-def flag_to_json(flag: int) -> bool | None:
-    """A :class:`Flag` as the contract's ``true`` / ``false`` / ``null``."""
-    return _FLAG_IN.get(flag)
+def flag_to_json(flag: int) -> bool | int | None:
+    """A :class:`Flag` as the contract's ``true`` / ``false`` / ``null``.
+
+    A value outside the enum (proto3 keeps unknown enum numbers) stays an int, so validation
+    refuses it naming the field instead of reading it as "unknown".
+    """
+    return _FLAG_IN.get(flag, flag)
 
 
 def hand_to_dict(hand: ppb.Hand) -> dict[str, Any]:
