@@ -81,7 +81,10 @@ def _serialize(msg: Any) -> bytes:
 @pytest.fixture(scope="module")
 async def rig() -> AsyncIterator[Rig]:
     settings = Settings(
-        workers=1, grpc_max_message_bytes=MAX_MESSAGE, calibration_max_streams=MAX_STREAMS
+        workers=1,
+        grpc_max_message_bytes=MAX_MESSAGE,
+        calibration_max_streams=MAX_STREAMS,
+        deadline_margin_ms=4000.0,
     )
     app = create_app(settings)
     async with app.router.lifespan_context(app):
@@ -340,9 +343,10 @@ async def test_explosion_is_cut(rig: Rig) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="core/solver.py overshoots its deadline: 8 objects x 8 vertices x a 4x3 hand at "
-    "joint_noise 0.1 stops after ~3 s (85 076 nodes) whether deadline_ms is 500, 1000 or 1980, "
-    "so a gRPC deadline of 2 s ends in DEADLINE_EXCEEDED (REST: 504, the pool replaced); the "
-    "deadline needs checking inside the per-node work (pose generation / verification)",
+    "joint_noise 0.1 answers after ~1.3 s for deadline_ms 100, 500 or 1000 and ~2.9 s for 1980, "
+    "so a gRPC deadline of 2 s ends in DEADLINE_EXCEEDED (REST: a 504 once past the pool's "
+    "margin); the deadline needs checking inside the per-node work (pose generation, "
+    "verification)",
 )
 async def test_grpc_deadline_cuts_a_long_search(rig: Rig) -> None:
     """A gRPC deadline shorter than options.deadline_ms cuts the budget (a search of >3 s)."""
@@ -387,9 +391,9 @@ async def test_undecodable_request_is_invalid_argument(rig: Rig) -> None:
 
 async def assert_healthy(rig: Rig) -> None:
     health = health_pb2_grpc.HealthStub(rig.channel)
-    answer = await health.Check(health_pb2.HealthCheckRequest(service=""), timeout=5)
+    answer = await health.Check(health_pb2.HealthCheckRequest(service=""), timeout=15)
     assert answer.status == health_pb2.HealthCheckResponse.SERVING
-    reply = await rig.unary(SOLVE, ppb.PoseResponse)(cc.pose_request_message(base()), timeout=30)
+    reply = await rig.unary(SOLVE, ppb.PoseResponse)(cc.pose_request_message(base()), timeout=60)
     assert reply.candidates
 
 

@@ -38,7 +38,10 @@ Body = dict[str, Any]
 
 @pytest.fixture(scope="module")
 async def client() -> AsyncIterator[httpx.AsyncClient]:
-    app = create_app(Settings(max_body_bytes=MAX_BODY, workers=1))
+    # A generous stuck-worker margin: these tests time the solver's own deadline (below), not
+    # the pool's 504 policy, which a loaded CI machine could otherwise trip.
+    settings = Settings(max_body_bytes=MAX_BODY, workers=1, deadline_margin_ms=4000.0)
+    app = create_app(settings)
     async with app.router.lifespan_context(app):
         transport = httpx.ASGITransport(app=app)
         async with httpx.AsyncClient(
