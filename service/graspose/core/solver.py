@@ -89,6 +89,8 @@ IntArray = NDArray[np.int64]
 
 #: Consistent pairs expanded between deadline checks.
 _CHUNK_PAIRS = 4000
+#: Triples placed between two deadline checks (about 60 ms of work).
+_CHUNK_TRIPLES = 4096
 #: Most raw placements kept for verification per object (beyond: complete=false).
 _MAX_PLACEMENTS = 200_000
 #: Most hypotheses of one object the pairwise test takes on: its table is N x N, so past
@@ -377,16 +379,23 @@ def _search(
             )
             stats.expanded_nodes += pairs + triples.shape[0]
             stats.expanded_paths += triples.shape[0]
-            if triples.shape[0] == 0:
-                continue
-            poses, which = place_triples(
-                hyps, triples, search.vertices, tol, orientation_slack(options.joint_noise)
-            )
-            search.poses.append(poses)
-            search.triples.append(triples[which])
-            n_generated += poses.shape[0]
-            if n_generated > _MAX_PLACEMENTS:
-                cut = True
+            # One chunk of pairs can hold tens of thousands of triples: place them in
+            # slices, checking the deadline between slices.
+            for lo in range(0, triples.shape[0], _CHUNK_TRIPLES):
+                if lo > 0 and time.perf_counter() > deadline:
+                    cut = True
+                    break
+                part = triples[lo : lo + _CHUNK_TRIPLES]
+                poses, which = place_triples(
+                    hyps, part, search.vertices, tol, orientation_slack(options.joint_noise)
+                )
+                search.poses.append(poses)
+                search.triples.append(part[which])
+                n_generated += poses.shape[0]
+                if n_generated > _MAX_PLACEMENTS:
+                    cut = True
+                    break
+            if cut:
                 break
         if cut:
             complete = False
