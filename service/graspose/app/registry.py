@@ -7,7 +7,6 @@ in-process LRU, which answers when the store is unreachable.
 from __future__ import annotations
 
 import logging
-import re
 from collections import OrderedDict
 from typing import Any
 
@@ -18,6 +17,7 @@ from graspose.core.errors import InvalidInputError, UnknownResourceError
 from graspose.core.model import (
     Hand,
     ObjectModel,
+    check_resource_id,
     hand_from_dict,
     hand_to_dict,
     object_from_dict,
@@ -27,10 +27,6 @@ from memory_store import PoseMemory, RegistryFullError, StoreUnavailableError, f
 from memory_store.base import ResourceKind
 
 log = logging.getLogger("graspose.registry")
-
-#: What a resource id may look like.
-RESOURCE_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
-_ID_RE = re.compile(RESOURCE_ID_PATTERN)
 
 Parsed = Hand | ObjectModel
 
@@ -48,14 +44,6 @@ def _parse_body(kind: ResourceKind, raw: Any) -> Parsed:
         if not exc.field.startswith(prefix):
             raise
         raise InvalidInputError(exc.field.removeprefix(prefix), exc.message, exc.value) from None
-
-
-def check_resource_id(resource_id: str, field: str = "id") -> str:
-    if not _ID_RE.match(resource_id):
-        raise InvalidInputError(
-            field, "must be 1-128 characters of letters, digits and . _ : - ", resource_id
-        )
-    return resource_id
 
 
 class Registry:
@@ -92,7 +80,7 @@ class Registry:
             ) from exc
 
     async def put_hand(self, resource_id: str, raw: Any, cell: Cell = SHARED) -> tuple[Hand, str]:
-        check_resource_id(resource_id)
+        check_resource_id(resource_id, "id")
         hand = _parse_body("hand", raw)
         assert isinstance(hand, Hand)
         data = hand_to_dict(hand)
@@ -104,7 +92,7 @@ class Registry:
     async def put_object(
         self, resource_id: str, raw: Any, cell: Cell = SHARED
     ) -> tuple[ObjectModel, str]:
-        check_resource_id(resource_id)
+        check_resource_id(resource_id, "id")
         if isinstance(raw, dict) and raw.get("id") not in (None, resource_id):
             raise InvalidInputError("id", "must match the id in the path", raw.get("id"))
         body = dict(raw) if isinstance(raw, dict) else raw

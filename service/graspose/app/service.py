@@ -50,6 +50,7 @@ from graspose.core.model import (
     Pose,
     SolveResult,
     check_finite,
+    check_resource_id,
     hand_from_dict,
     object_from_dict,
 )
@@ -211,13 +212,17 @@ class PoseService:
         """Validate a request in the contract's shape, fetching ``hand_id`` / ``object_ids``."""
         hands: dict[str, Hand] = {}
         objects: dict[str, ObjectModel] = {}
+        # Ids are checked for their form before any lookup: a malformed id is invalid input,
+        # never an unknown resource (the rest of the body is validated by parse_pose_request).
         hand_id = data.get("hand_id")
         if isinstance(hand_id, str) and data.get("hand") is None:
+            check_resource_id(hand_id, "hand_id")
             hands[hand_id] = await self._fetch_hand(hand_id, "hand_id", cell)
         ids = data.get("object_ids")
         if isinstance(ids, list):
             for i, oid in enumerate(ids):
                 if isinstance(oid, str) and oid not in objects:
+                    check_resource_id(oid, f"object_ids[{i}]")
                     objects[oid] = await self._fetch_object(oid, f"object_ids[{i}]", cell)
         return parse_pose_request(data, hands.__getitem__, objects.__getitem__)
 

@@ -36,10 +36,10 @@ class UnknownResourceError(GrasposeError, KeyError):
     def __init__(self, kind: str, resource_id: str) -> None:
         self.kind = kind
         self.resource_id = resource_id
-        super().__init__(f"{kind} {resource_id!r} is not registered")
+        super().__init__(f"{kind} {_short(resource_id)} is not registered")
 
     def __str__(self) -> str:
-        return f"{self.kind} {self.resource_id!r} is not registered"
+        return f"{self.kind} {_short(self.resource_id)} is not registered"
 
 
 class GraspSimulationError(GrasposeError):

@@ -8,7 +8,7 @@ from fastapi import APIRouter, Depends, Path, Response, status
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
 from graspose.app.memory import hand_fingerprint
-from graspose.core.model import hand_to_dict, object_to_dict
+from graspose.core.model import RESOURCE_ID, hand_to_dict, object_to_dict
 from graspose.rest.deps import CellDep, MetricsDep, ServiceDep, get_cell
 from graspose.rest.jsonio import CompactJSONResponse, StrictJSONRoute
 from graspose.rest.problems import PROBLEM_JSON
@@ -32,7 +32,7 @@ from graspose.rest.schemas import (
 from graspose.wire_json import result_to_dict
 from memory_store import fingerprint
 
-_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
+_ID_PATTERN = f"^{RESOURCE_ID.pattern}$"
 IdPath = Annotated[str, Path(pattern=_ID_PATTERN, max_length=128, description="Resource id")]
 
 
