@@ -257,13 +257,6 @@ async def test_pose_gallery(rig: Rig, case: Bad) -> None:
     assert time.perf_counter() - t0 < 5.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="app/service.py parse_pose_request fetches hand_id / object_ids from the registry "
-    "before wire_json checks their form, and UnknownResourceError (core/errors.py) puts the "
-    "whole id in its message: check_resource_id first (INVALID_ARGUMENT, as REST's 422), "
-    "and shorten the id in the message",
-)
 @pytest.mark.parametrize("case", MALFORMED_IDS, ids=[c.name for c in MALFORMED_IDS])
 async def test_malformed_ids_are_invalid_argument(rig: Rig, case: Bad) -> None:
     await expect_error(rig.unary(SOLVE, ppb.PoseResponse), pose_message(case), INVALID, case.field)
@@ -340,14 +333,6 @@ async def test_explosion_is_cut(rig: Rig) -> None:
     assert answer.complete is False and time.perf_counter() - t0 < 5.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="core/solver.py overshoots its deadline: 8 objects x 8 vertices x a 4x3 hand at "
-    "joint_noise 0.1 answers after ~1.3 s for deadline_ms 100, 500 or 1000 and ~2.9 s for 1980, "
-    "so a gRPC deadline of 2 s ends in DEADLINE_EXCEEDED (REST: a 504 once past the pool's "
-    "margin); the deadline needs checking inside the per-node work (pose generation, "
-    "verification)",
-)
 async def test_grpc_deadline_cuts_a_long_search(rig: Rig) -> None:
     """A gRPC deadline shorter than options.deadline_ms cuts the budget (a search of >3 s)."""
     body = explosion(8, 8, 4, 3, {"deadline_ms": 60_000.0, "faces": "inner", "joint_noise": 0.1})
@@ -367,13 +352,6 @@ async def test_garbage_bytes_are_not_an_internal_error(rig: Rig) -> None:
     await assert_healthy(rig)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="grpc/server.py: a request that does not deserialize (invalid UTF-8 in a string "
-    "field, truncated bytes) fails in grpcio's own deserializer: UNKNOWN "
-    "('Unexpected DecodeError: Error parsing message...'); bytes-in handlers parsing in the "
-    "servicer would let it answer INVALID_ARGUMENT",
-)
 async def test_undecodable_request_is_invalid_argument(rig: Rig) -> None:
     msg = cc.pose_request_message(base())
     msg.objects[0].id = "square"

@@ -23,9 +23,7 @@ from grpc_reflection.v1alpha import reflection
 from graspose.app.service import PoseService
 from graspose.app.settings import Settings
 from graspose.grpc.gen import calibration_pb2, poses_pb2
-from graspose.grpc.gen import calibration_pb2_grpc as cpb_grpc
-from graspose.grpc.gen import poses_pb2_grpc as ppb_grpc
-from graspose.grpc.servicers import CalibrationServicer, PoseServicer
+from graspose.grpc.servicers import CalibrationServicer, PoseServicer, tolerant
 
 log = logging.getLogger("graspose.grpc")
 
@@ -105,6 +103,42 @@ class GrpcServer:
         await self.server.stop(grace_s)
 
 
+def add_services(server: Any, poses: PoseServicer, calibration: CalibrationServicer) -> None:
+    """Register both services, as the generated ``add_*_to_server`` do, but with tolerant
+    request deserializers: a message that does not parse reaches the servicer, which answers
+    ``INVALID_ARGUMENT`` (grpcio's own deserializer failing would answer ``UNKNOWN``)."""
+    unary, stream = grpc.unary_unary_rpc_method_handler, grpc.stream_stream_rpc_method_handler
+    services = {
+        POSE_SERVICE: {
+            "SolvePoses": unary(
+                poses.SolvePoses,
+                request_deserializer=tolerant(poses_pb2.PoseRequest.FromString),
+                response_serializer=poses_pb2.PoseResponse.SerializeToString,
+            ),
+        },
+        CALIBRATION_SERVICE: {
+            "Calibrate": unary(
+                calibration.Calibrate,
+                request_deserializer=tolerant(calibration_pb2.CalibrationRequest.FromString),
+                response_serializer=calibration_pb2.CalibrationResult.SerializeToString,
+            ),
+            "FitOrientation": unary(
+                calibration.FitOrientation,
+                request_deserializer=tolerant(calibration_pb2.OrientationRequest.FromString),
+                response_serializer=calibration_pb2.OrientationResult.SerializeToString,
+            ),
+            "StreamCalibration": stream(
+                calibration.StreamCalibration,
+                request_deserializer=tolerant(calibration_pb2.CalibrationStreamRequest.FromString),
+                response_serializer=calibration_pb2.CalibrationEstimate.SerializeToString,
+            ),
+        },
+    }
+    for name, methods in services.items():
+        server.add_generic_rpc_handlers((grpc.method_handlers_generic_handler(name, methods),))
+        server.add_registered_method_handlers(name, methods)
+
+
 def create_server(
     address: str, service: PoseService, settings: Settings | None = None
 ) -> tuple[GrpcServer, int]:
@@ -120,12 +154,7 @@ def create_server(
         options=server_options(settings),
         maximum_concurrent_rpcs=settings.grpc_max_concurrent_rpcs,
     )
-    ppb_grpc.add_PoseServiceServicer_to_server(  # type: ignore[no-untyped-call]
-        PoseServicer(service), server
-    )
-    cpb_grpc.add_CalibrationServiceServicer_to_server(  # type: ignore[no-untyped-call]
-        CalibrationServicer(service), server
-    )
+    add_services(server, PoseServicer(service), CalibrationServicer(service))
     health_servicer = health.aio.HealthServicer()
     health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
     reflection.enable_server_reflection(

@@ -12,9 +12,11 @@ import asyncio
 import contextlib
 import logging
 from collections.abc import AsyncIterator, Awaitable, Callable
+from dataclasses import dataclass
 from typing import Any, NoReturn, TypeVar
 
 import grpc
+from google.protobuf.message import DecodeError
 
 from graspose.app.access import Cell, key_from_headers
 from graspose.app.errors import (
@@ -38,8 +40,10 @@ from graspose.wire_json import result_to_dict
 log = logging.getLogger("graspose.grpc")
 
 FIELD_KEY = "graspose-field"
-#: Time kept back from the call's deadline for packing and sending the answer.
-DEADLINE_MARGIN_MS = 20.0
+#: Time kept back from the call's deadline: the solver checks its deadline between slices of
+#: work (up to ~60 ms each), then verifies and packs what it found.  The larger of the two.
+DEADLINE_MARGIN_MS = 50.0
+DEADLINE_MARGIN_FRACTION = 0.1
 #: How long a failed stream keeps reading the client's remaining messages (see :func:`drain`).
 DRAIN_LIMIT_S = 1.0
 
@@ -112,6 +116,36 @@ def _is_abort(exc: BaseException) -> bool:
     return isinstance(exc, grpc.aio.AbortError)
 
 
+@dataclass(frozen=True)
+class Undecodable:
+    """A request message that did not parse (invalid UTF-8 in a string, truncated bytes).
+
+    The server's deserializers (:func:`tolerant`) hand it to the servicer instead of failing
+    inside grpcio (which answers ``UNKNOWN``), so that it becomes ``INVALID_ARGUMENT``.
+    """
+
+    error: str
+
+
+def tolerant(parse: Callable[[bytes], T]) -> Callable[[bytes], T | Undecodable]:
+    """A request deserializer that returns :class:`Undecodable` instead of raising."""
+
+    def deserialize(data: bytes) -> T | Undecodable:
+        try:
+            return parse(data)
+        except DecodeError as exc:
+            return Undecodable(str(exc))
+
+    return deserialize
+
+
+def decoded(message: T | Undecodable, field: str) -> T:
+    """``message``, or InvalidInputError naming ``field`` when it did not decode."""
+    if isinstance(message, Undecodable):
+        raise InvalidInputError(field, f"the message does not decode ({message.error})")
+    return message
+
+
 def cell_of(service: PoseService, context: Context) -> Cell:
     """The caller's robot cell, from its ``x-api-key`` metadata (raises AuthenticationError)."""
     metadata = context.invocation_metadata() or ()
@@ -127,7 +161,8 @@ def cap_deadline(body: dict[str, Any], context: Context) -> None:
     given = options.get("deadline_ms", 1000.0)
     if not isinstance(given, float | int) or not 1.0 <= given <= 60_000.0:
         return  # invalid: the options' validation names it
-    limit = remaining * 1000.0 - DEADLINE_MARGIN_MS
+    remaining_ms = remaining * 1000.0
+    limit = remaining_ms - max(DEADLINE_MARGIN_MS, DEADLINE_MARGIN_FRACTION * remaining_ms)
     if limit < given:
         options["deadline_ms"] = max(1.0, limit)
 
@@ -139,11 +174,10 @@ class PoseServicer(ppb_grpc.PoseServiceServicer):
     async def SolvePoses(  # noqa: N802
         self, request: ppb.PoseRequest, context: Context
     ) -> ppb.PoseResponse:
-        body = convert.pose_request_to_dict(request)
-        cap_deadline(body, context)
-
         async def run() -> dict[str, Any]:
             cell = cell_of(self.service, context)
+            body = convert.pose_request_to_dict(decoded(request, "request"))
+            cap_deadline(body, context)
             _req, result = await self.service.poses(body, cell)
             return result_to_dict(result)
 
@@ -166,10 +200,9 @@ class CalibrationServicer(cpb_grpc.CalibrationServiceServicer):
     async def Calibrate(  # noqa: N802
         self, request: cpb.CalibrationRequest, context: Context
     ) -> cpb.CalibrationResult:
-        body = convert.calibration_request_to_dict(request)
-
         async def run() -> dict[str, Any]:
             cell_of(self.service, context)
+            body = convert.calibration_request_to_dict(decoded(request, "request"))
             return await self.service.calibrate(body)
 
         data = await guarded(context, run)
@@ -178,10 +211,9 @@ class CalibrationServicer(cpb_grpc.CalibrationServiceServicer):
     async def FitOrientation(  # noqa: N802
         self, request: cpb.OrientationRequest, context: Context
     ) -> cpb.OrientationResult:
-        body = convert.orientation_request_to_dict(request)
-
         async def run() -> dict[str, Any]:
             cell_of(self.service, context)
+            body = convert.orientation_request_to_dict(decoded(request, "request"))
             return await self.service.orient(body)
 
         data = await guarded(context, run)
@@ -194,6 +226,8 @@ class CalibrationServicer(cpb_grpc.CalibrationServiceServicer):
         try:
             cell_of(self.service, context)
             first = await anext(messages, None)
+            if first is not None:
+                first = decoded(first, "config")
             if first is None or first.WhichOneof("kind") != "config":
                 raise InvalidInputError("config", "the stream must start with a config message")
             config = first.config
@@ -201,7 +235,8 @@ class CalibrationServicer(cpb_grpc.CalibrationServiceServicer):
             async with self.service.calibration_stream(
                 settings, config.every, config.window
             ) as stream:
-                async for msg in messages:
+                async for raw in messages:
+                    msg = decoded(raw, f"samples[{stream.samples_seen}]")
                     if msg.WhichOneof("kind") != "sample":
                         raise InvalidInputError(
                             f"samples[{stream.samples_seen}]",
