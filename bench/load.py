@@ -26,6 +26,7 @@ import argparse
 import asyncio
 import concurrent.futures
 import contextlib
+import itertools
 import json
 import math
 import os
@@ -51,13 +52,14 @@ from graspose.app.bench_service import (
 )
 
 PHASES = ("before", "redis_down", "redis_back", "replica_down", "after")
+CONNECTIONS = 16  # per replica, see Client
 NOISE = 0.0005  # rad, the fresh joint noise of every re-sent grasp (declared in the request)
 
 
 @dataclass
 class Config:
     duration_s: float = 60.0
-    rate: float = 100.0
+    rate: float = 50.0
     miss_share: float = 0.25
     pool: int = 120  # re-grasps the hits are drawn from
     redis_outage_s: float = 5.0
@@ -65,6 +67,7 @@ class Config:
     request_deadline_s: float = 10.0
     attempts: int = 4
     seed: int = 7
+    faults: bool = True  # False: the same load without faults (a baseline)
 
 
 @dataclass
@@ -114,13 +117,14 @@ def _env() -> dict[str, str]:
 
 def wait_ready(url: str, timeout_s: float = 60.0) -> None:
     deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(url + "/readyz", timeout=1.0).status_code == 200:
-                return
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.05)
+    # one client for every poll: ``httpx.get`` builds a client (and an SSL context) per call,
+    # which at 20 polls/s costs a third of a core
+    with httpx.Client(timeout=1.0) as c:
+        while time.monotonic() < deadline:
+            with contextlib.suppress(httpx.HTTPError):
+                if c.get(url + "/readyz").status_code == 200:
+                    return
+            time.sleep(0.1)
     raise RuntimeError(f"{url} did not become ready")
 
 
@@ -153,6 +157,24 @@ def kill_replica(server: Server) -> None:
     for pid in workers:
         with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
+
+
+def tree_cpu_s(pid: int) -> float | None:
+    """CPU seconds (user + system) used so far by ``pid`` and its solver workers (``/proc``);
+    None once ``pid`` is gone."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for p in (pid, *solver_workers(pid)):
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            if p == pid:
+                return None
+            continue
+        if p == pid and fields[0] == "Z":
+            return None
+        total += (int(fields[11]) + int(fields[12])) / tick
+    return total
 
 
 def restart_redis(redis: Redis) -> None:
@@ -188,11 +210,26 @@ class Client:
     """One keep-alive httpx client per replica, with failover, as a real client would do."""
 
     def __init__(self, urls: list[str], cfg: Config) -> None:
-        limits = httpx.Limits(max_connections=256, max_keepalive_connections=64)
+        # A few connections per replica, and requests beyond them wait on a semaphore (their
+        # wait counts in their latency): httpcore's pool does O(connections^2 + queued x
+        # connections) work per request (encode/httpcore#1035), so hundreds of connections or
+        # a deep queue inside httpx would make the load generator eat the machine's cores.
+        limits = httpx.Limits(max_connections=CONNECTIONS, max_keepalive_connections=CONNECTIONS)
         timeout = httpx.Timeout(cfg.request_deadline_s, connect=1.0)
         self.clients = [httpx.AsyncClient(base_url=u, limits=limits, timeout=timeout) for u in urls]
+        self.slots = [asyncio.Semaphore(CONNECTIONS) for _ in urls]
         self.cfg = cfg
         self.down_until = [0.0] * len(urls)
+        self.examples: dict[str, str] = {}  # one exception message per retry cause
+
+    def note(self, out: Outcome, cause: str, exc: BaseException) -> None:
+        out.causes.append(cause)
+        chain: list[str] = []
+        e: BaseException | None = exc
+        while e is not None and len(chain) < 5:  # down to the OSError and its errno
+            chain.append(f"{type(e).__name__}: {e}")
+            e = e.__cause__ or e.__context__
+        self.examples.setdefault(cause, " <- ".join(chain)[:400])
 
     async def close(self) -> None:
         for c in self.clients:
@@ -217,18 +254,19 @@ class Client:
             last = replica
             out.attempts += 1
             try:
-                r = await self.clients[replica].post(
-                    "/v1/poses", content=body, headers={"content-type": "application/json"}
-                )
+                async with self.slots[replica]:
+                    r = await self.clients[replica].post(
+                        "/v1/poses", content=body, headers={"content-type": "application/json"}
+                    )
             except (httpx.ConnectError, httpx.ConnectTimeout) as exc:
                 self.down_until[replica] = time.monotonic() + 1.0
-                out.causes.append("refused" if isinstance(exc, httpx.ConnectError) else "connect")
+                self.note(out, "refused" if isinstance(exc, httpx.ConnectError) else "connect", exc)
                 continue
-            except (httpx.RemoteProtocolError, httpx.ReadError, httpx.WriteError):
-                out.causes.append("dropped")  # the replica died with the request in flight
+            except (httpx.RemoteProtocolError, httpx.ReadError, httpx.WriteError) as exc:
+                self.note(out, "dropped", exc)  # e.g. the replica died with the request in flight
                 continue
-            except httpx.TimeoutException:
-                out.causes.append("timeout")
+            except httpx.TimeoutException as exc:
+                self.note(out, "timeout", exc)
                 continue
             if r.status_code == 503:
                 out.causes.append("503")
@@ -284,11 +322,26 @@ async def run_load(cfg: Config, redis: Redis, servers: list[Server]) -> dict[str
     outcomes = [Outcome(due=i / cfg.rate) for i in range(n)]
     t0 = time.monotonic() + 0.2
 
+    cpu_marks: list[CpuMark] = []
+
+    def cpu_mark() -> None:
+        per_pid: dict[int, float] = {}
+        for srv in servers:
+            used = tree_cpu_s(srv.proc.pid)
+            if used is not None:
+                per_pid[srv.proc.pid] = used
+        cpu_marks.append((time.monotonic() - t0, per_pid, time.process_time()))
+
     def mark(name: str) -> None:
+        cpu_mark()
         events[name] = round(time.monotonic() - t0, 3)
         print(f"  t={events[name]:6.2f} s  {name}", flush=True)
 
     async def faults() -> None:
+        if not cfg.faults:
+            for name in ("redis_killed", "redis_restarted", "replica_killed", "replica_ready"):
+                events[name] = cfg.duration_s + 1.0  # every request falls in "before"
+            return
         victim = servers[1]
         await asyncio.sleep(max(0.0, t0 + cfg.duration_s / 3 - time.monotonic()))
         mark("redis_killed")
@@ -304,6 +357,8 @@ async def run_load(cfg: Config, redis: Redis, servers: list[Server]) -> dict[str
         await asyncio.to_thread(restart_replica, victim)
         mark("replica_ready")
 
+    cpu0 = time.process_time()
+    cpu_mark()
     stop = asyncio.Event()
     poller = asyncio.create_task(_poll_ready([s.url for s in servers], t0, stop))
     fault_task = asyncio.create_task(faults())
@@ -314,11 +369,11 @@ async def run_load(cfg: Config, redis: Redis, servers: list[Server]) -> dict[str
         delay = due - time.monotonic()
         if delay > 0:
             await asyncio.sleep(delay)
-        else:
-            lag_max = max(lag_max, -delay)
+        lag_max = max(lag_max, time.monotonic() - due)
         tasks.append(asyncio.create_task(client.post(i, bodies[i], out, t0)))
     await asyncio.gather(*tasks)
     await fault_task
+    cpu_mark()
     stop.set()
     ready = await poller
     await client.close()
@@ -329,6 +384,9 @@ async def run_load(cfg: Config, redis: Redis, servers: list[Server]) -> dict[str
         "timeline": timeline(outcomes, ready),
         "total": summarize_one(outcomes, is_miss, ready),
         "scheduler_max_lag_ms": round(lag_max * 1000, 2),
+        "client_cpu_s": round(time.process_time() - cpu0, 2),
+        "cpu_cores_used": cores_used(cpu_marks),
+        "retry_examples": client.examples,
         "server_stats": [httpx.get(s.url + "/v1/memory/stats", timeout=5).json() for s in servers],
     }
 
@@ -340,6 +398,28 @@ def phase_of(t: float, events: dict[str, float]) -> str:
         if t < b:
             return name
     return PHASES[-1]
+
+
+CpuMark = tuple[float, dict[int, float], float]  # (t, CPU s per replica pid, client CPU s)
+
+
+def cores_used(marks: list[CpuMark]) -> list[dict[str, float]]:
+    """Between consecutive marks (start, each fault, end): cores used by servers and client.
+
+    Servers: both replicas' processes and their solver workers (a killed replica's CPU until
+    its kill is lost, so that interval reads low).
+    """
+    rows: list[dict[str, float]] = []
+    for (ta, sa, ca), (tb, sb, cb) in itertools.pairwise(marks):
+        dt = max(tb - ta, 1e-9)
+        server_s = sum(v - sa.get(pid, 0.0) for pid, v in sb.items())
+        rows.append({
+            "from_s": round(max(ta, 0.0), 2),
+            "to_s": round(tb, 2),
+            "servers": round(server_s / dt, 2),
+            "client": round((cb - ca) / dt, 2),
+        })  # fmt: skip
+    return rows
 
 
 def first_hit_after(outs: list[Outcome], t: float) -> float:
@@ -454,7 +534,16 @@ def to_markdown(res: dict[str, Any]) -> str:
         "",
         f"Retry causes: {t['retry_causes'] or 'none'}; client errors (4xx): "
         f"{t['client_errors']}; scheduler's largest lag: {res['scheduler_max_lag_ms']} ms; "
+        f"load generator CPU {res['client_cpu_s']} s; "
         f"first memory hit {res['first_hit_after_redis_restart_s']} s after Redis was back.",
+        "",
+        "Cores used (servers = both replicas and their solver workers; client = this load "
+        "generator): "
+        + "; ".join(
+            f"{c['from_s']:.0f}–{c['to_s']:.0f} s: {c['servers']:.2f} + {c['client']:.2f}"
+            for c in res["cpu_cores_used"]
+        )
+        + f".  Load average (1 min) before / after: {m['loadavg_1m_before_after']}.",
         "",
     ]
     return "\n".join(lines)
@@ -462,18 +551,20 @@ def to_markdown(res: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--duration", type=float, default=None, help="seconds of load (60; quick 24)")
-    ap.add_argument("--rate", type=float, default=None, help="requests/s (100; quick 50)")
+    ap.add_argument("--duration", type=float, default=None, help="seconds of load (60; quick 30)")
+    ap.add_argument("--rate", type=float, default=None, help="requests/s (50; quick 30)")
     ap.add_argument("--miss-share", type=float, default=0.25, help="share of fresh grasps")
     ap.add_argument("--quick", action="store_true", help="a short run (smoke)")
+    ap.add_argument("--no-faults", action="store_true", help="the same load, no faults")
     ap.add_argument("--out", default="bench/results/load.json", help="JSON file (and .md beside)")
     args = ap.parse_args(argv)
     cfg = Config(
-        duration_s=args.duration or (24.0 if args.quick else 60.0),
-        rate=args.rate or (50.0 if args.quick else 100.0),
+        duration_s=args.duration or (30.0 if args.quick else 60.0),
+        rate=args.rate or (30.0 if args.quick else 50.0),
         miss_share=args.miss_share,
         pool=60 if args.quick else 120,
         redis_outage_s=3.0 if args.quick else 5.0,
+        faults=not args.no_faults,
     )
     res = run(cfg)
     res["command"] = "python bench/load.py " + " ".join(argv if argv is not None else sys.argv[1:])
@@ -488,6 +579,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(cfg: Config) -> dict[str, Any]:
     """Start the cluster, run the load with its faults, stop everything; the results."""
+    load_before = round(os.getloadavg()[0], 2)
     redis = Redis()
     servers: list[Server] = []
     try:
@@ -508,6 +600,7 @@ def run(cfg: Config) -> dict[str, Any]:
     return {
         "machine": {
             "cpus": os.cpu_count(),
+            "loadavg_1m_before_after": [load_before, round(os.getloadavg()[0], 2)],
             "platform": platform.platform(),
             "python": platform.python_version(),
         },
