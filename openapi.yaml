@@ -34,11 +34,11 @@
               "schema":
                 "$ref": "#/components/schemas/HealthSchema"
         "503":
-          "description": "Problem (RFC 9457)"
+          "description": "Not ready: the store does not answer"
           "content":
-            "application/problem+json":
+            "application/json":
               "schema":
-                "$ref": "#/components/schemas/ProblemSchema"
+                "$ref": "#/components/schemas/HealthSchema"
   "/metrics":
     "get":
       "tags":

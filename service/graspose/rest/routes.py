@@ -66,7 +66,12 @@ async def healthz() -> CompactJSONResponse:
     return CompactJSONResponse({"status": "ok"})
 
 
-@router.get("/readyz", response_model=HealthSchema, responses=_problems(503), tags=["health"])
+@router.get(
+    "/readyz",
+    response_model=HealthSchema,
+    responses={503: {"model": HealthSchema, "description": "Not ready: the store does not answer"}},
+    tags=["health"],
+)
 async def readyz(service: ServiceDep) -> CompactJSONResponse:
     """Ready: the store answers (always, for the embedded store)."""
     ok, detail = await service.ready()
