@@ -694,9 +694,9 @@ CALIBRATIONS = [
     ),
     Bad(
         "calibration-huge-forces",
-        200,
-        None,
-        None,
+        422,
+        "samples[0].forces",
+        II,
         path="/v1/calibrations",
         body=lambda: {"samples": [{"forces": [[1e300, -1e300, 1e300]] * 3}] * 5},
     ),
@@ -801,9 +801,9 @@ ORIENTATIONS = [
     ),
     Bad(
         "orientation-huge-normals",
-        200,
-        None,
-        None,
+        422,
+        "measured_normals",
+        II,
         path="/v1/orientations",
         body=lambda: {
             "measured_normals": [[1e300, 0, 0], [0, 1e300, 0], [0, 0, 1e300]],

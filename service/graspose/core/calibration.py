@@ -68,6 +68,9 @@ GRAVITY = 9.81
 #: Requests with more tips or samples than this are refused (bounded answers).
 MAX_TIPS = 16
 MAX_SAMPLES = 20_000
+#: Largest magnitude of any number in a calibration or orientation request (squares of it
+#: must stay finite: 1e300 overflowed the norms and read as "no force").
+MAX_MAGNITUDE = 1e12
 MAX_ITERATIONS = 10_000
 DEFAULT_MAX_ITERATIONS = 200
 #: A rotation matrix may deviate from orthonormal by this much (Frobenius norm).
@@ -138,6 +141,10 @@ def _numeric_array(value: Any, field_name: str) -> FloatArray:
     out = np.asarray(raw, dtype=float)
     if not np.all(np.isfinite(out)):
         raise InvalidInputError(field_name, "must contain only finite numbers", value)
+    if out.size and float(np.max(np.abs(out))) > MAX_MAGNITUDE:
+        raise InvalidInputError(
+            field_name, f"has a number beyond {MAX_MAGNITUDE:g} (no force, torque or normal is)"
+        )
     return out
 
 
