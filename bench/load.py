@@ -567,7 +567,7 @@ def main(argv: list[str] | None = None) -> int:
         faults=not args.no_faults,
     )
     res = run(cfg)
-    res["command"] = "python bench/load.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    res["command"] = " ".join(["python bench/load.py", *(sys.argv[1:] if argv is None else argv)])
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=2) + "\n")
