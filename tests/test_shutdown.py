@@ -235,7 +235,7 @@ async def test_grace_expiry_bounds_the_exit(tmp_path: Path) -> None:
             writer.close()
         assert code == 0, serve.log.read_text()
         assert grace * 0.9 <= exited_after < grace + 3.0, exited_after
-        assert stream_error, "the endless stream should have been cut"
+        assert stream_error == ["UNAVAILABLE"], "the endless stream is cut (the client may retry)"
         assert b"200 OK" not in tail
         log = serve.log.read_text()
         assert "timeout graceful shutdown exceeded" in log
