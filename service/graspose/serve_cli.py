@@ -17,13 +17,17 @@ import sys
 import threading
 from collections.abc import AsyncIterator, Iterator, Sequence
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from graspose.app.settings import Settings
+    from graspose.grpc.server import GrpcServer
 
 HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 log = logging.getLogger("graspose.serve")
 
 
-def _settings_from_args(args: argparse.Namespace) -> Any:
+def _settings_from_args(args: argparse.Namespace) -> Settings:
     from graspose.app.settings import Settings
 
     overrides: dict[str, Any] = {}
@@ -48,9 +52,9 @@ class _GrpcSidecar:
     grpc_grace_s)`` plus closing the pool, not their sum.
     """
 
-    def __init__(self, settings: Any) -> None:
+    def __init__(self, settings: Settings) -> None:
         self.settings = settings
-        self.server: Any = None
+        self.server: GrpcServer | None = None
         self._drain: asyncio.Task[None] | None = None
 
     def wrap(self, app: Any) -> None:
@@ -162,7 +166,8 @@ def run_serve(args: argparse.Namespace) -> int:
         log_level=settings.log_level,
         access_log=settings.access_log,
         lifespan="on",
-        timeout_graceful_shutdown=settings.shutdown_grace_s,
+        # annotated ``int | None``, used as ``asyncio.timeout(delay)``: fractions work
+        timeout_graceful_shutdown=settings.shutdown_grace_s,  # type: ignore[arg-type]
     )
     server = server_class(config)
     server.sidecar = sidecar
