@@ -11,6 +11,8 @@ from __future__ import annotations
 import asyncio
 import logging
 import multiprocessing
+import os
+import threading
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -28,6 +30,25 @@ def _solve_in_worker(
     from graspose.core.solver import solve
 
     return solve(hand, objects, reading, options)
+
+
+#: How often a worker checks that the service process that started it is still there.
+PARENT_POLL_S = 0.5
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """Worker initializer: exit when the service process is gone (SIGKILLed, say).
+
+    A worker holds its own end of the executor's pipes, so it would otherwise wait forever
+    for work from a parent that no longer exists.
+    """
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_POLL_S)
+        os._exit(0)
+
+    threading.Thread(target=watch, name="graspose-parent-watch", daemon=True).start()
 
 
 def _warm_worker() -> bool:
@@ -54,8 +75,16 @@ class SolverPool:
 
     def _new_executor(self) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
+            max_workers=self.workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_exit_with_parent,
+            initargs=(os.getpid(),),
         )
+
+    def worker_pids(self) -> list[int]:
+        """Process ids of the running workers (for tests and diagnostics)."""
+        procs = getattr(self._executor, "_processes", None) or {}
+        return [p.pid for p in procs.values() if p.pid is not None]
 
     async def start(self, warm: bool = True) -> None:
         self._executor = self._new_executor()
@@ -66,10 +95,20 @@ class SolverPool:
                 *(loop.run_in_executor(ex, _warm_worker) for _ in range(self.workers))
             )
 
-    async def close(self) -> None:
+    async def close(self, timeout_s: float | None = None) -> None:
+        """Stop the workers; with ``timeout_s``, kill those still solving after it."""
         ex, self._executor = self._executor, None
-        if ex is not None:
-            await asyncio.to_thread(ex.shutdown, True, cancel_futures=True)
+        if ex is None:
+            return
+        procs = list((getattr(ex, "_processes", None) or {}).values())
+        done = asyncio.ensure_future(asyncio.to_thread(ex.shutdown, True, cancel_futures=True))
+        try:
+            await asyncio.wait_for(asyncio.shield(done), timeout_s)
+        except TimeoutError:
+            log.warning("solver workers still busy %.1f s into shutdown: killing them", timeout_s)
+            for proc in procs:
+                proc.kill()
+            await done
 
     def _replace(self) -> None:
         """Kill the workers (one is stuck) and start a fresh pool."""

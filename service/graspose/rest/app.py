@@ -22,6 +22,9 @@ from graspose.rest.schemas import ProblemSchema
 
 log = logging.getLogger("graspose.rest")
 
+#: On shutdown, solver workers still busy this long after the servers drained are killed.
+POOL_CLOSE_GRACE_S = 1.0
+
 DESCRIPTION = """\
 Pose determination of a grasped object from joint angles and torque flags.
 
@@ -57,7 +60,9 @@ def create_app(settings: Settings | None = None, *, warm_pool: bool = True) -> F
         try:
             yield
         finally:
-            await pool.close()
+            # HTTP and gRPC have drained by now (their graces ran): a solve still running
+            # answers nobody, so the workers get a short grace and are then killed.
+            await pool.close(timeout_s=POOL_CLOSE_GRACE_S)
             await store.close()
 
     app = FastAPI(

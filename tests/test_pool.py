@@ -1,0 +1,97 @@
+"""The solver pool's workers: they die with the service, and shutdown does not wait on them."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from graspose.app.pool import PARENT_POLL_S, SolverPool
+from graspose.wire_json import parse_pose_request
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.anyio
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # A zombie (exited, not yet reaped) counts as gone.
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(") ", 1)[1][0] != "Z"
+    except OSError:
+        return False
+
+
+def _wait_gone(pid: int, timeout_s: float) -> float:
+    t0 = time.monotonic()
+    while _alive(pid):
+        if time.monotonic() - t0 > timeout_s:
+            raise AssertionError(f"worker {pid} still alive after {timeout_s} s")
+        time.sleep(0.05)
+    return time.monotonic() - t0
+
+
+def test_workers_exit_when_the_service_is_killed() -> None:
+    """SIGKILL of the service process (an OOM kill, say): its solver worker exits by itself."""
+    script = textwrap.dedent(
+        """
+        import asyncio, os, sys, time
+        from graspose.app.pool import SolverPool
+
+        async def main():
+            pool = SolverPool(workers=1)
+            await pool.start(warm=True)
+            print(*pool.worker_pids(), flush=True)
+            time.sleep(60)  # killed here
+
+        asyncio.run(main())
+        """
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script], cwd=ROOT, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert proc.stdout is not None
+        pids = [int(p) for p in proc.stdout.readline().split()]
+        assert pids and all(_alive(p) for p in pids)
+    finally:
+        proc.kill()
+        proc.wait()
+    for pid in pids:
+        _wait_gone(pid, timeout_s=10 * PARENT_POLL_S + 5.0)
+
+
+def _slow_request() -> tuple[object, ...]:
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_adversarial_rest import explosion
+
+    body = explosion(8, 8, 4, 3, {"deadline_ms": 60_000.0, "faces": "inner", "joint_noise": 0.1})
+    req = parse_pose_request(body)
+    return req.hand, req.objects, req.reading, req.options
+
+
+async def test_close_kills_a_worker_still_solving() -> None:
+    """A solve of several seconds in flight: close(timeout) returns after about the timeout."""
+    import asyncio
+
+    pool = SolverPool(workers=1, margin_s=60.0)
+    await pool.start(warm=True)
+    (pid,) = pool.worker_pids()
+    task = asyncio.ensure_future(pool.solve(*_slow_request()))  # type: ignore[arg-type]
+    await asyncio.sleep(0.5)  # the worker is busy now
+    t0 = time.monotonic()
+    await pool.close(timeout_s=0.3)
+    elapsed = time.monotonic() - t0
+    assert elapsed < 3.0, elapsed
+    _wait_gone(pid, timeout_s=2.0)
+    with pytest.raises(Exception):  # noqa: B017 - the pool broke under the solve
+        await task
