@@ -8,20 +8,20 @@ works on its own too.
 from __future__ import annotations
 
 import argparse
-import asyncio
 import contextlib
 import logging
 import signal
 import socket
 import sys
 import threading
-from collections.abc import AsyncIterator, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from types import FrameType
 from typing import TYPE_CHECKING, Any
+from urllib.parse import urlsplit
 
 if TYPE_CHECKING:
     from graspose.app.settings import Settings
-    from graspose.grpc.server import GrpcServer
+    from graspose.grpc.server import GrpcSidecar
 
 HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 log = logging.getLogger("graspose.serve")
@@ -30,6 +30,13 @@ log = logging.getLogger("graspose.serve")
 def _settings_from_args(args: argparse.Namespace) -> Settings:
     from graspose.app.settings import Settings
 
+    url = getattr(args, "redis_url", None)
+    if url is not None and urlsplit(url).password:
+        # Secrets only from the environment: a flag shows in `ps` and in shell histories.
+        raise SystemExit(
+            "graspose serve: --redis-url must not carry a password; give it as "
+            "GRASPOSE_REDIS_PASSWORD (or the whole URL as GRASPOSE_REDIS_URL)"
+        )
     overrides: dict[str, Any] = {}
     for name in ("host", "port", "grpc_port", "redis_url", "workers", "log_level"):
         value = getattr(args, name, None)
@@ -39,59 +46,6 @@ def _settings_from_args(args: argparse.Namespace) -> Settings:
         overrides["redis_url"] = None
     # Explicit flags win over GRASPOSE_* environment variables.
     return Settings(**overrides)
-
-
-class _GrpcSidecar:
-    """The gRPC server beside REST, built from :func:`graspose.grpc.server.create_server`.
-
-    ``begin_drain`` (called the moment uvicorn starts shutting down) reports NOT_SERVING,
-    sends GOAWAY and stops accepting calls, while running calls and streams go on for
-    ``grpc_grace_s``; ``finish`` (the lifespan's shutdown, before the solver pool closes)
-    waits for that drain.  Both drains thus run at once: a replica that is draining REST
-    refuses new gRPC calls too, and the longest shutdown is ``max(shutdown_grace_s,
-    grpc_grace_s)`` plus closing the pool, not their sum.
-    """
-
-    def __init__(self, settings: Settings) -> None:
-        self.settings = settings
-        self.server: GrpcServer | None = None
-        self._drain: asyncio.Task[None] | None = None
-
-    def wrap(self, app: Any) -> None:
-        from graspose.grpc.server import create_server, set_serving
-
-        inner = app.router.lifespan_context
-        settings = self.settings
-
-        @contextlib.asynccontextmanager
-        async def lifespan(a: Any) -> AsyncIterator[Any]:
-            async with inner(a) as state:
-                address = f"{settings.host}:{settings.grpc_port}"
-                server, port = create_server(address, a.state.service, settings)
-                await server.start()
-                await set_serving(server)
-                a.state.grpc_port = port
-                self.server = server
-                log.info("gRPC listening on %s:%d", settings.host, port)
-                try:
-                    yield state
-                finally:
-                    await self.finish()
-                    log.info("gRPC stopped")
-
-        app.router.lifespan_context = lifespan
-
-    def begin_drain(self) -> None:
-        if self.server is not None and self._drain is None:
-            log.info("gRPC draining (grace %.1f s)", self.settings.grpc_grace_s)
-            self._drain = asyncio.get_running_loop().create_task(
-                self.server.stop(self.settings.grpc_grace_s)
-            )
-
-    async def finish(self) -> None:
-        self.begin_drain()
-        if self._drain is not None:
-            await self._drain
 
 
 def _graceful_server_class() -> type[Any]:
@@ -106,7 +60,7 @@ def _graceful_server_class() -> type[Any]:
         behaviour (KeyboardInterrupt).
         """
 
-        sidecar: _GrpcSidecar | None = None
+        sidecar: GrpcSidecar | None = None
         signals: list[int]
 
         def handle_exit(self, sig: int, frame: FrameType | None) -> None:
@@ -157,8 +111,9 @@ def run_serve(args: argparse.Namespace) -> int:
     server_class = _graceful_server_class()
     sidecar = None
     if settings.grpc_port is not None:
-        sidecar = _GrpcSidecar(settings)
-        sidecar.wrap(app)
+        from graspose.grpc import attach_to_app
+
+        sidecar = attach_to_app(app, settings)
     config = uvicorn.Config(
         app,
         host=settings.host,

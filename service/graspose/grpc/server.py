@@ -10,6 +10,7 @@ in-flight calls and streams for ``grpc_grace_s``, before the app's shutdown clos
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -176,12 +177,41 @@ async def set_serving(server: GrpcServer) -> None:
         await server.health.set(name, health_pb2.HealthCheckResponse.SERVING)
 
 
-def attach_to_app(app: Any, settings: Settings) -> None:
+class GrpcSidecar:
+    """A gRPC server run inside the REST app's lifespan (see :func:`attach_to_app`).
+
+    ``begin_drain`` (``graspose serve`` calls it the moment uvicorn starts shutting down)
+    reports NOT_SERVING, sends GOAWAY and stops accepting calls while running calls and
+    streams go on for ``grpc_grace_s``; the lifespan's shutdown waits for that drain before
+    the app closes the solver pool.  Both drains thus run at once: the longest shutdown is
+    ``max(shutdown_grace_s, grpc_grace_s)`` plus closing the pool, not their sum.
+    """
+
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self.server: GrpcServer | None = None
+        self._drain: asyncio.Task[None] | None = None
+
+    def begin_drain(self) -> None:
+        if self.server is not None and self._drain is None:
+            log.info("gRPC draining (grace %.1f s)", self.settings.grpc_grace_s)
+            self._drain = asyncio.get_running_loop().create_task(
+                self.server.stop(self.settings.grpc_grace_s)
+            )
+
+    async def finish(self) -> None:
+        self.begin_drain()
+        if self._drain is not None:
+            await self._drain
+
+
+def attach_to_app(app: Any, settings: Settings) -> GrpcSidecar:
     """Run a gRPC server on ``settings.grpc_port`` inside the REST app's lifespan.
 
     The port actually bound is ``app.state.grpc_port`` once the app has started.
     """
     inner = app.router.lifespan_context
+    sidecar = GrpcSidecar(settings)
 
     @asynccontextmanager
     async def lifespan(a: Any) -> AsyncIterator[Any]:
@@ -191,12 +221,14 @@ def attach_to_app(app: Any, settings: Settings) -> None:
             await server.start()
             await set_serving(server)
             a.state.grpc_port = port
+            sidecar.server = server
             tls = "TLS" if settings.grpc_tls_cert_file else "plaintext"
             log.info("gRPC (%s) listening on %s:%d", tls, settings.host, port)
             try:
                 yield state
             finally:
-                await server.stop(settings.grpc_grace_s)
+                await sidecar.finish()
                 log.info("gRPC stopped")
 
     app.router.lifespan_context = lifespan
+    return sidecar
