@@ -270,6 +270,7 @@ async def two_apps(
         redis_connect_timeout_ms=50,
         breaker_failures=2,
         breaker_cooldown_s=0.3,
+        ready_requires_store=True,  # /readyz reports the missing master
     )
     async with AsyncExitStack() as stack:
         clients = []

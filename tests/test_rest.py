@@ -251,9 +251,7 @@ async def test_registry_rejects_bad_models(client: httpx.AsyncClient) -> None:
     )
     bad_hand = json.loads(json.dumps(HAND))
     bad_hand["fingers"][0]["joint_limits"] = [[0.0, 1.0]]
-    assert_problem(
-        await client.put("/v1/hands/h", json=bad_hand), 422, "fingers[0].joint_limits"
-    )
+    assert_problem(await client.put("/v1/hands/h", json=bad_hand), 422, "fingers[0].joint_limits")
     assert_problem(await client.put("/v1/hands/bad%20id", json=HAND), 422, "hand_id")
 
 

@@ -182,7 +182,9 @@ async def test_redis_down_then_back(cluster: Any) -> None:
                 r = await post(c, replica, body)
                 assert r["source"] == "solver"
         assert time.perf_counter() - t0 < 30
-        assert (await c.get(a.url + "/readyz")).status_code == 503
+        # Still ready (every request is answered), and the detail says Redis is gone.
+        ready = await c.get(a.url + "/readyz")
+        assert ready.status_code == 200 and ready.json()["detail"]["store_reachable"] is False
         # registry: a resource this replica has seen is served from its cache, others are 503
         assert (await c.get(a.url + "/v1/objects/seen")).status_code == 200
         p = await c.get(a.url + "/v1/objects/never-seen")

@@ -58,8 +58,10 @@ class Settings(BaseSettings):
     #: Longest a replica waits for another's in-flight solve of the same key.
     lock_wait_margin_ms: Annotated[float, Field(ge=0)] = 500.0
     lock_poll_ms: Annotated[float, Field(gt=0)] = 5.0
-    #: /readyz fails when the Redis store does not answer.
-    ready_requires_store: bool = True
+    #: /readyz fails when the Redis store does not answer.  Off by default: without Redis
+    #: every request is still answered (by the solver), and with one shared Redis a readiness
+    #: tied to it would take every replica out of rotation at once.
+    ready_requires_store: bool = False
 
     # solver
     workers: Annotated[int, Field(ge=1, le=64)] = 1
