@@ -88,9 +88,10 @@ def load_memory(location: str, options: RedisOptions | None = None) -> ObjectSpa
         url, sep, name = location.partition("#")
         if not sep or not name:
             from graspose.core.errors import InvalidInputError
+            from memory_store.redis_store import redact_url
 
             raise InvalidInputError(
-                "precomputed_memories", "a Redis memory needs URL#name", location
+                "precomputed_memories", "a Redis memory needs URL#name", redact_url(location)
             )
         return load_from_redis(url, name, options)
     return ObjectSpaceMemory.load(location)

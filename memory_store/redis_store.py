@@ -25,7 +25,7 @@ import secrets
 import time
 from collections.abc import Awaitable, Callable, Sequence
 from typing import Any, TypeVar
-from urllib.parse import urlsplit, urlunsplit
+from urllib.parse import parse_qs, urlsplit, urlunsplit
 
 import redis.asyncio as aioredis
 from redis.asyncio.cluster import ClusterNode, RedisCluster
@@ -60,17 +60,32 @@ _STORE_ERRORS = (RedisError, RedisClusterException, OSError, TimeoutError)
 
 ErrorHook = Callable[[str], None]
 
-_URL_CREDENTIALS = re.compile(r"(?P<scheme>[a-zA-Z][a-zA-Z0-9+.-]*://)(?P<userinfo>[^/@\s]*)@")
+#: ``scheme://userinfo@``; greedy up to the last ``@`` before the path, as ``urlsplit`` reads
+#: it (a password may itself contain ``@``).
+_URL_CREDENTIALS = re.compile(r"(?P<scheme>[a-zA-Z][a-zA-Z0-9+.-]*://)(?P<userinfo>[^/\s]*)@")
+#: redis-py also takes the password as a query argument (``?password=...``).
+_QUERY_PASSWORD = re.compile(r"(?i)(?P<head>[?&]password=)[^&\s#]*")
 
 
 def redact_url(url: str) -> str:
-    """``url`` with any password replaced by ``***`` (``redis://user:***@host:port/db``)."""
+    """``url`` (or any text holding URLs) with every password replaced by ``***``.
+
+    ``redis://user:***@host:port/db``, ``redis://host/0?password=***``.
+    """
 
     def sub(m: re.Match[str]) -> str:
         user, sep, _password = m.group("userinfo").partition(":")
         return f"{m.group('scheme')}{user}{':***' if sep else ''}@"
 
-    return _URL_CREDENTIALS.sub(sub, url)
+    return _QUERY_PASSWORD.sub(r"\g<head>***", _URL_CREDENTIALS.sub(sub, url))
+
+
+def url_passwords(url: str) -> list[str]:
+    """Every password ``url`` carries (userinfo and ``password=`` query arguments)."""
+    parts = urlsplit(url)
+    found = [parts.password] if parts.password else []
+    found += [v for v in parse_qs(parts.query).get("password", []) if v]
+    return found
 
 
 def _strip_password(url: str) -> str:
@@ -129,7 +144,7 @@ class RedisStore:
         ssl_keyfile: str | None = None,
     ) -> None:
         parts = urlsplit(url)
-        self._secrets = [s for s in (password, parts.password) if s]
+        self._secrets = [s for s in (password, *url_passwords(url)) if s]
         self.url = redact_url(url)
         self.cluster = cluster
         self.tls = parts.scheme == "rediss"

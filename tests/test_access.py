@@ -56,7 +56,9 @@ def test_parse_api_keys_maps_keys_to_cells() -> None:
         ("cellA", "not cell=key"),
         ("cell A=0123456789abcdefgh", "cell name"),
         ("cellA=short", "at least 16"),
-        ("cellA=0123456789abcdefgh,cellB=0123456789abcdefgh", "repeats a key"),
+        ("cellA=0123456789abcdefgh,cellB=0123456789abcdefgh", "repeats the key"),
+        # Written the wrong way round: the key passes as a cell name, "cellA" is too short.
+        ("0123456789abcdefgh0123456789abcd=cellA", "at least 16"),
     ],
 )
 def test_bad_api_keys_are_refused_without_echoing_keys(text: str, words: str) -> None:
@@ -88,6 +90,7 @@ def test_key_from_headers() -> None:
     assert key_from_headers([("authorization", "Bearer k2")]) == "k2"
     assert key_from_headers([("authorization", "Basic abc")]) is None
     assert key_from_headers([("authorization", "Bearer k2"), ("x-api-key", "k1")]) == "k1"
+    assert key_from_headers([("x-api-key", " "), ("authorization", "Bearer k2")]) == "k2"
     assert key_from_headers([]) is None
 
 

@@ -167,6 +167,10 @@ def test_bad_hand_file_exits_2_naming_the_field(
 
 def test_serve_refuses_a_password_in_a_flag() -> None:
     """Secrets only from the environment: a password in --redis-url would show in `ps`."""
-    with pytest.raises(SystemExit, match="GRASPOSE_REDIS_PASSWORD") as info:
-        main(["serve", "--redis-url", "redis://:hunter2-secret@127.0.0.1:1/0"])
-    assert "hunter2-secret" not in str(info.value)
+    for url in (
+        "redis://:hunter2-secret@127.0.0.1:1/0",
+        "redis://127.0.0.1:1/0?password=hunter2-secret",
+    ):
+        with pytest.raises(SystemExit, match="GRASPOSE_REDIS_PASSWORD") as info:
+            main(["serve", "--redis-url", url])
+        assert "hunter2-secret" not in str(info.value)

@@ -255,3 +255,23 @@ async def test_redis_slow_is_bounded(fresh_redis: RedisServer) -> None:
             fresh_redis.proc.send_signal(18)  # SIGCONT
     finally:
         await store.close()
+
+
+@pytest.mark.parametrize(
+    "url",
+    [
+        "redis://:s3cret-pw@127.0.0.1:1/0",
+        "redis://user:s3cret@pw@127.0.0.1:1/0",  # a password holding "@"
+        "redis://127.0.0.1:1/0?password=s3cret-pw",  # redis-py's query form
+    ],
+)
+async def test_store_never_shows_a_url_password(url: str) -> None:
+    store = RedisStore(url, socket_timeout_s=0.05, connect_timeout_s=0.05)
+    try:
+        assert "s3cret" not in store.url
+        with pytest.raises(StoreUnavailableError) as info:
+            await store.get_entries(NS, ["gp:{" + NS + "}:m:0:x"], CTX)
+        shown = str(info.value) + str(info.value.__cause__) + json.dumps(await store.stats())
+        assert "s3cret" not in shown
+    finally:
+        await store.close()

@@ -164,10 +164,11 @@ def cmd_build(args: argparse.Namespace) -> int:
         from graspose.app.settings import Settings
         from graspose.app.stores import redis_options
         from memory_store.object_space import save_to_redis
+        from memory_store.redis_store import redact_url
 
         url, sep, name = str(args.redis).partition("#")
         if not sep or not name:
-            raise InvalidInputError("--redis", "needs URL#NAME", args.redis)
+            raise InvalidInputError("--redis", "needs URL#NAME", redact_url(str(args.redis)))
         # The password, TLS files and cluster flag come from GRASPOSE_* as for the service.
         options = redis_options(Settings())
         summary["redis"] = {"name": name, "bytes": save_to_redis(memory, url, name, options)}

@@ -17,7 +17,6 @@ import threading
 from collections.abc import Iterator, Sequence
 from types import FrameType
 from typing import TYPE_CHECKING, Any
-from urllib.parse import urlsplit
 
 if TYPE_CHECKING:
     from graspose.app.settings import Settings
@@ -29,9 +28,10 @@ log = logging.getLogger("graspose.serve")
 
 def _settings_from_args(args: argparse.Namespace) -> Settings:
     from graspose.app.settings import Settings
+    from memory_store.redis_store import url_passwords
 
     url = getattr(args, "redis_url", None)
-    if url is not None and urlsplit(url).password:
+    if url is not None and url_passwords(url):
         # Secrets only from the environment: a flag shows in `ps` and in shell histories.
         raise SystemExit(
             "graspose serve: --redis-url must not carry a password; give it as "

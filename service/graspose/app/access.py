@@ -71,13 +71,14 @@ def parse_api_keys(text: str) -> dict[str, str]:
             raise ValueError(
                 f"api_keys: entry {i}: the cell name must be 1-32 letters, digits, _ or -"
             )
+        # Messages name the entry by index only: an entry written the wrong way round
+        # (key=cell) would otherwise print the key as the "cell".
         if len(key) < MIN_KEY_LENGTH:
             raise ValueError(
-                f"api_keys: entry {i} (cell {cell}): the key must have at least "
-                f"{MIN_KEY_LENGTH} characters"
+                f"api_keys: entry {i}: the key must have at least {MIN_KEY_LENGTH} characters"
             )
         if key in out:
-            raise ValueError(f"api_keys: entry {i} (cell {cell}) repeats a key of another entry")
+            raise ValueError(f"api_keys: entry {i} repeats the key of another entry")
         out[key] = cell
     return out
 
@@ -137,7 +138,7 @@ def key_from_headers(items: Iterable[tuple[str, str]]) -> str | None:
     bearer: str | None = None
     for name, value in items:
         lname = name.lower()
-        if lname == "x-api-key":
+        if lname == "x-api-key" and value.strip():
             return value.strip()
         if lname == "authorization":
             scheme, _, token = value.strip().partition(" ")
