@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from graspose.app.errors import ServiceUnavailableError
 from graspose.app.pool import PARENT_POLL_S, SolverPool
 from graspose.wire_json import parse_pose_request
 
@@ -93,5 +94,7 @@ async def test_close_kills_a_worker_still_solving() -> None:
     elapsed = time.monotonic() - t0
     assert elapsed < 3.0, elapsed
     _wait_gone(pid, timeout_s=2.0)
-    with pytest.raises(Exception):  # noqa: B017 - the pool broke under the solve
+    with pytest.raises(ServiceUnavailableError):  # the pool broke under the solve
         await task
+    # ... and a closed pool stays closed: no fresh workers nobody would stop.
+    assert pool.worker_pids() == [] and pool.restarts == 0

@@ -110,9 +110,15 @@ class SolverPool:
                 proc.kill()
             await done
 
-    def _replace(self) -> None:
-        """Kill the workers (one is stuck) and start a fresh pool."""
+    def _replace(self, broken: ProcessPoolExecutor | None) -> None:
+        """Kill the workers of ``broken`` (one is stuck) and start a fresh pool.
+
+        Only while ``broken`` is still the running pool: after :meth:`close` (or another
+        request's replacement) there is nothing to replace.
+        """
         old = self._executor
+        if old is None or old is not broken:
+            return
         self._executor = self._new_executor()
         self.restarts += 1
         if old is not None:
@@ -140,8 +146,11 @@ class SolverPool:
         try:
             loop = asyncio.get_running_loop()
             t0 = time.perf_counter()
+            executor = self._executor
+            if executor is None:  # closed while this request waited for a slot
+                raise ServiceUnavailableError("the solver pool is shutting down")
             fut = loop.run_in_executor(
-                self._executor, _solve_in_worker, hand, tuple(objects), reading, options
+                executor, _solve_in_worker, hand, tuple(objects), reading, options
             )
             timeout = options.deadline_ms / 1000.0 + self.margin_s
             try:
@@ -151,12 +160,12 @@ class SolverPool:
                     "solver worker stuck past its deadline (%.0f ms): replacing the pool",
                     options.deadline_ms,
                 )
-                self._replace()
+                self._replace(executor)
                 raise SolverTimeoutError(
                     f"the solver did not answer within its deadline ({options.deadline_ms:g} ms)"
                 ) from None
             except BrokenProcessPool:
-                self._replace()
+                self._replace(executor)
                 raise ServiceUnavailableError(
                     "a solver worker died; the pool was restarted", retry_after_s=0.5
                 ) from None
