@@ -20,6 +20,7 @@ import pytest
 from pydantic import SecretStr
 from redis.crc import key_slot
 
+from graspose.app.access import SHARED
 from graspose.app.memory import memory_key
 from graspose.app.settings import Settings
 from graspose.app.stores import make_store
@@ -254,7 +255,7 @@ def variant_request(i: int, pose: tuple[float, float, float]) -> dict[str, Any]:
 
 
 def request_master(cluster: RedisClusterServers, body: dict[str, Any]) -> int:
-    key = memory_key(parse_pose_request(body), Settings().memory_scales)
+    key = memory_key(parse_pose_request(body), Settings().memory_scales, SHARED)
     return cluster.node_of_slot(key_slot(key.keys[0].encode()))
 
 

@@ -18,6 +18,7 @@ from typing import Any
 import httpx
 import pytest
 
+from graspose.app.access import SHARED
 from graspose.app.memory import memory_key
 from graspose.app.settings import Settings
 from graspose.wire_json import parse_pose_request
@@ -139,7 +140,7 @@ async def test_concurrent_identical_requests_across_replicas_solve_once(cluster:
 async def test_corrupt_entry_is_ignored_and_rewritten(cluster: Any) -> None:
     redis, a, b = cluster
     body = pose_request(SQUARE, (0.003, 0.049, -0.1))
-    key = memory_key(parse_pose_request(body), Settings().memory_scales)
+    key = memory_key(parse_pose_request(body), Settings().memory_scales, SHARED)
     for k in key.keys:  # a foreign writer, a truncated value, a pickle: never trusted
         redis.command("SET", k, '{"schema": "graspose.pose-memory", "v": 1, "ctx": "x"')
     async with httpx.AsyncClient() as c:

@@ -283,6 +283,7 @@ async def run_http(url: str, cfg: dict[str, Any]) -> dict[str, Any]:
 
 async def run_inprocess(redis_url: str | None, cfg: dict[str, Any]) -> dict[str, Any]:
     """Server time of a hit: ``PoseService.solve_request`` on a stored answer (lookup + resolve)."""
+    from graspose.app.access import SHARED
     from graspose.app.metrics import Metrics
     from graspose.app.pool import SolverPool
     from graspose.app.service import PoseService
@@ -297,10 +298,11 @@ async def run_inprocess(redis_url: str | None, cfg: dict[str, Any]) -> dict[str,
     service = PoseService(settings, store, pool, metrics)
     try:
         requests = [
-            await service.parse_pose_request(b) for b in distinct_requests(cfg["distinct"], 1)
+            await service.parse_pose_request(b, SHARED)
+            for b in distinct_requests(cfg["distinct"], 1)
         ]
         for req in requests:
-            await service.solve_request(req)
+            await service.solve_request(req, SHARED)
         total: list[float] = []
         lookup: list[float] = []
         resolve: list[float] = []
@@ -309,11 +311,11 @@ async def run_inprocess(redis_url: str | None, cfg: dict[str, Any]) -> dict[str,
         for _ in range(cfg["inproc_rounds"]):
             for req in requests:
                 t0 = time.perf_counter()
-                res = await service.solve_request(req)
+                res = await service.solve_request(req, SHARED)
                 total.append(time.perf_counter() - t0)
                 if res.source != "memory":
                     continue
-                key = memory_key(req, settings.memory_scales)
+                key = memory_key(req, settings.memory_scales, SHARED)
                 t1 = time.perf_counter()
                 found = await store.get_entries(key.namespace, key.keys, key.context)
                 t2 = time.perf_counter()

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import graspose
-from graspose.app.access import SHARED, Cell
+from graspose.app.access import Cell
 from graspose.core.model import (
     Contact,
     Hand,
@@ -55,7 +55,7 @@ def context_fingerprint(
     )
 
 
-def memory_key(req: PoseRequest, scales: Sequence[float], cell: Cell = SHARED) -> MemoryKey:
+def memory_key(req: PoseRequest, scales: Sequence[float], cell: Cell) -> MemoryKey:
     """The keys of ``req``'s answer in ``cell``'s namespace of the request's hand."""
     hand_fp = hand_fingerprint(req.hand)
     ns = cell.namespace(hand_fp)

@@ -10,7 +10,7 @@ import logging
 from collections import OrderedDict
 from typing import Any
 
-from graspose.app.access import SHARED, Cell
+from graspose.app.access import Cell
 from graspose.app.errors import RegistryLimitError, ServiceUnavailableError
 from graspose.app.memory import hand_fingerprint
 from graspose.core.errors import InvalidInputError, UnknownResourceError
@@ -79,7 +79,7 @@ class Registry:
                 f"the registry store is unavailable: {exc}", retry_after_s=1.0
             ) from exc
 
-    async def put_hand(self, resource_id: str, raw: Any, cell: Cell = SHARED) -> tuple[Hand, str]:
+    async def put_hand(self, resource_id: str, raw: Any, cell: Cell) -> tuple[Hand, str]:
         check_resource_id(resource_id, "id")
         hand = _parse_body("hand", raw)
         assert isinstance(hand, Hand)
@@ -89,9 +89,7 @@ class Registry:
         self._remember("hand", stored_id, data, hand)
         return hand, hand_fingerprint(hand)
 
-    async def put_object(
-        self, resource_id: str, raw: Any, cell: Cell = SHARED
-    ) -> tuple[ObjectModel, str]:
+    async def put_object(self, resource_id: str, raw: Any, cell: Cell) -> tuple[ObjectModel, str]:
         check_resource_id(resource_id, "id")
         if isinstance(raw, dict) and raw.get("id") not in (None, resource_id):
             raise InvalidInputError("id", "must match the id in the path", raw.get("id"))
@@ -138,17 +136,17 @@ class Registry:
         self._remember(kind, stored_id, data, parsed)
         return parsed
 
-    async def get_hand(self, resource_id: str, cell: Cell = SHARED) -> Hand:
+    async def get_hand(self, resource_id: str, cell: Cell) -> Hand:
         hand = await self._get("hand", resource_id, cell)
         assert isinstance(hand, Hand)
         return hand
 
-    async def get_object(self, resource_id: str, cell: Cell = SHARED) -> ObjectModel:
+    async def get_object(self, resource_id: str, cell: Cell) -> ObjectModel:
         obj = await self._get("object", resource_id, cell)
         assert isinstance(obj, ObjectModel)
         return obj
 
-    async def delete(self, kind: ResourceKind, resource_id: str, cell: Cell = SHARED) -> None:
+    async def delete(self, kind: ResourceKind, resource_id: str, cell: Cell) -> None:
         stored_id = cell.resource_id(resource_id)
         self._cache.pop((kind, stored_id), None)
         try:

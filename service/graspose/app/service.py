@@ -15,7 +15,7 @@ from collections.abc import AsyncIterator, Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from graspose.app.access import SHARED, AccessPolicy, Cell
+from graspose.app.access import AccessPolicy, Cell
 from graspose.app.errors import (
     LimitExceededError,
     NotAvailableError,
@@ -208,7 +208,7 @@ class PoseService:
 
     # ----------------------------------------------------------------- parsing
 
-    async def parse_pose_request(self, data: Mapping[str, Any], cell: Cell = SHARED) -> PoseRequest:
+    async def parse_pose_request(self, data: Mapping[str, Any], cell: Cell) -> PoseRequest:
         """Validate a request in the contract's shape, fetching ``hand_id`` / ``object_ids``."""
         hands: dict[str, Hand] = {}
         objects: dict[str, ObjectModel] = {}
@@ -240,13 +240,11 @@ class PoseService:
 
     # ------------------------------------------------------------------ poses
 
-    async def poses(
-        self, data: Mapping[str, Any], cell: Cell = SHARED
-    ) -> tuple[PoseRequest, SolveResult]:
+    async def poses(self, data: Mapping[str, Any], cell: Cell) -> tuple[PoseRequest, SolveResult]:
         req = await self.parse_pose_request(data, cell)
         return req, await self.solve_request(req, cell)
 
-    async def solve_request(self, req: PoseRequest, cell: Cell = SHARED) -> SolveResult:
+    async def solve_request(self, req: PoseRequest, cell: Cell) -> SolveResult:
         """The answer to a validated request, by ``options.mode``.
 
         ``exact`` searches; ``memory`` answers a hit in the on-demand memory (re-solved
@@ -446,7 +444,7 @@ class PoseService:
 
     # ------------------------------------------------------------- simulation
 
-    async def simulate(self, data: Mapping[str, Any], cell: Cell = SHARED) -> dict[str, Any]:
+    async def simulate(self, data: Mapping[str, Any], cell: Cell) -> dict[str, Any]:
         """Close the hand on the object at ``pose`` (move-until-contact)."""
         if data.get("hand") is not None:
             hand = hand_from_dict(data["hand"], "hand")
@@ -479,7 +477,7 @@ class PoseService:
 
     # -------------------------------------------------------------- rendering
 
-    async def render(self, data: Mapping[str, Any], cell: Cell = SHARED) -> str:
+    async def render(self, data: Mapping[str, Any], cell: Cell) -> str:
         """An SVG picture of the hand and every candidate of the request's answer."""
         try:
             from graspose.render import render_svg
@@ -558,7 +556,7 @@ class PoseService:
             "pool_restarts": self.pool.restarts,
         }
 
-    async def clear_hand(self, fingerprint_or_id: str, cell: Cell = SHARED) -> tuple[str, int]:
+    async def clear_hand(self, fingerprint_or_id: str, cell: Cell) -> tuple[str, int]:
         """Drop one hand's namespace (in ``cell``), named by its fingerprint or registered id."""
         hand_fp: str | None = None
         try:
