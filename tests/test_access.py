@@ -21,10 +21,14 @@ from pydantic import ValidationError
 
 from graspose.app.access import SHARED, AccessPolicy, Cell, key_from_headers, parse_api_keys
 from graspose.app.errors import AuthenticationError
+from graspose.app.memory import memory_key
 from graspose.app.service import PoseService
 from graspose.app.settings import Settings
 from graspose.grpc import attach_to_app
 from graspose.rest import create_app
+from graspose.wire_json import parse_pose_request
+from memory_store import MemoryEntry, StoredTriple
+from memory_store.codec import encode_entry
 from redis_server import RedisServer
 from service_fixtures import HAND, POSES, SQUARE, WEDGE, pose_request
 
@@ -252,17 +256,30 @@ async def test_memory_is_per_cell(stack: Stack) -> None:
 
 
 async def test_a_cell_cannot_poison_another(stack: Stack) -> None:
-    """Cell B writes a (wrong) entry wherever it can: cell A's answers do not change."""
+    """Cell B asks the identical question, then its entries are forged: cell A's keys, values
+    and answers do not change (two cells' key spaces are disjoint even for one request)."""
     http = stack.http
     body = pose_request(SQUARE, POSES[2])
     truth = (await http.post("/v1/poses", json=body, headers=as_cell(KEY_A))).json()
-    before = set(_keys(stack.redis, "gp:{cellA.*"))
-    # Cell B fills its memory with a different object set answering the same joint angles.
-    poisoned = {**body, "objects": [{**WEDGE, "id": "square"}]}
-    for _ in range(2):
-        r = await http.post("/v1/poses", json=poisoned, headers=as_cell(KEY_B))
-        assert r.status_code == 200
-    assert set(_keys(stack.redis, "gp:{cellA.*")) == before
+    req = parse_pose_request(body)
+    scales = stack.service.settings.memory_scales
+    key_a, key_b = (memory_key(req, scales, Cell(c)) for c in ("cellA", "cellB"))
+    assert key_a.keys[0].startswith("gp:{cellA.") and not set(key_a.keys) & set(key_b.keys)
+    values_a = [stack.redis.command("GET", k) for k in key_a.keys]
+    assert all(v.startswith(b"$") and v != b"$-1\r\n" for v in values_a)  # stored
+    r = await http.post("/v1/poses", json=body, headers=as_cell(KEY_B))
+    assert r.status_code == 200 and r.json()["source"] == "solver"
+    # Cell B's entries for this very request, replaced by a wrong answer.
+    wrong = {"kind": "vertex_on_palm", "vertex": 0, "face": "inner"}
+    forged = MemoryEntry(
+        context=key_b.context,
+        triples=(StoredTriple("square", (wrong, {**wrong, "vertex": 1}, {**wrong, "vertex": 2})),),
+        complete=True,
+        created=1.0,
+    )
+    for k in key_b.keys:
+        assert stack.redis.command("SET", k, encode_entry(forged).decode()) == b"+OK\r\n"
+    assert [stack.redis.command("GET", k) for k in key_a.keys] == values_a
     hit = (await http.post("/v1/poses", json=body, headers=as_cell(KEY_A))).json()
     assert hit["source"] == "memory" and same_poses(hit, truth)
 
@@ -300,7 +317,7 @@ async def test_grpc_needs_a_key_and_confines_the_cell(stack: Stack) -> None:
         assert (await a.poses(body))["source"] == "memory"
     async with AsyncGrpcClient(target, deadline_s=20.0, api_key=KEY_B) as b:
         assert (await b.poses(body))["source"] == "solver"  # not cell A's entry
-        by_id = {k: v for k, v in body.items() if k != "hand"} | {"hand_id": "gripper"}
+        by_id = {k: v for k, v in body.items() if k != "hand"}
         r = await stack.http.put("/v1/hands/only-a", json=HAND, headers=as_cell(KEY_A))
         assert r.status_code == 200
         with pytest.raises(GrasposeClientError) as info:
@@ -356,3 +373,32 @@ async def test_rest_client_sends_its_key(stack: Stack) -> None:
         with pytest.raises(GrasposeClientError) as info:
             await c.request("GET", "/v1/memory/stats")
         assert info.value.status == 401 and info.value.field == "X-API-Key"
+
+
+async def test_other_routes_resolve_ids_in_the_callers_cell(stack: Stack) -> None:
+    """simulate, render and memory clearing by id see only the caller's own registrations."""
+    http = stack.http
+    assert (
+        await http.put("/v1/hands/a-only", json=HAND, headers=as_cell(KEY_A))
+    ).status_code == 200
+    put = await http.put("/v1/objects/square", json=SQUARE, headers=as_cell(KEY_A))
+    assert put.status_code == 200
+    x, y, theta = POSES[0]
+    sim = {"hand_id": "a-only", "object_id": "square", "pose": {"x": x, "y": y, "theta": theta}}
+    assert (
+        await http.post("/v1/grasps:simulate", json=sim, headers=as_cell(KEY_A))
+    ).status_code == 200
+    r = await http.post("/v1/grasps:simulate", json=sim, headers=as_cell(KEY_B))
+    assert r.status_code == 404 and r.json()["field"] == "hand_id"
+    body = {k: v for k, v in pose_request(SQUARE, POSES[0]).items() if k != "hand"}
+    body["hand_id"] = "a-only"
+    ok = await http.post("/v1/poses:render", json=body, headers=as_cell(KEY_A))
+    assert ok.status_code == 200 and ok.headers["content-type"].startswith("image/svg+xml")
+    r = await http.post("/v1/poses:render", json=body, headers=as_cell(KEY_B))
+    assert r.status_code == 404 and r.json()["field"] == "hand_id"
+    # Clearing "a-only" by id from cell B: unknown there; cell A's memory is kept.
+    assert (await http.post("/v1/poses", json=body, headers=as_cell(KEY_A))).status_code == 200
+    r = await http.delete("/v1/memory/hands/a-only", headers=as_cell(KEY_B))
+    assert r.status_code == 404
+    again = (await http.post("/v1/poses", json=body, headers=as_cell(KEY_A))).json()
+    assert again["source"] == "memory"
