@@ -106,15 +106,18 @@ def free_port() -> int:
         return port
 
 
-def start_server(port: int) -> subprocess.Popen[bytes]:
-    env = {**os.environ, "GRASPOSE_LOG_LEVEL": "warning"}
+def start_server(port: int, log: Path) -> subprocess.Popen[bytes]:
+    """``graspose serve`` on the embedded store, its output in ``log`` (a pipe nobody reads
+    would fill up and block the server)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GRASPOSE_")}
+    env["GRASPOSE_LOG_LEVEL"] = "warning"
     cmd = [sys.executable, "-m", "graspose.serve_cli", "serve", "--port", str(port)]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    with log.open("wb") as sink:
+        proc = subprocess.Popen(cmd, env=env, stdout=sink, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + 60.0
     while time.monotonic() < deadline:
         if proc.poll() is not None:
-            err = proc.stderr.read() if proc.stderr else b""
-            raise RuntimeError(f"graspose serve exited: {err!r}")
+            raise RuntimeError(f"graspose serve exited: {log.read_text()[-2000:]}")
         try:
             if httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=1.0).status_code == 200:
                 return proc
@@ -215,17 +218,17 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     port = free_port()
     t0 = time.perf_counter()
-    server = start_server(port)
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp:
+        server = start_server(port, Path(tmp) / "serve.log")
+        try:
             url = f"http://127.0.0.1:{port}"
             report = run_schemathesis(url, args.examples, args.seed, Path(tmp))
-    finally:
-        server.terminate()
-        try:
-            server.wait(30)
-        except subprocess.TimeoutExpired:
-            server.kill()
+        finally:
+            server.terminate()
+            try:
+                server.wait(30)
+            except subprocess.TimeoutExpired:
+                server.kill()
     fig = figures(report, args.examples, args.seed, time.perf_counter() - t0)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(fig, indent=2) + "\n")

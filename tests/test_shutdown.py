@@ -37,14 +37,17 @@ EXAMPLES = ROOT / "examples"
 
 
 def slow_request() -> dict[str, Any]:
-    """An exact request that takes ~1.3 s of solver time on this machine (2-core x86_64).
+    """An exact request that takes ~2.3 s of solver time on this machine (2-core x86_64).
 
-    The four-link hand's nonagon example with five more parts, every face, a large deadline.
+    The four-link hand's nonagon example with ten more parts, every face, a large deadline:
+    slow enough that the checks made while it runs (0.3 s in, then a refused connection)
+    still find it running on a machine twice as fast.
     """
     body: dict[str, Any] = json.loads(
         (EXAMPLES / "requests" / "two_finger_four_link__nonagon.json").read_text()
     )
-    for i, name in enumerate(("nonagon", "notched", "pentagon", "square", "wedge")):
+    names = ("nonagon", "notched", "pentagon", "square", "wedge") * 2
+    for i, name in enumerate(names):
         part = json.loads((EXAMPLES / "objects" / f"{name}.json").read_text())
         body["objects"].append({**part, "id": f"extra{i}"})
     body["options"] = {"mode": "exact", "faces": "all", "deadline_ms": 30000}
@@ -132,7 +135,7 @@ async def test_in_flight_rest_request_is_answered_and_new_connections_are_refuse
     body = slow_request()
     async with httpx.AsyncClient(base_url=serve.url, timeout=60.0) as client:
         pending = asyncio.create_task(client.post("/v1/poses", json=body))
-        await asyncio.sleep(0.5)  # the request is in the solver now (it takes ~1.3 s)
+        await asyncio.sleep(0.3)  # the request is in the solver now (it takes ~2.3 s)
         assert not pending.done()
         serve.terminate()
         # (c) both listeners are closed while the request is still running
