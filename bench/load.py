@@ -149,8 +149,9 @@ def solver_workers(pid: int) -> list[int]:
 def kill_replica(server: Server) -> None:
     """SIGKILL a replica and its solver workers, as when its container dies.
 
-    (A bare ``graspose serve`` killed alone leaves its solver worker running, orphaned: the
-    worker holds its own end of the task queue's pipe, so it never sees the parent go.)
+    (A bare ``graspose serve`` killed alone used to leave its solver worker running; workers
+    now exit within about 0.5 s of their parent's death, but the container kills them at
+    once, and so does this.)
     """
     workers = solver_workers(server.proc.pid)
     kill(server.proc)

@@ -1,12 +1,16 @@
 """Fingerprints and the key layout of the pose memory.
 
-Layout (ready for Redis Cluster: the hash tag ``{<hand_fp>}`` puts all of one
-hand's keys in one slot, so an MGET over the scales and a namespace clear stay
+Layout (ready for Redis Cluster: the hash tag ``{<namespace>}`` puts all of one
+namespace's keys in one slot, so an MGET over the scales and a namespace clear stay
 single-slot)::
 
-    gp:{<hand_fp>}:m:<scale>:<digest>      a memory entry (one per bucket scale)
-    gp:{<hand_fp>}:lock:<scale>:<digest>   the single-flight lock of that entry
-    gp:reg:<kind>:<id>                     a registered hand / object
+    gp:{<namespace>}:m:<scale>:<digest>      a memory entry (one per bucket scale)
+    gp:{<namespace>}:lock:<scale>:<digest>   the single-flight lock of that entry
+    gp:reg:<kind>:<id>                       a registered hand / object
+
+The namespace is the hand's fingerprint, prefixed by the robot cell when API keys are on
+(``cellA.<hand_fp>``), and a registered id is then ``cellA/<id>``
+(``graspose.app.access.Cell``).
 
 ``digest`` is the sha256 of the canonical JSON of (context fingerprint, scale,
 flags, quantised joint angles); the context fingerprint covers the object set,

@@ -955,7 +955,7 @@ async def test_search_explosion_is_cut(
     """16 objects x 8 vertices x 4 fingers x 3 links: cut by the budget, ``complete: false``.
 
     (Small enough that building the hypotheses fits the pool's deadline margin: larger
-    searches are the xfail below.)
+    searches are ``test_preparation_honours_the_deadline`` below.)
     """
     options = {**options, "faces": "inner"}
     r, elapsed = await post_timed(client, "/v1/poses", explosion(16, 8, 4, 3, options))
