@@ -39,11 +39,17 @@ class RedisOptions:
         kwargs: dict[str, Any] = {"socket_timeout": 30.0, "socket_connect_timeout": 5.0}
         if self.password is not None:
             kwargs["password"] = self.password
-        if url.startswith("rediss://"):
-            for name in ("ssl_ca_certs", "ssl_certfile", "ssl_keyfile"):
-                value = getattr(self, name)
-                if value is not None:
-                    kwargs[name] = value
+        tls_files = {
+            name: getattr(self, name)
+            for name in ("ssl_ca_certs", "ssl_certfile", "ssl_keyfile")
+            if getattr(self, name) is not None
+        }
+        if tls_files and not url.startswith("rediss://"):
+            from memory_store.redis_store import redact_url
+
+            # As RedisStore: TLS files with a plain URL would silently connect in clear text.
+            raise ValueError(f"TLS files are given but {redact_url(url)} is not a rediss:// URL")
+        kwargs.update(tls_files)
         if self.cluster:
             return RedisCluster.from_url(url, **kwargs)
         return redis.Redis.from_url(url, **kwargs)
