@@ -35,14 +35,14 @@ def make_store(settings: Settings, metrics: Metrics | None = None) -> PoseMemory
             metrics.redis_errors.labels(op).inc()
             metrics.breaker_open.set(1.0 if breaker.state == "open" else 0.0)
 
-    password = settings.redis_password
+    options = redis_options(settings)  # one reading of the connection settings for both uses
     return RedisStore(
         settings.redis_url,
-        cluster=settings.redis_cluster,
-        password=None if password is None else password.get_secret_value(),
-        ssl_ca_certs=settings.redis_tls_ca_file,
-        ssl_certfile=settings.redis_tls_cert_file,
-        ssl_keyfile=settings.redis_tls_key_file,
+        cluster=options.cluster,
+        password=options.password,
+        ssl_ca_certs=options.ssl_ca_certs,
+        ssl_certfile=options.ssl_certfile,
+        ssl_keyfile=options.ssl_keyfile,
         ttl_s=settings.memory_ttl_s,
         registry_ttl_s=settings.registry_ttl_s,
         socket_timeout_s=settings.redis_socket_timeout_ms / 1000.0,
