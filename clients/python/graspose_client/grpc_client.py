@@ -98,26 +98,10 @@ def _metadata(api_key: str | None) -> tuple[tuple[str, str], ...] | None:
 
 
 class _Base:
-    def __init__(
-        self, deadline_s: float | None, retry: RetryPolicy | None, api_key: str | None
-    ) -> None:
-        self.deadline_s = deadline_s
-        self.retry = retry or RetryPolicy()
-        self.metadata = _metadata(api_key)
+    """What both clients share: the channel (made or given), the method stubs, deadlines."""
 
-    def _deadline(self, deadline_s: float | None) -> Deadline:
-        return Deadline(self.deadline_s if deadline_s is None else deadline_s)
-
-    @staticmethod
-    def _timeout(deadline: Deadline) -> float | None:
-        left = deadline.remaining()
-        if left is not None and left <= 0:
-            raise DeadlineExceededError("the deadline passed", code="DEADLINE_EXCEEDED")
-        return left
-
-
-class GrpcClient(_Base):
-    """Synchronous gRPC client; a context manager (closes the channel it made)."""
+    #: The module whose channels the client makes: ``grpc`` or ``grpc.aio``.
+    _channels: Any = grpc
 
     def __init__(
         self,
@@ -133,15 +117,17 @@ class GrpcClient(_Base):
         cert_file: str | None = None,
         key_file: str | None = None,
     ) -> None:
-        super().__init__(deadline_s, retry, api_key)
+        self.deadline_s = deadline_s
+        self.retry = retry or RetryPolicy()
+        self.metadata = _metadata(api_key)
         self._own = transport is None
         secure = tls or any(f is not None for f in (ca_file, cert_file, key_file))
         creds = channel_credentials(ca_file, cert_file, key_file) if secure else None
         options = channel_options(max_message_bytes)
         self.channel: Any = transport or (
-            grpc.insecure_channel(target, options=options)
+            self._channels.insecure_channel(target, options=options)
             if creds is None
-            else grpc.secure_channel(target, creds, options=options)
+            else self._channels.secure_channel(target, creds, options=options)
         )
         ch = self.channel
         self._poses = ch.unary_unary(
@@ -158,6 +144,20 @@ class GrpcClient(_Base):
             cpb.CalibrationStreamRequest.SerializeToString,
             cpb.CalibrationEstimate.FromString,
         )
+
+    def _deadline(self, deadline_s: float | None) -> Deadline:
+        return Deadline(self.deadline_s if deadline_s is None else deadline_s)
+
+    @staticmethod
+    def _timeout(deadline: Deadline) -> float | None:
+        left = deadline.remaining()
+        if left is not None and left <= 0:
+            raise DeadlineExceededError("the deadline passed", code="DEADLINE_EXCEEDED")
+        return left
+
+
+class GrpcClient(_Base):
+    """Synchronous gRPC client; a context manager (closes the channel it made)."""
 
     def __enter__(self) -> GrpcClient:
         return self
@@ -229,45 +229,7 @@ class GrpcClient(_Base):
 class AsyncGrpcClient(_Base):
     """Asynchronous gRPC client (``grpc.aio``); ``async with`` or ``await close()``."""
 
-    def __init__(
-        self,
-        target: str = "127.0.0.1:50051",
-        *,
-        deadline_s: float | None = 10.0,
-        retry: RetryPolicy | None = None,
-        transport: Any = None,
-        max_message_bytes: int = 4 << 20,
-        api_key: str | None = None,
-        tls: bool = False,
-        ca_file: str | None = None,
-        cert_file: str | None = None,
-        key_file: str | None = None,
-    ) -> None:
-        super().__init__(deadline_s, retry, api_key)
-        self._own = transport is None
-        secure = tls or any(f is not None for f in (ca_file, cert_file, key_file))
-        creds = channel_credentials(ca_file, cert_file, key_file) if secure else None
-        options = channel_options(max_message_bytes)
-        self.channel: Any = transport or (
-            grpc.aio.insecure_channel(target, options=options)
-            if creds is None
-            else grpc.aio.secure_channel(target, creds, options=options)
-        )
-        ch = self.channel
-        self._poses = ch.unary_unary(
-            _POSES, ppb.PoseRequest.SerializeToString, ppb.PoseResponse.FromString
-        )
-        self._calibrate = ch.unary_unary(
-            _CALIBRATE, cpb.CalibrationRequest.SerializeToString, cpb.CalibrationResult.FromString
-        )
-        self._orient = ch.unary_unary(
-            _ORIENT, cpb.OrientationRequest.SerializeToString, cpb.OrientationResult.FromString
-        )
-        self._stream = ch.stream_stream(
-            _STREAM,
-            cpb.CalibrationStreamRequest.SerializeToString,
-            cpb.CalibrationEstimate.FromString,
-        )
+    _channels = grpc.aio
 
     async def __aenter__(self) -> AsyncGrpcClient:
         return self
