@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import logging
 from collections import OrderedDict
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from graspose.app.access import Cell
@@ -31,14 +33,15 @@ log = logging.getLogger("graspose.registry")
 Parsed = Hand | ObjectModel
 
 
-def _parse_body(kind: ResourceKind, raw: Any) -> Parsed:
-    """Validate a registry body; errors name the field as the body spells it (``vertices``).
+@contextmanager
+def _body_fields(kind: ResourceKind) -> Iterator[None]:
+    """Errors inside name the field as a registry body spells it (``vertices``).
 
     The domain validators name fields from a request's point of view (``hand.fingers[0]``,
-    ``object.vertices``); here the body *is* the hand or the object.
+    ``object.vertices``); in ``PUT /v1/hands/{id}`` the body *is* the hand.
     """
     try:
-        return hand_from_dict(raw, "hand") if kind == "hand" else object_from_dict(raw, "object")
+        yield
     except InvalidInputError as exc:
         prefix = f"{kind}."
         if not exc.field.startswith(prefix):
@@ -81,8 +84,8 @@ class Registry:
 
     async def put_hand(self, resource_id: str, raw: Any, cell: Cell) -> tuple[Hand, str]:
         check_resource_id(resource_id, "id")
-        hand = _parse_body("hand", raw)
-        assert isinstance(hand, Hand)
+        with _body_fields("hand"):
+            hand = hand_from_dict(raw, "hand")
         data = hand_to_dict(hand)
         stored_id = cell.resource_id(resource_id)
         await self._put("hand", stored_id, data)
@@ -96,8 +99,8 @@ class Registry:
         body = dict(raw) if isinstance(raw, dict) else raw
         if isinstance(body, dict):
             body["id"] = resource_id
-        obj = _parse_body("object", body)
-        assert isinstance(obj, ObjectModel)
+        with _body_fields("object"):
+            obj = object_from_dict(body, "object")
         data = object_to_dict(obj)
         stored_id = cell.resource_id(resource_id)
         await self._put("object", stored_id, data)
