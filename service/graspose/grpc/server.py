@@ -69,16 +69,13 @@ def server_credentials(settings: Settings) -> Any | None:
     Raises
     ------
     ValueError
-        A file is missing, unreadable or not PEM, or only one of certificate and key is given.
+        A file is missing, unreadable or not PEM.  (Which files go together is the settings'
+        own check: both certificate and key or neither, a client CA only with them.)
     """
     cert, key = settings.grpc_tls_cert_file, settings.grpc_tls_key_file
     client_ca = settings.grpc_tls_client_ca_file
-    if cert is None and key is None:
-        if client_ca is not None:
-            raise ValueError("gRPC TLS: a client CA needs the server certificate and key too")
-        return None
     if cert is None or key is None:
-        raise ValueError("gRPC TLS: give both grpc_tls_cert_file and grpc_tls_key_file")
+        return None
     chain = _read_pem(cert, "certificate chain")
     private_key = _read_pem(key, "private key")
     roots = None if client_ca is None else _read_pem(client_ca, "client CA")
