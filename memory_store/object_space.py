@@ -18,6 +18,7 @@ import redis
 from redis.cluster import RedisCluster
 
 from graspose.core.precomputed import ObjectSpaceMemory
+from memory_store.redis_store import connection_kwargs, redact_url
 
 
 def memory_key(name: str) -> str:
@@ -36,20 +37,10 @@ class RedisOptions:
 
     def client(self, url: str) -> Any:
         """A synchronous client (``RedisCluster`` for a cluster) for ``url``."""
-        kwargs: dict[str, Any] = {"socket_timeout": 30.0, "socket_connect_timeout": 5.0}
-        if self.password is not None:
-            kwargs["password"] = self.password
-        tls_files = {
-            name: getattr(self, name)
-            for name in ("ssl_ca_certs", "ssl_certfile", "ssl_keyfile")
-            if getattr(self, name) is not None
-        }
-        if tls_files and not url.startswith("rediss://"):
-            from memory_store.redis_store import redact_url
-
-            # As RedisStore: TLS files with a plain URL would silently connect in clear text.
-            raise ValueError(f"TLS files are given but {redact_url(url)} is not a rediss:// URL")
-        kwargs.update(tls_files)
+        url, kwargs = connection_kwargs(
+            url, self.password, self.ssl_ca_certs, self.ssl_certfile, self.ssl_keyfile
+        )
+        kwargs.update(socket_timeout=30.0, socket_connect_timeout=5.0)
         if self.cluster:
             return RedisCluster.from_url(url, **kwargs)
         return redis.Redis.from_url(url, **kwargs)
@@ -94,7 +85,6 @@ def load_memory(location: str, options: RedisOptions | None = None) -> ObjectSpa
         url, sep, name = location.partition("#")
         if not sep or not name:
             from graspose.core.errors import InvalidInputError
-            from memory_store.redis_store import redact_url
 
             raise InvalidInputError(
                 "precomputed_memories", "a Redis memory needs URL#name", redact_url(location)

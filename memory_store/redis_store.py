@@ -88,6 +88,35 @@ def url_passwords(url: str) -> list[str]:
     return found
 
 
+def connection_kwargs(
+    url: str,
+    password: str | None = None,
+    ssl_ca_certs: str | None = None,
+    ssl_certfile: str | None = None,
+    ssl_keyfile: str | None = None,
+) -> tuple[str, dict[str, Any]]:
+    """``(url, kwargs)`` for redis-py's ``from_url`` (plain, asyncio or cluster client).
+
+    An explicit ``password`` wins over one written in the URL (``from_url`` lets the URL's
+    values override keyword arguments, so the URL's is stripped).  TLS files are passed only
+    with a ``rediss://`` URL; with ``redis://`` they are a ``ValueError``, since the
+    connection would silently be clear text.
+    """
+    kwargs: dict[str, Any] = {}
+    if password is not None:
+        url = _strip_password(url)
+        kwargs["password"] = password
+    tls_files = {"ssl_ca_certs": ssl_ca_certs, "ssl_certfile": ssl_certfile,
+                 "ssl_keyfile": ssl_keyfile}  # fmt: skip
+    given = {k: v for k, v in tls_files.items() if v is not None}
+    if given and urlsplit(url).scheme != "rediss":
+        raise ValueError(
+            f"TLS files are given but {redact_url(url)} is not a rediss:// URL (TLS is off)"
+        )
+    kwargs.update(given)
+    return url, kwargs
+
+
 def _strip_password(url: str) -> str:
     """``url`` without the password of its userinfo (the explicit ``password`` wins)."""
     parts = urlsplit(url)
@@ -156,24 +185,14 @@ class RedisStore:
         #: Cluster: one breaker per master, by node name (``host:port``).
         self.node_breakers: dict[str, CircuitBreaker] = {}
         self._on_error = on_error
-        tls_files = {"ssl_ca_certs": ssl_ca_certs, "ssl_certfile": ssl_certfile,
-                     "ssl_keyfile": ssl_keyfile}  # fmt: skip
-        if any(tls_files.values()) and not self.tls:
-            raise ValueError(
-                f"TLS files are given but {self.url} is not a rediss:// URL (TLS is off)"
-            )
-        kwargs: dict[str, Any] = {
-            "socket_timeout": socket_timeout_s,
-            "socket_connect_timeout": connect_timeout_s,
-            "retry": Retry(NoBackoff(), 0),
-            "health_check_interval": 0,
-            "max_connections": max_connections,
-        }
-        if password is not None:
-            url = _strip_password(url)
-            kwargs["password"] = password
-        if self.tls:
-            kwargs.update({k: v for k, v in tls_files.items() if v is not None})
+        url, kwargs = connection_kwargs(url, password, ssl_ca_certs, ssl_certfile, ssl_keyfile)
+        kwargs.update(
+            socket_timeout=socket_timeout_s,
+            socket_connect_timeout=connect_timeout_s,
+            retry=Retry(NoBackoff(), 0),
+            health_check_interval=0,
+            max_connections=max_connections,
+        )
         self._client: aioredis.Redis | RedisCluster
         if cluster:
             # No command retries (``retry``: 0); a connection error asks for a topology

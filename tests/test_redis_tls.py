@@ -293,3 +293,18 @@ def test_urls_are_redacted() -> None:
     assert redact_url("redis://user@h:1") == "redis://user@h:1"
     store = RedisStore("redis://:s3cr3t@127.0.0.1:1/0")
     assert "s3cr3t" not in store.url
+
+
+def test_object_space_client_takes_the_settings_password_over_the_urls(
+    password_redis: tuple[int, object, Path],
+) -> None:
+    """As the store: the explicit password wins over a (stale) one in the URL."""
+    from graspose.app.stores import redis_options
+
+    port = password_redis[0]
+    settings = pw_settings(port, PASSWORD, url_password="stale-" + PASSWORD)
+    client = redis_options(settings).client(settings.redis_url or "")
+    try:
+        assert client.ping()
+    finally:
+        client.close()
