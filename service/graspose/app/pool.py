@@ -17,6 +17,7 @@ import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from multiprocessing.process import BaseProcess
 
 from graspose.app.errors import ServiceUnavailableError, SolverTimeoutError
 from graspose.core.model import GraspReading, Hand, ObjectModel, SolveOptions, SolveResult
@@ -60,6 +61,12 @@ def _warm_worker() -> bool:
     return True
 
 
+def _workers(executor: ProcessPoolExecutor | None) -> list[BaseProcess]:
+    """The worker processes of ``executor`` (its private table: the stdlib has no public one)."""
+    procs = getattr(executor, "_processes", None) or {}
+    return list(procs.values())
+
+
 class SolverPool:
     """A :class:`ProcessPoolExecutor` (spawn) with admission control and stuck-worker recovery."""
 
@@ -83,8 +90,7 @@ class SolverPool:
 
     def worker_pids(self) -> list[int]:
         """Process ids of the running workers (for tests and diagnostics)."""
-        procs = getattr(self._executor, "_processes", None) or {}
-        return [p.pid for p in procs.values() if p.pid is not None]
+        return [p.pid for p in _workers(self._executor) if p.pid is not None]
 
     async def start(self, warm: bool = True) -> None:
         self._executor = self._new_executor()
@@ -100,7 +106,7 @@ class SolverPool:
         ex, self._executor = self._executor, None
         if ex is None:
             return
-        procs = list((getattr(ex, "_processes", None) or {}).values())
+        procs = _workers(ex)
         done = asyncio.ensure_future(asyncio.to_thread(ex.shutdown, True, cancel_futures=True))
         try:
             await asyncio.wait_for(asyncio.shield(done), timeout_s)
@@ -121,11 +127,9 @@ class SolverPool:
             return
         self._executor = self._new_executor()
         self.restarts += 1
-        if old is not None:
-            procs = getattr(old, "_processes", None) or {}
-            for proc in list(procs.values()):
-                proc.kill()
-            old.shutdown(wait=False, cancel_futures=True)
+        for proc in _workers(old):
+            proc.kill()
+        old.shutdown(wait=False, cancel_futures=True)
 
     async def solve(
         self,
