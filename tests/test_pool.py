@@ -13,6 +13,7 @@ import pytest
 
 from graspose.app.errors import ServiceUnavailableError
 from graspose.app.pool import PARENT_POLL_S, SolverPool
+from graspose.core.model import GraspReading, Hand, ObjectModel, SolveOptions
 from graspose.wire_json import parse_pose_request
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -71,7 +72,7 @@ def test_workers_exit_when_the_service_is_killed() -> None:
         _wait_gone(pid, timeout_s=10 * PARENT_POLL_S + 5.0)
 
 
-def _slow_request() -> tuple[object, ...]:
+def _slow_request() -> tuple[Hand, tuple[ObjectModel, ...], GraspReading, SolveOptions]:
     sys.path.insert(0, str(ROOT / "tests"))
     from test_adversarial_rest import explosion
 
@@ -87,7 +88,7 @@ async def test_close_kills_a_worker_still_solving() -> None:
     pool = SolverPool(workers=1, margin_s=60.0)
     await pool.start(warm=True)
     (pid,) = pool.worker_pids()
-    task = asyncio.ensure_future(pool.solve(*_slow_request()))  # type: ignore[arg-type]
+    task = asyncio.ensure_future(pool.solve(*_slow_request()))
     await asyncio.sleep(0.5)  # the worker is busy now
     t0 = time.monotonic()
     await pool.close(timeout_s=0.3)
@@ -98,3 +99,28 @@ async def test_close_kills_a_worker_still_solving() -> None:
         await task
     # ... and a closed pool stays closed: no fresh workers nobody would stop.
     assert pool.worker_pids() == [] and pool.restarts == 0
+
+
+async def test_a_worker_past_its_deadline_is_replaced() -> None:
+    """No margin past a 1 ms deadline: the solve outlives it, the pool is replaced, and the
+    next solve runs on the fresh workers."""
+    import dataclasses
+
+    from graspose.app.errors import SolverTimeoutError
+
+    pool = SolverPool(workers=1, margin_s=0.0)
+    await pool.start(warm=True)
+    try:
+        (old_pid,) = pool.worker_pids()
+        hand, objects, reading, options = _slow_request()
+        quick = dataclasses.replace(options, deadline_ms=1.0)
+        with pytest.raises(SolverTimeoutError):
+            await pool.solve(hand, objects, reading, quick)
+        assert pool.restarts == 1
+        _wait_gone(old_pid, timeout_s=5.0)
+        fine = dataclasses.replace(options, deadline_ms=50.0)
+        pool.margin_s = 30.0
+        result, _seconds = await pool.solve(hand, objects, reading, fine)
+        assert result.complete is False  # cut by its own 50 ms deadline, answered
+    finally:
+        await pool.close(timeout_s=1.0)
