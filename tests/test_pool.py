@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import textwrap
@@ -40,6 +41,19 @@ def _wait_gone(pid: int, timeout_s: float) -> float:
             raise AssertionError(f"worker {pid} still alive after {timeout_s} s")
         time.sleep(0.05)
     return time.monotonic() - t0
+
+
+def _stop(pid: int, timeout_s: float = 5.0) -> None:
+    """SIGSTOP ``pid`` and wait until the kernel reports it stopped: it can answer nothing."""
+    os.kill(pid, signal.SIGSTOP)
+    t0 = time.monotonic()
+    while True:
+        with open(f"/proc/{pid}/stat") as f:
+            if f.read().split(") ", 1)[1][0] == "T":
+                return
+        if time.monotonic() - t0 > timeout_s:
+            raise AssertionError(f"worker {pid} not stopped after {timeout_s} s")
+        time.sleep(0.01)
 
 
 def test_workers_exit_when_the_service_is_killed() -> None:
@@ -102,8 +116,14 @@ async def test_close_kills_a_worker_still_solving() -> None:
 
 
 async def test_a_worker_past_its_deadline_is_replaced() -> None:
-    """No margin past a 1 ms deadline: the solve outlives it, the pool is replaced, and the
-    next solve runs on the fresh workers."""
+    """A stuck worker: the solve outlives its deadline, the pool is replaced, and the next
+    solve runs on the fresh workers.
+
+    The worker is SIGSTOPped before the solve, so it provably cannot answer, whatever the
+    machine's load.  (A live worker with a 1 ms deadline stops itself and answers
+    ``complete: false`` in a few ms; a loaded event loop can wake to that answer together
+    with the expired timer, and ``wait_for`` then returns it instead of timing out.)
+    """
     import dataclasses
 
     from graspose.app.errors import SolverTimeoutError
@@ -114,6 +134,7 @@ async def test_a_worker_past_its_deadline_is_replaced() -> None:
         (old_pid,) = pool.worker_pids()
         hand, objects, reading, options = _slow_request()
         quick = dataclasses.replace(options, deadline_ms=1.0)
+        _stop(old_pid)  # stuck: SIGKILL (the pool's replacement) still ends it
         with pytest.raises(SolverTimeoutError):
             await pool.solve(hand, objects, reading, quick)
         assert pool.restarts == 1
