@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Create .venv (Python 3.11+) and install graspose with its development tools.
+# Create .venv (Python 3.11+) and install graspose with its development tools and the
+# physics extra (MuJoCo, for the simultaneous-closing grasp simulator and its tests).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON="${PYTHON:-python3}"
@@ -7,7 +8,7 @@ if [ ! -x .venv/bin/python ]; then
   "$PYTHON" -m venv .venv
 fi
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -e '.[dev]'
+.venv/bin/python -m pip install -q -e '.[dev,physics]'
 if [ -f clients/python/pyproject.toml ]; then
   .venv/bin/python -m pip install -q -e clients/python
 fi

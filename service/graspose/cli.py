@@ -145,6 +145,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     obj = object_from_dict(_load_json_file(args.object, "--object"), "object")
     x, y, theta = (check_finite(v, "--pose") for v in args.pose)
     pose = Pose(x, y, theta)
+    if args.engine == "mujoco":
+        return _simulate_mujoco(args, hand, obj, pose)
+    for name in ("friction", "torque"):
+        if getattr(args, name) is not None:
+            raise InvalidInputError(f"--{name}", "applies to --engine mujoco only")
     try:
         grasp = simulate_grasp(hand, obj, pose)
     except GraspSimulationError as exc:
@@ -186,6 +191,36 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             )
             + "\n"
         )
+    print(json.dumps(body, indent=args.indent or None))
+    return 0
+
+
+def _simulate_mujoco(args: argparse.Namespace, hand: Any, obj: Any, pose: Pose) -> int:
+    """``simulate --engine mujoco``: close every joint at once in the physics engine."""
+    from graspose.physics.mujoco_grasp import simulate_physics_grasp
+
+    friction = 0.5 if args.friction is None else check_finite(args.friction, "--friction")
+    torque = [0.2] if args.torque is None else [check_finite(t, "--torque") for t in args.torque]
+    try:
+        grasp = simulate_physics_grasp(
+            hand,
+            obj,
+            pose,
+            friction=friction,
+            torque=torque,
+            joint_noise=args.noise,
+            seed=args.seed,
+        )
+    except GraspSimulationError as exc:
+        print(
+            json.dumps({"error": {"status": 422, "title": "Cannot simulate", "detail": str(exc)}})
+        )
+        return 1
+    body = dict(grasp.request)
+    if args.contact_sensing:
+        body["link_contacts"], body["palm_contact"] = grasp.contact_flags()
+    if args.truth:
+        Path(args.truth).write_text(json.dumps(grasp.truth_dict(), indent=2) + "\n")
     print(json.dumps(body, indent=args.indent or None))
     return 0
 
@@ -273,6 +308,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--contact-sensing", action="store_true", help="add link/palm contact flags")
     p.add_argument("--truth", help="also write the true pose and contacts to this file")
     p.add_argument("--indent", type=int, default=2)
+    p.add_argument(
+        "--engine",
+        choices=("kinematic", "mujoco"),
+        default="kinematic",
+        help="kinematic: move-until-contact, the part stays put (closing sequential); "
+        "mujoco: every joint at once under a torque limit, the part slides (closing "
+        "simultaneous; needs graspose[physics]). --pose is then the start pose",
+    )
+    p.add_argument("--friction", type=float, help="mujoco: hand-part friction (default 0.5)")
+    p.add_argument(
+        "--torque",
+        type=float,
+        nargs="+",
+        metavar="NM",
+        help="mujoco: torque limit (N m), one for every joint or one per joint, fingers in "
+        "order (default 0.2)",
+    )
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("render", help="SVG (and PNG) of a request's hand and its candidates")
