@@ -11,6 +11,9 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
+from graspose.core.covariance import uncertainty_of
 from graspose.core.errors import InvalidInputError
 from graspose.core.model import (
     Candidate,
@@ -24,6 +27,7 @@ from graspose.core.model import (
     check_resource_id,
     hand_from_dict,
     object_from_dict,
+    options_for_hand,
     options_from_dict,
     reading_from_dict,
 )
@@ -96,7 +100,7 @@ def parse_pose_request(
     if dup is not None:
         raise InvalidInputError("objects", "object ids must be unique", dup)
 
-    options = options_from_dict(data.get("options"))
+    options = options_for_hand(options_from_dict(data.get("options")), hand)
     reading = reading_from_dict(data, hand, options.joint_noise)
     return PoseRequest(
         hand=hand,
@@ -140,12 +144,19 @@ def contact_from_dict(data: Mapping[str, Any]) -> Contact:
 
 
 def candidate_to_dict(c: Candidate) -> dict[str, Any]:
-    return {
+    out: dict[str, Any] = {
         "object_id": c.object_id,
         "pose": pose_to_dict(c.pose),
         "score": c.score,
         "contacts": [x.to_dict() for x in c.contacts],
+        "covariance": None,
+        "uncertainty": None,
     }
+    if c.covariance is not None:
+        out["covariance"] = [list(row) for row in c.covariance]
+        u = uncertainty_of(np.array(c.covariance, dtype=float))
+        out["uncertainty"] = {"semi_axes_mm": list(u.semi_axes_mm), "theta_deg": u.theta_deg}
+    return out
 
 
 def result_to_dict(result: SolveResult) -> dict[str, Any]:

@@ -434,7 +434,7 @@ def interpolate_answer(
     by_id = {o.id: o for o in objects}
     q = np.array([a for row in reading.joint_angles for a in row], dtype=float)
     tol = tolerances_for(hand, options.joint_noise)
-    ctx = make_context(hand, reading, tol)
+    ctx = make_context(hand, reading, tol, closing=options.closing_for(hand))
     geo = hand_geometry(hand, reading.joint_angles)
     stats = SolveStats()
     candidates: list[Candidate] = []

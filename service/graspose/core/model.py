@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -31,14 +31,23 @@ MAX_FINGERS = 8
 MAX_LINKS_PER_FINGER = 8
 #: A joint angle may lie outside its limits by this many declared sigmas.
 LIMIT_SIGMAS = 4.0
-#: Slack for float error when checking angles against limits (rad).
-LIMIT_SLACK = 1e-9
+#: The joint-noise floor (rad, one sigma).  Every tolerance is derived from
+#: ``max(joint_noise, JOINT_NOISE_FLOOR)``, so ``joint_noise: 0`` still accepts
+#: data that another program computed to 1e-9 rad (an independent simulator that
+#: bisects, a controller that converts units), while staying far below any joint
+#: encoder's resolution (a 24-bit encoder resolves 3.7e-7 rad).
+JOINT_NOISE_FLOOR = 1e-8
 #: Longest finger name, and the form of a resource id (object ids; the REST schema's rule too).
 MAX_NAME_LENGTH = 64
 RESOURCE_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._:-]{0,127}")
 #: Smallest length of a body (link length and width, palm face and width), in metres: below a
 #: micrometre a body is no physical part, and the solver's tolerances cannot resolve it.
 MIN_DIMENSION = 1e-6
+
+
+def effective_noise(joint_noise: float) -> float:
+    """The joint noise (rad) that tolerances are derived from: the declared one, floored."""
+    return max(joint_noise, JOINT_NOISE_FLOOR)
 
 
 @dataclass(frozen=True)
@@ -82,12 +91,21 @@ class Palm:
     width: float
 
 
+ClosingStrategy = Literal["sequential", "simultaneous"]
+#: The hand closing strategies (``docs/conventions.md``): ``sequential`` is the paper's
+#: move-until-contact, joint by joint with the part standing still; ``simultaneous``
+#: drives every joint at once under a torque limit until the hand stalls, and the part
+#: may slide, so only the final configuration is evidence.
+CLOSING_STRATEGIES: tuple[ClosingStrategy, ...] = ("sequential", "simultaneous")
+
+
 @dataclass(frozen=True)
 class Hand:
-    """A planar hand: a palm and a list of fingers."""
+    """A planar hand: a palm, a list of fingers and the way its controller closes them."""
 
     palm: Palm
     fingers: tuple[Finger, ...]
+    closing: ClosingStrategy = "sequential"
 
     @property
     def n_joints(self) -> int:
@@ -168,6 +186,10 @@ class SolveOptions:
         body (fingertip end caps, outer sides, outer corners); ``auto`` (the
         default) searches ``inner`` first and ``all`` only when ``inner``
         verifies no pose.
+    closing : str or None
+        ``sequential`` or ``simultaneous``: how the hand closed, which decides
+        what verification may assume.  None takes the hand's own
+        :attr:`Hand.closing`; :func:`options_for_hand` makes it concrete.
     """
 
     joint_noise: float = 0.0
@@ -176,6 +198,11 @@ class SolveOptions:
     deadline_ms: float = 1000.0
     max_nodes: int = 2_000_000
     faces: FaceSet = "auto"
+    closing: ClosingStrategy | None = None
+
+    def closing_for(self, hand: Hand) -> ClosingStrategy:
+        """The closing strategy in force for ``hand``: this option's, else the hand's."""
+        return self.closing if self.closing is not None else hand.closing
 
     def fingerprint_fields(self) -> dict[str, Any]:
         """The options that change the solver's answer (deadline excluded)."""
@@ -184,7 +211,16 @@ class SolveOptions:
             "max_candidates": self.max_candidates,
             "max_nodes": self.max_nodes,
             "faces": self.faces,
+            "closing": self.closing,
         }
+
+
+def options_for_hand(options: SolveOptions, hand: Hand) -> SolveOptions:
+    """``options`` with its closing strategy made concrete for ``hand`` (so that memory
+    keys, which hold the options, differ whenever the strategy in force differs)."""
+    if options.closing is not None:
+        return options
+    return replace(options, closing=hand.closing)
 
 
 @dataclass(frozen=True)
@@ -225,6 +261,9 @@ class Candidate:
     #: The three contacts whose hypotheses generated this pose, as wire descriptors that do
     #: not depend on the solver's internal tables, so a memory hit can re-solve it exactly.
     triple: tuple[Contact, Contact, Contact] | None = None
+    #: Covariance (3 x 3, row-major) of (x, y, theta) at the declared joint noise, in
+    #: m^2, m rad and rad^2; None when the contacts do not fix the pose.
+    covariance: tuple[tuple[float, float, float], ...] | None = None
 
 
 @dataclass
@@ -395,6 +434,14 @@ def finger_from_dict(data: Mapping[str, Any], field_name: str) -> Finger:
     )
 
 
+def check_closing(value: Any, field_name: str) -> ClosingStrategy:
+    """A closing strategy: ``sequential`` or ``simultaneous``."""
+    for strategy in CLOSING_STRATEGIES:
+        if value == strategy:
+            return strategy
+    raise InvalidInputError(field_name, "must be sequential or simultaneous", value)
+
+
 def hand_from_dict(data: Mapping[str, Any], field_name: str = "hand") -> Hand:
     """Build and validate a :class:`Hand` from its wire dictionary."""
     palm = palm_from_dict(_get(data, "palm", field_name), f"{field_name}.palm")
@@ -404,7 +451,11 @@ def hand_from_dict(data: Mapping[str, Any], field_name: str = "hand") -> Hand:
     fingers = tuple(
         finger_from_dict(f, f"{field_name}.fingers[{i}]") for i, f in enumerate(fingers_raw)
     )
-    return Hand(palm=palm, fingers=fingers)
+    raw_closing = data.get("closing")
+    closing = (
+        "sequential" if raw_closing is None else check_closing(raw_closing, f"{field_name}.closing")
+    )
+    return Hand(palm=palm, fingers=fingers, closing=closing)
 
 
 def hand_to_dict(hand: Hand) -> dict[str, Any]:
@@ -425,6 +476,7 @@ def hand_to_dict(hand: Hand) -> dict[str, Any]:
             }
             for f in hand.fingers
         ],
+        "closing": hand.closing,
     }
 
 
@@ -540,7 +592,7 @@ def reading_from_dict(
         raise InvalidInputError(
             "joint_angles", f"needs one list per finger ({len(hand.fingers)})", len(angles_raw)
         )
-    margin = LIMIT_SIGMAS * joint_noise + LIMIT_SLACK
+    margin = LIMIT_SIGMAS * effective_noise(joint_noise)
     angles: list[tuple[float, ...]] = []
     for f, (finger, row) in enumerate(zip(hand.fingers, angles_raw, strict=True)):
         items = _check_list(row, f"joint_angles[{f}]")
@@ -595,7 +647,15 @@ def options_from_dict(data: Mapping[str, Any] | None) -> SolveOptions:
         return SolveOptions()
     if not isinstance(data, Mapping):
         raise InvalidInputError("options", "must be an object", data)
-    known = {"joint_noise", "mode", "max_candidates", "deadline_ms", "max_nodes", "faces"}
+    known = {
+        "joint_noise",
+        "mode",
+        "max_candidates",
+        "deadline_ms",
+        "max_nodes",
+        "faces",
+        "closing",
+    }
     unknown = sorted(set(data) - known)
     if unknown:
         raise InvalidInputError(f"options.{unknown[0]}", "is not a known option")
@@ -624,6 +684,8 @@ def options_from_dict(data: Mapping[str, Any] | None) -> SolveOptions:
     deadline = check_finite(data.get("deadline_ms", d.deadline_ms), "options.deadline_ms")
     if not 1.0 <= deadline <= 60_000.0:
         raise InvalidInputError("options.deadline_ms", "must lie in [1, 60000] ms", deadline)
+    raw_closing = data.get("closing")
+    closing = None if raw_closing is None else check_closing(raw_closing, "options.closing")
     return SolveOptions(
         joint_noise=noise,
         mode=mode,
@@ -631,4 +693,5 @@ def options_from_dict(data: Mapping[str, Any] | None) -> SolveOptions:
         deadline_ms=deadline,
         max_nodes=max_n,
         faces=faces,
+        closing=closing,
     )

@@ -805,7 +805,7 @@ def precomputed_answer(
             candidates.extend(solved.candidates)
         if loose:
             if ctx is None:
-                ctx = make_context(hand, reading, tol)
+                ctx = make_context(hand, reading, tol, closing=options.closing_for(hand))
             geo = hand_geometry(hand, reading.joint_angles)
             for e in loose:
                 obj = known[e.object_id]

@@ -18,6 +18,7 @@ from typing import cast
 import numpy as np
 from numpy.typing import NDArray
 
+from graspose.core.covariance import contact_jacobians, pose_covariance
 from graspose.core.errors import InvalidInputError
 from graspose.core.geometry import (
     SCALAR_TRIG,
@@ -58,6 +59,7 @@ from graspose.core.kinematics import (
 )
 from graspose.core.model import (
     Candidate,
+    ClosingStrategy,
     Contact,
     FaceSet,
     GraspReading,
@@ -132,6 +134,8 @@ class RequestState:
     ----------
     hand, reading : Hand, GraspReading
     joint_noise : float
+    closing : str
+        The closing strategy verification assumes.
     tol : Tolerances
     geo : HandGeometry
         The hand at the reading's joint angles.
@@ -141,6 +145,7 @@ class RequestState:
     hand: Hand
     reading: GraspReading
     joint_noise: float
+    closing: ClosingStrategy
     tol: Tolerances
     geo: HandGeometry
     ctx: VerifyContext
@@ -177,12 +182,14 @@ class RequestState:
 
 
 #: Recent request states by the identity of their (hand, reading) objects.
-_STATES: dict[tuple[int, int, float], RequestState] = {}
+_STATES: dict[tuple[int, int, float, str], RequestState] = {}
 _STATES_MAX = 8
 _STATES_LOCK = threading.Lock()
 
 
-def request_state(hand: Hand, reading: GraspReading, joint_noise: float) -> RequestState:
+def request_state(
+    hand: Hand, reading: GraspReading, joint_noise: float, closing: ClosingStrategy
+) -> RequestState:
     """The :class:`RequestState` of a request, memoised per (hand, reading) object.
 
     Hands and readings are frozen and built of tuples, so everything derived
@@ -191,7 +198,7 @@ def request_state(hand: Hand, reading: GraspReading, joint_noise: float) -> Requ
     memory lookup re-solves the entries of several bucket scales for one
     request, and a miss solves it: all share the state.
     """
-    key = (id(hand), id(reading), joint_noise)
+    key = (id(hand), id(reading), joint_noise, closing)
     hit = _STATES.get(key)
     if hit is not None and hit.hand is hand and hit.reading is reading:
         return hit
@@ -201,9 +208,10 @@ def request_state(hand: Hand, reading: GraspReading, joint_noise: float) -> Requ
         hand=hand,
         reading=reading,
         joint_noise=joint_noise,
+        closing=closing,
         tol=tol,
         geo=geo,
-        ctx=make_context(hand, reading, tol, geo),
+        ctx=make_context(hand, reading, tol, geo, closing),
     )
     if frozen_hand(hand) and _immutable(reading):
         with _STATES_LOCK:
@@ -331,7 +339,7 @@ def _search(
     deadline: float,
 ) -> SolveResult:
     """One interpretation-tree search over the given hand faces."""
-    state = request_state(hand, reading, options.joint_noise)
+    state = request_state(hand, reading, options.joint_noise, options.closing_for(hand))
     tol, geo, ctx = state.tol, state.geo, state.ctx
     anchors = anchor_bodies(hand, geo, reading)
     stats = SolveStats()
@@ -743,7 +751,7 @@ def _verify_and_rank(
         poses, triples, polygons = poses[ok], triples[ok], polygons[ok]
     n_v = search.vertices.shape[0]
     noisy = tol.distance > 1e-6 * scale
-    found: list[tuple[FloatArray, float, tuple[Contact, ...], IntArray]] = []
+    found: list[tuple[FloatArray, float, tuple[Contact, ...], IntArray, IntArray, FloatArray]] = []
     eps = max(0.5 * tol.distance, 1e-6 * scale)
     mids = search.shape.mids if search.shape is not None else None
     for group in _group_equivalent(search.vertices, poses, eps, mids):
@@ -767,18 +775,31 @@ def _verify_and_rank(
             edges = (placed.nxt[k], placed.normals[k], placed.normal_dot_start[rows])
             if factor is not None:
                 features = (placed.features[rows], factor)
+        fitted = triples[best_i]  # the hypotheses the pose was computed from
         if noisy:
             refined = _robust_refine(search.hyps, support, pose, tol)
             if refined is not None:
-                moved = world_from_object(search.vertices, refined)
+                moved = world_from_object(search.vertices, refined[0])
                 if verify_polygons(ctx, moved[None])[0]:
-                    pose, polygon, edges, features = refined, moved, None, None
+                    pose, polygon, edges, features = refined[0], moved, None, None
+                    fitted = refined[1]
         contacts, score = _describe_polygon(geo, polygon, tol, edges, features, corner_lists)
-        found.append((pose, score, contacts, triples[best_i]))
+        # Under noise the group's other interpretations of the same touch are as likely to
+        # be the one the truth follows: their spread around the pose joins its covariance.
+        # (Without noise they differ by float error only.)
+        spread = poses[group] - pose if noisy else np.zeros((0, 3))
+        spread[:, 2] = (spread[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        found.append((pose, score, contacts, triples[best_i], fitted, spread))
     found.sort(key=lambda f: -f[1])
     describe = search.few.contact if search.few is not None else search.hyps.contact
     out = []
-    for pose, score, contacts, triple in found:
+    for pose, score, contacts, triple, fitted, spread in found:
+        # the covariance of the estimate: the contacts it was fitted to carry the noise
+        used = [describe(int(h), geo) for h in fitted.tolist()]
+        jac = contact_jacobians(ctx.hand, geo, search.vertices, pose, used)
+        cov = pose_covariance(jac, tol.sigma, scale)
+        if cov is not None:
+            cov = cov + spread.T @ spread
         out.append(
             Candidate(
                 object_id=search.obj.id,
@@ -790,9 +811,15 @@ def _verify_and_rank(
                     describe(int(triple[1]), geo),
                     describe(int(triple[2]), geo),
                 ),
+                covariance=None if cov is None else _rows3(cov),
             )
         )
     return out
+
+
+def _rows3(cov: FloatArray) -> tuple[tuple[float, float, float], ...]:
+    """A 3 x 3 covariance as a tuple of row tuples (the wire's list of three lists)."""
+    return tuple((float(r[0]), float(r[1]), float(r[2])) for r in cov.tolist())
 
 
 def describe_pose(
@@ -832,7 +859,7 @@ def _describe_polygon(
 
 def _robust_refine(
     hyps: Hypotheses, support: IntArray, pose: FloatArray, tol: Tolerances
-) -> FloatArray | None:
+) -> tuple[FloatArray, IntArray] | None:
     """Least squares over the group's support contacts that hold at ``pose``.
 
     The support is the union of the hypotheses of the triples that generated
@@ -840,12 +867,13 @@ def _robust_refine(
     placement; every hypothesis that merely passes near the pose would pull
     the fit toward spurious contacts (measured: recall at sigma = 0.003 fell
     from 99.5 % to 94 % on well-conditioned grasps).  None when three or fewer
-    contacts hold (three fix the pose exactly: nothing to refine).
+    contacts hold (three fix the pose exactly: nothing to refine); else the refined
+    pose and the hypotheses it was fitted to.
     """
     used = support[np.abs(hypothesis_residuals(hyps, pose)[0][support]) <= tol.distance]
     if used.size <= 3:
         return None
-    return refine_pose(hyps, used, pose)
+    return refine_pose(hyps, used, pose), used
 
 
 def _rms(hyps: Hypotheses, members: IntArray, pose: FloatArray, tol: Tolerances) -> float:
@@ -1014,7 +1042,7 @@ def resolve(
     naming an unknown object or an impossible contact are skipped.
     """
     t0 = time.perf_counter()
-    state = request_state(hand, reading, options.joint_noise)
+    state = request_state(hand, reading, options.joint_noise, options.closing_for(hand))
     tol, geo, ctx = state.tol, state.geo, state.ctx
     by_id = {o.id: o for o in objects}
     stats = SolveStats()

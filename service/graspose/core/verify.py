@@ -3,13 +3,16 @@
 A pose survives when
 
 1. the object overlaps no hand body deeper than the tolerance;
-2. every joint's sweep from its lower limit to its measured angle (proximal
-   joints at their measured angles, distal joints at their lower limits — the
-   state of the hand when that joint moved) meets no object before the
-   measured angle ("no early block");
-3. a joint flagged ``true`` is blocked at its measured angle: in that state,
-   some near contact of the links it carries moves into the object as the
-   joint turns further; a joint flagged ``false`` sits at its upper limit;
+2. (``sequential`` closing only) every joint's sweep from its lower limit to
+   its measured angle (proximal joints at their measured angles, distal joints
+   at their lower limits — the state of the hand when that joint moved) meets
+   no object before the measured angle ("no early block");
+3. a joint flagged ``true`` is blocked: some near contact of the links it
+   carries moves into the object as the joint turns further.  For
+   ``sequential`` closing this is tested in the hand's state when the joint
+   stopped (distal joints still at their lower limits); for ``simultaneous``
+   closing, where the part may slide on an unknown path, in the final
+   configuration.  A joint flagged ``false`` sits at its upper limit;
    ``null`` accepts either;
 4. given link / palm contact flags agree with the contacts at the pose.
 """
@@ -45,7 +48,7 @@ from graspose.core.kinematics import (
     norm2,
     padded_angles,
 )
-from graspose.core.model import GraspReading, Hand
+from graspose.core.model import ClosingStrategy, GraspReading, Hand, effective_noise
 from graspose.core.overlap import BodySet, body_set_of, inset_bodies, overlap_any
 from graspose.core.sweep import SweepRows, sweep_rows, touches_before
 
@@ -69,19 +72,24 @@ class Tolerances:
         Joint-angle tolerance (rad), e.g. for "at the upper limit".
     direction : float
         Slack on the sign of a contact's approach velocity (cosine units).
+    sigma : float
+        The joint noise they derive from (rad): the declared one, floored.
     """
 
     distance: float
     angle: float
     direction: float
+    sigma: float
 
 
 def tolerances_for(hand: Hand, joint_noise: float) -> Tolerances:
     """Tolerances at declared joint noise ``joint_noise`` (rad, one sigma).
 
-    The distance tolerance is 3 sigma of the displacement of the farthest
-    fingertip, ``sigma * sqrt(sum_i r_i^2)`` with ``r_i`` the lever from joint
-    ``i`` to the tip, plus a float floor relative to the hand's size.
+    ``sigma`` is the declared noise floored at
+    :data:`~graspose.core.model.JOINT_NOISE_FLOOR`.  The distance tolerance is
+    3 sigma of the displacement of the farthest fingertip,
+    ``sigma * sqrt(sum_i r_i^2)`` with ``r_i`` the lever from joint ``i`` to the
+    tip; the angle tolerance is 4 sigma.
     """
     memo = hand_arrays(hand).memo
     key = ("tolerances", joint_noise)
@@ -93,11 +101,12 @@ def tolerances_for(hand: Hand, joint_noise: float) -> Tolerances:
         lengths = np.array([lk.length for lk in f.links])
         r = np.cumsum(lengths[::-1])[::-1]  # distance bound from joint i to the tip
         lever = max(lever, float(np.sqrt(np.sum(r * r))))
-    floor = 1e-9 * hand_arrays(hand).scale
+    sigma = effective_noise(joint_noise)
     tol = Tolerances(
-        distance=floor + 3.0 * joint_noise * lever,
-        angle=1e-9 + 4.0 * joint_noise,
-        direction=1e-6 + 3.0 * joint_noise,
+        distance=3.0 * sigma * lever,
+        angle=4.0 * sigma,
+        direction=1e-6 + 3.0 * sigma,
+        sigma=sigma,
     )
     memo[key] = tol
     return tol
@@ -164,16 +173,21 @@ def _joint_rows(
     tol: Tolerances,
     arrays: HandArrays | None = None,
     extra: FloatArray | None = None,
+    closing: ClosingStrategy = "sequential",
 ) -> tuple[JointTable, _JointBodies, tuple[FloatArray, BoolArray] | None]:
     """The :class:`JointTable`, the unpadded bodies of each joint, and ``extra``
-    bodies (E, 4, 2) inset by the tolerance (with their "alive" flags), if given."""
+    bodies (E, 4, 2) inset by the tolerance (with their "alive" flags), if given.
+
+    ``closing`` decides the joints' states: ``sequential`` as each joint moved
+    and stopped; ``simultaneous`` has no sweeps, and every joint stopped in the
+    final configuration."""
     ha = arrays if arrays is not None else hand_arrays(hand)
     k_max = ha.k_max
     q = padded_angles(ha, reading.joint_angles)  # (F, K)
     lo = ha.lower
     # row j: joints before j measured, joint j and beyond at their lower limits
-    # (start); joint j measured too (stopped)
-    rows = np.where(_measured_mask(k_max), q[:, None, :], lo[:, None, :])  # (F, 2K, K)
+    # (start); joint j measured too (stopped) -- or, closing simultaneously, every joint
+    rows = np.where(_measured_mask(k_max, closing), q[:, None, :], lo[:, None, :])  # (F, 2K, K)
     corners = link_corners_rows(ha, rows)  # (F, 2K, K, 4, 2)
     c_start = corners[:, :k_max].reshape(-1, 4, 2)  # row (f, j, body i) at (f * K + j) * K + i
     c_stop = corners[:, k_max:].reshape(-1, 4, 2)
@@ -218,7 +232,7 @@ def _joint_rows(
             senses.append(flex)
             travel = travel_all[f][j]
             travels.append(travel)
-            sweeps.append(travel > angle and bool(live))
+            sweeps.append(travel > angle and bool(live) and closing == "sequential")
             flag = flags[j]
             upper = at_upper[f][j]
             needs.append(flag is True or (flag is None and not upper))
@@ -237,15 +251,11 @@ def _joint_rows(
     return table, _JointBodies(source, c_stop, start_sel, stop_sel), extra_inset
 
 
-_MEASURED: dict[int, BoolArray] = {}
-
-
-def _measured_mask(k: int) -> BoolArray:
+def _measured_mask(k: int, closing: ClosingStrategy) -> BoolArray:
     """Which joints (columns, K) are at their measured angle in the start rows (K) and the
     stopped rows (K) of a finger, shape (2K, K)."""
-    if k not in _MEASURED:
-        _MEASURED[k] = np.concatenate([np.tri(k, k, -1, dtype=bool), np.tri(k, k, 0, dtype=bool)])
-    return _MEASURED[k]
+    stopped = np.tri(k, k, 0, dtype=bool) if closing == "sequential" else np.ones((k, k), bool)
+    return np.concatenate([np.tri(k, k, -1, dtype=bool), stopped])
 
 
 def blocked_batch(
@@ -523,19 +533,29 @@ class VerifyContext:
     tol: Tolerances
     final_corners: FloatArray
     joints: JointTable
+    closing: ClosingStrategy
     overlap: BodySet | None = None
     sweeps: SweepRows | None = None
     blocks: BlockRows | None = None
 
 
 def make_context(
-    hand: Hand, reading: GraspReading, tol: Tolerances, geo: HandGeometry | None = None
+    hand: Hand,
+    reading: GraspReading,
+    tol: Tolerances,
+    geo: HandGeometry | None = None,
+    closing: ClosingStrategy | None = None,
 ) -> VerifyContext:
-    """The verification context of one request (``geo``: the hand at the reading, if known)."""
+    """The verification context of one request.
+
+    ``geo``: the hand at the reading, if known; ``closing``: the strategy the
+    hand closed with (default: the hand's own).
+    """
     arrays = hand_arrays(hand)
     if geo is None:
         geo = hand_geometry(hand, reading.joint_angles, arrays)
-    jt, bodies, final = _joint_rows(hand, reading, tol, arrays, extra=geo.corners)
+    strategy = closing if closing is not None else hand.closing
+    jt, bodies, final = _joint_rows(hand, reading, tol, arrays, geo.corners, strategy)
     assert final is not None
     sw = [j for j, on in enumerate(jt.sweep.tolist()) if on]
     nb = [j for j, on in enumerate(jt.need_block.tolist()) if on]
@@ -567,6 +587,7 @@ def make_context(
         tol=tol,
         final_corners=geo.corners,
         joints=jt,
+        closing=strategy,
         overlap=body_set_of(final_bodies, normals[n_s + n_b :]),
         sweeps=sweeps,
         blocks=blocks,
@@ -585,7 +606,7 @@ def verify_polygons(ctx: VerifyContext, polygons: FloatArray) -> BoolArray:
     if polygons.shape[0] == 0 or ctx.joints.impossible:
         return np.zeros(polygons.shape[0], dtype=bool)
     if ctx.overlap is None:  # a context built by hand: prepare it
-        ctx = make_context(ctx.hand, ctx.reading, ctx.tol)
+        ctx = make_context(ctx.hand, ctx.reading, ctx.tol, closing=ctx.closing)
     assert ctx.overlap is not None
     ok = np.ones(polygons.shape[0], dtype=bool)
     for lo in range(0, polygons.shape[0], _CHUNK):
