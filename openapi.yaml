@@ -1003,6 +1003,26 @@
             "$ref": "#/components/schemas/ContactSchema"
           "type": "array"
           "title": "Contacts"
+        "covariance":
+          "anyOf":
+            - "items":
+                "items":
+                  "type": "number"
+                "type": "array"
+                "maxItems": 3
+                "minItems": 3
+                "description": "[x, y, z]"
+              "type": "array"
+              "maxItems": 3
+              "minItems": 3
+              "description": "3x3, row-major"
+            - "type": "null"
+          "title": "Covariance"
+          "description": "Covariance of (x, y, theta) at the declared joint noise (m^2, m rad, rad^2), row-major; null when the contacts do not fix the pose"
+        "uncertainty":
+          "anyOf":
+            - "$ref": "#/components/schemas/UncertaintySchema"
+            - "type": "null"
       "type": "object"
       "required":
         - "object_id"
@@ -1149,6 +1169,14 @@
           "maxItems": 8
           "minItems": 1
           "title": "Fingers"
+        "closing":
+          "type": "string"
+          "enum":
+            - "sequential"
+            - "simultaneous"
+          "title": "Closing"
+          "description": "How the hand's controller closes it: sequential (joint by joint, move-until-contact, the part stands still) or simultaneous (every joint at once under a torque limit; the part may slide)"
+          "default": "sequential"
       "additionalProperties": false
       "type": "object"
       "required":
@@ -1331,6 +1359,15 @@
             - "inner"
           "title": "Faces"
           "default": "auto"
+        "closing":
+          "anyOf":
+            - "type": "string"
+              "enum":
+                - "sequential"
+                - "simultaneous"
+            - "type": "null"
+          "title": "Closing"
+          "description": "Overrides the hand's closing strategy for this request"
       "additionalProperties": false
       "type": "object"
       "title": "OptionsSchema"
@@ -1592,6 +1629,14 @@
           "maxItems": 8
           "minItems": 1
           "title": "Fingers"
+        "closing":
+          "type": "string"
+          "enum":
+            - "sequential"
+            - "simultaneous"
+          "title": "Closing"
+          "description": "How the hand's controller closes it: sequential (joint by joint, move-until-contact, the part stands still) or simultaneous (every joint at once under a torque limit; the part may slide)"
+          "default": "sequential"
         "id":
           "type": "string"
           "title": "Id"
@@ -1765,6 +1810,26 @@
         - "solve_ms"
       "title": "StatsSchema"
       "description": "The paper's interpretation-tree statistics (its tables 3.1-3.8)."
+    "UncertaintySchema":
+      "properties":
+        "semi_axes_mm":
+          "items":
+            "type": "number"
+          "type": "array"
+          "maxItems": 2
+          "minItems": 2
+          "title": "Semi Axes Mm"
+          "description": "Translation ellipse semi-axes, major first (mm)"
+        "theta_deg":
+          "type": "number"
+          "title": "Theta Deg"
+          "description": "Standard deviation of theta (degrees)"
+      "type": "object"
+      "required":
+        - "semi_axes_mm"
+        - "theta_deg"
+      "title": "UncertaintySchema"
+      "description": "The covariance's 1-sigma sizes."
     "ValidationItemSchema":
       "properties":
         "field":

@@ -19,7 +19,15 @@ _FLAG_OUT: dict[bool | None, ppb.Flag] = {
     False: ppb.FLAG_FALSE,
     None: ppb.FLAG_UNKNOWN,
 }
-_OPTIONS = ("joint_noise", "mode", "max_candidates", "deadline_ms", "max_nodes", "faces")
+_OPTIONS = (
+    "joint_noise",
+    "mode",
+    "max_candidates",
+    "deadline_ms",
+    "max_nodes",
+    "faces",
+    "closing",
+)
 _CONTACT = ("vertex", "finger", "link", "face", "end", "edge")
 _STATS = (
     "expanded_nodes",
@@ -43,7 +51,7 @@ def _point(p: Sequence[float]) -> ppb.Point:
 
 def hand_message(hand: Mapping[str, Any]) -> ppb.Hand:
     palm = hand["palm"]
-    return ppb.Hand(
+    msg = ppb.Hand(
         palm=ppb.Palm(start=_point(palm["start"]), end=_point(palm["end"]), width=palm["width"]),
         fingers=[
             ppb.Finger(
@@ -57,6 +65,9 @@ def hand_message(hand: Mapping[str, Any]) -> ppb.Hand:
             for f in hand["fingers"]
         ],
     )
+    if hand.get("closing") is not None:
+        msg.closing = hand["closing"]
+    return msg
 
 
 def pose_request_message(body: Mapping[str, Any]) -> ppb.PoseRequest:
@@ -87,24 +98,31 @@ def pose_request_message(body: Mapping[str, Any]) -> ppb.PoseRequest:
     return msg
 
 
+def candidate_dict(c: ppb.Candidate) -> JSON:
+    """A ``Candidate`` in the shape of the REST answer (an empty covariance is null)."""
+    cov = list(c.covariance)
+    return {
+        "object_id": c.object_id,
+        "pose": {"x": c.pose.x, "y": c.pose.y, "theta": c.pose.theta},
+        "score": c.score,
+        "contacts": [
+            {"kind": k.kind, **{n: getattr(k, n) for n in _CONTACT if k.HasField(n)}}
+            for k in c.contacts
+        ],
+        "covariance": [cov[0:3], cov[3:6], cov[6:9]] if len(cov) == 9 else None,
+        "uncertainty": {
+            "semi_axes_mm": list(c.uncertainty.semi_axes_mm),
+            "theta_deg": c.uncertainty.theta_deg,
+        }
+        if len(cov) == 9
+        else None,
+    }
+
+
 def pose_response_dict(msg: ppb.PoseResponse) -> JSON:
     """A ``PoseResponse`` in the shape of the REST answer."""
     out: JSON = {
-        "candidates": [
-            {
-                "object_id": c.object_id,
-                "pose": {"x": c.pose.x, "y": c.pose.y, "theta": c.pose.theta},
-                "score": c.score,
-                "contacts": [
-                    {
-                        "kind": k.kind,
-                        **{n: getattr(k, n) for n in _CONTACT if k.HasField(n)},
-                    }
-                    for k in c.contacts
-                ],
-            }
-            for c in msg.candidates
-        ],
+        "candidates": [candidate_dict(c) for c in msg.candidates],
         "ambiguous": msg.ambiguous,
         "source": msg.source,
         "complete": msg.complete,

@@ -22,7 +22,15 @@ _FLAG_IN: dict[int, bool | None] = {
     ppb.FLAG_TRUE: True,
     ppb.FLAG_FALSE: False,
 }
-_OPTION_FIELDS = ("joint_noise", "mode", "max_candidates", "deadline_ms", "max_nodes", "faces")
+_OPTION_FIELDS = (
+    "joint_noise",
+    "mode",
+    "max_candidates",
+    "deadline_ms",
+    "max_nodes",
+    "faces",
+    "closing",
+)
 _CONTACT_FIELDS = ("vertex", "finger", "link", "face", "end", "edge")
 _STATS_FIELDS = (
     "expanded_nodes",
@@ -71,6 +79,8 @@ def hand_to_dict(hand: ppb.Hand) -> dict[str, Any]:
         }
         for f in hand.fingers
     ]
+    if hand.HasField("closing"):
+        out["closing"] = hand.closing
     return out
 
 
@@ -119,19 +129,27 @@ def contact_from_dict(data: Mapping[str, Any]) -> ppb.Contact:
     return msg
 
 
+def candidate_from_dict(c: Mapping[str, Any]) -> ppb.Candidate:
+    msg = ppb.Candidate(
+        object_id=c["object_id"],
+        pose=ppb.Pose(x=c["pose"]["x"], y=c["pose"]["y"], theta=c["pose"]["theta"]),
+        score=c["score"],
+        contacts=[contact_from_dict(k) for k in c["contacts"]],
+    )
+    if c.get("covariance") is not None:
+        msg.covariance.extend(x for row in c["covariance"] for x in row)
+        u = c["uncertainty"]
+        msg.uncertainty.CopyFrom(
+            ppb.Uncertainty(semi_axes_mm=u["semi_axes_mm"], theta_deg=u["theta_deg"])
+        )
+    return msg
+
+
 def pose_response_from_dict(data: Mapping[str, Any]) -> ppb.PoseResponse:
     """The ``POST /v1/poses`` response dictionary (``result_to_dict``) as a message."""
     stats = data["stats"]
     return ppb.PoseResponse(
-        candidates=[
-            ppb.Candidate(
-                object_id=c["object_id"],
-                pose=ppb.Pose(x=c["pose"]["x"], y=c["pose"]["y"], theta=c["pose"]["theta"]),
-                score=c["score"],
-                contacts=[contact_from_dict(k) for k in c["contacts"]],
-            )
-            for c in data["candidates"]
-        ],
+        candidates=[candidate_from_dict(c) for c in data["candidates"]],
         ambiguous=data["ambiguous"],
         source=data["source"],
         complete=data["complete"],

@@ -64,11 +64,20 @@ class FingerSchema(Strict):
     )
 
 
+Closing = Literal["sequential", "simultaneous"]
+
+
 class HandSchema(Strict):
     """A planar hand: palm and fingers, in the palm frame."""
 
     palm: PalmSchema
     fingers: list[FingerSchema] = Field(min_length=1, max_length=MAX_FINGERS)
+    closing: Closing = Field(
+        default="sequential",
+        description="How the hand's controller closes it: sequential (joint by joint, "
+        "move-until-contact, the part stands still) or simultaneous (every joint at once "
+        "under a torque limit; the part may slide)",
+    )
 
 
 class ObjectSchema(Strict):
@@ -100,6 +109,9 @@ class OptionsSchema(Strict):
     deadline_ms: float = Field(default=1000.0, ge=1.0, le=60000.0)
     max_nodes: int = Field(default=2_000_000, ge=1, le=100_000_000)
     faces: Literal["auto", "all", "inner"] = "auto"
+    closing: Closing | None = Field(
+        default=None, description="Overrides the hand's closing strategy for this request"
+    )
 
 
 # ---------------------------------------------------------------------- requests
@@ -188,11 +200,26 @@ class ContactSchema(BaseModel):
     edge: int | None = None
 
 
+class UncertaintySchema(BaseModel):
+    """The covariance's 1-sigma sizes."""
+
+    semi_axes_mm: list[float] = Field(
+        min_length=2, max_length=2, description="Translation ellipse semi-axes, major first (mm)"
+    )
+    theta_deg: float = Field(description="Standard deviation of theta (degrees)")
+
+
 class CandidateSchema(BaseModel):
     object_id: str
     pose: PoseSchema
     score: float
     contacts: list[ContactSchema]
+    covariance: Matrix3 | None = Field(
+        default=None,
+        description="Covariance of (x, y, theta) at the declared joint noise (m^2, m rad, "
+        "rad^2), row-major; null when the contacts do not fix the pose",
+    )
+    uncertainty: UncertaintySchema | None = None
 
 
 class StatsSchema(BaseModel):

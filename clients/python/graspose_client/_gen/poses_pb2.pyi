@@ -69,12 +69,14 @@ class Finger(_message.Message):
     def __init__(self, name: _Optional[str] = ..., base: _Optional[_Union[Point, _Mapping]] = ..., base_angle: _Optional[float] = ..., flex: _Optional[int] = ..., links: _Optional[_Iterable[_Union[Link, _Mapping]]] = ..., joint_limits: _Optional[_Iterable[_Union[JointLimit, _Mapping]]] = ...) -> None: ...
 
 class Hand(_message.Message):
-    __slots__ = ("palm", "fingers")
+    __slots__ = ("palm", "fingers", "closing")
     PALM_FIELD_NUMBER: _ClassVar[int]
     FINGERS_FIELD_NUMBER: _ClassVar[int]
+    CLOSING_FIELD_NUMBER: _ClassVar[int]
     palm: Palm
     fingers: _containers.RepeatedCompositeFieldContainer[Finger]
-    def __init__(self, palm: _Optional[_Union[Palm, _Mapping]] = ..., fingers: _Optional[_Iterable[_Union[Finger, _Mapping]]] = ...) -> None: ...
+    closing: str
+    def __init__(self, palm: _Optional[_Union[Palm, _Mapping]] = ..., fingers: _Optional[_Iterable[_Union[Finger, _Mapping]]] = ..., closing: _Optional[str] = ...) -> None: ...
 
 class ObjectModel(_message.Message):
     __slots__ = ("id", "vertices")
@@ -97,20 +99,22 @@ class FingerFlags(_message.Message):
     def __init__(self, flags: _Optional[_Iterable[_Union[Flag, str]]] = ...) -> None: ...
 
 class Options(_message.Message):
-    __slots__ = ("joint_noise", "mode", "max_candidates", "deadline_ms", "max_nodes", "faces")
+    __slots__ = ("joint_noise", "mode", "max_candidates", "deadline_ms", "max_nodes", "faces", "closing")
     JOINT_NOISE_FIELD_NUMBER: _ClassVar[int]
     MODE_FIELD_NUMBER: _ClassVar[int]
     MAX_CANDIDATES_FIELD_NUMBER: _ClassVar[int]
     DEADLINE_MS_FIELD_NUMBER: _ClassVar[int]
     MAX_NODES_FIELD_NUMBER: _ClassVar[int]
     FACES_FIELD_NUMBER: _ClassVar[int]
+    CLOSING_FIELD_NUMBER: _ClassVar[int]
     joint_noise: float
     mode: str
     max_candidates: int
     deadline_ms: float
     max_nodes: int
     faces: str
-    def __init__(self, joint_noise: _Optional[float] = ..., mode: _Optional[str] = ..., max_candidates: _Optional[int] = ..., deadline_ms: _Optional[float] = ..., max_nodes: _Optional[int] = ..., faces: _Optional[str] = ...) -> None: ...
+    closing: str
+    def __init__(self, joint_noise: _Optional[float] = ..., mode: _Optional[str] = ..., max_candidates: _Optional[int] = ..., deadline_ms: _Optional[float] = ..., max_nodes: _Optional[int] = ..., faces: _Optional[str] = ..., closing: _Optional[str] = ...) -> None: ...
 
 class PoseRequest(_message.Message):
     __slots__ = ("hand", "hand_id", "objects", "object_ids", "joint_angles", "torque_flags", "link_contacts", "palm_contact", "options")
@@ -162,17 +166,29 @@ class Contact(_message.Message):
     edge: int
     def __init__(self, kind: _Optional[str] = ..., vertex: _Optional[int] = ..., finger: _Optional[int] = ..., link: _Optional[int] = ..., face: _Optional[str] = ..., end: _Optional[str] = ..., edge: _Optional[int] = ...) -> None: ...
 
+class Uncertainty(_message.Message):
+    __slots__ = ("semi_axes_mm", "theta_deg")
+    SEMI_AXES_MM_FIELD_NUMBER: _ClassVar[int]
+    THETA_DEG_FIELD_NUMBER: _ClassVar[int]
+    semi_axes_mm: _containers.RepeatedScalarFieldContainer[float]
+    theta_deg: float
+    def __init__(self, semi_axes_mm: _Optional[_Iterable[float]] = ..., theta_deg: _Optional[float] = ...) -> None: ...
+
 class Candidate(_message.Message):
-    __slots__ = ("object_id", "pose", "score", "contacts")
+    __slots__ = ("object_id", "pose", "score", "contacts", "covariance", "uncertainty")
     OBJECT_ID_FIELD_NUMBER: _ClassVar[int]
     POSE_FIELD_NUMBER: _ClassVar[int]
     SCORE_FIELD_NUMBER: _ClassVar[int]
     CONTACTS_FIELD_NUMBER: _ClassVar[int]
+    COVARIANCE_FIELD_NUMBER: _ClassVar[int]
+    UNCERTAINTY_FIELD_NUMBER: _ClassVar[int]
     object_id: str
     pose: Pose
     score: float
     contacts: _containers.RepeatedCompositeFieldContainer[Contact]
-    def __init__(self, object_id: _Optional[str] = ..., pose: _Optional[_Union[Pose, _Mapping]] = ..., score: _Optional[float] = ..., contacts: _Optional[_Iterable[_Union[Contact, _Mapping]]] = ...) -> None: ...
+    covariance: _containers.RepeatedScalarFieldContainer[float]
+    uncertainty: Uncertainty
+    def __init__(self, object_id: _Optional[str] = ..., pose: _Optional[_Union[Pose, _Mapping]] = ..., score: _Optional[float] = ..., contacts: _Optional[_Iterable[_Union[Contact, _Mapping]]] = ..., covariance: _Optional[_Iterable[float]] = ..., uncertainty: _Optional[_Union[Uncertainty, _Mapping]] = ...) -> None: ...
 
 class Stats(_message.Message):
     __slots__ = ("expanded_nodes", "expanded_paths", "generated_poses", "verified_poses", "full_tree_paths", "solve_ms", "hypotheses")
