@@ -153,7 +153,13 @@ def naive_baseline(
     ths = np.arange(-math.pi, math.pi, dtheta)
     slack = 0.5 * math.hypot(step, step) + radius * dtheta / 2
     base = tolerances_for(hand, 0.0)
-    tol = Tolerances(distance=slack, angle=base.angle, direction=1.0, sigma=base.sigma)
+    tol = Tolerances(
+        distance=slack,
+        angle=base.angle,
+        direction=1.0,
+        sigma=base.sigma,
+        resolution=base.resolution,
+    )
     ctx = make_context(hand, reading, tol)
     grid = np.stack(np.meshgrid(xs, ys, ths, indexing="ij"), axis=-1).reshape(-1, 3)
     accepted: list[Pose] = []

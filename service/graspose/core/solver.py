@@ -309,6 +309,11 @@ def solve(
     deadline = t0 + options.deadline_ms / 1000.0
     if options.faces != "auto":
         result = _search(hand, objects, reading, options, options.faces, deadline)
+    elif options.closing_for(hand) == "simultaneous":
+        # A hand that closes every joint at once drags the part along its fingertips: their
+        # end caps and outer corners touch it often (in 9 of 11 physics-engine grasps that
+        # the inner faces missed), and a wrong pose on the inner faces alone would hide them.
+        result = _search(hand, objects, reading, options, "all", deadline)
     else:
         result = _search(hand, objects, reading, options, "inner", deadline)
         if not result.candidates and result.complete:
@@ -787,8 +792,13 @@ def _verify_and_rank(
         # Under noise the group's other interpretations of the same touch are as likely to
         # be the one the truth follows: their spread around the pose joins its covariance.
         # (Without noise they differ by float error only.)
-        spread = poses[group] - pose if noisy else np.zeros((0, 3))
-        spread[:, 2] = (spread[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        # Members that are symmetric images of the pose (same points, other vertices) are
+        # the same placement, not an uncertainty: only those vertex for vertex near it count.
+        spread = np.zeros((0, 3))
+        if noisy and group.size > 1:
+            same = np.max(norm2(polygons[group] - polygon[None]), axis=1) <= 2.0 * eps
+            spread = poses[group[same]] - pose
+            spread[:, 2] = (spread[:, 2] + math.pi) % (2 * math.pi) - math.pi
         found.append((pose, score, contacts, triples[best_i], fitted, spread))
     found.sort(key=lambda f: -f[1])
     describe = search.few.contact if search.few is not None else search.hyps.contact

@@ -48,7 +48,13 @@ from graspose.core.kinematics import (
     norm2,
     padded_angles,
 )
-from graspose.core.model import ClosingStrategy, GraspReading, Hand, effective_noise
+from graspose.core.model import (
+    JOINT_NOISE_FLOOR,
+    ClosingStrategy,
+    GraspReading,
+    Hand,
+    effective_noise,
+)
 from graspose.core.overlap import BodySet, body_set_of, inset_bodies, overlap_any
 from graspose.core.sweep import SweepRows, sweep_rows, touches_before
 
@@ -74,12 +80,19 @@ class Tolerances:
         Slack on the sign of a contact's approach velocity (cosine units).
     sigma : float
         The joint noise they derive from (rad): the declared one, floored.
+    resolution : float
+        Below this distance (m) two features coincide, whatever the declared noise:
+        the distance tolerance at the noise floor.  A contact this close to a
+        joint's pivot cannot block the joint (turning it does not move the contact),
+        and a body corner this close to an object vertex is a corner-on-vertex
+        contact (:func:`_corner_vertex_blocks`).
     """
 
     distance: float
     angle: float
     direction: float
     sigma: float
+    resolution: float
 
 
 def tolerances_for(hand: Hand, joint_noise: float) -> Tolerances:
@@ -107,6 +120,7 @@ def tolerances_for(hand: Hand, joint_noise: float) -> Tolerances:
         angle=4.0 * sigma,
         direction=1e-6 + 3.0 * sigma,
         sigma=sigma,
+        resolution=3.0 * JOINT_NOISE_FLOOR * lever,
     )
     memo[key] = tol
     return tol
@@ -282,7 +296,7 @@ def blocked_batch(
     vel = sense[:, None, None] * np.stack([-rel[..., 1], rel[..., 0]], axis=-1)  # (J, M, 2)
     speed = np.linalg.norm(vel, axis=-1)[:, None, :, None]
     into = -np.einsum("jmk,pvk->jpmv", vel, m) >= -tol.direction * speed
-    hit1 = np.any((dist <= tol.distance) & into & (speed > 0), axis=(2, 3))
+    hit1 = np.any((dist <= tol.distance) & into & (speed > tol.resolution), axis=(2, 3))
     # (ii) object vertices near body edges, the edge moving toward the vertex: (J, P, V, E)
     ea = pts
     eb = np.roll(bodies, -1, axis=2).reshape(n_j, -1, 2)
@@ -294,7 +308,7 @@ def blocked_batch(
     vq = sense[:, None, None, None] * np.stack([-rq[..., 1], rq[..., 0]], axis=-1)
     sq = np.linalg.norm(vq, axis=-1)[..., None]
     toward = np.einsum("jpvk,jek->jpve", vq, en) >= -tol.direction * sq
-    hit2 = np.any((dist2 <= tol.distance) & toward & (sq > 0), axis=(2, 3))
+    hit2 = np.any((dist2 <= tol.distance) & toward & (sq > tol.resolution), axis=(2, 3))
     return np.asarray(hit1 | hit2)
 
 
@@ -450,7 +464,8 @@ def all_blocked(rows: BlockRows, placed: PlacedPolygons, tol: Tolerances) -> Boo
         m = placed.normals_f[pv]
         speed = rows.speed[r]
         into = -(vel[:, 0] * m[:, 0] + vel[:, 1] * m[:, 1]) >= -tol.direction * speed
-        hit = (dist <= tol.distance) & into & (speed > 0)
+        hit = (dist <= tol.distance) & into & (speed > tol.resolution)
+        hit = _cone_checked(rows, placed, tol, pv, r, hit, corner_rows=True)
         blocked[pv[hit] // n_v, rows.joint[r[hit]]] = True
     # (ii) object vertices near body edges, the edge moving toward the vertex
     pv, r = pv2, r2
@@ -464,9 +479,98 @@ def all_blocked(rows: BlockRows, placed: PlacedPolygons, tol: Tolerances) -> Boo
         sq = np.sqrt(vqx * vqx + vqy * vqy)
         n = rows.normal[r]
         toward = vqx * n[:, 0] + vqy * n[:, 1] >= -tol.direction * sq
-        hit = (dist <= tol.distance) & toward & (sq > 0)
+        hit = (dist <= tol.distance) & toward & (sq > tol.resolution)
+        hit = _cone_checked(rows, placed, tol, pv, r, hit, corner_rows=False)
         blocked[pv[hit] // n_v, rows.joint[r1 + r[hit]]] = True
     return np.asarray(blocked.all(axis=1))
+
+
+def _cone_checked(
+    rows: BlockRows,
+    placed: PlacedPolygons,
+    tol: Tolerances,
+    pv: IntArray,
+    r: IntArray,
+    hit: BoolArray,
+    corner_rows: bool,
+) -> BoolArray:
+    """``hit`` with each corner-on-vertex contact re-tested by :func:`_corner_vertex_blocks`.
+
+    ``pv`` (placement-vertex rows) and ``r`` pair a body corner with an object edge
+    (``corner_rows``) or an object vertex with a body edge; a hit where the point is also
+    within :attr:`Tolerances.resolution` of the other side's end is a body corner on an
+    object vertex.  (Under noise a corner a tolerance away from a vertex may as well touch
+    the edge beside it, so only a coincidence that noise cannot explain is re-tested.)
+    """
+    idx = hit.nonzero()[0]
+    if idx.size == 0:
+        return hit
+    out = hit.copy()
+    n_v = placed.points.shape[1]
+    pts = placed.points_f
+    for i in idx.tolist():
+        k, j = int(pv[i]), int(r[i])
+        first = k - k % n_v
+        if corner_rows:
+            corner = j
+            p = rows.corner[j]
+            ends = (k, first + (k % n_v + 1) % n_v)
+            vertex = next((e for e in ends if _dist(pts[e], p) <= tol.resolution), None)
+        else:
+            vertex = k
+            body = j - j % 4
+            ends_c = (j, body + (j % 4 + 1) % 4)
+            corner = next(
+                (c for c in ends_c if _dist(rows.corner[c], pts[k]) <= tol.resolution), -1
+            )
+            vertex = k if corner >= 0 else None
+        if vertex is None:
+            continue
+        out[i] = _corner_vertex_blocks(rows, placed, tol, corner, vertex)
+    return out
+
+
+def _dist(a: FloatArray, b: FloatArray) -> float:
+    return math.hypot(float(a[0] - b[0]), float(a[1] - b[1]))
+
+
+def _corner_vertex_blocks(
+    rows: BlockRows, placed: PlacedPolygons, tol: Tolerances, corner: int, vertex: int
+) -> bool:
+    """Whether turning the joint drives body ``corner`` (a row of ``rows.corner``) into the
+    object at placed ``vertex`` (a row of ``placed.points_f``) when the two touch.
+
+    A corner on a vertex blocks the motion ``v`` of the corner exactly when ``v`` lies in
+    the cone spanned by the object's edges at the vertex and the reversed body edges at the
+    corner (the translations that make the two wedges overlap).  Testing each edge alone, as
+    for a corner on an edge's interior, accepts a corner that slides off the vertex.  A
+    reflex vertex counts as blocking (its wedge is not convex).
+    """
+    n_v = placed.points.shape[1]
+    first = vertex - vertex % n_v
+    here = placed.points_f[vertex]
+    prev_ = placed.points_f[first + (vertex % n_v - 1) % n_v]
+    next_ = placed.points_f[first + (vertex % n_v + 1) % n_v]
+    body = corner - corner % 4
+    c = rows.corner[corner]
+    c_next = rows.corner[body + (corner % 4 + 1) % 4]
+    c_prev = rows.corner[body + (corner % 4 - 1) % 4]
+    v = rows.velocity[corner]
+    to_prev, to_next = prev_ - here, next_ - here
+    if to_next[0] * to_prev[1] - to_next[1] * to_prev[0] < 0:  # a reflex vertex
+        return True
+    gens = (to_prev, to_next, c - c_next, c - c_prev)
+    vx, vy = float(v[0]), float(v[1])
+    if vx == 0.0 and vy == 0.0:
+        return False
+    slack = math.asin(min(1.0, tol.direction))
+    phis = [
+        math.atan2(vx * float(g[1]) - vy * float(g[0]), vx * float(g[0]) + vy * float(g[1]))
+        for g in gens
+    ]
+    left = [ph for ph in phis if ph >= -slack]
+    right = [ph for ph in phis if ph <= slack]
+    return bool(left and right and min(left) - max(right) <= math.pi)
 
 
 #: Up to this many candidate pairs, the exact tests run on plain floats.
@@ -485,37 +589,43 @@ def _all_blocked_few(
     """:func:`all_blocked`'s exact tests on a few candidate pairs, on floats (same arithmetic)."""
     n_v = placed.points.shape[1]
     blocked = [[False] * rows.n_joints for _ in range(placed.size)]
-    dist_tol, dir_tol = tol.distance, tol.direction
+    dist_tol, dir_tol, pivot_tol = tol.distance, tol.direction, tol.resolution
     rl = rows.lists()
     pts = placed.points_f.tolist()
     if pv.size:
         nxt = placed.nxt.reshape(-1, 2).tolist()
         normals = placed.normals_f.tolist()
+        hits = []
         for k, j in zip(pv.tolist(), r.tolist(), strict=True):
             hx, hy, vx, vy, speed = rl.corner_rows[j]
             ax, ay = pts[k]
             bx, by = nxt[k]
             mx, my = normals[k]
-            if (
+            hits.append(
                 point_segment_distance_1(hx, hy, ax, ay, bx, by) <= dist_tol
                 and -(vx * mx + vy * my) >= -dir_tol * speed
-                and speed > 0
-            ):
-                blocked[k // n_v][rl.joint[j]] = True
+                and speed > pivot_tol
+            )
+        hit = _cone_checked(rows, placed, tol, pv, r, np.array(hits, dtype=bool), True)
+        for k, j in zip(pv[hit].tolist(), r[hit].tolist(), strict=True):
+            blocked[k // n_v][rl.joint[j]] = True
     if pv2.size:
         r1 = rows.n_corner
+        hits = []
         for k, j in zip(pv2.tolist(), r2.tolist(), strict=True):
             x, y = pts[k]
             ax, ay, bx, by, cx, cy, sense, nx, ny = rl.edge_rows[j]
             vqx = sense * -(y - cy)
             vqy = sense * (x - cx)
             sq = math.sqrt(vqx * vqx + vqy * vqy)
-            if (
+            hits.append(
                 point_segment_distance_1(x, y, ax, ay, bx, by) <= dist_tol
                 and vqx * nx + vqy * ny >= -dir_tol * sq
-                and sq > 0
-            ):
-                blocked[k // n_v][rl.joint[r1 + j]] = True
+                and sq > pivot_tol
+            )
+        hit = _cone_checked(rows, placed, tol, pv2, r2, np.array(hits, dtype=bool), False)
+        for k, j in zip(pv2[hit].tolist(), r2[hit].tolist(), strict=True):
+            blocked[k // n_v][rl.joint[r1 + j]] = True
     return np.array([all(b) for b in blocked], dtype=bool)
 
 
