@@ -1,7 +1,7 @@
 """The MuJoCo grasp simulator (closing "simultaneous"): settling, sliding, bad starts, the CLI.
 
-Skipped only when MuJoCo is not importable; ``scripts/setup.sh`` installs it (the extra
-``graspose[physics]``), so CI runs these.
+They need MuJoCo, the extra ``graspose[physics]`` that ``scripts/setup.sh`` installs, so CI
+runs them; without it they fail at import.
 """
 
 from __future__ import annotations
@@ -12,18 +12,17 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import mujoco  # the physics extra (scripts/setup.sh installs it): these tests need it
 import numpy as np
 import pytest
 
-mujoco = pytest.importorskip("mujoco")
-
-from graspose.cli import main  # noqa: E402
-from graspose.core.errors import GraspSimulationError, InvalidInputError  # noqa: E402
-from graspose.core.geometry import world_from_object  # noqa: E402
-from graspose.core.kinematics import hand_geometry  # noqa: E402
-from graspose.core.model import Hand, ObjectModel, Pose, hand_from_dict, object_from_dict  # noqa: E402
-from graspose.core.overlap import bodies_overlap  # noqa: E402
-from graspose.physics.mujoco_grasp import (  # noqa: E402
+from graspose.cli import main
+from graspose.core.errors import GraspSimulationError, InvalidInputError
+from graspose.core.geometry import world_from_object
+from graspose.core.kinematics import hand_geometry
+from graspose.core.model import Hand, ObjectModel, Pose, hand_from_dict, object_from_dict
+from graspose.core.overlap import bodies_overlap
+from graspose.physics.mujoco_grasp import (
     PhysicsGrasp,
     PhysicsSettings,
     PhysicsSimulationError,
@@ -32,7 +31,7 @@ from graspose.physics.mujoco_grasp import (  # noqa: E402
     simulate_physics_grasp,
     torque_table,
 )
-from graspose.physics.scenarios import random_physics_grasps  # noqa: E402
+from graspose.physics.scenarios import random_physics_grasps
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 HALF = 0.03
@@ -249,11 +248,17 @@ def test_cli_simulate_mujoco_body_is_accepted_by_solve(
     request.write_text(out)
     code, answer = _run_cli(["solve", str(request)], capsys)
     response = json.loads(answer)
-    error = response.get("error", {})
-    if error.get("field") == "options.closing":
-        pytest.xfail("the solver does not accept options.closing yet (being added in the core)")
     assert code == 0, answer
-    assert "candidates" in response
+    final = facts["pose"]
+    square = _square().vertex_array
+    truth_points = world_from_object(square, np.array([final["x"], final["y"], final["theta"]]))
+
+    def same_points(pose: dict[str, float]) -> bool:  # the square's symmetric poses are one
+        points = world_from_object(square, np.array([pose["x"], pose["y"], pose["theta"]]))
+        d = np.linalg.norm(points[:, None] - truth_points[None], axis=-1)
+        return bool(d.min(axis=1).max() <= 0.002 and d.min(axis=0).max() <= 0.002)
+
+    assert any(same_points(c["pose"]) for c in response["candidates"]), response
 
 
 def test_cli_engine_options_need_mujoco_engine(

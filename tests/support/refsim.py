@@ -665,6 +665,8 @@ def consistent(
     bool
         ``True`` when every re-simulated angle is within ``tol_angle`` and every known flag is
         equal; ``False`` otherwise, also when the open hand overlaps the object at ``pose``.
+        A joint that reaches its upper limit (within ``tol_angle``) just as it touches may
+        report either flag, so its flag is not compared.
     """
     try:
         g = simulate(hand, obj, pose)
@@ -672,15 +674,16 @@ def consistent(
         return False
     if len(g.joint_angles) != len(reading_angles):
         return False
-    for qs, rs, fs, rf in zip(
-        g.joint_angles, reading_angles, g.torque_flags, reading_flags, strict=True
+    for finger, qs, rs, fs, rf in zip(
+        hand["fingers"], g.joint_angles, reading_angles, g.torque_flags, reading_flags, strict=True
     ):
         if len(qs) != len(rs) or len(fs) != len(rf):
             return False
         if any(abs(a - b) > tol_angle for a, b in zip(qs, rs, strict=True)):
             return False
-        if any(r is not None and r != s for s, r in zip(fs, rf, strict=True)):
-            return False
+        for q, (_, hi), s, r in zip(qs, finger["joint_limits"], fs, rf, strict=True):
+            if r is not None and r != s and abs(q - hi) > tol_angle:
+                return False
     return True
 
 
