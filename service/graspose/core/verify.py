@@ -505,33 +505,32 @@ def _cone_checked(
     idx = hit.nonzero()[0]
     if idx.size == 0:
         return hit
-    out = hit.copy()
     n_v = placed.points.shape[1]
     pts = placed.points_f
-    for i in idx.tolist():
-        k, j = int(pv[i]), int(r[i])
-        first = k - k % n_v
-        if corner_rows:
-            corner = j
-            p = rows.corner[j]
-            ends = (k, first + (k % n_v + 1) % n_v)
-            vertex = next((e for e in ends if _dist(pts[e], p) <= tol.resolution), None)
-        else:
-            vertex = k
-            body = j - j % 4
-            ends_c = (j, body + (j % 4 + 1) % 4)
-            corner = next(
-                (c for c in ends_c if _dist(rows.corner[c], pts[k]) <= tol.resolution), -1
-            )
-            vertex = k if corner >= 0 else None
-        if vertex is None:
-            continue
-        out[i] = _corner_vertex_blocks(rows, placed, tol, corner, vertex)
+    k = pv[idx]
+    j = r[idx]
+    k_next = k - k % n_v + (k % n_v + 1) % n_v
+    if corner_rows:  # a body corner near an object edge: at either end of the edge?
+        p = rows.corner[j]
+        at_start = norm2(pts[k] - p) <= tol.resolution
+        at_end = norm2(pts[k_next] - p) <= tol.resolution
+        corner = j
+        vertex = np.where(at_start, k, k_next)
+    else:  # an object vertex near a body edge: at either end of the edge?
+        j_next = j - j % 4 + (j % 4 + 1) % 4
+        at_start = norm2(rows.corner[j] - pts[k]) <= tol.resolution
+        at_end = norm2(rows.corner[j_next] - pts[k]) <= tol.resolution
+        corner = np.where(at_start, j, j_next)
+        vertex = k
+    on_vertex = (at_start | at_end).nonzero()[0]
+    if on_vertex.size == 0:
+        return hit
+    out = hit.copy()
+    for m in on_vertex.tolist():
+        out[idx[m]] = _corner_vertex_blocks(
+            rows, placed, tol, int(np.asarray(corner)[m]), int(np.asarray(vertex)[m])
+        )
     return out
-
-
-def _dist(a: FloatArray, b: FloatArray) -> float:
-    return math.hypot(float(a[0] - b[0]), float(a[1] - b[1]))
 
 
 def _corner_vertex_blocks(
