@@ -200,11 +200,15 @@ def pose_covariance(jac: ContactJacobians, sigma: float, scale: float) -> FloatA
     contacts do not fix the pose (fewer than three independent constraints):
     the pose is then free along some direction.
     """
-    if jac.rank < 3:
+    if jac.rank < 3 or not np.isfinite(jac.pose).all() or not np.isfinite(jac.joint).all():
         return None
-    A = np.linalg.pinv(jac.pose) @ jac.joint  # (3, J)
-    var = sigma * sigma
-    cov = var * (A @ A.T) + np.diag([(var * scale) ** 2, (var * scale) ** 2, var * var])
+    with np.errstate(over="ignore", invalid="ignore"):
+        A = np.linalg.pinv(jac.pose) @ jac.joint  # (3, J)
+        var = np.float64(sigma) ** 2
+        floor = np.array([var * scale, var * scale, var]) ** 2
+        cov = var * (A @ A.T) + np.diag(floor)
+    if not np.isfinite(cov).all():  # a hand far outside any physical size
+        return None
     return np.asarray(0.5 * (cov + cov.T))
 
 
