@@ -404,6 +404,7 @@ def run_reference_set(
         summary = basic_summary(rows)
         good = [r for r in rows if r["well_conditioned"]]
         summary["recall_well_conditioned"] = _share([r["found"] for r in good])
+        summary["recall_well_conditioned_pose_only"] = _share([r["found_pose_only"] for r in good])
         summary["top1_well_conditioned"] = _share([r.get("rank") == 0 for r in good])
         summary.update(coverage_summary(rows))
         summary["misses"] = _misses(rows)
@@ -612,6 +613,10 @@ def print_summary(out: dict[str, Any]) -> None:
         )
         for closing in STRATEGIES:
             _print_noisy(f"  noisy {closing:12s}", nz[closing], "recall_well_conditioned", "wc")
+            print(
+                f"  {'':12s}       well-conditioned, pose test alone "
+                f"{_pc(nz[closing]['recall_well_conditioned_pose_only'])}"
+            )
     if "physics" in out:
         ph = out["physics"]
         print(
