@@ -140,6 +140,20 @@ def test_exact_reference_grasps_keep_the_true_pose(
     assert grazing <= 0.02 * len(reference_cases)
 
 
+def test_a_fingertip_outer_corner_on_an_edge_is_found() -> None:
+    """A reference grasp whose fingertip's outer corner rests on the part's edge, while the
+    inner faces alone verify two other consistent poses: faces auto must still find the truth."""
+    import json
+    from pathlib import Path
+
+    data = json.loads((Path(__file__).parent / "data" / "fingertip_outer_corner.json").read_text())
+    assert any(c["kind"] == "EV" and c["body_feature"] == 2 for c in data["contacts"])
+    obj = data["request"]["objects"][0]
+    truth = tuple(data["truth"])
+    candidates = solve_request(data["request"])["candidates"]
+    assert any(same_points(obj, pose_of(c), truth, 1e-6) for c in candidates)
+
+
 def test_a_pose_a_little_off_is_rejected_at_zero_noise(
     reference_cases: list[refsim.RefCase],
 ) -> None:

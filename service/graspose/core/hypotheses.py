@@ -296,11 +296,18 @@ def build_hypotheses(
     n_v = vertices.shape[0]
     convex = interior_angles(vertices) <= np.pi + 1e-6
     n_b = geo.corners.shape[0]
-    ks = range(4) if faces == "all" else range(1)
+    tips = {int(bodies[-1]) for bodies in geo.finger_bodies if bodies.size}
+    # "inner": every inner face and its end points, and each fingertip's end cap and distal
+    # outer corner (a fingertip closing over a part's edge touches it there)
+    faces_of = {b: range(4) if faces == "all" else range(2 if b in tips else 1) for b in range(n_b)}
     # VE: (vertex, body, face)
-    ve = [(v, b, k) for b in range(n_b) for k in ks for v in range(n_v) if convex[v]]
+    ve = [(v, b, k) for b in range(n_b) for k in faces_of[b] for v in range(n_v) if convex[v]]
     pts = hand_points(geo, buried)
-    point_ok = np.ones(pts.position.shape[0], dtype=bool) if faces == "all" else pts.primary
+    if faces == "all":
+        point_ok = np.ones(pts.position.shape[0], dtype=bool)
+    else:
+        fingertip_outer = np.isin(pts.body, list(tips)) & (pts.corner == 2)
+        point_ok = pts.primary | fingertip_outer
     ev = [(p, e) for p in point_ok.nonzero()[0] for e in range(n_v)]
     table = hypothesis_table(
         geo,

@@ -181,8 +181,9 @@ class SolveOptions:
     max_nodes : int
         Budget of interpretation-tree nodes.
     faces : str
-        ``inner`` considers only the inner contact faces and their end points
-        (the common case, fast); ``all`` every edge and corner of every hand
+        ``inner`` considers the inner contact faces and their end points, and
+        each fingertip's end cap and distal outer corner (the common case,
+        fast); ``all`` every edge and corner of every hand
         body (fingertip end caps, outer sides, outer corners); ``auto`` (the
         default) searches ``inner`` first and ``all`` only when ``inner``
         verifies no pose, and ``all`` at once for ``simultaneous`` closing.
