@@ -135,3 +135,16 @@ def body_with_closing(body: dict[str, Any], closing: str) -> dict[str, Any]:
     out = copy.deepcopy(body)
     out["options"] = {**(out.get("options") or {}), "closing": closing}
     return out
+
+
+def test_every_interface_knows_the_same_options() -> None:
+    """The option names are defined once (core/model.py); the wire formats carry them all."""
+    from graspose_client import convert as client_convert
+
+    from graspose.core.model import OPTION_NAMES
+    from graspose.grpc.gen import poses_pb2 as ppb
+    from graspose.rest.schemas import OptionsSchema
+
+    assert set(ppb.Options.DESCRIPTOR.fields_by_name) == set(OPTION_NAMES)
+    assert set(OptionsSchema.model_fields) == set(OPTION_NAMES)
+    assert set(client_convert._OPTIONS) == set(OPTION_NAMES)

@@ -642,22 +642,25 @@ def _flag_matrix(raw: Any, name: str, hand: Hand) -> tuple[tuple[TorqueFlag, ...
     return tuple(out)
 
 
+#: The request options' names, as the wire spells them (REST, gRPC and the CLI).
+OPTION_NAMES = (
+    "joint_noise",
+    "mode",
+    "max_candidates",
+    "deadline_ms",
+    "max_nodes",
+    "faces",
+    "closing",
+)
+
+
 def options_from_dict(data: Mapping[str, Any] | None) -> SolveOptions:
     """Validate solver options (absent fields take their defaults)."""
     if data is None:
         return SolveOptions()
     if not isinstance(data, Mapping):
         raise InvalidInputError("options", "must be an object", data)
-    known = {
-        "joint_noise",
-        "mode",
-        "max_candidates",
-        "deadline_ms",
-        "max_nodes",
-        "faces",
-        "closing",
-    }
-    unknown = sorted(set(data) - known)
+    unknown = sorted(set(data) - set(OPTION_NAMES))
     if unknown:
         raise InvalidInputError(f"options.{unknown[0]}", "is not a known option")
     d = SolveOptions()

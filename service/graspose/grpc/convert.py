@@ -14,6 +14,7 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
+from graspose.core.model import OPTION_NAMES
 from graspose.grpc.gen import calibration_pb2 as cpb
 from graspose.grpc.gen import poses_pb2 as ppb
 
@@ -22,15 +23,7 @@ _FLAG_IN: dict[int, bool | None] = {
     ppb.FLAG_TRUE: True,
     ppb.FLAG_FALSE: False,
 }
-_OPTION_FIELDS = (
-    "joint_noise",
-    "mode",
-    "max_candidates",
-    "deadline_ms",
-    "max_nodes",
-    "faces",
-    "closing",
-)
+_OPTION_FIELDS = OPTION_NAMES  # each is an optional field of the Options message
 _CONTACT_FIELDS = ("vertex", "finger", "link", "face", "end", "edge")
 _STATS_FIELDS = (
     "expanded_nodes",
