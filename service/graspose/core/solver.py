@@ -789,11 +789,10 @@ def _verify_and_rank(
                     pose, polygon, edges, features = refined[0], moved, None, None
                     fitted = refined[1]
         contacts, score = _describe_polygon(geo, polygon, tol, edges, features, corner_lists)
-        # Under noise the group's other interpretations of the same touch are as likely to
-        # be the one the truth follows: their spread around the pose joins its covariance.
-        # (Without noise they differ by float error only.)
-        # Members that are symmetric images of the pose (same points, other vertices) are
-        # the same placement, not an uncertainty: only those vertex for vertex near it count.
+        # Under noise the group's other interpretations of the same touch may be the one the
+        # truth follows: their spread around the pose joins its covariance (without noise they
+        # differ by float error only). Symmetric images of the pose (the same points through
+        # other vertices) are the same placement: only members near it vertex by vertex count.
         spread = np.zeros((0, 3))
         if noisy and group.size > 1:
             same = np.max(norm2(polygons[group] - polygon[None]), axis=1) <= 2.0 * eps
