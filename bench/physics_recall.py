@@ -1,6 +1,7 @@
 """Recall on grasps closed by a physics engine (DESIGN.md §6: >= 97 % within 2 mm / 2 deg).
 
-Run ``python bench/physics_recall.py [--n 200] [--seed 2026] [--out FILE] [--omit-closing]``
+Run ``python bench/physics_recall.py [--n 200] [--seed 2026] [--out FILE] [--omit-closing]
+[--faces auto|inner|all]``
 (needs ``graspose[physics]``).  Writes ``bench/results/physics_recall.json`` by default and
 prints a summary.
 
@@ -75,9 +76,10 @@ def _pct(values: list[float], q: float) -> float | None:
     return float(np.percentile(values, q)) if values else None
 
 
-def evaluate(sc: PhysicsScenario, omit_closing: bool) -> dict[str, Any]:
+def evaluate(sc: PhysicsScenario, omit_closing: bool, faces: str = "auto") -> dict[str, Any]:
     """Solve one grasp's request body and compare with the engine's final pose."""
     body = copy.deepcopy(sc.grasp.request)
+    body["options"]["faces"] = faces
     if omit_closing:
         body["options"].pop("closing", None)
     truth = sc.grasp.final_pose
@@ -110,12 +112,12 @@ def evaluate(sc: PhysicsScenario, omit_closing: bool) -> dict[str, Any]:
     return row
 
 
-def run(n: int, seed: int, sigma: float, omit_closing: bool) -> dict[str, Any]:
+def run(n: int, seed: int, sigma: float, omit_closing: bool, faces: str = "auto") -> dict[str, Any]:
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
     gen = random_physics_grasps(rng, n, joint_noise=sigma)
     gen_s = time.perf_counter() - t0
-    rows = [evaluate(sc, omit_closing) for sc in gen.scenarios]
+    rows = [evaluate(sc, omit_closing, faces) for sc in gen.scenarios]
     found = [r for r in rows if r["found"]]
     det = [r for r in rows if r["determinate"]]
     errors = [r for r in rows if "error" in r]
@@ -125,6 +127,7 @@ def run(n: int, seed: int, sigma: float, omit_closing: bool) -> dict[str, Any]:
         "seed": seed,
         "sigma": sigma,
         "closing": None if omit_closing else "simultaneous",
+        "faces": faces,
         "machine": {
             "python": platform.python_version(),
             "machine": platform.machine(),
@@ -191,8 +194,11 @@ def main() -> None:
     parser.add_argument(
         "--omit-closing", action="store_true", help="send no options.closing (older solver)"
     )
+    parser.add_argument(
+        "--faces", choices=("auto", "inner", "all"), default="auto", help="options.faces"
+    )
     args = parser.parse_args()
-    out = run(args.n, args.seed, args.noise, args.omit_closing)
+    out = run(args.n, args.seed, args.noise, args.omit_closing, args.faces)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=2) + "\n")
     sim = out["simulation"]

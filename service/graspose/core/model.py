@@ -186,7 +186,7 @@ class SolveOptions:
         fast); ``all`` every edge and corner of every hand
         body (fingertip end caps, outer sides, outer corners); ``auto`` (the
         default) searches ``inner`` first and ``all`` only when ``inner``
-        verifies no pose, and ``all`` at once for ``simultaneous`` closing.
+        verifies no pose.
     closing : str or None
         ``sequential`` or ``simultaneous``: how the hand closed, which decides
         what verification may assume.  None takes the hand's own

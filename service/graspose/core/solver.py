@@ -309,11 +309,6 @@ def solve(
     deadline = t0 + options.deadline_ms / 1000.0
     if options.faces != "auto":
         result = _search(hand, objects, reading, options, options.faces, deadline)
-    elif options.closing_for(hand) == "simultaneous":
-        # A hand that closes every joint at once drags the part along its fingertips: their
-        # end caps and outer corners touch it often (in 9 of 11 physics-engine grasps that
-        # the inner faces missed), and a wrong pose on the inner faces alone would hide them.
-        result = _search(hand, objects, reading, options, "all", deadline)
     else:
         result = _search(hand, objects, reading, options, "inner", deadline)
         if not result.candidates and result.complete:
