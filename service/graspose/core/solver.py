@@ -99,6 +99,9 @@ _MAX_PLACEMENTS = 200_000
 #: this (about 1 s and a few hundred MB at 3000) the object is skipped and the answer is
 #: ``complete: false``.  The example requests make 30-200 (faces auto) and 100-650 (all).
 MAX_PAIRWISE_HYPOTHESES = 3000
+#: Verification may run this share of the budget past the search's deadline (the gRPC
+#: servicer keeps 10 % of the call's deadline for verifying and packing).
+VERIFY_GRACE = 0.05
 #: ``full_tree_paths`` saturates here (a 64-gon in an 8 x 8-link hand passes 1e308).
 _MAX_TREE_PATHS = 1e300
 #: Arrays up to this size take plain-Python paths (numpy's per-call overhead dominates).
@@ -410,15 +413,20 @@ def _search(
             break
 
     candidates: list[Candidate] = []
+    # Verification may run a little past the search's deadline (the callers keep a margin for
+    # it); past that, what is left unverified is dropped and the answer is incomplete.
+    verify_until = deadline + VERIFY_GRACE * options.deadline_ms / 1000.0
     for search in searches:
         if not search.poses:
             continue
         poses = np.concatenate(search.poses)
         triples = np.concatenate(search.triples)
         stats.generated_poses += poses.shape[0]
-        found = _verify_and_rank(search, poses, triples, ctx, geo, tol)
+        found = _verify_and_rank(search, poses, triples, ctx, geo, tol, deadline=verify_until)
         stats.verified_poses += len(found)
         candidates.extend(found)
+    if time.perf_counter() > verify_until:
+        complete = False
     candidates.sort(key=lambda c: -c.score)
     return SolveResult(
         candidates=candidates[: options.max_candidates], complete=complete, stats=stats
@@ -726,10 +734,12 @@ def _verify_and_rank(
     tol: Tolerances,
     factor: FloatArray | None = None,
     corner_lists: tuple[list[list[float]], list[list[float]]] | None = None,
+    deadline: float = math.inf,
 ) -> list[Candidate]:
     """Verify placements, merge equivalent ones, pick and score one pose per group.
 
-    ``factor``: :func:`~graspose.core.simulate.contact_factor` of ``geo``, if known.
+    ``factor``: :func:`~graspose.core.simulate.contact_factor` of ``geo``, if known;
+    ``deadline``: placements still unverified then are dropped (:func:`verify_polygons`).
 
     Placements that put the object on the same points (within the tolerance)
     form one group: the same contacts seen through different triples, or the
@@ -745,7 +755,10 @@ def _verify_and_rank(
         poses, triples = poses[first], triples[first]
     polygons = world_from_object(search.vertices, poses)  # (P, V, 2)
     placed = placed_polygons(polygons) if poses.shape[0] <= _SMALL else None
-    ok = verify_placed(ctx, placed) if placed is not None else verify_polygons(ctx, polygons)
+    if placed is not None:
+        ok = verify_placed(ctx, placed)
+    else:
+        ok = verify_polygons(ctx, polygons, deadline)
     kept = ok.ravel().nonzero()[0]
     if kept.size < ok.size:
         poses, triples, polygons = poses[ok], triples[ok], polygons[ok]

@@ -20,6 +20,7 @@ A pose survives when
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -710,8 +711,15 @@ def verify_poses(ctx: VerifyContext, vertices: FloatArray, poses: FloatArray) ->
     return verify_polygons(ctx, world_from_object(vertices, poses))
 
 
-def verify_polygons(ctx: VerifyContext, polygons: FloatArray) -> BoolArray:
-    """:func:`verify_poses` of the object already placed: vertices (P, V, 2), palm frame."""
+def verify_polygons(
+    ctx: VerifyContext, polygons: FloatArray, deadline: float = math.inf
+) -> BoolArray:
+    """:func:`verify_poses` of the object already placed: vertices (P, V, 2), palm frame.
+
+    Past ``deadline`` (a :func:`time.perf_counter` value, checked between chunks) the
+    placements not yet tested count as rejected: the caller sees the time and says the
+    answer is incomplete.
+    """
     if polygons.shape[0] == 0 or ctx.joints.impossible:
         return np.zeros(polygons.shape[0], dtype=bool)
     if ctx.overlap is None:  # a context built by hand: prepare it
@@ -719,6 +727,9 @@ def verify_polygons(ctx: VerifyContext, polygons: FloatArray) -> BoolArray:
     assert ctx.overlap is not None
     ok = np.ones(polygons.shape[0], dtype=bool)
     for lo in range(0, polygons.shape[0], _CHUNK):
+        if lo > 0 and time.perf_counter() > deadline:
+            ok[lo:] = False
+            break
         ok[lo : lo + _CHUNK] = _verify_chunk(ctx, placed_polygons(polygons[lo : lo + _CHUNK]))
     if ctx.reading.link_contacts is not None or ctx.reading.palm_contact is not None:
         idx = ok.ravel().nonzero()[0]
