@@ -50,7 +50,6 @@ import json
 import math
 import os
 import platform
-import subprocess
 import sys
 import time
 from collections import Counter
@@ -63,6 +62,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
+
+from report import fmt, pc, pct, source  # noqa: E402
 
 from graspose.app.memory import hand_fingerprint  # noqa: E402
 from graspose.app.settings import Settings  # noqa: E402
@@ -81,20 +82,8 @@ QUICK_N = 20
 # ----------------------------------------------------------------------------- helpers
 
 
-def _pct(values: list[float], q: float) -> float | None:
-    return float(np.percentile(values, q)) if values else None
-
-
 def _share(num: int, den: int) -> float | None:
     return num / den if den else None
-
-
-def _fmt(value: float | None, spec: str = ".3g") -> str:
-    return "-" if value is None else format(value, spec)
-
-
-def _pc(value: float | None) -> str:
-    return "-" if value is None else f"{100 * value:.1f}%"
 
 
 def placed(obj: dict[str, Any], pose: tuple[float, float, float]) -> np.ndarray:
@@ -334,12 +323,12 @@ def summarise(rows: list[dict[str, Any]], shift: float, closing: str) -> dict[st
         "exact_recall": _share(sum(r["truth_in_exact"] for r in ok), len(ok)),
         "hit_recall": _share(sum(r["truth_in_mem"] for r in hits), len(hits)),
         "exact_recall_on_hits": _share(sum(r["truth_in_exact"] for r in hits), len(hits)),
-        "hit_ms_p50": _pct([r["mem_ms"] for r in hits], 50),
-        "miss_ms_p50": _pct([r["mem_ms"] for r in misses], 50),
-        "exact_ms_p50": _pct([r["exact_ms"] for r in ok], 50),
-        "exact_ms_p50_on_hits": _pct([r["exact_ms"] for r in hits], 50),
-        "hit_solve_ms_p50": _pct([r["mem_solve_ms"] for r in hits], 50),
-        "exact_solve_ms_p50": _pct([r["exact_solve_ms"] for r in ok], 50),
+        "hit_ms_p50": pct([r["mem_ms"] for r in hits], 50),
+        "miss_ms_p50": pct([r["mem_ms"] for r in misses], 50),
+        "exact_ms_p50": pct([r["exact_ms"] for r in ok], 50),
+        "exact_ms_p50_on_hits": pct([r["exact_ms"] for r in hits], 50),
+        "hit_solve_ms_p50": pct([r["mem_solve_ms"] for r in hits], 50),
+        "exact_solve_ms_p50": pct([r["exact_solve_ms"] for r in ok], 50),
         "mismatch_examples": [
             {
                 k: r[k]
@@ -379,11 +368,11 @@ def print_summary(out: dict[str, Any]) -> None:
     for s in out["summary"]:
         print(
             f"{1e3 * s['shift_m']:5.2f}mm {s['closing']:12s} {s['pairs']:5d} {s['hits']:5d} "
-            f"{_pc(s['hit_rate']):>6s} {s['hits_missing_truth']:7d} "
+            f"{pc(s['hit_rate']):>6s} {s['hits_missing_truth']:7d} "
             f"{s['hits_fewer_than_exact']:5d} {s['hits_with_extra']:5d} "
-            f"{s['hits_mismatching']:4d} {_pc(s['hit_mismatch_rate']):>6s} "
-            f"{_pc(s['exact_recall']):>8s} {_pc(s['hit_recall']):>9s} "
-            f"{_fmt(s['hit_ms_p50']):>6s}ms {_fmt(s['exact_ms_p50']):>7s}ms"
+            f"{s['hits_mismatching']:4d} {pc(s['hit_mismatch_rate']):>6s} "
+            f"{pc(s['exact_recall']):>8s} {pc(s['hit_recall']):>9s} "
+            f"{fmt(s['hit_ms_p50']):>6s}ms {fmt(s['exact_ms_p50']):>7s}ms"
         )
     print(
         "  noTruth: hits lacking the truth the exact answer has; fewer: hits lacking an exact "
@@ -399,7 +388,7 @@ def print_summary(out: dict[str, Any]) -> None:
             extra.append(f"refsim {k}x {kind!r}")
         extra.append(
             f"flags same {s['flags_same']}/{s['pairs']}, hit rate when flags same "
-            f"{_pc(s['hit_rate_flags_same'])}; exact incomplete {s['exact_incomplete']}, "
+            f"{pc(s['hit_rate_flags_same'])}; exact incomplete {s['exact_incomplete']}, "
             f"hits incomplete {s['hits_incomplete']}, misses mismatching "
             f"{s['misses_mismatching']}"
         )
@@ -421,22 +410,6 @@ def _machine() -> dict[str, Any]:
         "httpx": httpx.__version__,
         "loadavg_start": None if load is None else [round(x, 2) for x in load],
         "note": "2 cores shared with other work while this ran; times are noisy",
-    }
-
-
-def _source() -> dict[str, Any]:
-    def git(*args: str) -> str:
-        try:
-            return subprocess.run(
-                ["git", *args], cwd=ROOT, capture_output=True, text=True, check=True, timeout=30
-            ).stdout.rstrip("\n")
-        except (OSError, subprocess.SubprocessError):
-            return ""
-
-    dirty = [line[3:] for line in git("status", "--porcelain").splitlines() if line[:2].strip()]
-    return {
-        "commit": git("rev-parse", "HEAD") or None,
-        "uncommitted_changes": [p for p in dirty if not p.startswith("bench/")],
     }
 
 
@@ -463,7 +436,7 @@ def main() -> None:
         "noise": args.noise,
         "shifts_m": args.shifts,
         "machine": _machine(),
-        "source": _source(),
+        "source": source(),
         "rules": {
             "neighbour": "true pose + translation of length shift in a random direction + "
             "rotation uniform in [-shift/0.066, shift/0.066] rad, re-simulated by refsim",

@@ -44,7 +44,6 @@ import json
 import math
 import os
 import platform
-import subprocess
 import sys
 import time
 from datetime import date
@@ -56,6 +55,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))
+
+from report import fmt, pc, pct, source  # noqa: E402
 
 from graspose.cli import solve_request  # noqa: E402
 from graspose.core.geometry import world_from_object  # noqa: E402
@@ -78,20 +79,8 @@ QUICK = {"n_ref": 20, "n_ev": 8, "n_physics": 10}
 # ----------------------------------------------------------------------------- helpers
 
 
-def _pct(values: list[float], q: float) -> float | None:
-    return float(np.percentile(values, q)) if values else None
-
-
 def _share(flags: list[bool]) -> float | None:
     return sum(flags) / len(flags) if flags else None
-
-
-def _fmt(value: float | None, scale: float = 1.0, spec: str = ".3g") -> str:
-    return "-" if value is None else format(value * scale, spec)
-
-
-def _pc(value: float | None) -> str:
-    return "-" if value is None else f"{100 * value:.1f}%"
 
 
 def _obj_model(obj: dict[str, Any]) -> ObjectModel:
@@ -185,17 +174,17 @@ def basic_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         if rows and "found_pose_only" in rows[0]
         else None,
         "top1": _share([r.get("rank") == 0 for r in rows]),
-        "candidates_median": _pct(counts, 50),
+        "candidates_median": pct(counts, 50),
         "candidates_mean": float(np.mean(counts)) if counts else None,
-        "candidates_p90": _pct(counts, 90),
+        "candidates_p90": pct(counts, 90),
         "candidates_max": max(counts, default=None),
         "ambiguous_share": _share([c > 1 for c in counts]),
         "no_candidate": sum(r["candidates"] == 0 for r in rows),
         "incomplete": sum(not r.get("complete", True) for r in ok),
         "solver_errors": len(errors),
         "solver_error_example": errors[0]["error"] if errors else None,
-        "solve_ms_p50": _pct([r["solve_ms"] for r in rows], 50),
-        "solve_ms_p99": _pct([r["solve_ms"] for r in rows], 99),
+        "solve_ms_p50": pct([r["solve_ms"] for r in rows], 50),
+        "solve_ms_p99": pct([r["solve_ms"] for r in rows], 99),
         "solve_ms_max": max((r["solve_ms"] for r in rows), default=None),
     }
 
@@ -222,14 +211,14 @@ def coverage_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
             [r.get("mahalanobis_first") is not None and r["mahalanobis_first"] <= R3 for r in rows]
         ),
         "no_covariance_any": sum(r["candidates"] > 0 and not r.get("any_covariance") for r in rows),
-        "mahalanobis_min_p50": _pct(maha, 50),
-        "mahalanobis_min_p90": _pct(maha, 90),
+        "mahalanobis_min_p50": pct(maha, 50),
+        "mahalanobis_min_p90": pct(maha, 90),
         "first_semi_major_mm": {
-            "p50": _pct(semi, 50),
-            "p90": _pct(semi, 90),
+            "p50": pct(semi, 50),
+            "p90": pct(semi, 90),
             "max": max(semi, default=None),
         },
-        "first_theta_deg": {"p50": _pct(th, 50), "p90": _pct(th, 90), "max": max(th, default=None)},
+        "first_theta_deg": {"p50": pct(th, 50), "p90": pct(th, 90), "max": max(th, default=None)},
     }
 
 
@@ -391,7 +380,7 @@ def run_reference_set(
     bodies = [noisy_body(c, rng, sigma) for c in cases]
     cond = [well_conditioned(c) for c in cases]
     out["noisy"]["well_conditioned"] = sum(w for w, _ in cond)
-    out["noisy"]["conditioning_p10"] = _pct([r for _, r in cond], 10)
+    out["noisy"]["conditioning_p10"] = pct([r for _, r in cond], 10)
     for closing in STRATEGIES:
         t0 = time.perf_counter()
         rows = []
@@ -485,24 +474,6 @@ def _machine() -> dict[str, Any]:
     return info
 
 
-def _source() -> dict[str, Any]:
-    def git(*args: str) -> str:
-        try:
-            return subprocess.run(
-                ["git", *args], cwd=ROOT, capture_output=True, text=True, check=True, timeout=30
-            ).stdout.rstrip("\n")
-        except (OSError, subprocess.SubprocessError):
-            return ""
-
-    dirty = [line[3:] for line in git("status", "--porcelain").splitlines() if line[:2].strip()]
-    return {
-        "commit": git("rev-parse", "HEAD") or None,
-        "uncommitted_changes": [p for p in dirty if not p.startswith("bench/")],
-        "note": "results are for the working tree as it was at run time (other engineers were "
-        "editing service code concurrently; uncommitted paths listed)",
-    }
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--n-ref", type=int, default=300, help="reference grasps (any contacts)")
@@ -524,7 +495,7 @@ def main() -> None:
         "seed": args.seed,
         "quick": args.quick,
         "machine": _machine(),
-        "source": _source(),
+        "source": source(),
         "rules": {
             "exact_recall": f"a candidate places the part's vertices on the truth's point set "
             f"within {EXACT_TOL:g} m",
@@ -591,10 +562,10 @@ def print_summary(out: dict[str, Any]) -> None:
         )
         for closing, s in res["exact"].items():
             line = (
-                f"  noise-free {closing:12s} recall {_pc(s['recall'])} top-1 {_pc(s['top1'])} "
-                f"cands med {_fmt(s['candidates_median'])} mean {_fmt(s['candidates_mean'])} "
-                f"p90 {_fmt(s['candidates_p90'])} ambiguous {_pc(s['ambiguous_share'])} "
-                f"solve p50 {_fmt(s['solve_ms_p50'])} ms p99 {_fmt(s['solve_ms_p99'])} ms "
+                f"  noise-free {closing:12s} recall {pc(s['recall'])} top-1 {pc(s['top1'])} "
+                f"cands med {fmt(s['candidates_median'])} mean {fmt(s['candidates_mean'])} "
+                f"p90 {fmt(s['candidates_p90'])} ambiguous {pc(s['ambiguous_share'])} "
+                f"solve p50 {fmt(s['solve_ms_p50'])} ms p99 {fmt(s['solve_ms_p99'])} ms "
                 f"errors {s['solver_errors']}"
             )
             print(line)
@@ -615,7 +586,7 @@ def print_summary(out: dict[str, Any]) -> None:
             _print_noisy(f"  noisy {closing:12s}", nz[closing], "recall_well_conditioned", "wc")
             print(
                 f"  {'':12s}       well-conditioned, pose test alone "
-                f"{_pc(nz[closing]['recall_well_conditioned_pose_only'])}"
+                f"{pc(nz[closing]['recall_well_conditioned_pose_only'])}"
             )
     if "physics" in out:
         ph = out["physics"]
@@ -630,21 +601,21 @@ def print_summary(out: dict[str, Any]) -> None:
 
 def _print_noisy(head: str, s: dict[str, Any], sub_key: str, sub_name: str) -> None:
     print(
-        f"{head} recall {_pc(s['recall'])} ({sub_name} {_pc(s[sub_key])}, pose test alone "
-        f"{_pc(s['recall_pose_only'])}) top-1 "
-        f"{_pc(s['top1'])} cands med {_fmt(s['candidates_median'])} p90 "
-        f"{_fmt(s['candidates_p90'])} none {s['no_candidate']} solve p50 "
-        f"{_fmt(s['solve_ms_p50'])} ms p99 {_fmt(s['solve_ms_p99'])} ms errors "
+        f"{head} recall {pc(s['recall'])} ({sub_name} {pc(s[sub_key])}, pose test alone "
+        f"{pc(s['recall_pose_only'])}) top-1 "
+        f"{pc(s['top1'])} cands med {fmt(s['candidates_median'])} p90 "
+        f"{fmt(s['candidates_p90'])} none {s['no_candidate']} solve p50 "
+        f"{fmt(s['solve_ms_p50'])} ms p99 {fmt(s['solve_ms_p99'])} ms errors "
         f"{s['solver_errors']}"
     )
     print(
-        f"{' ' * len(head)} coverage 3sigma {_pc(s['coverage_3sigma'])} chi2-99% "
-        f"{_pc(s['coverage_chi2_99'])} (first cand 3sigma {_pc(s['coverage_3sigma_first'])}, "
+        f"{' ' * len(head)} coverage 3sigma {pc(s['coverage_3sigma'])} chi2-99% "
+        f"{pc(s['coverage_chi2_99'])} (first cand 3sigma {pc(s['coverage_3sigma_first'])}, "
         f"no cov {s['no_covariance_any']}); 1sigma of cand 0: semi-major p50 "
-        f"{_fmt(s['first_semi_major_mm']['p50'])} p90 {_fmt(s['first_semi_major_mm']['p90'])} "
-        f"max {_fmt(s['first_semi_major_mm']['max'])} mm, theta p50 "
-        f"{_fmt(s['first_theta_deg']['p50'])} p90 {_fmt(s['first_theta_deg']['p90'])} max "
-        f"{_fmt(s['first_theta_deg']['max'])} deg"
+        f"{fmt(s['first_semi_major_mm']['p50'])} p90 {fmt(s['first_semi_major_mm']['p90'])} "
+        f"max {fmt(s['first_semi_major_mm']['max'])} mm, theta p50 "
+        f"{fmt(s['first_theta_deg']['p50'])} p90 {fmt(s['first_theta_deg']['p90'])} max "
+        f"{fmt(s['first_theta_deg']['max'])} deg"
     )
 
 

@@ -1,0 +1,48 @@
+"""What the benchmark commands share: percentile and percentage formatting, the source state.
+
+The benchmark scripts put ``bench/`` on ``sys.path`` (it is the script's own folder), so they
+import this module as ``report``.
+"""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def pct(values: list[float], q: float) -> float | None:
+    """The ``q``-th percentile of ``values``, or None when there are none."""
+    return float(np.percentile(values, q)) if values else None
+
+
+def fmt(value: float | None, scale: float = 1.0, spec: str = ".3g") -> str:
+    """``value * scale`` in ``spec``, or ``-`` for None."""
+    return "-" if value is None else format(value * scale, spec)
+
+
+def pc(value: float | None) -> str:
+    """A share as a percentage with one decimal, or ``-`` for None."""
+    return "-" if value is None else f"{100 * value:.1f}%"
+
+
+def source() -> dict[str, Any]:
+    """The commit the figures were measured on, and the paths changed since (bench/ aside)."""
+
+    def git(*args: str) -> str:
+        try:
+            return subprocess.run(
+                ["git", *args], cwd=ROOT, capture_output=True, text=True, check=True, timeout=30
+            ).stdout.rstrip("\n")
+        except (OSError, subprocess.SubprocessError):
+            return ""
+
+    dirty = [line[3:] for line in git("status", "--porcelain").splitlines() if line[:2].strip()]
+    return {
+        "commit": git("rev-parse", "HEAD") or None,
+        "uncommitted_changes": [p for p in dirty if not p.startswith("bench/")],
+    }
