@@ -46,7 +46,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import copy
-import json
 import math
 import os
 import platform
@@ -63,7 +62,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-from report import fmt, pc, pct, source  # noqa: E402
+from report import finish, fmt, pc, pct, source  # noqa: E402
 
 from graspose.app.memory import hand_fingerprint  # noqa: E402
 from graspose.app.settings import Settings  # noqa: E402
@@ -458,12 +457,7 @@ def main() -> None:
     rows = asyncio.run(run(args, list(cases)))
     out["summary"] = [summarise(rows, s, c) for s in args.shifts for c in STRATEGIES]
     out["rows"] = rows
-    load = os.getloadavg() if hasattr(os, "getloadavg") else None
-    out["machine"]["loadavg_end"] = None if load is None else [round(x, 2) for x in load]
-    out["wall_s"] = time.perf_counter() - t_all
-
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(out, indent=2) + "\n")
+    finish(out, args.out, t_all)
     print()
     print_summary(out)
     print(f"wrote {args.out}")

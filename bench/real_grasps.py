@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
 import math
 import os
 import platform
@@ -56,7 +55,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from report import fmt, pc, pct, source  # noqa: E402
+from report import finish, fmt, pc, pct, source  # noqa: E402
 
 from graspose.cli import solve_request  # noqa: E402
 from graspose.core.geometry import world_from_object  # noqa: E402
@@ -538,12 +537,7 @@ def main() -> None:
     if not args.skip_physics and args.n_physics > 0:
         print(f"physics grasps: {args.n_physics}", flush=True)
         out["physics"] = run_physics(args.n_physics, args.seed, args.noise)
-    load = os.getloadavg() if hasattr(os, "getloadavg") else None
-    out["machine"]["loadavg_end"] = None if load is None else [round(x, 2) for x in load]
-    out["wall_s"] = time.perf_counter() - t_all
-
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(out, indent=2) + "\n")
+    finish(out, args.out, t_all)
     print()
     print_summary(out)
     print(f"wrote {args.out}")

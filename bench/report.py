@@ -6,7 +6,10 @@ import this module as ``report``.
 
 from __future__ import annotations
 
+import json
+import os
 import subprocess
+import time
 from pathlib import Path
 from typing import Any
 
@@ -46,3 +49,17 @@ def source() -> dict[str, Any]:
         "commit": git("rev-parse", "HEAD") or None,
         "uncommitted_changes": [p for p in dirty if not p.startswith("bench/")],
     }
+
+
+def finish(out: dict[str, Any], path: Path, started: float) -> None:
+    """Record the end load and the wall time in ``out`` and write it to ``path`` as JSON.
+
+    ``started`` is the :func:`time.perf_counter` value at the start of the run.
+    """
+    load = os.getloadavg() if hasattr(os, "getloadavg") else None
+    out.setdefault("machine", {})["loadavg_end"] = (
+        None if load is None else [round(x, 2) for x in load]
+    )
+    out["wall_s"] = time.perf_counter() - started
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2) + "\n")
