@@ -14,7 +14,9 @@
 from __future__ import annotations
 
 import copy
+import json
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -23,9 +25,12 @@ import pytest
 from graspose.cli import solve_request
 from graspose.core.covariance import contact_jacobians, mahalanobis, pose_covariance
 from graspose.core.kinematics import hand_geometry
-from graspose.core.model import SolveOptions
+from graspose.core.model import SolveOptions, hand_from_dict, object_from_dict
 from graspose.core.scenarios import noisy_reading, random_scenario
-from graspose.core.solver import resolve
+from graspose.core.solver import request_state, resolve, solve
+from graspose.core.verify import verify_poses
+from graspose.physics.scenarios import random_physics_grasps
+from graspose.wire_json import parse_pose_request
 from support import refsim
 
 Pose3 = tuple[float, float, float]
@@ -143,9 +148,6 @@ def test_exact_reference_grasps_keep_the_true_pose(
 def test_a_fingertip_outer_corner_on_an_edge_is_found() -> None:
     """A reference grasp whose fingertip's outer corner rests on the part's edge, while the
     inner faces alone verify two other consistent poses: faces auto must still find the truth."""
-    import json
-    from pathlib import Path
-
     data = json.loads((Path(__file__).parent / "data" / "fingertip_outer_corner.json").read_text())
     assert any(c["kind"] == "EV" and c["body_feature"] == 2 for c in data["contacts"])
     obj = data["request"]["objects"][0]
@@ -159,17 +161,11 @@ def test_a_pose_a_little_off_is_rejected_at_zero_noise(
 ) -> None:
     """The noise floor accepts float error, not a wrong pose: 10 um or 0.1 mrad off the truth
     fails verification in every over-determined grasp (four contacts or more)."""
-    from graspose.core.model import hand_from_dict, object_from_dict
-    from graspose.wire_json import parse_pose_request
-
     checked = 0
     for case in reference_cases:
         if len(case.grasp.contacts) < 4:
             continue
         req = parse_pose_request(case.request)
-        from graspose.core.solver import request_state
-        from graspose.core.verify import verify_poses
-
         state = request_state(req.hand, req.reading, 0.0, "sequential")
         truth = np.array(case.pose)
         offsets = np.array(
@@ -194,8 +190,6 @@ def test_a_pose_a_little_off_is_rejected_at_zero_noise(
 def test_physics_engine_grasps_closed_simultaneously() -> None:
     """MuJoCo grasps (every joint at once, friction, sliding), sigma = 0.003: a candidate within
     2 mm / 2° in >= 95 % of 40 (the benchmark measures 200 against the 97 % target)."""
-    from graspose.physics.scenarios import random_physics_grasps
-
     gen = random_physics_grasps(np.random.default_rng(7), 40, joint_noise=0.003)
     assert len(gen.scenarios) == 40
     hits = 0
@@ -303,8 +297,6 @@ def test_covariance_coverage_on_noisy_grasps() -> None:
             continue
         total += 1
         reading = noisy_reading(rng, sc, 0.003)
-        from graspose.core.solver import solve
-
         result = solve(sc.hand, [sc.obj], reading, SolveOptions(joint_noise=0.003))
         truth = sc.pose.as_array()
         best = math.inf
