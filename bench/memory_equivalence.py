@@ -47,8 +47,6 @@ import argparse
 import asyncio
 import copy
 import math
-import os
-import platform
 import sys
 import time
 from collections import Counter
@@ -62,7 +60,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-from report import finish, fmt, pc, pct, source  # noqa: E402
+from report import finish, fmt, machine, pc, pct, source  # noqa: E402
 
 from graspose.app.memory import hand_fingerprint  # noqa: E402
 from graspose.app.settings import Settings  # noqa: E402
@@ -397,21 +395,6 @@ def print_summary(out: dict[str, Any]) -> None:
 # ----------------------------------------------------------------------------- main
 
 
-def _machine() -> dict[str, Any]:
-    load = os.getloadavg() if hasattr(os, "getloadavg") else None
-    return {
-        "platform": platform.platform(),
-        "machine": platform.machine(),
-        "processor": platform.processor() or None,
-        "cpu_count": os.cpu_count(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "httpx": httpx.__version__,
-        "loadavg_start": None if load is None else [round(x, 2) for x in load],
-        "note": "2 cores shared with other work while this ran; times are noisy",
-    }
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--n", type=int, default=150, help="reference grasps")
@@ -434,7 +417,10 @@ def main() -> None:
         "quick": args.quick,
         "noise": args.noise,
         "shifts_m": args.shifts,
-        "machine": _machine(),
+        "machine": machine(
+            "2 cores shared with other work while this ran; times are noisy",
+            httpx=httpx.__version__,
+        ),
         "source": source(),
         "rules": {
             "neighbour": "true pose + translation of length shift in a random direction + "

@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from report import mujoco_version
 
 from graspose.cli import solve_request
 from graspose.core.errors import GrasposeError
@@ -131,7 +132,7 @@ def run(n: int, seed: int, sigma: float, omit_closing: bool, faces: str = "auto"
         "machine": {
             "python": platform.python_version(),
             "machine": platform.machine(),
-            "mujoco": _mujoco_version(),
+            "mujoco": mujoco_version(),
         },
         "recall_rule": "some candidate within 2 mm and 2 deg (theta mod 2 pi), or the same "
         "placed vertex set within 2 mm",
@@ -175,14 +176,6 @@ def run(n: int, seed: int, sigma: float, omit_closing: bool, faces: str = "auto"
         "misses": [dict(index=i, **r) for i, r in enumerate(rows) if not r["found"]][:20],
     }
     return out
-
-
-def _mujoco_version() -> str | None:
-    try:
-        import mujoco
-    except ImportError:  # pragma: no cover
-        return None
-    return str(mujoco.__version__)
 
 
 def main() -> None:

@@ -41,8 +41,6 @@ from __future__ import annotations
 import argparse
 import copy
 import math
-import os
-import platform
 import sys
 import time
 from datetime import date
@@ -55,7 +53,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from report import finish, fmt, pc, pct, source  # noqa: E402
+from report import finish, fmt, machine, mujoco_version, pc, pct, source  # noqa: E402
 
 from graspose.cli import solve_request  # noqa: E402
 from graspose.core.geometry import world_from_object  # noqa: E402
@@ -451,28 +449,6 @@ def run_physics(n: int, seed: int, sigma: float) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- main
 
 
-def _machine() -> dict[str, Any]:
-    load = os.getloadavg() if hasattr(os, "getloadavg") else None
-    info: dict[str, Any] = {
-        "platform": platform.platform(),
-        "machine": platform.machine(),
-        "processor": platform.processor() or None,
-        "cpu_count": os.cpu_count(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "loadavg_start": None if load is None else [round(x, 2) for x in load],
-        "note": "machine loaded: 2 cores shared with other engineers' processes while this ran; "
-        "solve times are noisy (read them as upper bounds, not as the solver's speed)",
-    }
-    try:
-        import mujoco
-
-        info["mujoco"] = str(mujoco.__version__)
-    except ImportError:
-        info["mujoco"] = None
-    return info
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--n-ref", type=int, default=300, help="reference grasps (any contacts)")
@@ -493,7 +469,11 @@ def main() -> None:
         "date": date.today().isoformat(),
         "seed": args.seed,
         "quick": args.quick,
-        "machine": _machine(),
+        "machine": machine(
+            "machine loaded: 2 cores shared with other engineers' processes while this ran; "
+            "solve times are noisy (read them as upper bounds, not as the solver's speed)",
+            mujoco=mujoco_version(),
+        ),
         "source": source(),
         "rules": {
             "exact_recall": f"a candidate places the part's vertices on the truth's point set "

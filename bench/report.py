@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import subprocess
 import time
 from pathlib import Path
@@ -63,3 +64,28 @@ def finish(out: dict[str, Any], path: Path, started: float) -> None:
     out["wall_s"] = time.perf_counter() - started
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2) + "\n")
+
+
+def machine(note: str, **versions: str | None) -> dict[str, Any]:
+    """The machine a run is on, its load at the start, package ``versions`` and a ``note``."""
+    load = os.getloadavg() if hasattr(os, "getloadavg") else None
+    return {
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "processor": platform.processor() or None,
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        **versions,
+        "loadavg_start": None if load is None else [round(x, 2) for x in load],
+        "note": note,
+    }
+
+
+def mujoco_version() -> str | None:
+    """MuJoCo's version, or None without the physics extra."""
+    try:
+        import mujoco
+    except ImportError:
+        return None
+    return str(mujoco.__version__)
