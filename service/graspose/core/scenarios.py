@@ -37,7 +37,6 @@ def random_hand(rng: np.random.Generator, n_fingers: int = 2, n_links: int = 2) 
     palm = Palm(start=(-width / 2, 0.0), end=(width / 2, 0.0), width=0.012)
     fingers = []
     for f in range(n_fingers):
-        side = -1 if f == 0 else 1
         reach = float(rng.uniform(0.09, 0.14))
         split = rng.uniform(0.6, 1.0, size=n_links)
         lengths = reach * split / split.sum()
@@ -45,17 +44,24 @@ def random_hand(rng: np.random.Generator, n_fingers: int = 2, n_links: int = 2) 
         limits = [(float(rng.uniform(-0.5, -0.2)), 1.7)] + [
             (float(rng.uniform(-0.1, 0.0)), 1.6) for _ in range(n_links - 1)
         ]
-        fingers.append(
-            Finger(
-                name=f"f{f}",
-                base=(side * width / 2, 0.0),
-                base_angle=math.pi / 2,
-                flex=side,
-                links=links,
-                joint_limits=tuple(limits),
-            )
-        )
+        fingers.append(opposed_finger(f, width, links, limits))
     return Hand(palm=palm, fingers=tuple(fingers))
+
+
+def opposed_finger(
+    index: int, palm_width: float, links: tuple[Link, ...], limits: list[tuple[float, float]]
+) -> Finger:
+    """Finger ``index`` of a random hand: the first at the palm's left end curling right, the
+    others at its right end curling left, all pointing out of the palm."""
+    side = -1 if index == 0 else 1
+    return Finger(
+        name=f"f{index}",
+        base=(side * palm_width / 2, 0.0),
+        base_angle=math.pi / 2,
+        flex=side,
+        links=links,
+        joint_limits=tuple(limits),
+    )
 
 
 def random_polygon(

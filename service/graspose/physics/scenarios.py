@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from graspose.core.geometry import world_from_object
-from graspose.core.model import Finger, Hand, Link, ObjectModel, Palm, Pose
-from graspose.core.scenarios import random_polygon
+from graspose.core.model import Hand, Link, ObjectModel, Palm, Pose
+from graspose.core.scenarios import opposed_finger, random_polygon
 from graspose.physics.mujoco_grasp import (
     PhysicsGrasp,
     PhysicsSettings,
@@ -53,7 +53,6 @@ def random_physics_hand(
     links_per = n_links or tuple(int(rng.integers(2, 5)) for _ in range(n_fingers))
     fingers = []
     for f in range(n_fingers):
-        side = -1 if f == 0 else 1
         n = links_per[f]
         reach = width * float(rng.uniform(REACH[0], REACH[1]))
         split = rng.uniform(0.6, 1.0, size=n)
@@ -62,16 +61,7 @@ def random_physics_hand(
         limits = [(float(rng.uniform(-0.5, -0.2)), float(rng.uniform(*PROXIMAL_UPPER)))] + [
             (float(rng.uniform(-0.1, 0.0)), float(rng.uniform(*DISTAL_UPPER))) for _ in range(n - 1)
         ]
-        fingers.append(
-            Finger(
-                name=f"f{f}",
-                base=(side * width / 2, 0.0),
-                base_angle=math.pi / 2,
-                flex=side,
-                links=links,
-                joint_limits=tuple(limits),
-            )
-        )
+        fingers.append(opposed_finger(f, width, links, limits))
     return Hand(palm=palm, fingers=tuple(fingers))
 
 
