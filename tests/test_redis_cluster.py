@@ -333,7 +333,11 @@ async def test_service_on_cluster_survives_a_master_down(two_apps: Any) -> None:
     assert (await a.get("/readyz")).status_code == 503  # not every master answers
     store_stats = (await a.get("/v1/memory/stats")).json()["store"]
     assert store_stats["primaries_reachable"] == 2 and store_stats["primaries"] == 3
-    # The dead master's breaker is open, and only its own: one gauge per master.
+    # The dead master's breaker is open, and only its own: one gauge per master.  Its
+    # cool-down is 0.3 s, so ask for the dead master's slot right before the scrape (the
+    # probes of /readyz and the stats above may have let the cool-down run out).
+    on_dead_master = next(body for body in bodies if request_master(cluster, body) == dead)
+    assert (await post(a, on_dead_master))["source"] == "solver"
     scrape = (await a.get("/metrics")).text
     dead_node = f'graspose_redis_node_breaker_open{{node="127.0.0.1:{cluster.ports[dead]}"}} 1.0'
     assert dead_node in scrape, scrape
