@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
 
-from core_gallery import PENTAGON, gallery_object, two_link_hand
+from core_gallery import PENTAGON, TWO_LINK_HAND, gallery_object, two_link_hand
 from graspose.core.geometry import world_from_object
-from graspose.core.model import GraspReading, Pose
+from graspose.core.model import GraspReading, Pose, hand_from_dict
 from graspose.core.overlap import any_overlap
 from graspose.core.simulate import simulate_grasp
 from graspose.core.verify import make_context, tolerances_for, verify_poses
@@ -97,3 +98,19 @@ def test_noise_tolerance_accepts_a_slightly_perturbed_pose() -> None:
     nudged = Pose(TRUE.x + 2e-4, TRUE.y + 2e-4, TRUE.theta + 2e-3)
     assert not _verify(nudged)
     assert _verify(nudged, noise=0.003)
+
+
+def test_a_noise_that_erodes_a_thin_link_away_still_builds_the_joint_table() -> None:
+    # Sweeps use each body inset by the distance tolerance; at a large declared noise a thin
+    # distal link's inset vanishes while the proximal link's survives, so the joint rows mix
+    # live and dead bodies. That once broke the table's padding (a ValueError on reshape).
+    data = copy.deepcopy(TWO_LINK_HAND)
+    for finger in data["fingers"]:
+        finger["links"][1]["width"] = 0.002
+    hand = hand_from_dict(data)
+    grasp = simulate_grasp(hand, OBJ, TRUE)
+    reading = GraspReading(grasp.joint_angles, grasp.torque_flags)
+    tol = tolerances_for(hand, 0.01)
+    assert 0.001 < tol.distance < 0.005  # kills the 2 mm link's inset, not the 10 mm one's
+    ctx = make_context(hand, reading, tol)
+    assert verify_poses(ctx, OBJ.vertex_array, TRUE.as_array()[None])[0]

@@ -238,9 +238,8 @@ def _joint_rows(
             live = [i for i in every if alive_l[i]]
             # the inset bodies still alive, or (none alive: the joint does not sweep) the raw ones
             sel = live or [n_flat + i for i in every]
-            pad = k_max - len(sel)
-            start_idx += sel + sel[-1:] * pad
-            stop_idx += every + every[-1:] * pad
+            start_idx += sel + sel[-1:] * (k_max - len(sel))
+            stop_idx += every + every[-1:] * (k_max - len(every))
             start_sel.append(sel)
             stop_sel.append(every)
             pivot_idx.append(base + j)
