@@ -78,6 +78,11 @@ async def test_each_mode_answers_with_its_source(
     answer = r.json()
     assert answer["source"] == source
     assert _found(answer, entry.pose)
+    # The object-space memories verify every pose but cannot show that no other pose is
+    # consistent: they say so, and never claim a complete answer.
+    approximate = any(w.startswith("approximate:") for w in answer.get("warnings", []))
+    assert answer["complete"] is (mode == "exact")
+    assert approximate is (mode != "exact")
 
 
 async def test_exact_never_reads_the_memory_and_memory_remembers(

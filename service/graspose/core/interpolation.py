@@ -51,6 +51,7 @@ from graspose.core.model import (
     SolveStats,
 )
 from graspose.core.precomputed import (
+    APPROXIMATE,
     BucketKey,
     MemoryEntry,
     ObjectSpaceMemory,
@@ -425,8 +426,10 @@ def interpolate_answer(
 
     A prediction that verifies as it is answers directly; one that does not is snapped onto
     its configuration's contacts (stored triples re-solved exactly, the verified solution
-    nearest the prediction kept).  ``source`` is ``"interpolate"``; ``complete`` is false when
-    no configuration yields a verified pose.
+    nearest the prediction kept).  ``source`` is ``"interpolate"``.  ``complete`` is always
+    false: the fits cover the configurations seen when the memory was built, not every
+    interpretation of this reading (the warnings say so:
+    :data:`~graspose.core.precomputed.APPROXIMATE`).
     """
     t0 = time.perf_counter()
     if model.hand != hand:
@@ -480,9 +483,10 @@ def interpolate_answer(
         warnings.append(f"{snapped} prediction(s) snapped onto their configuration's contacts")
     if not unique:
         warnings.append("no interpolated configuration verifies for this hand shape")
+    warnings.append(APPROXIMATE)
     return SolveResult(
         candidates=unique[: options.max_candidates],
-        complete=bool(unique),
+        complete=False,
         stats=stats,
         source="interpolate",
         warnings=warnings,

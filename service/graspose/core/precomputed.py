@@ -751,6 +751,14 @@ def _hand_matches(a: Hand, b: Hand) -> bool:
     return hand_to_dict(a) == hand_to_dict(b)
 
 
+#: The warning every object-space memory answer carries: its poses are verified, but the
+#: memory does not show that no other pose is consistent.
+APPROXIMATE = (
+    "approximate: every pose is verified, but the memory cannot show that no other pose is "
+    "consistent (complete is false); use mode memory or exact for a complete answer"
+)
+
+
 def precomputed_answer(
     memory: ObjectSpaceMemory,
     hand: Hand,
@@ -767,8 +775,10 @@ def precomputed_answer(
     pose if it verifies against the query.  When no bucket yields a verified pose, the
     ``8 * max_entries`` entries nearest in joint space (any bucket, compatible flags) are
     tried the same way.  The first attempt that yields a verified pose answers.  ``source`` is
-    ``"precomputed"``; ``complete`` is false when nothing matched (the caller may fall back to
-    the search).
+    ``"precomputed"``.  Every pose returned is verified, but the grid's entries need not hold
+    every interpretation of this reading, so ``complete`` is always false and the warnings
+    say the answer is approximate (:data:`APPROXIMATE`); ``mode: memory`` or ``exact`` gives a
+    complete answer.
 
     Raises
     ------
@@ -828,10 +838,10 @@ def precomputed_answer(
             stats.solve_ms = (time.perf_counter() - t0) * 1000.0
             return SolveResult(
                 candidates=candidates[: options.max_candidates],
-                complete=True,
+                complete=False,
                 stats=stats,
                 source="precomputed",
-                warnings=[*warnings, f"answered from {label}"],
+                warnings=[*warnings, f"answered from {label}", APPROXIMATE],
             )
     stats.solve_ms = (time.perf_counter() - t0) * 1000.0
     return SolveResult(
