@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
@@ -265,6 +266,11 @@ class Candidate:
     #: Covariance (3 x 3, row-major) of (x, y, theta) at the declared joint noise, in
     #: m^2, m rad and rad^2; None when the contacts do not fix the pose.
     covariance: tuple[tuple[float, float, float], ...] | None = None
+    #: Every contact triple whose placement verified onto this pose (``triple`` among them):
+    #: the one pose seen through other interpretations of the same touch. Not on the wire; the
+    #: memory stores them all, since at a neighbouring reading another member may be the one
+    #: that still verifies.
+    members: tuple[tuple[Contact, Contact, Contact], ...] = ()
 
 
 @dataclass
@@ -291,6 +297,64 @@ class SolveStats:
         }
 
 
+Triple = tuple[Contact, Contact, Contact]
+
+
+@dataclass(frozen=True)
+class Interpretation:
+    """One verified pose as a contact configuration: what touches, and every triple placing it."""
+
+    object_id: str
+    contacts: frozenset[Contact]
+    triples: tuple[Triple, ...]
+
+
+@dataclass(frozen=True)
+class AnswerBasis:
+    """What an answer rests on, so that a neighbouring reading can be told apart.
+
+    A memory hit re-solves every triple here for the new reading and is served only
+    when exactly the same configurations verify there (``docs/memory.md``).
+
+    Attributes
+    ----------
+    verified : tuple of Interpretation
+        One per verified pose, before the ``max_candidates`` cut.
+    rejected : tuple of (object_id, Triple)
+        Near misses: triples the search placed whose pose failed verification but passes
+        it at wider tolerances (:data:`graspose.core.solver.WATCH_NOISE`); a small change
+        of the reading can make them consistent.
+    """
+
+    verified: tuple[Interpretation, ...]
+    rejected: tuple[tuple[str, Triple], ...] = ()
+
+    def configurations(self) -> Counter[tuple[str, frozenset[Contact]]]:
+        """The multiset of (object id, contact set) of the verified poses."""
+        return Counter((i.object_id, i.contacts) for i in self.verified)
+
+    def triples(self) -> list[tuple[str, Triple]]:
+        """Every (object id, triple), verified ones first, each once."""
+        out = [(i.object_id, t) for i in self.verified for t in i.triples]
+        return list(dict.fromkeys(out + list(self.rejected)))
+
+
+def basis_of(
+    candidates: Sequence[Candidate], near_misses: Sequence[tuple[str, Triple]]
+) -> AnswerBasis:
+    """The basis of ``candidates`` (every verified pose) and the search's ``near_misses``."""
+    verified = tuple(
+        Interpretation(
+            c.object_id,
+            frozenset(c.contacts),
+            c.members or ((c.triple,) if c.triple is not None else ()),
+        )
+        for c in candidates
+    )
+    used = {(i.object_id, t) for i in verified for t in i.triples}
+    return AnswerBasis(verified, tuple(dict.fromkeys(x for x in near_misses if x not in used)))
+
+
 @dataclass
 class SolveResult:
     """The solver's answer, in the shape of the wire contract."""
@@ -300,6 +364,9 @@ class SolveResult:
     stats: SolveStats
     source: str = "solver"
     warnings: list[str] = field(default_factory=list)
+    #: What the answer rests on (solver and memory answers; ``None`` from the object-space
+    #: memories). Not on the wire.
+    basis: AnswerBasis | None = None
 
     @property
     def ambiguous(self) -> bool:

@@ -12,7 +12,7 @@ import math
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import cast
 
 import numpy as np
@@ -58,6 +58,7 @@ from graspose.core.kinematics import (
     norm2,
 )
 from graspose.core.model import (
+    AnswerBasis,
     Candidate,
     ClosingStrategy,
     Contact,
@@ -69,6 +70,8 @@ from graspose.core.model import (
     SolveOptions,
     SolveResult,
     SolveStats,
+    Triple,
+    basis_of,
 )
 from graspose.core.pose3 import (
     determinant_coefficients,
@@ -119,6 +122,10 @@ class _ObjectSearch:
     triples: list[IntArray]
     shape: PolygonArrays | None = None
     few: FewTable | None = None
+    #: Placements only at the wider tolerances of a memory entry's near misses, and their
+    #: triples (:func:`_near_misses`).
+    near_poses: list[FloatArray] = field(default_factory=list)
+    near_triples: list[IntArray] = field(default_factory=list)
 
     @property
     def hyps(self) -> Hypotheses:
@@ -317,6 +324,12 @@ def solve(
         if not result.candidates and result.complete:
             wide = _search(hand, objects, reading, options, "all", deadline)
             wide.stats = _add_stats(result.stats, wide.stats)
+            if result.basis is not None and wide.basis is not None:
+                # a neighbouring reading's answer depends on the inner search's placements too
+                wide.basis = AnswerBasis(
+                    wide.basis.verified,
+                    tuple(dict.fromkeys(wide.basis.rejected + result.basis.rejected)),
+                )
             result = wide
     result.stats.solve_ms = (time.perf_counter() - t0) * 1000.0
     return result
@@ -344,6 +357,13 @@ def _search(
     """One interpretation-tree search over the given hand faces."""
     state = request_state(hand, reading, options.joint_noise, options.closing_for(hand))
     tol, geo, ctx = state.tol, state.geo, state.ctx
+    # a memory entry keeps the near misses: placements consistent at wider tolerances
+    wide = None
+    if options.mode == "memory":
+        # (verified in the final configuration only, as for simultaneous closing: no
+        # early-touch sweeps, which would cost as much as the search's own verification)
+        noise = max(WATCH_NOISE, 3.0 * options.joint_noise)
+        wide = request_state(hand, reading, noise, "simultaneous")
     anchors = anchor_bodies(hand, geo, reading)
     stats = SolveStats()
     complete = True
@@ -397,9 +417,15 @@ def _search(
                     cut = True
                     break
                 part = triples[lo : lo + _CHUNK_TRIPLES]
-                poses, which = place_triples(
-                    hyps, part, search.vertices, tol, orientation_slack(options.joint_noise)
-                )
+                slack = orientation_slack(options.joint_noise)
+                if wide is None:
+                    poses, which = place_triples(hyps, part, search.vertices, tol, slack)
+                else:  # the same placements (bit for bit), and the near ones of a memory entry
+                    roots = _RootPlacements(hyps, part, slack)
+                    poses, which = roots.accepted(tol)
+                    near, near_which = roots.accepted(wide.tol)
+                    search.near_poses.append(near)
+                    search.near_triples.append(part[near_which])
                 search.poses.append(poses)
                 search.triples.append(part[which])
                 n_generated += poses.shape[0]
@@ -413,6 +439,7 @@ def _search(
             break
 
     candidates: list[Candidate] = []
+    watch: list[tuple[str, Triple]] = []  # near misses, for a memory entry
     # Verification may run a little past the search's deadline (the callers keep a margin for
     # it); past that, what is left unverified is dropped and the answer is incomplete.
     verify_until = deadline + VERIFY_GRACE * options.deadline_ms / 1000.0
@@ -425,12 +452,62 @@ def _search(
         found = _verify_and_rank(search, poses, triples, ctx, geo, tol, deadline=verify_until)
         stats.verified_poses += len(found)
         candidates.extend(found)
+        if wide is not None:
+            watch.extend(_near_misses(search, poses, triples, found, state, wide))
     if time.perf_counter() > verify_until:
         complete = False
     candidates.sort(key=lambda c: -c.score)
     return SolveResult(
-        candidates=candidates[: options.max_candidates], complete=complete, stats=stats
+        candidates=candidates[: options.max_candidates],
+        complete=complete,
+        stats=stats,
+        basis=basis_of(candidates, watch) if complete and wide is not None else None,
     )
+
+
+#: The joint noise (rad) whose tolerances decide which rejected placements a memory entry
+#: keeps as near misses: about the joint change of a re-grasp 0.1 mm off (docs/memory.md).
+WATCH_NOISE = 1e-3
+
+
+def _near_misses(
+    search: _ObjectSearch,
+    poses: FloatArray,
+    triples: IntArray,
+    found: Sequence[Candidate],
+    state: RequestState,
+    wide: RequestState,
+) -> list[tuple[str, Triple]]:
+    """The near misses of one object's search, as (object id, wire contact triple), each once.
+
+    They are the placements (P, 3) of hypothesis triples (P, 3) that failed verification,
+    and those only placed at the wider tolerances (``search.near_poses``), whose pose
+    passes the final-configuration checks at ``wide``'s tolerances (:data:`WATCH_NOISE`,
+    or three times the declared noise).
+    """
+    describe = search.few.contact if search.few is not None else search.hyps.contact
+    memo: dict[int, Contact] = {}
+
+    def contact(h: int) -> Contact:
+        c = memo.get(h)
+        if c is None:
+            c = memo[h] = describe(h, state.geo)
+        return c
+
+    if search.near_poses:
+        poses = np.concatenate([poses, *search.near_poses])
+        triples = np.concatenate([triples, *search.near_triples])
+    used = {t for c in found for t in c.members}
+    first: dict[tuple[int, int, int], int] = {}
+    for i, row in enumerate(_int_rows(triples)):
+        first.setdefault(row, i)
+    described = {row: (contact(row[0]), contact(row[1]), contact(row[2])) for row in first}
+    rejected = [(first[row], t) for row, t in described.items() if t not in used]
+    if not rejected:
+        return []
+    polygons = world_from_object(search.vertices, poses[[i for i, _ in rejected]])
+    near = verify_polygons(wide.ctx, polygons)
+    return [(search.obj.id, t) for (_, t), ok in zip(rejected, near.tolist(), strict=True) if ok]
 
 
 def place_triples(
@@ -456,49 +533,65 @@ def _place_batched(
     hyps: Hypotheses, triples: IntArray, tol: Tolerances, side_slack: float
 ) -> tuple[FloatArray, IntArray]:
     """:func:`place_triples` on arrays (any number of triples)."""
-    rows = hyps.rows[triples]  # (T, 3, 3, 3)
-    coef = determinant_coefficients(rows)
-    ref = np.max(np.abs(rows), axis=(1, 2, 3))
-    theta_all, _degenerate = determinant_roots(coef, zero_tol=1e-12 * ref)
-    ti, ri = np.isfinite(theta_all).nonzero()
-    theta = theta_all[ti, ri]
-    # orientation masks first: cheap and prunes most roots
-    bins = theta_bin(theta)
-    keep = orientation_ok(hyps, triples[ti], bins, side_slack)
-    ti, theta = ti[keep], theta[keep]
-    t, res, ok = translations(rows[ti], theta[:, None])
-    t, res, ok = t[:, 0], res[:, 0], ok[:, 0]
-    ok &= res <= tol.distance + 1e-12 * ref[ti]
-    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]  # (n, 1)
-    floor = -math.sin(min(side_slack, math.pi / 2))
-    # the three contacts of each placement at once, (n, 3)
-    h = triples[ti]
-    is_ve = hyps.kind[h] == VE
-    a, b, p = hyps.seg_a[h], hyps.seg_b[h], hyps.feature[h]  # (n, 3, 2)
-    seg = b - a
-    seg_len2 = seg[..., 0] * seg[..., 0] + seg[..., 1] * seg[..., 1]
-    tx, ty = t[:, 0, None], t[:, 1, None]
-    px, py = p[..., 0], p[..., 1]
-    # VE: vertex into the palm frame; EV: hand point into the object frame.
-    vx = c * px - s * py + tx
-    vy = s * px + c * py + ty
-    dx = px - tx
-    dy = py - ty
-    qx = np.where(is_ve, vx, c * dx + s * dy)
-    qy = np.where(is_ve, vy, -s * dx + c * dy)
-    u = ((qx - a[..., 0]) * seg[..., 0] + (qy - a[..., 1]) * seg[..., 1]) / seg_len2
-    margin = tol.distance / np.sqrt(seg_len2) + 1e-9
-    on_seg = (u >= -margin) & (u <= 1.0 + margin)
-    # open sides: a . R(theta) b >= -sin(slack) for each stored pair
-    sa, sb = hyps.side_a[h], hyps.side_b[h]  # (n, 3, 4, 2)
-    dot = sa[..., 0] * sb[..., 0] + sa[..., 1] * sb[..., 1]
-    crs = sa[..., 0] * sb[..., 1] - sa[..., 1] * sb[..., 0]
-    open_side = np.all(c[..., None] * dot - s[..., None] * crs >= floor, axis=2)
-    ok &= np.all(on_seg & open_side, axis=1)
-    poses = np.empty((int(np.count_nonzero(ok)), 3))
-    poses[:, :2] = t[ok]
-    poses[:, 2] = theta[ok]
-    return poses, ti[ok].astype(np.int64)
+    roots = _RootPlacements(hyps, triples, side_slack)
+    return roots.accepted(tol)
+
+
+class _RootPlacements:
+    """Every root of the triples' determinants that passes the orientation masks, with its
+    translation and the contacts' positions along their segments, ready to be accepted at
+    one or more distance tolerances (:meth:`accepted`)."""
+
+    def __init__(self, hyps: Hypotheses, triples: IntArray, side_slack: float) -> None:
+        rows = hyps.rows[triples]  # (T, 3, 3, 3)
+        coef = determinant_coefficients(rows)
+        ref = np.max(np.abs(rows), axis=(1, 2, 3))
+        theta_all, _degenerate = determinant_roots(coef, zero_tol=1e-12 * ref)
+        ti, ri = np.isfinite(theta_all).nonzero()
+        theta = theta_all[ti, ri]
+        # orientation masks first: cheap and prunes most roots
+        bins = theta_bin(theta)
+        keep = orientation_ok(hyps, triples[ti], bins, side_slack)
+        ti, theta = ti[keep], theta[keep]
+        t, res, ok = translations(rows[ti], theta[:, None])
+        t, res, ok = t[:, 0], res[:, 0], ok[:, 0]
+        c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]  # (n, 1)
+        floor = -math.sin(min(side_slack, math.pi / 2))
+        # the three contacts of each placement at once, (n, 3)
+        h = triples[ti]
+        is_ve = hyps.kind[h] == VE
+        a, b, p = hyps.seg_a[h], hyps.seg_b[h], hyps.feature[h]  # (n, 3, 2)
+        seg = b - a
+        seg_len2 = seg[..., 0] * seg[..., 0] + seg[..., 1] * seg[..., 1]
+        tx, ty = t[:, 0, None], t[:, 1, None]
+        px, py = p[..., 0], p[..., 1]
+        # VE: vertex into the palm frame; EV: hand point into the object frame.
+        vx = c * px - s * py + tx
+        vy = s * px + c * py + ty
+        dx = px - tx
+        dy = py - ty
+        qx = np.where(is_ve, vx, c * dx + s * dy)
+        qy = np.where(is_ve, vy, -s * dx + c * dy)
+        self.u = ((qx - a[..., 0]) * seg[..., 0] + (qy - a[..., 1]) * seg[..., 1]) / seg_len2
+        self.seg_len = np.sqrt(seg_len2)
+        # open sides: a . R(theta) b >= -sin(slack) for each stored pair
+        sa, sb = hyps.side_a[h], hyps.side_b[h]  # (n, 3, 4, 2)
+        dot = sa[..., 0] * sb[..., 0] + sa[..., 1] * sb[..., 1]
+        crs = sa[..., 0] * sb[..., 1] - sa[..., 1] * sb[..., 0]
+        open_side = np.all(c[..., None] * dot - s[..., None] * crs >= floor, axis=2)
+        self.ok = ok & np.all(open_side, axis=1)
+        self.ti, self.theta, self.t, self.res, self.ref = ti, theta, t, res, ref[ti]
+
+    def accepted(self, tol: Tolerances) -> tuple[FloatArray, IntArray]:
+        """Placements (P, 3) whose translation solves all three rows and whose contacts lie
+        on their segments within ``tol.distance``, and the triple of each."""
+        ok = self.ok & (self.res <= tol.distance + 1e-12 * self.ref)
+        margin = tol.distance / self.seg_len + 1e-9
+        ok &= np.all((self.u >= -margin) & (self.u <= 1.0 + margin), axis=1)
+        poses = np.empty((int(np.count_nonzero(ok)), 3))
+        poses[:, :2] = self.t[ok]
+        poses[:, 2] = self.theta[ok]
+        return poses, self.ti[ok].astype(np.int64)
 
 
 #: Up to this many triples, :func:`place_triples` works on plain floats.
@@ -764,7 +857,9 @@ def _verify_and_rank(
         poses, triples, polygons = poses[ok], triples[ok], polygons[ok]
     n_v = search.vertices.shape[0]
     noisy = tol.distance > 1e-6 * scale
-    found: list[tuple[FloatArray, float, tuple[Contact, ...], IntArray, IntArray, FloatArray]] = []
+    found: list[
+        tuple[FloatArray, float, tuple[Contact, ...], IntArray, IntArray, FloatArray, IntArray]
+    ] = []
     eps = max(0.5 * tol.distance, 1e-6 * scale)
     mids = search.shape.mids if search.shape is not None else None
     for group in _group_equivalent(search.vertices, poses, eps, mids):
@@ -806,11 +901,11 @@ def _verify_and_rank(
             same = np.max(norm2(polygons[group] - polygon[None]), axis=1) <= 2.0 * eps
             spread = poses[group[same]] - pose
             spread[:, 2] = (spread[:, 2] + math.pi) % (2 * math.pi) - math.pi
-        found.append((pose, score, contacts, triples[best_i], fitted, spread))
+        found.append((pose, score, contacts, triples[best_i], fitted, spread, triples[group]))
     found.sort(key=lambda f: -f[1])
     describe = search.few.contact if search.few is not None else search.hyps.contact
     out = []
-    for pose, score, contacts, triple, fitted, spread in found:
+    for pose, score, contacts, triple, fitted, spread, members in found:
         # the covariance of the estimate: the contacts it was fitted to carry the noise
         used = [describe(int(h), geo) for h in fitted.tolist()]
         jac = contact_jacobians(ctx.hand, geo, search.vertices, pose, used)
@@ -829,9 +924,18 @@ def _verify_and_rank(
                     describe(int(triple[2]), geo),
                 ),
                 covariance=None if cov is None else _rows3(cov),
+                members=tuple(
+                    (describe(a, geo), describe(b, geo), describe(c, geo))
+                    for a, b, c in _int_rows(members)
+                ),
             )
         )
     return out
+
+
+def _int_rows(rows: IntArray) -> list[tuple[int, int, int]]:
+    """Hypothesis triples (T, 3) as tuples of ints."""
+    return [(int(r[0]), int(r[1]), int(r[2])) for r in rows.tolist()]
 
 
 def _rows3(cov: FloatArray) -> tuple[tuple[float, float, float], ...]:
@@ -1103,4 +1207,5 @@ def resolve(
         complete=True,
         stats=stats,
         source="memory",
+        basis=basis_of(candidates, ()),
     )
