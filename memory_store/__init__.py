@@ -16,6 +16,7 @@ from memory_store.base import (
     MemoryEntry,
     PoseMemory,
     RegistryFullError,
+    StoredConfiguration,
     StoredTriple,
     StoreUnavailableError,
 )
@@ -35,6 +36,7 @@ __all__ = [
     "RedisStore",
     "RegistryFullError",
     "StoreUnavailableError",
+    "StoredConfiguration",
     "StoredTriple",
     "canonical_json",
     "fingerprint",

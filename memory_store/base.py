@@ -9,7 +9,8 @@ from typing import Any, Literal, Protocol, runtime_checkable
 #: Identifies a pose-memory value; a value without it is foreign and ignored.
 ENTRY_SCHEMA = "graspose.pose-memory"
 #: Bumped whenever the value layout changes; values of other versions are ignored.
-ENTRY_SCHEMA_VERSION = 1
+#: v2 (solver 3): an entry holds every interpretation its solve placed, verified or not.
+ENTRY_SCHEMA_VERSION = 2
 
 ResourceKind = Literal["hand", "object"]
 ContactDict = Mapping[str, str | int]
@@ -23,17 +24,33 @@ class RegistryFullError(Exception):
     """The registry holds as many resources as it may."""
 
 
+ContactTriple = tuple[ContactDict, ContactDict, ContactDict]
+
+
 @dataclass(frozen=True)
 class StoredTriple:
-    """One candidate of a stored answer: the object and its generating contact triple."""
+    """One placed interpretation: the object and a contact triple that generated a pose."""
 
     object_id: str
-    triple: tuple[ContactDict, ContactDict, ContactDict]
+    triple: ContactTriple
+
+
+@dataclass(frozen=True)
+class StoredConfiguration:
+    """One verified pose of a stored answer: what touched, and every triple placing it."""
+
+    object_id: str
+    contacts: tuple[ContactDict, ...]
+    triples: tuple[ContactTriple, ...]
 
 
 @dataclass(frozen=True)
 class MemoryEntry:
-    """A stored answer: the contact triples of every candidate of one solve.
+    """A stored answer: every interpretation one complete solve placed.
+
+    ``verified`` are the configurations of its poses; ``rejected`` the triples it
+    placed that failed verification.  A hit re-solves both for the query's reading
+    and is served only when the same configurations verify again.
 
     ``context`` is the fingerprint of (hand, objects, options, solver version); a
     reader checks it against its own so that a key collision or a foreign writer
@@ -41,7 +58,8 @@ class MemoryEntry:
     """
 
     context: str
-    triples: tuple[StoredTriple, ...]
+    verified: tuple[StoredConfiguration, ...]
+    rejected: tuple[StoredTriple, ...] = ()
     complete: bool = True
     created: float = 0.0
 

@@ -8,21 +8,26 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from typing import Any
 
 from memory_store.base import (
     ENTRY_SCHEMA,
     ENTRY_SCHEMA_VERSION,
     ContactDict,
+    ContactTriple,
     MemoryEntry,
+    StoredConfiguration,
     StoredTriple,
 )
 
 #: Keys a stored contact may have, and their types.
 _CONTACT_INT_KEYS = ("vertex", "edge", "finger", "link")
 _CONTACT_STR_KEYS = ("kind", "face", "end")
-#: Bounds that keep a hostile value from costing much.
-MAX_TRIPLES = 1000
+#: Bounds that keep a hostile value from costing much: triples in all (a hit re-solves each),
+#: distinct contacts.
+MAX_TRIPLES = 4000
+MAX_CONTACTS = 4000
 MAX_VALUE_BYTES = 1 << 20
 MAX_ID_LEN = 256
 MAX_STR_LEN = 64
@@ -30,15 +35,42 @@ MAX_INDEX = 1 << 16
 
 
 def entry_to_json(entry: MemoryEntry) -> dict[str, Any]:
+    """The JSON value of ``entry``: its distinct contacts once, triples as indices into them."""
+    index: dict[str, int] = {}
+    contacts: list[dict[str, str | int]] = []
+
+    def at(c: ContactDict) -> int:
+        key = json.dumps(dict(c), sort_keys=True)
+        i = index.get(key)
+        if i is None:
+            i = index[key] = len(contacts)
+            contacts.append(dict(c))
+        return i
+
+    def rows(triples: Sequence[ContactTriple]) -> list[list[int]]:
+        return [[at(a), at(b), at(c)] for a, b, c in triples]
+
+    verified = [
+        {
+            "object_id": v.object_id,
+            "contacts": [at(c) for c in v.contacts],
+            "triples": rows(v.triples),
+        }
+        for v in entry.verified
+    ]
+    by_object: dict[str, list[ContactTriple]] = {}
+    for t in entry.rejected:
+        by_object.setdefault(t.object_id, []).append(t.triple)
+    rejected = [{"object_id": o, "triples": rows(ts)} for o, ts in by_object.items()]
     return {
         "schema": ENTRY_SCHEMA,
         "v": ENTRY_SCHEMA_VERSION,
         "ctx": entry.context,
         "complete": entry.complete,
         "created": entry.created,
-        "triples": [
-            {"object_id": t.object_id, "triple": [dict(c) for c in t.triple]} for t in entry.triples
-        ],
+        "contacts": contacts,
+        "verified": verified,
+        "rejected": rejected,
     }
 
 
@@ -59,6 +91,10 @@ def decode_entry(raw: bytes | str | None, context: str) -> MemoryEntry | None:
     return entry_from_json(data, context)
 
 
+class _InvalidValueError(Exception):
+    """A stored value that does not validate (caught in :func:`entry_from_json`)."""
+
+
 def entry_from_json(data: Any, context: str) -> MemoryEntry | None:
     if not isinstance(data, dict):
         return None
@@ -68,38 +104,82 @@ def entry_from_json(data: Any, context: str) -> MemoryEntry | None:
         return None
     complete = data.get("complete")
     created = data.get("created", 0.0)
-    triples_raw = data.get("triples")
-    if not isinstance(complete, bool) or not isinstance(triples_raw, list):
+    if not isinstance(complete, bool):
         return None
     if isinstance(created, bool) or not isinstance(created, (int, float)):
         return None
-    if not math.isfinite(created) or len(triples_raw) > MAX_TRIPLES:
+    if not math.isfinite(created):
         return None
-    triples = []
-    for item in triples_raw:
-        triple = _triple_from_json(item)
-        if triple is None:
-            return None
-        triples.append(triple)
+    try:
+        contacts = [_contact(c) for c in _list(data.get("contacts"), MAX_CONTACTS)]
+        budget = [MAX_TRIPLES]
+        verified = tuple(
+            _configuration(item, contacts, budget)
+            for item in _list(data.get("verified"), MAX_TRIPLES)
+        )
+        rejected: list[StoredTriple] = []
+        for item in _list(data.get("rejected"), MAX_TRIPLES):
+            object_id, triples = _object_triples(item, {"object_id", "triples"}, contacts, budget)
+            rejected.extend(StoredTriple(object_id, t) for t in triples)
+    except _InvalidValueError:
+        return None
     return MemoryEntry(
-        context=context, triples=tuple(triples), complete=complete, created=float(created)
+        context=context,
+        verified=verified,
+        rejected=tuple(rejected),
+        complete=complete,
+        created=float(created),
     )
 
 
-def _triple_from_json(item: Any) -> StoredTriple | None:
-    if not isinstance(item, dict) or set(item) != {"object_id", "triple"}:
-        return None
+def _list(raw: Any, limit: int) -> list[Any]:
+    if not isinstance(raw, list) or len(raw) > limit:
+        raise _InvalidValueError
+    return raw
+
+
+def _index(raw: Any, contacts: list[ContactDict]) -> ContactDict:
+    if isinstance(raw, bool) or not isinstance(raw, int) or not 0 <= raw < len(contacts):
+        raise _InvalidValueError
+    return contacts[raw]
+
+
+def _object_triples(
+    item: Any, keys: set[str], contacts: list[ContactDict], budget: list[int]
+) -> tuple[str, list[ContactTriple]]:
+    if not isinstance(item, dict) or set(item) != keys:
+        raise _InvalidValueError
     object_id = item["object_id"]
-    raw = item["triple"]
     if not isinstance(object_id, str) or not 0 < len(object_id) <= MAX_ID_LEN:
-        return None
-    if not isinstance(raw, list) or len(raw) != 3:
-        return None
-    contacts = [_contact_from_json(c) for c in raw]
-    a, b, c = contacts
-    if a is None or b is None or c is None:
-        return None
-    return StoredTriple(object_id=object_id, triple=(a, b, c))
+        raise _InvalidValueError
+    rows = _list(item["triples"], budget[0])
+    budget[0] -= len(rows)
+    triples: list[ContactTriple] = []
+    for row in rows:
+        if not isinstance(row, list) or len(row) != 3:
+            raise _InvalidValueError
+        a, b, c = (_index(i, contacts) for i in row)
+        triples.append((a, b, c))
+    return object_id, triples
+
+
+def _configuration(
+    item: Any, contacts: list[ContactDict], budget: list[int]
+) -> StoredConfiguration:
+    object_id, triples = _object_triples(
+        item, {"object_id", "contacts", "triples"}, contacts, budget
+    )
+    touching = tuple(_index(i, contacts) for i in _list(item["contacts"], MAX_CONTACTS))
+    if not touching or not triples:
+        raise _InvalidValueError
+    return StoredConfiguration(object_id, touching, tuple(triples))
+
+
+def _contact(raw: Any) -> ContactDict:
+    out = _contact_from_json(raw)
+    if out is None:
+        raise _InvalidValueError
+    return out
 
 
 def _contact_from_json(raw: Any) -> ContactDict | None:

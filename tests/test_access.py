@@ -27,7 +27,7 @@ from graspose.app.settings import Settings
 from graspose.grpc import attach_to_app
 from graspose.rest import create_app
 from graspose.wire_json import parse_pose_request
-from memory_store import MemoryEntry, StoredTriple
+from memory_store import MemoryEntry, StoredConfiguration
 from memory_store.codec import encode_entry
 from redis_server import RedisServer
 from service_fixtures import HAND, POSES, SQUARE, WEDGE, pose_request
@@ -271,9 +271,10 @@ async def test_a_cell_cannot_poison_another(stack: Stack) -> None:
     assert r.status_code == 200 and r.json()["source"] == "solver"
     # Cell B's entries for this very request, replaced by a wrong answer.
     wrong = {"kind": "vertex_on_palm", "vertex": 0, "face": "inner"}
+    forged_triple = (wrong, {**wrong, "vertex": 1}, {**wrong, "vertex": 2})
     forged = MemoryEntry(
         context=key_b.context,
-        triples=(StoredTriple("square", (wrong, {**wrong, "vertex": 1}, {**wrong, "vertex": 2})),),
+        verified=(StoredConfiguration("square", (wrong,), (forged_triple,)),),
         complete=True,
         created=1.0,
     )

@@ -14,6 +14,7 @@ from memory_store import (
     MemoryEntry,
     PoseMemory,
     RedisStore,
+    StoredConfiguration,
     StoredTriple,
     StoreUnavailableError,
     fingerprint,
@@ -36,7 +37,13 @@ TRIPLE = StoredTriple(
         {"kind": "vertex_on_palm", "vertex": 0, "face": "inner"},
     ),
 )
-ENTRY = MemoryEntry(context=CTX, triples=(TRIPLE,), complete=True, created=1.0)
+ENTRY = MemoryEntry(
+    context=CTX,
+    verified=(StoredConfiguration("wedge", TRIPLE.triple, (TRIPLE.triple,)),),
+    rejected=(StoredTriple("wedge", (TRIPLE.triple[1], TRIPLE.triple[0], TRIPLE.triple[2])),),
+    complete=True,
+    created=1.0,
+)
 
 
 def keys_for(
@@ -79,10 +86,18 @@ def test_codec_round_trip_and_rejections() -> None:
         {**good, "v": 99},
         {**good, "schema": "pickle"},
         {**good, "complete": "yes"},
-        {**good, "triples": [{"object_id": "w", "triple": [{"kind": "x"}] * 2}]},
-        {**good, "triples": [{"object_id": "w", "triple": [{"kind": "x", "vertex": -1}] * 3}]},
-        {**good, "triples": [{"object_id": "w", "triple": [{"kind": "x", "evil": 1}] * 3}]},
-        {**good, "triples": [{"object_id": "w", "triple": [{"kind": "x", "vertex": True}] * 3}]},
+        {**good, "contacts": [{"kind": "x", "vertex": -1}]},
+        {**good, "contacts": [{"kind": "x", "evil": 1}]},
+        {**good, "contacts": [{"kind": "x", "vertex": True}]},
+        {**good, "contacts": "many"},
+        {**good, "verified": [{"object_id": "w", "contacts": [0], "triples": [[0, 1]]}]},
+        {**good, "verified": [{"object_id": "w", "contacts": [0], "triples": [[0, 1, 99]]}]},
+        {**good, "verified": [{"object_id": "w", "contacts": [0], "triples": [[0, 1, True]]}]},
+        {**good, "verified": [{"object_id": "w", "contacts": [], "triples": [[0, 1, 2]]}]},
+        {**good, "verified": [{"object_id": "w", "contacts": [0], "triples": []}]},
+        {**good, "verified": [{"object_id": "", "contacts": [0], "triples": [[0, 1, 2]]}]},
+        {**good, "rejected": [{"object_id": "w", "triples": [[0, 1, 2]], "x": 1}]},
+        {**good, "rejected": [{"object_id": "w", "triples": [[0, 0, 0]] * 4001}]},
     ]
     for bad in bad_values:
         blob = bad if isinstance(bad, bytes) else json.dumps(bad).encode()

@@ -185,13 +185,13 @@ async def test_concurrent_identical_misses_solve_once(client: httpx.AsyncClient)
 async def test_corrupt_entry_is_ignored_and_rewritten(client: httpx.AsyncClient) -> None:
     from graspose.app.access import SHARED
     from graspose.app.memory import memory_key
-    from memory_store import MemoryEntry, StoredTriple
+    from memory_store import MemoryEntry, StoredConfiguration
 
     body = pose_request(WEDGE, (0.001, 0.05, 0.1))
     service = client.app.state.service  # type: ignore[attr-defined]
     key = memory_key(parse_pose_request(body), service.settings.memory_scales, SHARED)
     contact: dict[str, str | int] = {"kind": "vertex_on_palm", "vertex": 60000}
-    bogus = StoredTriple("wedge", (contact, contact, contact))
+    bogus = StoredConfiguration("wedge", (contact,), ((contact, contact, contact),))
     await service.store.put_entry(key.namespace, key.keys, MemoryEntry(key.context, (bogus,)))
     before = await stats(client)
     r = (await client.post("/v1/poses", json=body)).json()

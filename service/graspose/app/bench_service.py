@@ -306,7 +306,7 @@ async def run_inprocess(redis_url: str | None, cfg: dict[str, Any]) -> dict[str,
         total: list[float] = []
         lookup: list[float] = []
         resolve: list[float] = []
-        from graspose.app.memory import memory_key, triples_of
+        from graspose.app.memory import basis_of_entry, memory_key
 
         for _ in range(cfg["inproc_rounds"]):
             for req in requests:
@@ -319,7 +319,7 @@ async def run_inprocess(redis_url: str | None, cfg: dict[str, Any]) -> dict[str,
                 t1 = time.perf_counter()
                 found = await store.get_entries(key.namespace, key.keys, key.context)
                 t2 = time.perf_counter()
-                service.resolve_entry(req, triples_of(found.entries[0][1]))
+                service.resolve_entry(req, basis_of_entry(found.entries[0][1]).triples())
                 t3 = time.perf_counter()
                 lookup.append(t2 - t1)
                 resolve.append(t3 - t2)

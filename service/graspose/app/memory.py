@@ -10,18 +10,28 @@ from functools import lru_cache
 import graspose
 from graspose.app.access import Cell
 from graspose.core.model import (
+    AnswerBasis,
     Contact,
     Hand,
+    Interpretation,
     ObjectModel,
     SolveOptions,
     SolveResult,
+    Triple,
     hand_to_dict,
     object_to_dict,
 )
 from graspose.wire_json import PoseRequest, contact_from_dict
-from memory_store import ENTRY_SCHEMA_VERSION, MemoryEntry, StoredTriple, fingerprint, memory_keys
-
-Triple = tuple[Contact, Contact, Contact]
+from memory_store import (
+    ENTRY_SCHEMA_VERSION,
+    MemoryEntry,
+    StoredConfiguration,
+    StoredTriple,
+    fingerprint,
+    memory_keys,
+)
+from memory_store.base import ContactTriple
+from memory_store.codec import MAX_TRIPLES
 
 
 @dataclass(frozen=True)
@@ -70,30 +80,69 @@ def memory_key(req: PoseRequest, scales: Sequence[float], cell: Cell) -> MemoryK
 def entry_from_result(key: MemoryKey, result: SolveResult) -> MemoryEntry | None:
     """The entry to store for a fresh result, or ``None`` when it should not be stored.
 
-    Only complete results with at least one candidate, each with its generating
-    triple, are stored: an empty answer for one reading says nothing about its
-    neighbours in the bucket.
+    Only complete results with at least one candidate and their :class:`AnswerBasis`
+    are stored (an empty answer for one reading says nothing about its neighbours),
+    and only when the basis is small enough that re-solving it stays cheaper than a
+    search (:data:`~memory_store.codec.MAX_TRIPLES` triples in all).
     """
-    if not result.complete or not result.candidates:
+    basis = result.basis
+    if not result.complete or not result.candidates or basis is None:
         return None
-    triples = []
-    for c in result.candidates:
-        if c.triple is None:
-            return None
-        a, b, d = c.triple
-        triples.append(StoredTriple(c.object_id, (a.to_dict(), b.to_dict(), d.to_dict())))
+    if sum(len(i.triples) for i in basis.verified) + len(basis.rejected) > MAX_TRIPLES:
+        return None
+    verified = tuple(
+        StoredConfiguration(
+            i.object_id,
+            tuple(c.to_dict() for c in sorted(i.contacts, key=_contact_order)),
+            tuple(_triple_dict(t) for t in i.triples),
+        )
+        for i in basis.verified
+    )
+    rejected = tuple(StoredTriple(oid, _triple_dict(t)) for oid, t in basis.rejected)
     return MemoryEntry(
-        context=key.context, triples=tuple(triples), complete=True, created=time.time()
+        context=key.context,
+        verified=verified,
+        rejected=rejected,
+        complete=True,
+        created=time.time(),
     )
 
 
-def triples_of(entry: MemoryEntry) -> list[tuple[str, Triple]]:
-    out = []
-    for t in entry.triples:
-        a, b, c = (contact_from_dict(x) for x in t.triple)
-        out.append((t.object_id, (a, b, c)))
-    return out
+def _contact_order(c: Contact) -> str:
+    return repr(c)
 
 
-def triples_of_result(result: SolveResult) -> list[tuple[str, Triple]]:
-    return [(c.object_id, c.triple) for c in result.candidates if c.triple is not None]
+def _triple_dict(t: Triple) -> ContactTriple:
+    return (t[0].to_dict(), t[1].to_dict(), t[2].to_dict())
+
+
+def _triple(t: ContactTriple) -> Triple:
+    return (contact_from_dict(t[0]), contact_from_dict(t[1]), contact_from_dict(t[2]))
+
+
+def basis_of_entry(entry: MemoryEntry) -> AnswerBasis:
+    """The :class:`AnswerBasis` a stored entry holds (its contacts parsed back)."""
+    verified = tuple(
+        Interpretation(
+            v.object_id,
+            frozenset(contact_from_dict(c) for c in v.contacts),
+            tuple(_triple(t) for t in v.triples),
+        )
+        for v in entry.verified
+    )
+    rejected = tuple((t.object_id, _triple(t.triple)) for t in entry.rejected)
+    return AnswerBasis(verified, rejected)
+
+
+def holds(stored: AnswerBasis, result: SolveResult) -> bool:
+    """Whether a re-solve of ``stored`` for a new reading may answer it.
+
+    It may when exactly the stored configurations verify again: no stored pose lost
+    or changed a contact, and no placed-but-rejected interpretation became
+    consistent (``docs/memory.md``, "When a hit is served").
+    """
+    return (
+        result.basis is not None
+        and bool(result.candidates)
+        and result.basis.configurations() == stored.configurations()
+    )

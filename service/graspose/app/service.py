@@ -25,12 +25,11 @@ from graspose.app.errors import (
 )
 from graspose.app.memory import (
     MemoryKey,
-    Triple,
+    basis_of_entry,
     entry_from_result,
     hand_fingerprint,
+    holds,
     memory_key,
-    triples_of,
-    triples_of_result,
 )
 from graspose.app.metrics import Metrics
 from graspose.app.pool import SolverPool
@@ -49,6 +48,7 @@ from graspose.core.model import (
     ObjectModel,
     Pose,
     SolveResult,
+    Triple,
     check_finite,
     check_resource_id,
     hand_from_dict,
@@ -295,9 +295,13 @@ class PoseService:
             # Never trusted: recompute, and the miss path rewrites every scale.
             self._count("corrupt", found.corrupt)
             return None
+        tried: set[float] = set()
         for _level, entry in found.entries:
+            if entry.created in tried:  # one solve's entry, stored under several scales
+                continue
+            tried.add(entry.created)
             result = self._resolve_stored(req, entry)
-            if result is not None and result.candidates:
+            if result is not None:
                 if count:
                     self._count("hit")
                     self.metrics.memory_hit_seconds.observe(time.perf_counter() - t0)
@@ -307,13 +311,16 @@ class PoseService:
         return None
 
     def _resolve_stored(self, req: PoseRequest, entry: MemoryEntry) -> SolveResult | None:
+        """The stored answer re-solved for ``req``, or ``None`` when it may not answer it."""
         try:
-            result = self.resolve_entry(req, triples_of(entry))
+            stored = basis_of_entry(entry)
+            result = self.resolve_entry(req, stored.triples())
         except Exception:  # a foreign entry must never fail the request
             log.warning("ignoring a stored entry that does not re-solve", exc_info=True)
             self._count("corrupt")
             return None
-        result.complete = result.complete and entry.complete
+        if not entry.complete or not holds(stored, result):
+            return None  # the contact configuration changed: solve
         return result
 
     def _count(self, what: str, n: int = 1) -> None:
@@ -363,14 +370,14 @@ class PoseService:
                 candidates=list(outcome.result.candidates),
                 stats=dataclasses.replace(outcome.result.stats),
             )
-        entries = triples_of_result(outcome.result)
-        if entries:
+        stored = outcome.result.basis
+        if outcome.result.complete and stored is not None and outcome.result.candidates:
             try:
-                result = self.resolve_entry(req, entries)
+                result = self.resolve_entry(req, stored.triples())
             except Exception:
                 log.warning("re-solving an in-flight answer failed", exc_info=True)
             else:
-                if result.candidates:
+                if holds(stored, result):
                     return result
         return await self._lead(req, key)
 
