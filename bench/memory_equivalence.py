@@ -1,39 +1,40 @@
 """Whether a memory hit for a re-grasp "a little off" answers what a fresh solve answers.
 
 Run ``python bench/memory_equivalence.py [--n 150] [--seed 2026] [--shifts 0.0001 0.0003
-0.001] [--noise 1e-6] [--quick] [--out FILE]``.  Writes
-``bench/results/memory_equivalence.json`` by default and prints a summary.  It measures the
-service as it is (the issue: memory hits must be as complete as a fresh solve); it changes
-nothing.
+0.001] [--noise 1e-6 0.001] [--neighbours 4] [--quick] [--out FILE]``.  Writes
+``bench/results/memory_equivalence.json`` by default and prints a summary (issue 17: every
+hit must be as complete as a fresh solve).
 
 The app is built in process as the tests do (``create_app(Settings())``, embedded store, its
 lifespan run) and every body goes to ``POST /v1/poses`` through ``httpx.ASGITransport``.
 
 For every reference grasp (``refsim.random_grasps(rng(seed), n)``, the independent sequential
-simulator in ``tests/support/refsim.py``), every shift and every closing strategy
-(``options.closing`` ``sequential`` and ``simultaneous``):
+simulator in ``tests/support/refsim.py``), every declared noise, every closing strategy
+(``options.closing`` ``sequential`` and ``simultaneous``) and every shift:
 
-1. the hand's memory is cleared (``DELETE /v1/memory/hands/{fingerprint}``), so no answer
-   stored for another shift or strategy can be hit;
-2. the grasp's own request is sent with ``mode: memory`` and the same ``joint_noise`` and
-   ``closing`` as the neighbour below (the options are part of the memory context, so a
-   store with other options could never be hit): a miss, which solves and stores;
-3. a *neighbour*: the true pose moved by a translation of length ``shift`` (m) in a random
-   direction and a rotation uniform in ``[-shift / 0.066, shift / 0.066]`` rad
-   (0.3 mm <-> 0.26 deg), re-simulated with ``refsim.simulate`` (a ``RefSimError`` drops the
-   neighbour, counted); its body is the grasp's with the neighbour's ``joint_angles`` and
-   ``torque_flags``, ``mode: memory``; ``source`` says hit (``memory``) or miss (``solver``);
-   whether the neighbour's torque flags equal the grasp's is recorded;
-4. the same neighbour body with ``mode: exact`` (a fresh solve).
+1. the hand's memory is cleared (``DELETE /v1/memory/hands/{fingerprint}``);
+2. the grasp's own reading is sent with ``mode: memory`` (a miss: it solves and stores);
+3. ``--neighbours`` re-grasps follow, each the true pose moved by a translation of length
+   ``shift`` (m) in a random direction (away from the palm for a part resting on it) and a
+   rotation uniform in ``[-shift / 0.066, shift / 0.066]`` rad (0.3 mm <-> 0.26 deg),
+   re-simulated with ``refsim.simulate`` (a ``RefSimError`` drops it, counted).  Each is
+   sent with ``mode: memory``.  A miss solves and stores too, so later neighbours may hit
+   the grasp's entry or another neighbour's, as re-grasps in a cell would.  ``source``
+   tells a hit (``memory``) from a miss (``solver``), and the replica's ``stale`` counter
+   (``GET /v1/memory/stats``) tells a miss that found an entry which did not hold (the
+   fallback) from one that found none;
+4. every hit is compared with the same body in ``mode: exact`` (a fresh solve).
 
-A hit *mismatches* when the neighbour's true pose is among the exact answer's candidates but
-not among the hit's (``missing_truth``), when the exact answer has a candidate the hit lacks
-(``exact_has_more``) or when the hit has one the exact answer lacks (``hit_has_extra``);
-"among" / "has" = the same object id and the part's placed vertices on the same point set
-within 1e-6 m (symmetric parts; ``same_points`` of ``tests/test_real_grasps.py``).  The exact
-path's own recall is the share of neighbours whose truth is among its candidates.  Times are
-the client's wall time per request (``time.perf_counter`` around the ASGI call) and the
-answer's ``stats.solve_ms``.
+Under a declared noise above 1e-5 rad every reading sent (the grasp's and the neighbours')
+has Gaussian noise of that sigma added to each joint angle, as an encoder would give it.
+
+A hit *mismatches* when the exact answer has a candidate the hit lacks, or the hit has one
+the exact answer lacks (``missing_truth`` when the lacking one is the true pose); "has" =
+the same object id and the part's placed vertices on the same point set within 1e-6 m, or
+under a declared noise within half the solver's distance tolerance (``pose_tolerance``), the
+truth within four times that (symmetric parts; ``same_points`` of
+``tests/test_real_grasps.py``).  Times are the client's
+wall time per request (``time.perf_counter`` around the ASGI call).
 
 The neighbour pose is the reference simulator's (sequential) truth; with ``closing:
 simultaneous`` the solver models another closing, so its recall there is not expected to be
@@ -45,11 +46,9 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import copy
-import math
+import json
 import sys
 import time
-from collections import Counter
 from datetime import date
 from pathlib import Path
 from typing import Any
@@ -64,15 +63,19 @@ from report import finish, fmt, machine, pc, pct, source  # noqa: E402
 
 from graspose.app.memory import hand_fingerprint  # noqa: E402
 from graspose.app.settings import Settings  # noqa: E402
-from graspose.core.geometry import world_from_object  # noqa: E402
 from graspose.rest import create_app  # noqa: E402
 from graspose.wire_json import parse_pose_request  # noqa: E402
 from support import refsim  # type: ignore[import-not-found]  # noqa: E402
+from support.neighbours import (  # type: ignore[import-not-found]  # noqa: E402
+    body_for,
+    has_pose,
+    lacking,
+    neighbour_pose,
+    pose_tolerance,
+)
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "memory_equivalence.json"
 STRATEGIES = ("sequential", "simultaneous")
-EXACT_TOL = 1e-6  # m, vertex-set test
-ROT_PER_M = 1.0 / 0.066  # rad of rotation per m of shift (0.3 mm <-> 0.26 deg)
 QUICK_N = 20
 
 
@@ -81,67 +84,6 @@ QUICK_N = 20
 
 def _share(num: int, den: int) -> float | None:
     return num / den if den else None
-
-
-def placed(obj: dict[str, Any], pose: tuple[float, float, float]) -> np.ndarray:
-    return world_from_object(np.asarray(obj["vertices"], dtype=float), np.asarray(pose))
-
-
-def same_points(
-    obj: dict[str, Any], a: tuple[float, float, float], b: tuple[float, float, float]
-) -> bool:
-    """Whether two poses put the part's vertices on one point set within EXACT_TOL."""
-    d = np.linalg.norm(placed(obj, a)[:, None] - placed(obj, b)[None], axis=-1)
-    return bool(d.min(axis=1).max() <= EXACT_TOL and d.min(axis=0).max() <= EXACT_TOL)
-
-
-def pose_of(cand: dict[str, Any]) -> tuple[float, float, float]:
-    p = cand["pose"]
-    return (float(p["x"]), float(p["y"]), float(p["theta"]))
-
-
-def has_pose(
-    obj: dict[str, Any], cands: list[dict[str, Any]], pose: tuple[float, float, float]
-) -> bool:
-    return any(c["object_id"] == obj["id"] and same_points(obj, pose_of(c), pose) for c in cands)
-
-
-def lacking(obj: dict[str, Any], have: list[dict[str, Any]], other: list[dict[str, Any]]) -> int:
-    """How many of ``have``'s candidates ``other`` has no equal of (same id, same point set)."""
-    n = 0
-    for c in have:
-        if not any(
-            o["object_id"] == c["object_id"] and same_points(obj, pose_of(o), pose_of(c))
-            for o in other
-        ):
-            n += 1
-    return n
-
-
-def neighbour_pose(
-    rng: np.random.Generator, pose: tuple[float, float, float], shift: float
-) -> tuple[float, float, float]:
-    phi = rng.uniform(0.0, 2.0 * math.pi)
-    dth = rng.uniform(-1.0, 1.0) * shift * ROT_PER_M
-    return (pose[0] + shift * math.cos(phi), pose[1] + shift * math.sin(phi), pose[2] + dth)
-
-
-def body_for(
-    request: dict[str, Any],
-    angles: list[list[float]],
-    flags: list[list[bool]],
-    mode: str,
-    closing: str,
-    noise: float,
-) -> dict[str, Any]:
-    out = copy.deepcopy(request)
-    out["joint_angles"] = [list(map(float, q)) for q in angles]
-    out["torque_flags"] = [list(map(bool, f)) for f in flags]
-    opts = out.setdefault("options", {})
-    opts["mode"] = mode
-    opts["closing"] = closing
-    opts["joint_noise"] = noise
-    return out
 
 
 async def post(
@@ -173,165 +115,186 @@ async def run(args: argparse.Namespace, cases: list[Any]) -> list[dict[str, Any]
             t_last = time.perf_counter()
             for i, case in enumerate(cases):
                 hand_fp = hand_fingerprint(parse_pose_request(case.request).hand)
-                for shift in args.shifts:
-                    npose = neighbour_pose(rng, case.pose, shift)
-                    try:
-                        ng = refsim.simulate(case.hand, case.obj, npose)
-                    except refsim.RefSimError as exc:
-                        for closing in STRATEGIES:
-                            rows.append(
-                                {
-                                    "case": i,
-                                    "shift": shift,
-                                    "closing": closing,
-                                    "refsim_error": str(exc)[:200],
-                                }
-                            )
-                        continue
-                    flags_same = [list(map(bool, f)) for f in ng.torque_flags] == [
-                        list(map(bool, f)) for f in case.grasp.torque_flags
-                    ]
-                    dq = max(
-                        abs(a - b)
-                        for qa, qb in zip(ng.joint_angles, case.grasp.joint_angles, strict=True)
-                        for a, b in zip(qa, qb, strict=True)
-                    )
+                for noise in args.noise:
                     for closing in STRATEGIES:
-                        row = await one_trial(client, case, hand_fp, npose, ng, closing, args.noise)
-                        row.update(
-                            {
-                                "case": i,
-                                "shift": shift,
-                                "closing": closing,
-                                "flags_same": flags_same,
-                                "max_dq": dq,
-                                "shape": case.shape,
-                            }
-                        )
-                        rows.append(row)
-                if time.perf_counter() - t_last > 20 or i + 1 == len(cases):
+                        for shift in args.shifts:
+                            trial = Trial(client, case, hand_fp, closing, noise, shift, rng)
+                            for row in await trial.run(args.neighbours):
+                                row.update(
+                                    {
+                                        "case": i,
+                                        "shift": shift,
+                                        "closing": closing,
+                                        "noise": noise,
+                                        "shape": case.shape,
+                                    }
+                                )
+                                rows.append(row)
+                if time.perf_counter() - t_last > 30 or i + 1 == len(cases):
                     t_last = time.perf_counter()
                     hits = sum(r.get("hit", False) for r in rows)
                     bad = sum(r.get("mismatch", False) for r in rows)
                     print(
-                        f"  {i + 1}/{len(cases)} grasps, {len(rows)} trials, {hits} hits, "
+                        f"  {i + 1}/{len(cases)} grasps, {len(rows)} neighbours, {hits} hits, "
                         f"{bad} mismatching",
                         flush=True,
                     )
     return rows
 
 
-async def one_trial(
-    client: httpx.AsyncClient,
-    case: Any,
-    hand_fp: str,
-    npose: tuple[float, float, float],
-    ng: Any,
-    closing: str,
-    noise: float,
-) -> dict[str, Any]:
-    row: dict[str, Any] = {}
-    r = await client.delete(f"/v1/memory/hands/{hand_fp}")
-    if r.status_code != 200:
-        row["error"] = f"clear: HTTP {r.status_code}: {r.text[:200]}"
-        return row
-    store = body_for(
-        case.request, case.grasp.joint_angles, case.grasp.torque_flags, "memory", closing, noise
-    )
-    first, _, err = await post(client, store)
-    if err is not None or first is None:
-        row["error"] = f"store: {err}"
-        return row
-    row["store_source"] = first["source"]
-    nb_mem = body_for(case.request, ng.joint_angles, ng.torque_flags, "memory", closing, noise)
-    nb_exact = body_for(case.request, ng.joint_angles, ng.torque_flags, "exact", closing, noise)
-    mem, mem_ms, err = await post(client, nb_mem)
-    if err is not None or mem is None:
-        row["error"] = f"memory: {err}"
-        return row
-    exact, exact_ms, err = await post(client, nb_exact)
-    if err is not None or exact is None:
-        row["error"] = f"exact: {err}"
-        return row
-    obj = case.obj
-    mc, ec = mem["candidates"], exact["candidates"]
-    truth_exact = has_pose(obj, ec, npose)
-    truth_mem = has_pose(obj, mc, npose)
-    exact_more = lacking(obj, ec, mc)
-    hit_extra = lacking(obj, mc, ec)
-    hit = mem["source"] == "memory"
-    row.update(
-        {
+NOISY = 1e-5  # rad: declared noise above this perturbs every reading sent
+
+
+class Trial:
+    """One reference grasp's stored reading and its neighbours, at one noise, closing, shift."""
+
+    def __init__(
+        self,
+        client: httpx.AsyncClient,
+        case: Any,
+        hand_fp: str,
+        closing: str,
+        noise: float,
+        shift: float,
+        rng: np.random.Generator,
+    ) -> None:
+        self.client, self.case, self.hand_fp = client, case, hand_fp
+        self.closing, self.noise, self.shift, self.rng = closing, noise, shift, rng
+        self.tol = pose_tolerance(case.request, noise)
+
+    def angles(self, angles: list[list[float]]) -> list[list[float]]:
+        if self.noise <= NOISY:
+            return [list(map(float, q)) for q in angles]
+        return [[float(a + self.rng.normal(0.0, self.noise)) for a in q] for q in angles]
+
+    def body(self, angles: list[list[float]], flags: list[list[bool]], mode: str) -> dict[str, Any]:
+        out: dict[str, Any] = body_for(
+            self.case.request, angles, flags, mode, self.closing, self.noise
+        )
+        return out
+
+    async def stale(self) -> int:
+        r = await self.client.get("/v1/memory/stats")
+        return int(r.json()["stale"])
+
+    async def run(self, neighbours: int) -> list[dict[str, Any]]:
+        case = self.case
+        r = await self.client.delete(f"/v1/memory/hands/{self.hand_fp}")
+        if r.status_code != 200:
+            return [{"error": f"clear: HTTP {r.status_code}: {r.text[:200]}"}]
+        stored = self.body(self.angles(case.grasp.joint_angles), case.grasp.torque_flags, "memory")
+        first, _, err = await post(self.client, stored)
+        if err is not None or first is None:
+            return [{"error": f"store: {err}"}]
+        rows = []
+        for _ in range(neighbours):
+            npose = neighbour_pose(self.rng, case.pose, self.shift, bool(case.resting))
+            try:
+                ng = refsim.simulate(case.hand, case.obj, npose)
+            except refsim.RefSimError as exc:
+                rows.append({"refsim_error": str(exc)[:200]})
+                continue
+            row = await self.neighbour(npose, ng)
+            row["flags_same"] = [list(map(bool, f)) for f in ng.torque_flags] == [
+                list(map(bool, f)) for f in case.grasp.torque_flags
+            ]
+            row["max_dq"] = max(
+                abs(a - b)
+                for qa, qb in zip(ng.joint_angles, case.grasp.joint_angles, strict=True)
+                for a, b in zip(qa, qb, strict=True)
+            )
+            rows.append(row)
+        return rows
+
+    async def neighbour(self, npose: tuple[float, float, float], ng: Any) -> dict[str, Any]:
+        angles = self.angles(ng.joint_angles)
+        stale0 = await self.stale()
+        mem, mem_ms, err = await post(self.client, self.body(angles, ng.torque_flags, "memory"))
+        if err is not None or mem is None:
+            return {"error": f"memory: {err}"}
+        hit = mem["source"] == "memory"
+        row: dict[str, Any] = {
             "hit": hit,
+            "fallback": (await self.stale()) > stale0,
             "mem_ms": mem_ms,
-            "exact_ms": exact_ms,
-            "mem_solve_ms": mem["stats"]["solve_ms"],
-            "exact_solve_ms": exact["stats"]["solve_ms"],
-            "mem_candidates": len(mc),
-            "exact_candidates": len(ec),
+            "mem_candidates": len(mem["candidates"]),
             "mem_complete": bool(mem["complete"]),
-            "exact_complete": bool(exact["complete"]),
-            "truth_in_exact": truth_exact,
-            "truth_in_mem": truth_mem,
-            "exact_has_more": exact_more,
-            "hit_has_extra": hit_extra,
-            "missing_truth": truth_exact and not truth_mem,
+            "truth_in_mem": has_pose(self.case.obj, mem["candidates"], npose, 4.0 * self.tol),
+            "mismatch": False,
         }
-    )
-    row["mismatch"] = bool(row["missing_truth"] or exact_more or hit_extra)
-    return row
+        if not hit:
+            return row
+        exact, exact_ms, err = await post(self.client, self.body(angles, ng.torque_flags, "exact"))
+        if err is not None or exact is None:
+            return {"error": f"exact: {err}"}
+        obj = self.case.obj
+        mc, ec = mem["candidates"], exact["candidates"]
+        truth_exact = has_pose(obj, ec, npose, 4.0 * self.tol)
+        exact_more = lacking(obj, ec, mc, self.tol)
+        hit_extra = lacking(obj, mc, ec, self.tol)
+        row.update(
+            {
+                "exact_ms": exact_ms,
+                "exact_candidates": len(ec),
+                "exact_complete": bool(exact["complete"]),
+                "truth_in_exact": truth_exact,
+                "exact_has_more": exact_more,
+                "hit_has_extra": hit_extra,
+                "missing_truth": truth_exact and not row["truth_in_mem"],
+                "mismatch": bool(exact_more or hit_extra),
+            }
+        )
+        return row
 
 
 # ----------------------------------------------------------------------------- summary
 
 
-def summarise(rows: list[dict[str, Any]], shift: float, closing: str) -> dict[str, Any]:
-    sel = [r for r in rows if r["shift"] == shift and r["closing"] == closing]
+def summarise(rows: list[dict[str, Any]], **where: Any) -> dict[str, Any]:
+    sel = [r for r in rows if all(r.get(k) == v for k, v in where.items())]
     ok = [r for r in sel if "hit" in r]
     hits = [r for r in ok if r["hit"]]
     misses = [r for r in ok if not r["hit"]]
+    fallbacks = [r for r in misses if r["fallback"]]
     bad = [r for r in hits if r["mismatch"]]
+    # the first answered neighbour of each stored grasp: the memory holds that grasp alone
+    first: dict[tuple[Any, ...], dict[str, Any]] = {}
+    for r in ok:
+        first.setdefault((r["case"], r["noise"], r["closing"], r["shift"]), r)
     return {
-        "shift_m": shift,
-        "closing": closing,
-        "trials": len(sel),
+        **where,
+        "neighbours": len(sel),
         "refsim_errors": sum("refsim_error" in r for r in sel),
-        "refsim_error_kinds": dict(
-            Counter(r["refsim_error"] for r in sel if "refsim_error" in r).most_common()
-        ),
         "request_errors": sum("error" in r for r in sel),
         "request_error_example": next((r["error"] for r in sel if "error" in r), None),
         "pairs": len(ok),
         "flags_same": sum(r["flags_same"] for r in ok),
         "hits": len(hits),
         "hit_rate": _share(len(hits), len(ok)),
-        "hits_flags_same": sum(r["flags_same"] for r in hits),
-        "hit_rate_flags_same": _share(
-            sum(r["flags_same"] for r in hits), sum(r["flags_same"] for r in ok)
-        ),
+        "first_neighbours": len(first),
+        "hit_rate_first": _share(sum(r["hit"] for r in first.values()), len(first)),
+        "fallbacks": len(fallbacks),
         "hits_missing_truth": sum(r["missing_truth"] for r in hits),
         "hits_fewer_than_exact": sum(r["exact_has_more"] > 0 for r in hits),
         "hits_with_extra": sum(r["hit_has_extra"] > 0 for r in hits),
         "hits_mismatching": len(bad),
-        "hit_mismatch_rate": _share(len(bad), len(hits)),
         "hits_incomplete": sum(not r["mem_complete"] for r in hits),
-        "exact_incomplete": sum(not r["exact_complete"] for r in ok),
-        "misses_mismatching": sum(r["mismatch"] for r in misses),
-        "exact_recall": _share(sum(r["truth_in_exact"] for r in ok), len(ok)),
-        "hit_recall": _share(sum(r["truth_in_mem"] for r in hits), len(hits)),
+        "exact_incomplete_on_hits": sum(not r["exact_complete"] for r in hits),
         "exact_recall_on_hits": _share(sum(r["truth_in_exact"] for r in hits), len(hits)),
+        "hit_recall": _share(sum(r["truth_in_mem"] for r in hits), len(hits)),
+        "miss_recall": _share(sum(r["truth_in_mem"] for r in misses), len(misses)),
         "hit_ms_p50": pct([r["mem_ms"] for r in hits], 50),
-        "miss_ms_p50": pct([r["mem_ms"] for r in misses], 50),
-        "exact_ms_p50": pct([r["exact_ms"] for r in ok], 50),
+        "hit_ms_p90": pct([r["mem_ms"] for r in hits], 90),
+        "plain_miss_ms_p50": pct([r["mem_ms"] for r in misses if not r["fallback"]], 50),
+        "fallback_miss_ms_p50": pct([r["mem_ms"] for r in fallbacks], 50),
         "exact_ms_p50_on_hits": pct([r["exact_ms"] for r in hits], 50),
-        "hit_solve_ms_p50": pct([r["mem_solve_ms"] for r in hits], 50),
-        "exact_solve_ms_p50": pct([r["exact_solve_ms"] for r in ok], 50),
         "mismatch_examples": [
             {
                 k: r[k]
                 for k in (
                     "case",
                     "shape",
+                    "noise",
                     "max_dq",
                     "mem_candidates",
                     "exact_candidates",
@@ -353,43 +316,36 @@ def print_summary(out: dict[str, Any]) -> None:
         f"{m['loadavg_start']} -> {m.get('loadavg_end')}"
     )
     print(
-        f"{out['grasps']} reference grasps (seed {out['seed']}), joint_noise {out['noise']}, "
-        f"wall {out['wall_s']:.0f} s"
+        f"{out['grasps']} reference grasps (seed {out['seed']}), {out['neighbours']} neighbours "
+        f"each per (noise, closing, shift), wall {out['wall_s']:.0f} s"
     )
     head = (
-        f"{'shift':>7s} {'closing':12s} {'pairs':>5s} {'hits':>5s} {'hit%':>6s} "
-        f"{'noTruth':>7s} {'fewer':>5s} {'extra':>5s} {'bad':>4s} {'bad%':>6s} "
-        f"{'exRecall':>8s} {'hitRecall':>9s} {'hit p50':>8s} {'exact p50':>9s}"
+        f"{'shift':>7s} {'noise':>7s} {'closing':12s} {'pairs':>5s} {'hits':>5s} {'hit%':>6s} "
+        f"{'1st%':>6s} "
+        f"{'fallbk':>6s} {'noTruth':>7s} {'fewer':>5s} {'extra':>5s} {'bad':>4s} "
+        f"{'hit p50':>8s} {'miss p50':>8s} {'fb p50':>7s} {'exact p50':>9s}"
     )
     print(head)
     for s in out["summary"]:
         print(
-            f"{1e3 * s['shift_m']:5.2f}mm {s['closing']:12s} {s['pairs']:5d} {s['hits']:5d} "
-            f"{pc(s['hit_rate']):>6s} {s['hits_missing_truth']:7d} "
+            f"{1e3 * s['shift']:5.2f}mm {s.get('noise', 'all')!s:>7s} "
+            f"{s.get('closing', 'both'):12s} {s['pairs']:5d} {s['hits']:5d} "
+            f"{pc(s['hit_rate']):>6s} {pc(s['hit_rate_first']):>6s} {s['fallbacks']:6d} "
+            f"{s['hits_missing_truth']:7d} "
             f"{s['hits_fewer_than_exact']:5d} {s['hits_with_extra']:5d} "
-            f"{s['hits_mismatching']:4d} {pc(s['hit_mismatch_rate']):>6s} "
-            f"{pc(s['exact_recall']):>8s} {pc(s['hit_recall']):>9s} "
-            f"{fmt(s['hit_ms_p50']):>6s}ms {fmt(s['exact_ms_p50']):>7s}ms"
+            f"{s['hits_mismatching']:4d} {fmt(s['hit_ms_p50']):>6s}ms "
+            f"{fmt(s['plain_miss_ms_p50']):>6s}ms {fmt(s['fallback_miss_ms_p50']):>5s}ms "
+            f"{fmt(s['exact_ms_p50_on_hits']):>7s}ms"
         )
     print(
-        "  noTruth: hits lacking the truth the exact answer has; fewer: hits lacking an exact "
-        "candidate; extra: hits with a candidate exact lacks; bad: any of these"
+        "  1st%: hit rate of each stored grasp's first neighbour (the memory holds that grasp "
+        "alone); fallbk: misses that found an entry which did not hold (solved); noTruth: hits "
+        "lacking the truth the exact answer has; fewer: hits lacking an exact candidate; "
+        "extra: hits with a candidate exact lacks; bad: any of these"
     )
-    for s in out["summary"]:
-        extra = []
-        if s["refsim_errors"] or s["request_errors"]:
-            extra.append(
-                f"refsim errors {s['refsim_errors']}, request errors {s['request_errors']}"
-            )
-        for kind, k in s["refsim_error_kinds"].items():
-            extra.append(f"refsim {k}x {kind!r}")
-        extra.append(
-            f"flags same {s['flags_same']}/{s['pairs']}, hit rate when flags same "
-            f"{pc(s['hit_rate_flags_same'])}; exact incomplete {s['exact_incomplete']}, "
-            f"hits incomplete {s['hits_incomplete']}, misses mismatching "
-            f"{s['misses_mismatching']}"
-        )
-        print(f"  {1e3 * s['shift_m']:.2f}mm {s['closing']}: " + "; ".join(extra))
+    errors = sum(s["refsim_errors"] + s["request_errors"] for s in out["summary"])
+    if errors:
+        print(f"  refsim / request errors: {errors}")
 
 
 # ----------------------------------------------------------------------------- main
@@ -402,10 +358,19 @@ def main() -> None:
     parser.add_argument(
         "--shifts", type=float, nargs="+", default=[0.0001, 0.0003, 0.001], help="m"
     )
-    parser.add_argument("--noise", type=float, default=1e-6, help="options.joint_noise (rad)")
+    parser.add_argument(
+        "--noise", type=float, nargs="+", default=[1e-6, 0.001], help="options.joint_noise (rad)"
+    )
+    parser.add_argument("--neighbours", type=int, default=4, help="re-grasps per stored grasp")
     parser.add_argument("--quick", action="store_true", help=f"smoke run, n = {QUICK_N}")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument(
+        "--resummarise", action="store_true", help="recompute --out's summary from its rows"
+    )
     args = parser.parse_args()
+    if args.resummarise:
+        resummarise(args.out)
+        return
     if args.quick:
         args.n = QUICK_N
 
@@ -416,6 +381,7 @@ def main() -> None:
         "seed": args.seed,
         "quick": args.quick,
         "noise": args.noise,
+        "neighbours": args.neighbours,
         "shifts_m": args.shifts,
         "machine": machine(
             "2 cores shared with other work while this ran; times are noisy",
@@ -425,11 +391,14 @@ def main() -> None:
         "rules": {
             "neighbour": "true pose + translation of length shift in a random direction + "
             "rotation uniform in [-shift/0.066, shift/0.066] rad, re-simulated by refsim",
-            "store": "hand memory cleared, then the grasp's own reading sent with mode memory "
-            "and the neighbour's options (closing, joint_noise)",
-            "same": f"same object id and placed vertex set within {EXACT_TOL:g} m",
-            "mismatch": "a hit lacking the truth the exact answer has, lacking an exact "
-            "candidate, or having a candidate the exact answer lacks",
+            "store": "hand memory cleared, then the grasp's own reading sent with mode memory; "
+            "every neighbour's miss stores too",
+            "noise": f"declared noise above {NOISY:g} rad: Gaussian noise of that sigma added "
+            "to every joint angle sent",
+            "same": "same object id and placed vertex set within 1e-06 m, or under "
+            "noise half the solver's distance tolerance; the truth within 4 times that",
+            "mismatch": "a hit lacking a candidate of the exact answer on the same reading, "
+            "or having one it lacks",
             "times": "client wall time per POST /v1/poses through httpx.ASGITransport",
         },
         "target": "0 mismatching hits",
@@ -441,12 +410,29 @@ def main() -> None:
     out["grasps"] = len(cases)
     out["generation_s"] = gen_s
     rows = asyncio.run(run(args, list(cases)))
-    out["summary"] = [summarise(rows, s, c) for s in args.shifts for c in STRATEGIES]
+    out["summary"] = summaries(rows, args.shifts, args.noise)
     out["rows"] = rows
     finish(out, args.out, t_all)
     print()
     print_summary(out)
     print(f"wrote {args.out}")
+
+
+def summaries(rows: list[dict[str, Any]], shifts: list[float], noise: list[float]) -> Any:
+    return [summarise(rows, shift=s) for s in shifts] + [
+        summarise(rows, shift=s, noise=n, closing=c)
+        for s in shifts
+        for n in noise
+        for c in STRATEGIES
+    ]
+
+
+def resummarise(path: Path) -> None:
+    """Recompute the summary of a written run from its rows (rewrites the file)."""
+    out = json.loads(path.read_text())
+    out["summary"] = summaries(out["rows"], out["shifts_m"], out["noise"])
+    path.write_text(json.dumps(out, indent=2) + "\n")
+    print_summary(out)
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import httpx
+import numpy as np
 import pytest
 
 from graspose.app.access import SHARED
@@ -24,6 +25,8 @@ from graspose.app.settings import Settings
 from graspose.wire_json import parse_pose_request
 from redis_server import RedisServer, free_port, redis_available
 from service_fixtures import HAND, SQUARE, WEDGE, pose_request
+from support import refsim
+from support.neighbours import body_for, has_pose, lacking, neighbour_pose, pose_tolerance
 
 pytestmark = [
     pytest.mark.anyio,
@@ -162,6 +165,39 @@ async def test_registry_is_shared(cluster: Any) -> None:
         assert r.status_code == 200
         got = await c.get(b.url + "/v1/hands/shared-hand")
         assert got.status_code == 200 and got.json()["fingerprint"] == r.json()["fingerprint"]
+
+
+async def test_neighbour_hits_across_replicas_agree_with_a_fresh_solve(cluster: Any) -> None:
+    """Re-grasps a little off, stored through one replica and answered by the other."""
+    _redis, a, b = cluster
+    cases = refsim.random_grasps(np.random.default_rng(20261220), 10)
+    rng = np.random.default_rng(3)
+    noise = 1e-6
+    pairs = hits = 0
+    async with httpx.AsyncClient(timeout=30.0) as c:
+        for case in cases:
+            tol = pose_tolerance(case.request, noise)
+            for closing in ("sequential", "simultaneous"):
+                q0, f0 = case.grasp.joint_angles, case.grasp.torque_flags
+                await post(c, a, body_for(case.request, q0, f0, "memory", closing, noise))
+                for _ in range(4):
+                    npose = neighbour_pose(rng, case.pose, 0.0001, bool(case.resting))
+                    try:
+                        ng = refsim.simulate(case.hand, case.obj, npose)
+                    except refsim.RefSimError:
+                        continue
+                    pairs += 1
+                    q, f = ng.joint_angles, ng.torque_flags
+                    mem = await post(c, b, body_for(case.request, q, f, "memory", closing, noise))
+                    if mem["source"] != "memory":
+                        continue
+                    hits += 1
+                    exact = await post(c, b, body_for(case.request, q, f, "exact", closing, noise))
+                    mc, ec = mem["candidates"], exact["candidates"]
+                    if has_pose(case.obj, ec, npose, 4 * tol):
+                        assert has_pose(case.obj, mc, npose, 4 * tol)
+                    assert lacking(case.obj, mc, ec, tol) == 0
+    assert pairs >= 40 and hits >= 0.3 * pairs, (pairs, hits)
 
 
 async def test_redis_down_then_back(cluster: Any) -> None:

@@ -1,0 +1,96 @@
+"""Neighbouring re-grasps and the comparison of two answers, for the memory's tests and
+``bench/memory_equivalence.py``.
+
+A *neighbour* of a reference grasp is the same part a little off (a translation of length
+``shift`` and a rotation of up to ``shift / 0.066`` rad, 0.3 mm <-> 0.26 deg), re-simulated by
+:mod:`support.refsim`.  Two answers *agree* when each candidate of one has an equal in the
+other: the same object id and the part's placed vertices on the same point set (symmetric
+parts) within a tolerance.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import numpy as np
+
+from graspose.core.geometry import world_from_object
+from graspose.core.verify import tolerances_for
+from graspose.wire_json import parse_pose_request
+
+Pose3 = tuple[float, float, float]
+#: m: two exact answers' poses agree to float error.
+EXACT_TOL = 1e-6
+#: rad of rotation per m of shift (0.3 mm <-> 0.26 deg).
+ROT_PER_M = 1.0 / 0.066
+
+
+def placed(obj: dict[str, Any], pose: Pose3) -> np.ndarray:
+    return world_from_object(np.asarray(obj["vertices"], dtype=float), np.asarray(pose))
+
+
+def same_points(obj: dict[str, Any], a: Pose3, b: Pose3, tol: float) -> bool:
+    """Whether two poses put the part's vertices on one point set within ``tol`` (m)."""
+    d = np.linalg.norm(placed(obj, a)[:, None] - placed(obj, b)[None], axis=-1)
+    return bool(d.min(axis=1).max() <= tol and d.min(axis=0).max() <= tol)
+
+
+def pose_of(cand: dict[str, Any]) -> Pose3:
+    p = cand["pose"]
+    return (float(p["x"]), float(p["y"]), float(p["theta"]))
+
+
+def has_pose(obj: dict[str, Any], cands: list[dict[str, Any]], pose: Pose3, tol: float) -> bool:
+    return any(
+        c["object_id"] == obj["id"] and same_points(obj, pose_of(c), pose, tol) for c in cands
+    )
+
+
+def lacking(
+    obj: dict[str, Any], have: list[dict[str, Any]], other: list[dict[str, Any]], tol: float
+) -> int:
+    """How many of ``have``'s candidates ``other`` has no equal of (same id, same point set)."""
+    n = 0
+    for c in have:
+        if not any(
+            o["object_id"] == c["object_id"] and same_points(obj, pose_of(o), pose_of(c), tol)
+            for o in other
+        ):
+            n += 1
+    return n
+
+
+def pose_tolerance(request: dict[str, Any], noise: float) -> float:
+    """The tolerance (m) two answers' poses are compared at: 1e-6 m, or under a declared noise
+    half the solver's distance tolerance (its own test for "the same pose": under noise a pose
+    is refined over the interpretations it was found through, so a hit, which re-solves fewer
+    of them, may land a little apart)."""
+    hand = parse_pose_request(request).hand
+    return max(EXACT_TOL, 0.5 * tolerances_for(hand, noise).distance)
+
+
+def neighbour_pose(rng: np.random.Generator, pose: Pose3, shift: float, resting: bool) -> Pose3:
+    # A part resting on the palm is not pushed into it: it moves up or sideways.
+    phi = rng.uniform(0.0, math.pi) if resting else rng.uniform(0.0, 2.0 * math.pi)
+    dth = rng.uniform(-1.0, 1.0) * shift * ROT_PER_M
+    return (pose[0] + shift * math.cos(phi), pose[1] + shift * math.sin(phi), pose[2] + dth)
+
+
+def body_for(
+    request: dict[str, Any],
+    angles: list[list[float]],
+    flags: list[list[bool]],
+    mode: str,
+    closing: str,
+    noise: float,
+) -> dict[str, Any]:
+    out = copy.deepcopy(request)
+    out["joint_angles"] = [list(map(float, q)) for q in angles]
+    out["torque_flags"] = [list(map(bool, f)) for f in flags]
+    opts = out.setdefault("options", {})
+    opts["mode"] = mode
+    opts["closing"] = closing
+    opts["joint_noise"] = noise
+    return out

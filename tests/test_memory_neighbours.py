@@ -1,0 +1,159 @@
+"""Memory hits for re-grasps a little off, against a fresh solve of the same reading.
+
+A hit re-solves the stored answer's interpretations (every triple of every verified pose,
+and the near misses) for the new reading, and is served only when exactly the stored contact
+configurations verify again (``docs/memory.md``, "When a hit is served").  Here neighbouring
+re-grasps come from the independent reference simulator (:mod:`support.refsim`), each hit is
+compared with ``mode: exact`` on the same body, and the rule itself is tested on its own.
+
+``bench/memory_equivalence.py`` runs the same comparison at full size, under noise too.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import Counter
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+
+from graspose.app.memory import hand_fingerprint, holds
+from graspose.app.settings import Settings
+from graspose.core.model import AnswerBasis, Contact, Interpretation, SolveResult, SolveStats
+from graspose.core.solver import solve
+from graspose.rest import create_app
+from graspose.wire_json import parse_pose_request
+from support import refsim
+from support.neighbours import body_for, has_pose, lacking, neighbour_pose, pose_tolerance
+
+STRATEGIES = ("sequential", "simultaneous")
+SHIFTS = (0.0001, 0.0003)
+NOISE = 1e-6
+#: Of the hits, at most this share may lack a candidate of the fresh solve (measured: 2-4 %;
+#: the target of issue 17 is none, see docs/memory.md "What is not proven").
+MAX_FEWER_SHARE = 0.08
+
+
+@pytest.fixture(scope="module")
+def cases() -> list[refsim.RefCase]:
+    return list(refsim.random_grasps(np.random.default_rng(20261219), 32))
+
+
+# ------------------------------------------------------------------ the rule, on its own
+
+A = Contact("vertex_on_link", vertex=0, finger=0, link=1, face="inner")
+B = Contact("vertex_on_link", vertex=1, finger=1, link=1, face="inner")
+C = Contact("vertex_on_palm", vertex=2, face="inner")
+D = Contact("vertex_on_link", vertex=3, finger=1, link=0, face="inner")
+
+
+def _basis(*configurations: frozenset[Contact]) -> AnswerBasis:
+    return AnswerBasis(tuple(Interpretation("part", k, ((A, B, C),)) for k in configurations))
+
+
+def _result(basis: AnswerBasis | None, n: int = 1) -> SolveResult:
+    return SolveResult(candidates=[object()] * n, complete=True, stats=SolveStats(), basis=basis)  # type: ignore[list-item]
+
+
+@pytest.mark.parametrize(
+    ("now", "served"),
+    [
+        ((frozenset({A, B, C}), frozenset({A, B, D})), True),  # the same configurations
+        ((frozenset({A, B, C}),), False),  # a stored pose no longer verifies
+        ((frozenset({A, B, C}), frozenset({A, B, D}), frozenset({B, C, D})), False),  # a new one
+        ((frozenset({A, B, C}), frozenset({A, B, C, D})), False),  # a pose gained a contact
+        ((frozenset({A, B, D}), frozenset({A, B, D})), False),  # counted as a multiset
+    ],
+)
+def test_a_hit_is_served_only_when_the_same_configurations_verify(
+    now: tuple[frozenset[Contact], ...], served: bool
+) -> None:
+    stored = _basis(frozenset({A, B, C}), frozenset({A, B, D}))
+    assert holds(stored, _result(_basis(*now), len(now))) is served
+
+
+def test_an_empty_or_unexplained_re_solve_is_never_served() -> None:
+    stored = _basis(frozenset({A, B, C}))
+    assert not holds(stored, _result(_basis(), 0))
+    assert not holds(stored, _result(None))
+
+
+def test_memory_mode_answers_as_exact_and_keeps_the_near_misses(
+    cases: list[refsim.RefCase],
+) -> None:
+    near = 0
+    for case in cases[:12]:
+        req = parse_pose_request(case.request)
+        exact = solve(req.hand, req.objects, req.reading, req.options)
+        memory = solve(
+            req.hand, req.objects, req.reading, dataclasses.replace(req.options, mode="memory")
+        )
+        assert [c.pose for c in memory.candidates] == [c.pose for c in exact.candidates]
+        assert exact.basis is None and memory.basis is not None
+        configs = Counter((c.object_id, frozenset(c.contacts)) for c in memory.candidates)
+        assert memory.basis.configurations() == configs
+        assert all(c.triple in c.members for c in memory.candidates)
+        near += len(memory.basis.rejected)
+    assert near > 0  # some grasps have placements that nearly verify
+
+
+# ------------------------------------------------------------------ neighbours, end to end
+
+
+async def post(client: httpx.AsyncClient, body: dict[str, Any]) -> dict[str, Any]:
+    r = await client.post("/v1/poses", json=body)
+    assert r.status_code == 200, r.text
+    out: dict[str, Any] = r.json()
+    return out
+
+
+@pytest.mark.anyio
+async def test_neighbour_hits_agree_with_a_fresh_solve(cases: list[refsim.RefCase]) -> None:
+    rng = np.random.default_rng(7)
+    pairs = hits = fewer = fallbacks = 0
+    app = create_app(Settings())
+    async with app.router.lifespan_context(app):
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://t") as client:
+            for i, case in enumerate(cases):
+                fp = hand_fingerprint(parse_pose_request(case.request).hand)
+                tol = pose_tolerance(case.request, NOISE)
+                for closing in STRATEGIES:
+                    for shift in SHIFTS:
+                        assert (await client.delete(f"/v1/memory/hands/{fp}")).status_code == 200
+                        q0, f0 = case.grasp.joint_angles, case.grasp.torque_flags
+                        await post(client, body_for(case.request, q0, f0, "memory", closing, NOISE))
+                        for _ in range(3):
+                            npose = neighbour_pose(rng, case.pose, shift, bool(case.resting))
+                            try:
+                                ng = refsim.simulate(case.hand, case.obj, npose)
+                            except refsim.RefSimError:
+                                continue
+                            pairs += 1
+                            q, f = ng.joint_angles, ng.torque_flags
+                            stale = (await client.get("/v1/memory/stats")).json()["stale"]
+                            mem = await post(
+                                client, body_for(case.request, q, f, "memory", closing, NOISE)
+                            )
+                            now = (await client.get("/v1/memory/stats")).json()["stale"]
+                            fallbacks += now > stale
+                            if mem["source"] != "memory":
+                                continue
+                            hits += 1
+                            exact = await post(
+                                client, body_for(case.request, q, f, "exact", closing, NOISE)
+                            )
+                            assert mem["complete"] and exact["complete"]
+                            mc, ec = mem["candidates"], exact["candidates"]
+                            where = f"case {i}, {closing}, shift {shift}"
+                            if has_pose(case.obj, ec, npose, 4 * tol):
+                                assert has_pose(case.obj, mc, npose, 4 * tol), where
+                            assert lacking(case.obj, mc, ec, tol) == 0, where  # nothing extra
+                            fewer += lacking(case.obj, ec, mc, tol) > 0
+    print(f"pairs {pairs}, hits {hits}, fewer {fewer}, fallbacks {fallbacks}")
+    assert pairs >= 300, pairs
+    assert hits >= 0.3 * pairs, (hits, pairs)
+    assert fallbacks > 0  # entries that did not hold were solved, not served
+    assert fewer <= MAX_FEWER_SHARE * hits, (fewer, hits)
