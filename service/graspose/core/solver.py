@@ -466,7 +466,9 @@ def _search(
 
 
 #: The joint noise (rad) whose tolerances decide which rejected placements a memory entry
-#: keeps as near misses: about the joint change of a re-grasp 0.1 mm off (docs/memory.md).
+#: keeps as near misses (docs/memory.md): a contact up to 3e-3 rad times the hand's lever off.
+#: 3e-3 was measured too: about three times the near misses, and hits lacking a candidate
+#: of a fresh solve 1.2 % instead of 1.4 % (~700 hits each, within sampling noise).
 WATCH_NOISE = 1e-3
 
 
