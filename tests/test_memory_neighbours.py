@@ -21,7 +21,15 @@ import pytest
 
 from graspose.app.memory import hand_fingerprint, holds
 from graspose.app.settings import Settings
-from graspose.core.model import AnswerBasis, Contact, Interpretation, SolveResult, SolveStats
+from graspose.core.model import (
+    AnswerBasis,
+    Contact,
+    Interpretation,
+    SolveResult,
+    SolveStats,
+    canonical_contacts,
+    object_from_dict,
+)
 from graspose.core.solver import solve
 from graspose.rest import create_app
 from graspose.wire_json import parse_pose_request
@@ -72,6 +80,39 @@ def test_a_hit_is_served_only_when_the_same_configurations_verify(
 ) -> None:
     stored = _basis(frozenset({A, B, C}), frozenset({A, B, D}))
     assert holds(stored, _result(_basis(*now), len(now))) is served
+
+
+@pytest.mark.parametrize(
+    ("vertices", "shift"),
+    [
+        ([[-0.02, -0.02], [0.02, -0.02], [0.02, 0.02], [-0.02, 0.02]], 1),  # square
+        ([[0.0, 0.0], [0.04, 0.0], [0.04, 0.02], [0.0, 0.02]], 2),  # rectangle
+        ([[0.0, 0.0], [0.03, 0.0], [0.0, 0.02]], 3),  # no symmetry
+    ],
+)
+def test_symmetric_images_of_a_pose_are_one_configuration(
+    vertices: list[list[float]], shift: int
+) -> None:
+    part = object_from_dict({"id": "part", "vertices": vertices})
+    assert part.symmetry_shift == shift
+    n = len(vertices)
+    touch = frozenset(
+        {
+            Contact("vertex_on_link", vertex=0, finger=0, link=1, face="inner"),
+            Contact("link_point_on_edge", edge=1, finger=1, link=1, end="distal"),
+        }
+    )
+    for k in range(n):  # the same touch through vertices k further on
+        image = frozenset(
+            dataclasses.replace(
+                c,
+                vertex=None if c.vertex is None else (c.vertex + k) % n,
+                edge=None if c.edge is None else (c.edge + k) % n,
+            )
+            for c in touch
+        )
+        same = canonical_contacts(image, n, shift) == canonical_contacts(touch, n, shift)
+        assert same is (k % shift == 0)
 
 
 def test_an_empty_or_unexplained_re_solve_is_never_served() -> None:

@@ -131,6 +131,65 @@ class ObjectModel:
         """Vertices, shape (V, 2)."""
         return np.asarray(self.vertices, dtype=float)
 
+    @property
+    def symmetry_shift(self) -> int:
+        """The smallest ``k`` such that a rotation takes vertex ``i`` onto vertex ``i + k``
+        for every ``i`` (the number of vertices when the part has no rotational symmetry):
+        poses ``k`` vertices apart put the part on the same points."""
+        return _symmetry_shift(self.vertices)
+
+
+def _symmetry_shift(vertices: tuple[tuple[float, float], ...]) -> int:
+    v = np.asarray(vertices, dtype=float)
+    n = int(v.shape[0])
+    edges = np.roll(v, -1, axis=0) - v  # edge i: vertex i to vertex i + 1
+    after = np.roll(edges, -1, axis=0)
+    length = np.hypot(edges[:, 0], edges[:, 1])
+    cross = edges[:, 0] * after[:, 1] - edges[:, 1] * after[:, 0]
+    turn = np.arctan2(cross, np.sum(edges * after, axis=1))  # at vertex i + 1
+    tol = 1e-6 * float(np.max(length))
+    for k in range(1, n):
+        same_lengths = np.allclose(np.roll(length, -k), length, rtol=0.0, atol=tol)
+        if n % k == 0 and same_lengths and np.allclose(np.roll(turn, -k), turn, atol=1e-6):
+            return k
+    return n
+
+
+def canonical_contacts(
+    contacts: frozenset[Contact], n_vertices: int, shift: int
+) -> frozenset[Contact]:
+    """``contacts`` with the part's vertex and edge indices turned by a multiple of ``shift``
+    (:attr:`ObjectModel.symmetry_shift`) to the one form every symmetric image shares."""
+    if shift >= n_vertices:
+        return contacts
+    best: tuple[tuple[Any, ...], ...] | None = None
+    out = contacts
+    for m in range(0, n_vertices, shift):
+        turned = frozenset(
+            replace(
+                c,
+                vertex=None if c.vertex is None else (c.vertex + m) % n_vertices,
+                edge=None if c.edge is None else (c.edge + m) % n_vertices,
+            )
+            for c in contacts
+        )
+        key = tuple(sorted(_contact_key(c) for c in turned))
+        if best is None or key < best:
+            best, out = key, turned
+    return out
+
+
+def _contact_key(c: Contact) -> tuple[Any, ...]:
+    return (
+        c.kind,
+        -1 if c.vertex is None else c.vertex,
+        -1 if c.edge is None else c.edge,
+        -1 if c.finger is None else c.finger,
+        -1 if c.link is None else c.link,
+        c.face or "",
+        c.end or "",
+    )
+
 
 @dataclass(frozen=True)
 class Pose:
@@ -302,7 +361,11 @@ Triple = tuple[Contact, Contact, Contact]
 
 @dataclass(frozen=True)
 class Interpretation:
-    """One verified pose as a contact configuration: what touches, and every triple placing it."""
+    """One verified pose as a contact configuration: what touches, and every triple placing it.
+
+    ``contacts`` is in :func:`canonical_contacts` form: a symmetric part's images (the same
+    points through other vertices) are one configuration.
+    """
 
     object_id: str
     contacts: frozenset[Contact]
@@ -340,13 +403,22 @@ class AnswerBasis:
 
 
 def basis_of(
-    candidates: Sequence[Candidate], near_misses: Sequence[tuple[str, Triple]]
+    candidates: Sequence[Candidate],
+    near_misses: Sequence[tuple[str, Triple]],
+    objects: Sequence[ObjectModel],
 ) -> AnswerBasis:
-    """The basis of ``candidates`` (every verified pose) and the search's ``near_misses``."""
+    """The basis of ``candidates`` (every verified pose of ``objects``) and the search's
+    ``near_misses``."""
+    by_id = {o.id: o for o in objects}
+
+    def configuration(c: Candidate) -> frozenset[Contact]:
+        obj = by_id[c.object_id]
+        return canonical_contacts(frozenset(c.contacts), len(obj.vertices), obj.symmetry_shift)
+
     verified = tuple(
         Interpretation(
             c.object_id,
-            frozenset(c.contacts),
+            configuration(c),
             c.members or ((c.triple,) if c.triple is not None else ()),
         )
         for c in candidates

@@ -461,7 +461,7 @@ def _search(
         candidates=candidates[: options.max_candidates],
         complete=complete,
         stats=stats,
-        basis=basis_of(candidates, watch) if complete and wide is not None else None,
+        basis=basis_of(candidates, watch, objects) if complete and wide is not None else None,
     )
 
 
@@ -1209,5 +1209,5 @@ def resolve(
         complete=True,
         stats=stats,
         source="memory",
-        basis=basis_of(candidates, ()),
+        basis=basis_of(candidates, (), objects),
     )
