@@ -1,7 +1,7 @@
 """Whether a memory hit for a re-grasp "a little off" answers what a fresh solve answers.
 
 Run ``python bench/memory_equivalence.py [--n 150] [--seed 2026] [--shifts 0.0001 0.0003
-0.001] [--noise 1e-6 0.001] [--neighbours 4] [--quick] [--out FILE]``.  Writes
+0.001] [--noise 1e-6 0.001] [--neighbours 4] [--quick] [--rows] [--out FILE]``.  Writes
 ``bench/results/memory_equivalence.json`` by default and prints a summary (issue 17: every
 hit must be as complete as a fresh solve).
 
@@ -364,8 +364,11 @@ def main() -> None:
     parser.add_argument("--neighbours", type=int, default=4, help="re-grasps per stored grasp")
     parser.add_argument("--quick", action="store_true", help=f"smoke run, n = {QUICK_N}")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument("--rows", action="store_true", help="write every neighbour's row")
     parser.add_argument(
-        "--resummarise", action="store_true", help="recompute --out's summary from its rows"
+        "--resummarise",
+        action="store_true",
+        help="recompute --out's summary from its rows (a run written with --rows)",
     )
     args = parser.parse_args()
     if args.resummarise:
@@ -411,7 +414,9 @@ def main() -> None:
     out["generation_s"] = gen_s
     rows = asyncio.run(run(args, list(cases)))
     out["summary"] = summaries(rows, args.shifts, args.noise)
-    out["rows"] = rows
+    # every row with --rows (megabytes for a full run); else the mismatching hits only
+    out["rows_kept"] = "all" if args.rows else "mismatching hits"
+    out["rows"] = rows if args.rows else [r for r in rows if r.get("mismatch")]
     finish(out, args.out, t_all)
     print()
     print_summary(out)

@@ -13,6 +13,7 @@ from typing import Any
 import httpx
 import pytest
 
+from graspose.app.memory import hand_fingerprint
 from graspose.app.settings import Settings
 from graspose.core.model import GraspReading, Pose, hand_from_dict, object_from_dict
 from graspose.core.simulate import simulate_grasp
@@ -172,6 +173,9 @@ async def test_hit_nearby_reading_is_resolved_exactly(client: httpx.AsyncClient)
 
 async def test_concurrent_identical_misses_solve_once(client: httpx.AsyncClient) -> None:
     body = pose_request(SQUARE, POSES[3])
+    # an earlier test's entry in a coarse bucket may hold for this reading: start cold
+    fp = hand_fingerprint(parse_pose_request(body).hand)
+    assert (await client.delete(f"/v1/memory/hands/{fp}")).status_code == 200
     before = (await stats(client))["solver_calls"]
     rs = await asyncio.gather(*(client.post("/v1/poses", json=body) for _ in range(8)))
     assert all(r.status_code == 200 for r in rs)

@@ -39,9 +39,10 @@ class Settings(BaseSettings):
     memory_max_entries: Annotated[int, Field(ge=1)] = 100_000
     memory_ttl_s: Annotated[float, Field(gt=0)] = 7 * 24 * 3600.0
     #: Bucket widths (rad) of the quantised joint angles, finest first. A hit from any scale
-    #: is served only when it holds for the reading (docs/memory.md); adding 0.2 raised the
-    #: hit rate of a 0.3 mm re-grasp from 21 to 37 % (bench/memory_equivalence.py).
-    memory_scales: tuple[float, ...] = (0.002, 0.01, 0.05, 0.2)
+    #: is served only when it holds for the reading (docs/memory.md). Adding 0.2 raises the
+    #: hit rate of a 0.3 mm re-grasp but also the share of hits lacking a candidate of a
+    #: fresh solve (docs/memory.md, "Bucket scales"), so it is not the default.
+    memory_scales: tuple[float, ...] = (0.002, 0.01, 0.05)
     #: Object-space memories (``graspose memory build``) for ``mode: precomputed`` and
     #: ``mode: interpolate``: file paths or ``redis://host:port/db#name``; each serves the
     #: hand it was built for.
