@@ -44,9 +44,12 @@ def test_no_errors_through_redis_restart_and_replica_kill() -> None:
     assert total["errors"] == 0, total["error_samples"]
     assert total["client_errors"] == 0, total["error_samples"]
     assert total["completed"] == total["requests"]
-    # the memory serves before the outage, not during it, and again after it
+    # the memory serves before the outage, much less during it, and again after it. (Not
+    # nothing during it: a re-grasp that joins a concurrent one's in-flight solve is answered
+    # from that solve, source "memory", without Redis; at 30 req/s of 30 placements re-sent
+    # with 1.2e-5 rad of noise that was 13-24 % of the outage's requests.)
     assert phases["before"]["hit_rate"] > 0.5
-    assert phases["redis_down"]["hit_rate"] < 0.2
+    assert phases["redis_down"]["hit_rate"] < 0.5 * phases["before"]["hit_rate"]
     later = [o for name in ("replica_down", "after") for o in [phases[name]] if o["completed"]]
     hits = sum(p["hit_rate"] * p["completed"] for p in later)
     assert hits / sum(p["completed"] for p in later) > 0.5

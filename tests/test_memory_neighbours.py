@@ -39,7 +39,7 @@ from support.neighbours import body_for, has_pose, lacking, neighbour_pose, pose
 STRATEGIES = ("sequential", "simultaneous")
 SHIFTS = (0.0001, 0.0003)
 NOISE = 1e-6
-#: Of the hits, at most this share may lack a candidate of the fresh solve (measured: 2-4 %;
+#: Of the hits, at most this share may lack a candidate of the fresh solve (measured: 0.6-3.7 %;
 #: the target of issue 17 is none, see docs/memory.md "What is not proven").
 MAX_FEWER_SHARE = 0.08
 

@@ -139,7 +139,7 @@ def holds(stored: AnswerBasis, result: SolveResult) -> bool:
 
     It may when exactly the stored configurations verify again: no stored pose lost
     or changed a contact, and no placed-but-rejected interpretation became
-    consistent (``docs/memory.md``, "When a hit is served").
+    consistent (``docs/memory.md``, "The on-demand memory: when a hit is served").
     """
     return (
         result.basis is not None
