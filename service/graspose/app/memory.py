@@ -11,13 +11,13 @@ import graspose
 from graspose.app.access import Cell
 from graspose.core.model import (
     AnswerBasis,
-    Contact,
     Hand,
     Interpretation,
     ObjectModel,
     SolveOptions,
     SolveResult,
     Triple,
+    contact_key,
     hand_to_dict,
     object_to_dict,
 )
@@ -93,7 +93,7 @@ def entry_from_result(key: MemoryKey, result: SolveResult) -> MemoryEntry | None
     verified = tuple(
         StoredConfiguration(
             i.object_id,
-            tuple(c.to_dict() for c in sorted(i.contacts, key=_contact_order)),
+            tuple(c.to_dict() for c in sorted(i.contacts, key=contact_key)),
             tuple(_triple_dict(t) for t in i.triples),
         )
         for i in basis.verified
@@ -106,10 +106,6 @@ def entry_from_result(key: MemoryKey, result: SolveResult) -> MemoryEntry | None
         complete=True,
         created=time.time(),
     )
-
-
-def _contact_order(c: Contact) -> str:
-    return repr(c)
 
 
 def _triple_dict(t: Triple) -> ContactTriple:

@@ -16,6 +16,7 @@ import re
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import Any, Literal
 
 import numpy as np
@@ -139,6 +140,7 @@ class ObjectModel:
         return _symmetry_shift(self.vertices)
 
 
+@lru_cache(maxsize=1024)
 def _symmetry_shift(vertices: tuple[tuple[float, float], ...]) -> int:
     v = np.asarray(vertices, dtype=float)
     n = int(v.shape[0])
@@ -173,13 +175,14 @@ def canonical_contacts(
             )
             for c in contacts
         )
-        key = tuple(sorted(_contact_key(c) for c in turned))
+        key = tuple(sorted(contact_key(c) for c in turned))
         if best is None or key < best:
             best, out = key, turned
     return out
 
 
-def _contact_key(c: Contact) -> tuple[Any, ...]:
+def contact_key(c: Contact) -> tuple[Any, ...]:
+    """A sort key of contacts (``None`` fields first)."""
     return (
         c.kind,
         -1 if c.vertex is None else c.vertex,
