@@ -34,7 +34,7 @@ from graspose.core.solver import solve
 from graspose.rest import create_app
 from graspose.wire_json import parse_pose_request
 from support import refsim
-from support.neighbours import body_for, has_pose, lacking, neighbour_pose, pose_tolerance
+from support.neighbours import body_for, check_hit, neighbour_grasps, pose_tolerance
 
 STRATEGIES = ("sequential", "simultaneous")
 SHIFTS = (0.0001, 0.0003)
@@ -166,12 +166,7 @@ async def test_neighbour_hits_agree_with_a_fresh_solve(cases: list[refsim.RefCas
                         assert (await client.delete(f"/v1/memory/hands/{fp}")).status_code == 200
                         q0, f0 = case.grasp.joint_angles, case.grasp.torque_flags
                         await post(client, body_for(case.request, q0, f0, "memory", closing, NOISE))
-                        for _ in range(3):
-                            npose = neighbour_pose(rng, case.pose, shift, bool(case.resting))
-                            try:
-                                ng = refsim.simulate(case.hand, case.obj, npose)
-                            except refsim.RefSimError:
-                                continue
+                        for npose, ng in neighbour_grasps(rng, case, shift, 3):
                             pairs += 1
                             q, f = ng.joint_angles, ng.torque_flags
                             stale = (await client.get("/v1/memory/stats")).json()["stale"]
@@ -187,12 +182,15 @@ async def test_neighbour_hits_agree_with_a_fresh_solve(cases: list[refsim.RefCas
                                 client, body_for(case.request, q, f, "exact", closing, NOISE)
                             )
                             assert mem["complete"] and exact["complete"]
-                            mc, ec = mem["candidates"], exact["candidates"]
                             where = f"case {i}, {closing}, shift {shift}"
-                            if has_pose(case.obj, ec, npose, 4 * tol):
-                                assert has_pose(case.obj, mc, npose, 4 * tol), where
-                            assert lacking(case.obj, mc, ec, tol) == 0, where  # nothing extra
-                            fewer += lacking(case.obj, ec, mc, tol) > 0
+                            fewer += check_hit(
+                                case.obj,
+                                mem["candidates"],
+                                exact["candidates"],
+                                npose,
+                                tol,
+                                where,
+                            )
     print(f"pairs {pairs}, hits {hits}, fewer {fewer}, fallbacks {fallbacks}")
     assert pairs >= 300, pairs
     assert hits >= 0.3 * pairs, (hits, pairs)

@@ -26,7 +26,7 @@ from graspose.wire_json import parse_pose_request
 from redis_server import RedisServer, free_port, redis_available
 from service_fixtures import HAND, SQUARE, WEDGE, pose_request
 from support import refsim
-from support.neighbours import body_for, has_pose, lacking, neighbour_pose, pose_tolerance
+from support.neighbours import body_for, check_hit, neighbour_grasps, pose_tolerance
 
 pytestmark = [
     pytest.mark.anyio,
@@ -180,12 +180,7 @@ async def test_neighbour_hits_across_replicas_agree_with_a_fresh_solve(cluster: 
             for closing in ("sequential", "simultaneous"):
                 q0, f0 = case.grasp.joint_angles, case.grasp.torque_flags
                 await post(c, a, body_for(case.request, q0, f0, "memory", closing, noise))
-                for _ in range(4):
-                    npose = neighbour_pose(rng, case.pose, 0.0001, bool(case.resting))
-                    try:
-                        ng = refsim.simulate(case.hand, case.obj, npose)
-                    except refsim.RefSimError:
-                        continue
+                for npose, ng in neighbour_grasps(rng, case, 0.0001, 4):
                     pairs += 1
                     q, f = ng.joint_angles, ng.torque_flags
                     mem = await post(c, b, body_for(case.request, q, f, "memory", closing, noise))
@@ -193,10 +188,7 @@ async def test_neighbour_hits_across_replicas_agree_with_a_fresh_solve(cluster: 
                         continue
                     hits += 1
                     exact = await post(c, b, body_for(case.request, q, f, "exact", closing, noise))
-                    mc, ec = mem["candidates"], exact["candidates"]
-                    if has_pose(case.obj, ec, npose, 4 * tol):
-                        assert has_pose(case.obj, mc, npose, 4 * tol)
-                    assert lacking(case.obj, mc, ec, tol) == 0
+                    check_hit(case.obj, mem["candidates"], exact["candidates"], npose, tol)
     assert pairs >= 40 and hits >= 0.3 * pairs, (pairs, hits)
 
 

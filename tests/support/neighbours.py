@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -19,6 +20,7 @@ import numpy as np
 from graspose.core.geometry import world_from_object
 from graspose.core.verify import tolerances_for
 from graspose.wire_json import parse_pose_request
+from support import refsim
 
 Pose3 = tuple[float, float, float]
 #: m: two exact answers' poses agree to float error.
@@ -94,3 +96,32 @@ def body_for(
     opts["closing"] = closing
     opts["joint_noise"] = noise
     return out
+
+
+def neighbour_grasps(
+    rng: np.random.Generator, case: Any, shift: float, k: int
+) -> Iterator[tuple[Pose3, Any]]:
+    """Up to ``k`` neighbours of a :class:`support.refsim.RefCase` ``(pose, grasp)``, each
+    re-simulated by refsim; a draw refsim cannot close (``RefSimError``) is skipped."""
+    for _ in range(k):
+        npose = neighbour_pose(rng, case.pose, shift, bool(case.resting))
+        try:
+            yield npose, refsim.simulate(case.hand, case.obj, npose)
+        except refsim.RefSimError:
+            continue
+
+
+def check_hit(
+    obj: dict[str, Any],
+    hit: list[dict[str, Any]],
+    fresh: list[dict[str, Any]],
+    truth: Pose3,
+    tol: float,
+    where: str = "",
+) -> bool:
+    """Assert that a memory hit's candidates keep the truth whenever a fresh solve's do, and
+    hold nothing the fresh solve lacks; return whether the hit lacks one of the fresh ones."""
+    if has_pose(obj, fresh, truth, 4 * tol):
+        assert has_pose(obj, hit, truth, 4 * tol), where
+    assert lacking(obj, hit, fresh, tol) == 0, where  # nothing extra
+    return lacking(obj, fresh, hit, tol) > 0
