@@ -49,7 +49,6 @@ import asyncio
 import json
 import sys
 import time
-from datetime import date
 from pathlib import Path
 from typing import Any
 
@@ -59,7 +58,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-from report import finish, fmt, machine, pc, pct, source  # noqa: E402
+from report import finish, fmt, invocation, machine, pc, pct, source  # noqa: E402
 
 from graspose.app.memory import hand_fingerprint  # noqa: E402
 from graspose.app.settings import Settings  # noqa: E402
@@ -379,8 +378,7 @@ def main() -> None:
 
     t_all = time.perf_counter()
     out: dict[str, Any] = {
-        "command": "python " + " ".join([Path(sys.argv[0]).as_posix(), *sys.argv[1:]]),
-        "date": date.today().isoformat(),
+        **invocation(),
         "seed": args.seed,
         "quick": args.quick,
         "noise": args.noise,

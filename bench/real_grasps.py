@@ -43,7 +43,6 @@ import copy
 import math
 import sys
 import time
-from datetime import date
 from pathlib import Path
 from typing import Any
 
@@ -53,7 +52,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from report import finish, fmt, machine, mujoco_version, pc, pct, source  # noqa: E402
+from report import finish, fmt, invocation, machine, mujoco_version, pc, pct, source  # noqa: E402
 
 from graspose.cli import solve_request  # noqa: E402
 from graspose.core.geometry import world_from_object  # noqa: E402
@@ -465,8 +464,7 @@ def main() -> None:
 
     t_all = time.perf_counter()
     out: dict[str, Any] = {
-        "command": "python " + " ".join([Path(sys.argv[0]).as_posix(), *sys.argv[1:]]),
-        "date": date.today().isoformat(),
+        **invocation(),
         "seed": args.seed,
         "quick": args.quick,
         "machine": machine(

@@ -10,7 +10,9 @@ import json
 import os
 import platform
 import subprocess
+import sys
 import time
+from datetime import date
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +34,12 @@ def fmt(value: float | None, scale: float = 1.0, spec: str = ".3g") -> str:
 def pc(value: float | None) -> str:
     """A share as a percentage with one decimal, or ``-`` for None."""
     return "-" if value is None else f"{100 * value:.1f}%"
+
+
+def invocation() -> dict[str, str]:
+    """How this benchmark was run: its command line and today's date."""
+    command = "python " + " ".join([Path(sys.argv[0]).as_posix(), *sys.argv[1:]])
+    return {"command": command, "date": date.today().isoformat()}
 
 
 def source() -> dict[str, Any]:
