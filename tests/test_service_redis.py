@@ -33,9 +33,12 @@ pytestmark = [
     pytest.mark.skipif(not redis_available(), reason="redis-server is not installed"),
 ]
 ROOT = Path(__file__).resolve().parents[1]
+# Timeouts short enough that a dead Redis costs little, long enough that a 2-core CI box
+# running two replicas, their solver workers and the tests does not time out a live one
+# (at 50 ms a lock call timed out under load and a replica solved without the lock).
 SERVER_ENV = {
-    "GRASPOSE_REDIS_SOCKET_TIMEOUT_MS": "50",
-    "GRASPOSE_REDIS_CONNECT_TIMEOUT_MS": "50",
+    "GRASPOSE_REDIS_SOCKET_TIMEOUT_MS": "250",
+    "GRASPOSE_REDIS_CONNECT_TIMEOUT_MS": "250",
     "GRASPOSE_BREAKER_FAILURES": "2",
     "GRASPOSE_BREAKER_COOLDOWN_S": "0.3",
     "GRASPOSE_LOG_LEVEL": "warning",
@@ -114,6 +117,16 @@ async def solver_calls(c: httpx.AsyncClient, *replicas: Replica) -> int:
     return sum([(await stats(c, r))["solver_calls"] for r in replicas])
 
 
+async def redis_errors(c: httpx.AsyncClient, *replicas: Replica) -> float:
+    """Failed Redis operations so far (a lock call that failed solves without the lock)."""
+    total = 0.0
+    for r in replicas:
+        for line in (await c.get(r.url + "/metrics")).text.splitlines():
+            if line.startswith("graspose_redis_errors_total{"):
+                total += float(line.rsplit(" ", 1)[1])
+    return total
+
+
 async def test_solved_by_one_is_a_hit_on_the_other(cluster: Any) -> None:
     _redis, a, b = cluster
     body = pose_request(SQUARE, (0.001, 0.051, 0.25))
@@ -133,8 +146,10 @@ async def test_concurrent_identical_requests_across_replicas_solve_once(cluster:
     body = pose_request(WEDGE, (-0.002, 0.05, 0.15))
     async with httpx.AsyncClient(limits=httpx.Limits(max_connections=32)) as c:
         before = await solver_calls(c, a, b)
+        errors_before = await redis_errors(c, a, b)
         answers = await asyncio.gather(*(post(c, (a, b)[i % 2], body) for i in range(12)))
-        assert await solver_calls(c, a, b) == before + 1
+        errors = await redis_errors(c, a, b) - errors_before
+        assert await solver_calls(c, a, b) == before + 1, f"{errors:g} Redis operations failed"
         assert len({json.dumps([x["pose"] for x in r["candidates"]]) for r in answers}) == 1
         joined = [await stats(c, r) for r in (a, b)]
         assert sum(s["singleflight_joined_local"] + s["singleflight_joined_remote"] for s in joined)
