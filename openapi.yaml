@@ -781,6 +781,60 @@
                 "$ref": "#/components/schemas/ProblemSchema"
 "components":
   "schemas":
+    "AdviceSchema":
+      "properties":
+        "action":
+          "type": "string"
+          "enum":
+            - "sense_link_contact"
+            - "sense_palm_contact"
+            - "close_joint_further"
+            - "regrasp_rotated"
+          "title": "Action"
+        "params":
+          "additionalProperties":
+            "type": "number"
+          "type": "object"
+          "title": "Params"
+        "outcomes":
+          "items":
+            "$ref": "#/components/schemas/OutcomeSchema"
+          "type": "array"
+          "title": "Outcomes"
+        "expected_candidates":
+          "type": "number"
+          "title": "Expected Candidates"
+        "expected_entropy":
+          "type": "number"
+          "title": "Expected Entropy"
+          "description": "bits"
+      "type": "object"
+      "required":
+        - "action"
+        - "params"
+        - "outcomes"
+        - "expected_candidates"
+        - "expected_entropy"
+      "title": "AdviceSchema"
+      "description": "One thing the hand could sense or do, and how well it splits the candidates."
+    "BoxPriorSchema":
+      "properties":
+        "kind":
+          "type": "string"
+          "const": "box"
+          "title": "Kind"
+          "default": "box"
+        "low":
+          "$ref": "#/components/schemas/PoseSchema"
+        "high":
+          "$ref": "#/components/schemas/PoseSchema"
+      "additionalProperties": false
+      "type": "object"
+      "required":
+        - "low"
+        - "high"
+      "title": "BoxPriorSchema"
+      "description": "A uniform belief about the pre-grasp pose: low <= (x, y, theta) <= high."
     "CalibrationRequestSchema":
       "properties":
         "samples":
@@ -998,6 +1052,7 @@
         "score":
           "type": "number"
           "title": "Score"
+          "description": "Posterior probability among every verified candidate of the request"
         "contacts":
           "items":
             "$ref": "#/components/schemas/ContactSchema"
@@ -1023,6 +1078,16 @@
           "anyOf":
             - "$ref": "#/components/schemas/UncertaintySchema"
             - "type": "null"
+        "constraints":
+          "type": "integer"
+          "title": "Constraints"
+          "description": "Independent contact constraints (3: the pose is fixed)"
+          "default": 3
+        "family":
+          "anyOf":
+            - "$ref": "#/components/schemas/FamilySchema"
+            - "type": "null"
+          "description": "The poses the grasp cannot tell from this one (null: none)"
       "type": "object"
       "required":
         - "object_id"
@@ -1102,6 +1167,47 @@
         - "euler_zyx"
       "title": "CorrectionSchema"
       "description": "One tip's correction, nominal to true world frame."
+    "FamilyBranchSchema":
+      "properties":
+        "direction":
+          "items":
+            "type": "number"
+          "type": "array"
+          "maxItems": 3
+          "minItems": 3
+          "title": "Direction"
+          "description": "Unit tangent (x, y, theta x hand size)"
+        "length":
+          "type": "number"
+          "title": "Length"
+          "description": "How far it reaches (m, in the same measure)"
+        "end":
+          "$ref": "#/components/schemas/PoseSchema"
+      "type": "object"
+      "required":
+        - "direction"
+        - "length"
+        - "end"
+      "title": "FamilyBranchSchema"
+      "description": "One curve of poses leaving the candidate that the reading cannot tell from it."
+    "FamilySchema":
+      "properties":
+        "branches":
+          "items":
+            "$ref": "#/components/schemas/FamilyBranchSchema"
+          "type": "array"
+          "title": "Branches"
+        "samples":
+          "items":
+            "$ref": "#/components/schemas/PoseSchema"
+          "type": "array"
+          "title": "Samples"
+          "description": "Poses along it (options.family_samples)"
+      "type": "object"
+      "required":
+        - "branches"
+        - "samples"
+      "title": "FamilySchema"
     "FingerSchema":
       "properties":
         "name":
@@ -1158,6 +1264,35 @@
         - "joint_limits"
       "title": "FingerSchema"
       "description": "A planar serial finger; link i points along base_angle + flex * (q_1 + ... + q_i)."
+    "GaussianPriorSchema":
+      "properties":
+        "kind":
+          "type": "string"
+          "const": "gaussian"
+          "title": "Kind"
+          "default": "gaussian"
+        "mean":
+          "$ref": "#/components/schemas/PoseSchema"
+        "covariance":
+          "items":
+            "items":
+              "type": "number"
+            "type": "array"
+            "maxItems": 3
+            "minItems": 3
+            "description": "[x, y, z]"
+          "type": "array"
+          "maxItems": 3
+          "minItems": 3
+          "title": "Covariance"
+          "description": "Of (x, y, theta) (m^2, m rad, rad^2), symmetric positive definite"
+      "additionalProperties": false
+      "type": "object"
+      "required":
+        - "mean"
+        - "covariance"
+      "title": "GaussianPriorSchema"
+      "description": "A Gaussian belief about the pre-grasp pose."
     "HandSchema":
       "properties":
         "palm":
@@ -1368,6 +1503,29 @@
             - "type": "null"
           "title": "Closing"
           "description": "Overrides the hand's closing strategy for this request"
+        "prior":
+          "anyOf":
+            - "$ref": "#/components/schemas/GaussianPriorSchema"
+            - "$ref": "#/components/schemas/BoxPriorSchema"
+            - "type": "null"
+          "title": "Prior"
+          "description": "What is known of the pre-grasp pose: weighs the candidates' probabilities (for simultaneous closing widened by how far parts slide)"
+        "family_samples":
+          "type": "integer"
+          "maximum": 100.0
+          "minimum": 0.0
+          "title": "Family Samples"
+          "description": "Poses to sample along each family (0: none)"
+          "default": 0
+        "disambiguation":
+          "type": "string"
+          "enum":
+            - "sensing"
+            - "regrasp"
+            - "none"
+          "title": "Disambiguation"
+          "description": "Advice for an ambiguous answer: sensing (contact sensors, closing a joint further), regrasp (also simulated re-grasps: tens of ms more) or none"
+          "default": "sensing"
       "additionalProperties": false
       "type": "object"
       "title": "OptionsSchema"
@@ -1445,6 +1603,26 @@
         - "converged"
         - "iterations"
       "title": "OrientationResponseSchema"
+    "OutcomeSchema":
+      "properties":
+        "label":
+          "type": "string"
+          "title": "Label"
+        "probability":
+          "type": "number"
+          "title": "Probability"
+        "candidates":
+          "items":
+            "type": "integer"
+          "type": "array"
+          "title": "Candidates"
+          "description": "Indices of the candidates predicting it"
+      "type": "object"
+      "required":
+        - "label"
+        - "probability"
+        - "candidates"
+      "title": "OutcomeSchema"
     "PalmSchema":
       "properties":
         "start":
@@ -1581,6 +1759,17 @@
           "type": "boolean"
           "title": "Complete"
           "description": "false when a budget or the deadline cut the search"
+        "determinate":
+          "type": "boolean"
+          "title": "Determinate"
+          "description": "true when the grasp fixes the pose: no candidate lies in a family"
+          "default": false
+        "disambiguation":
+          "items":
+            "$ref": "#/components/schemas/AdviceSchema"
+          "type": "array"
+          "title": "Disambiguation"
+          "description": "When ambiguous: what would tell them apart, best first"
         "stats":
           "$ref": "#/components/schemas/StatsSchema"
         "warnings":

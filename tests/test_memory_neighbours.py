@@ -133,8 +133,11 @@ def test_memory_mode_answers_as_exact_and_keeps_the_near_misses(
         )
         assert [c.pose for c in memory.candidates] == [c.pose for c in exact.candidates]
         assert exact.basis is None and memory.basis is not None
+        # every answered pose rests on the basis (which also holds the poses that ranking
+        # merged into another candidate's family: the same family reached from its other end)
         configs = Counter((c.object_id, frozenset(c.contacts)) for c in memory.candidates)
-        assert memory.basis.configurations() == configs
+        assert not configs - memory.basis.configurations()
+        assert len(memory.basis.verified) >= len(memory.candidates)
         assert all(c.triple in c.members for c in memory.candidates)
         near += len(memory.basis.rejected)
     assert near > 0  # some grasps have placements that nearly verify

@@ -32,6 +32,7 @@ from graspose.core.verify import verify_poses
 from graspose.physics.scenarios import random_physics_grasps
 from graspose.wire_json import parse_pose_request
 from support import refsim
+from support.neighbours import poses_of, stands_for
 
 Pose3 = tuple[float, float, float]
 
@@ -125,7 +126,7 @@ def test_exact_reference_grasps_keep_the_true_pose(
         body["options"]["closing"] = closing
         body["joint_angles"] = as_sent(body["joint_angles"], how, rng)
         candidates = solve_request(body)["candidates"]
-        if not any(same_points(case.obj, pose_of(c), case.pose, 1e-6) for c in candidates):
+        if not any(stands_for(case.obj, c, case.pose, 1e-6) for c in candidates):
             missed.append(i)
         if closing != "sequential" or how != "exact":
             continue  # the reference closes sequentially: it can judge only that strategy
@@ -199,13 +200,13 @@ def test_physics_engine_grasps_closed_simultaneously() -> None:
         truth = sc.grasp.final_pose
         obj = body["objects"][0]
         hits += any(
-            same_points(obj, pose_of(c), (truth.x, truth.y, truth.theta), 0.002)
+            same_points(obj, p, (truth.x, truth.y, truth.theta), 0.002)
             or (
-                math.hypot(c["pose"]["x"] - truth.x, c["pose"]["y"] - truth.y) <= 0.002
-                and abs((c["pose"]["theta"] - truth.theta + math.pi) % (2 * math.pi) - math.pi)
-                <= math.radians(2)
+                math.hypot(p[0] - truth.x, p[1] - truth.y) <= 0.002
+                and abs((p[2] - truth.theta + math.pi) % (2 * math.pi) - math.pi) <= math.radians(2)
             )
             for c in solve_request(body)["candidates"]
+            for p in poses_of(c)
         )
     assert hits >= 38, f"{hits} of 40"
 

@@ -25,8 +25,9 @@ from hypothesis import strategies as st
 from graspose.core.model import GraspReading, SolveOptions
 from graspose.core.scenarios import (
     Scenario,
+    candidate_holds,
+    candidate_poses,
     noisy_reading,
-    pose_equivalent,
     pose_error,
     random_scenario,
 )
@@ -59,7 +60,7 @@ def test_noise_free_truth_is_always_found(sc: Scenario) -> None:
     reading = GraspReading(sc.grasp.joint_angles, sc.grasp.torque_flags)
     result = solve(sc.hand, [sc.obj], reading, SolveOptions())
     assert result.complete
-    assert any(pose_equivalent(sc.obj, c.pose, sc.pose, 1e-6) for c in result.candidates), (
+    assert any(candidate_holds(sc.obj, c, sc.pose, 1e-6) for c in result.candidates), (
         sc.pose,
         [c.to_dict() for c in sc.grasp.contacts],
     )
@@ -92,7 +93,9 @@ def test_noisy_recall_within_2mm_2deg() -> None:
         )
         good = any(
             d <= 0.002 and a <= math.radians(2)
-            for d, a in (pose_error(c.pose, sc.pose) for c in result.candidates)
+            for d, a in (
+                pose_error(p, sc.pose) for c in result.candidates for p in candidate_poses(c)
+            )
         )
         hits += good
         if not good:

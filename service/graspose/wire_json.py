@@ -16,12 +16,14 @@ import numpy as np
 from graspose.core.covariance import uncertainty_of
 from graspose.core.errors import InvalidInputError
 from graspose.core.model import (
+    Advice,
     Candidate,
     Contact,
     GraspReading,
     Hand,
     ObjectModel,
     Pose,
+    PoseFamily,
     SolveOptions,
     SolveResult,
     check_resource_id,
@@ -151,12 +153,37 @@ def candidate_to_dict(c: Candidate) -> dict[str, Any]:
         "contacts": [x.to_dict() for x in c.contacts],
         "covariance": None,
         "uncertainty": None,
+        "constraints": c.constraints,
+        "family": None if c.family is None else family_to_dict(c.family),
     }
     if c.covariance is not None:
         out["covariance"] = [list(row) for row in c.covariance]
         u = uncertainty_of(np.array(c.covariance, dtype=float))
         out["uncertainty"] = {"semi_axes_mm": list(u.semi_axes_mm), "theta_deg": u.theta_deg}
     return out
+
+
+def family_to_dict(family: PoseFamily) -> dict[str, Any]:
+    return {
+        "branches": [
+            {"direction": list(b.direction), "length": b.length, "end": pose_to_dict(b.end)}
+            for b in family.branches
+        ],
+        "samples": [pose_to_dict(p) for p in family.samples],
+    }
+
+
+def advice_to_dict(a: Advice) -> dict[str, Any]:
+    return {
+        "action": a.action,
+        "params": dict(a.params),
+        "outcomes": [
+            {"label": label, "probability": p, "candidates": list(members)}
+            for label, p, members in a.outcomes
+        ],
+        "expected_candidates": a.expected_candidates,
+        "expected_entropy": a.expected_entropy,
+    }
 
 
 def result_to_dict(result: SolveResult) -> dict[str, Any]:
@@ -166,6 +193,8 @@ def result_to_dict(result: SolveResult) -> dict[str, Any]:
         "ambiguous": result.ambiguous,
         "source": result.source,
         "complete": result.complete,
+        "determinate": result.determinate,
+        "disambiguation": [advice_to_dict(a) for a in result.disambiguation],
         "stats": result.stats.to_dict(),
     }
     if result.warnings:

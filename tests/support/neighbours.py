@@ -44,10 +44,23 @@ def pose_of(cand: dict[str, Any]) -> Pose3:
     return (float(p["x"]), float(p["y"]), float(p["theta"]))
 
 
-def has_pose(obj: dict[str, Any], cands: list[dict[str, Any]], pose: Pose3, tol: float) -> bool:
-    return any(
-        c["object_id"] == obj["id"] and same_points(obj, pose_of(c), pose, tol) for c in cands
+def poses_of(cand: dict[str, Any]) -> list[Pose3]:
+    """A candidate's pose and, for a family, its branches' ends (the poses it stands for
+    exactly: another verified pose at a family's end is merged into it)."""
+    family = cand.get("family")
+    ends = [] if not family else [b["end"] for b in family["branches"]]
+    return [pose_of(cand), *((float(p["x"]), float(p["y"]), float(p["theta"])) for p in ends)]
+
+
+def stands_for(obj: dict[str, Any], cand: dict[str, Any], pose: Pose3, tol: float) -> bool:
+    """Whether ``cand`` is (or its family ends at) a pose on ``pose``'s points within ``tol``."""
+    return cand["object_id"] == obj["id"] and any(
+        same_points(obj, p, pose, tol) for p in poses_of(cand)
     )
+
+
+def has_pose(obj: dict[str, Any], cands: list[dict[str, Any]], pose: Pose3, tol: float) -> bool:
+    return any(stands_for(obj, c, pose, tol) for c in cands)
 
 
 def lacking(
@@ -57,7 +70,8 @@ def lacking(
     n = 0
     for c in have:
         if not any(
-            o["object_id"] == c["object_id"] and same_points(obj, pose_of(o), pose_of(c), tol)
+            o["object_id"] == c["object_id"]
+            and any(same_points(obj, a, b, tol) for a in poses_of(o) for b in poses_of(c))
             for o in other
         ):
             n += 1

@@ -27,6 +27,9 @@ _OPTIONS = (
     "max_nodes",
     "faces",
     "closing",
+    "prior",
+    "family_samples",
+    "disambiguation",
 )
 _CONTACT = ("vertex", "finger", "link", "face", "end", "edge")
 _STATS = (
@@ -93,9 +96,60 @@ def pose_request_message(body: Mapping[str, Any]) -> ppb.PoseRequest:
     if options is not None:
         msg.options.SetInParent()
         for name in _OPTIONS:
-            if options.get(name) is not None:
+            if name != "prior" and options.get(name) is not None:
                 setattr(msg.options, name, options[name])
+        if options.get("prior") is not None:
+            msg.options.prior.CopyFrom(prior_message(options["prior"]))
     return msg
+
+
+def _pose(p: Mapping[str, float]) -> ppb.Pose:
+    return ppb.Pose(x=p["x"], y=p["y"], theta=p["theta"])
+
+
+def prior_message(prior: Mapping[str, Any]) -> ppb.Prior:
+    """``options.prior`` (``{"mean", "covariance"}`` or ``{"low", "high"}``) as a ``Prior``."""
+    kind = prior.get("kind", "box" if "low" in prior or "high" in prior else "gaussian")
+    msg = ppb.Prior()
+    if kind == "box":
+        msg.box.SetInParent()
+        if prior.get("low") is not None:
+            msg.box.low.CopyFrom(_pose(prior["low"]))
+        if prior.get("high") is not None:
+            msg.box.high.CopyFrom(_pose(prior["high"]))
+        return msg
+    msg.gaussian.SetInParent()
+    if prior.get("mean") is not None:
+        msg.gaussian.mean.CopyFrom(_pose(prior["mean"]))
+    msg.gaussian.covariance.extend(x for row in prior.get("covariance") or [] for x in row)
+    return msg
+
+
+def _pose_dict(p: ppb.Pose) -> JSON:
+    return {"x": p.x, "y": p.y, "theta": p.theta}
+
+
+def family_dict(f: ppb.Family) -> JSON:
+    return {
+        "branches": [
+            {"direction": list(b.direction), "length": b.length, "end": _pose_dict(b.end)}
+            for b in f.branches
+        ],
+        "samples": [_pose_dict(p) for p in f.samples],
+    }
+
+
+def advice_dict(a: ppb.Advice) -> JSON:
+    return {
+        "action": a.action,
+        "params": dict(a.params),
+        "outcomes": [
+            {"label": o.label, "probability": o.probability, "candidates": list(o.candidates)}
+            for o in a.outcomes
+        ],
+        "expected_candidates": a.expected_candidates,
+        "expected_entropy": a.expected_entropy,
+    }
 
 
 def candidate_dict(c: ppb.Candidate) -> JSON:
@@ -116,6 +170,8 @@ def candidate_dict(c: ppb.Candidate) -> JSON:
         }
         if len(cov) == 9
         else None,
+        "constraints": c.constraints,
+        "family": family_dict(c.family) if c.HasField("family") else None,
     }
 
 
@@ -126,6 +182,8 @@ def pose_response_dict(msg: ppb.PoseResponse) -> JSON:
         "ambiguous": msg.ambiguous,
         "source": msg.source,
         "complete": msg.complete,
+        "determinate": msg.determinate,
+        "disambiguation": [advice_dict(a) for a in msg.disambiguation],
         "stats": {n: getattr(msg.stats, n) for n in _STATS},
     }
     if msg.warnings:

@@ -223,6 +223,36 @@ SolveMode = Literal["exact", "memory", "precomputed", "interpolate"]
 #: Modes the contract names that this version cannot answer yet.
 UNAVAILABLE_MODES: frozenset[str] = frozenset()
 FaceSet = Literal["auto", "all", "inner"]
+Disambiguation = Literal["sensing", "regrasp", "none"]
+
+
+@dataclass(frozen=True)
+class GaussianPrior:
+    """A Gaussian belief about the part's pose before the grasp (palm frame).
+
+    Attributes
+    ----------
+    mean : Pose
+    covariance : tuple of 3 tuples of 3 floats
+        Of (x, y, theta), in m^2, m rad and rad^2; symmetric positive definite.
+    """
+
+    mean: Pose
+    covariance: tuple[tuple[float, float, float], ...]
+
+
+@dataclass(frozen=True)
+class BoxPrior:
+    """A uniform belief about the pre-grasp pose: ``low <= (x, y, theta) <= high``.
+
+    ``theta`` is compared modulo 2 pi, so a box may straddle pi.
+    """
+
+    low: Pose
+    high: Pose
+
+
+Prior = GaussianPrior | BoxPrior
 
 
 @dataclass(frozen=True)
@@ -254,6 +284,15 @@ class SolveOptions:
         ``sequential`` or ``simultaneous``: how the hand closed, which decides
         what verification may assume.  None takes the hand's own
         :attr:`Hand.closing`; :func:`options_for_hand` makes it concrete.
+    prior : GaussianPrior or BoxPrior or None
+        What the caller knows of the pre-grasp pose; it weighs the candidates'
+        probabilities (``docs/solver.md``, "Ranking"), not which poses are consistent.
+    family_samples : int
+        Poses to sample along each family of consistent poses (0: none).
+    disambiguation : str
+        What an ambiguous answer's advice considers: ``sensing`` (the default: contact
+        sensors and closing a joint further, geometry only), ``regrasp`` (also re-grasps
+        after turning the part, each simulated: tens of ms) or ``none``.
     """
 
     joint_noise: float = 0.0
@@ -263,13 +302,18 @@ class SolveOptions:
     max_nodes: int = 2_000_000
     faces: FaceSet = "auto"
     closing: ClosingStrategy | None = None
+    prior: Prior | None = None
+    family_samples: int = 0
+    disambiguation: Disambiguation = "sensing"
 
     def closing_for(self, hand: Hand) -> ClosingStrategy:
         """The closing strategy in force for ``hand``: this option's, else the hand's."""
         return self.closing if self.closing is not None else hand.closing
 
     def fingerprint_fields(self) -> dict[str, Any]:
-        """The options that change the solver's answer (deadline excluded)."""
+        """The options that change which poses the solver finds (deadline excluded; the
+        prior and the family samples only rank and describe them, and a memory hit
+        ranks its re-solved poses with the query's own)."""
         return {
             "joint_noise": self.joint_noise,
             "max_candidates": self.max_candidates,
@@ -315,6 +359,49 @@ class Contact:
 
 
 @dataclass(frozen=True)
+class FamilyBranch:
+    """One curve of poses leaving a candidate that the reading cannot tell from it.
+
+    Attributes
+    ----------
+    direction : (dx, dy, dtheta)
+        Unit tangent at the candidate's pose, theta scaled by the hand's size (a unit step
+        turns a point at that radius by 1 m).
+    length : float
+        How far (m, in the same measure) the curve reaches, following its curvature, up
+        to where a body would overlap the part or a flag would go unexplained.
+    end : Pose
+        The pose at that bound.
+    """
+
+    direction: tuple[float, float, float]
+    length: float
+    end: Pose
+
+
+@dataclass(frozen=True)
+class PoseFamily:
+    """The poses around a candidate that the reading cannot tell apart from it.
+
+    A grasp with fewer than three independent contact constraints leaves the part free
+    to move without changing the reading: every pose along the free curves, up to where
+    a body would overlap the part or a flag would no longer be explained, is as
+    consistent as the candidate's own.  Each branch keeps all the candidate's contacts
+    but one (or all, when they are dependent); a candidate in the middle of a curve has
+    two branches, one at a corner of two curves has two of different contacts.
+
+    Attributes
+    ----------
+    branches : tuple of FamilyBranch
+    samples : tuple of Pose
+        Poses spread along the branches, when ``options.family_samples`` asks for them.
+    """
+
+    branches: tuple[FamilyBranch, ...]
+    samples: tuple[Pose, ...] = ()
+
+
+@dataclass(frozen=True)
 class Candidate:
     """A verified pose with its contact interpretation."""
 
@@ -333,6 +420,10 @@ class Candidate:
     #: memory stores them all, since at a neighbouring reading another member may be the one
     #: that still verifies.
     members: tuple[tuple[Contact, Contact, Contact], ...] = ()
+    #: Independent contact constraints on the pose (3: the pose is fixed; fewer: ``family``
+    #: holds the poses the grasp cannot tell apart).
+    constraints: int = 3
+    family: PoseFamily | None = None
 
 
 @dataclass
@@ -430,6 +521,34 @@ def basis_of(
     return AnswerBasis(verified, tuple(dict.fromkeys(x for x in near_misses if x not in used)))
 
 
+@dataclass(frozen=True)
+class Advice:
+    """One thing the hand could sense or do, and how well it would split the candidates.
+
+    Attributes
+    ----------
+    action : str
+        ``sense_link_contact``, ``sense_palm_contact``, ``close_joint_further`` or
+        ``regrasp_rotated``.
+    params : dict
+        What exactly: ``finger`` and ``link``; ``finger`` and ``joint`` and ``by`` (rad);
+        ``angle`` (rad) and ``about`` ([x, y], palm frame).
+    outcomes : tuple of (label, probability, candidate indices)
+        Each outcome the candidates predict, how likely it is and which candidates
+        (indices into the answer's candidates) predict it.
+    expected_candidates : float
+        The expected number of candidates left after the outcome is known.
+    expected_entropy : float
+        The expected entropy (bits) of the candidates' probabilities after it.
+    """
+
+    action: str
+    params: dict[str, Any]
+    outcomes: tuple[tuple[str, float, tuple[int, ...]], ...]
+    expected_candidates: float
+    expected_entropy: float
+
+
 @dataclass
 class SolveResult:
     """The solver's answer, in the shape of the wire contract."""
@@ -442,6 +561,11 @@ class SolveResult:
     #: What the answer rests on (solver and memory answers; ``None`` from the object-space
     #: memories). Not on the wire.
     basis: AnswerBasis | None = None
+    #: Whether the grasp fixes the pose: some candidate, and every candidate isolated (three
+    #: independent contact constraints). False when any consistent pose lies in a family.
+    determinate: bool = False
+    #: When ambiguous: what the hand could sense or do next, best first.
+    disambiguation: list[Advice] = field(default_factory=list)
 
     @property
     def ambiguous(self) -> bool:
@@ -793,6 +917,9 @@ OPTION_NAMES = (
     "max_nodes",
     "faces",
     "closing",
+    "prior",
+    "family_samples",
+    "disambiguation",
 )
 
 
@@ -832,6 +959,16 @@ def options_from_dict(data: Mapping[str, Any] | None) -> SolveOptions:
         raise InvalidInputError("options.deadline_ms", "must lie in [1, 60000] ms", deadline)
     raw_closing = data.get("closing")
     closing = None if raw_closing is None else check_closing(raw_closing, "options.closing")
+    raw_prior = data.get("prior")
+    prior = None if raw_prior is None else prior_from_dict(raw_prior, "options.prior")
+    samples = data.get("family_samples", d.family_samples)
+    if isinstance(samples, bool) or not isinstance(samples, int) or not 0 <= samples <= 100:
+        raise InvalidInputError("options.family_samples", "must be an integer in [0, 100]", samples)
+    advice = data.get("disambiguation", d.disambiguation)
+    if advice not in ("sensing", "regrasp", "none"):
+        raise InvalidInputError(
+            "options.disambiguation", "must be sensing, regrasp or none", advice
+        )
     return SolveOptions(
         joint_noise=noise,
         mode=mode,
@@ -840,4 +977,80 @@ def options_from_dict(data: Mapping[str, Any] | None) -> SolveOptions:
         max_nodes=max_n,
         faces=faces,
         closing=closing,
+        prior=prior,
+        family_samples=samples,
+        disambiguation=advice,
     )
+
+
+def check_pose(value: Any, field_name: str) -> Pose:
+    """Coerce ``{"x", "y", "theta"}`` to a :class:`Pose` or raise naming the bad field."""
+    if not isinstance(value, Mapping):
+        raise InvalidInputError(field_name, "must be an object {x, y, theta}", value)
+    unknown = sorted(set(value) - {"x", "y", "theta"})
+    if unknown:
+        raise InvalidInputError(f"{field_name}.{unknown[0]}", "is not a pose field")
+    x, y, theta = (check_finite(value.get(k), f"{field_name}.{k}") for k in ("x", "y", "theta"))
+    return Pose(x, y, theta)
+
+
+def check_covariance3(value: Any, field_name: str) -> tuple[tuple[float, float, float], ...]:
+    """Coerce a 3 x 3 list of lists to a symmetric positive definite covariance, or raise."""
+    if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 3:
+        raise InvalidInputError(field_name, "must be 3 rows of 3 numbers", value)
+    rows = []
+    for r, row in enumerate(value):
+        if not isinstance(row, Sequence) or isinstance(row, str) or len(row) != 3:
+            raise InvalidInputError(f"{field_name}[{r}]", "must be a row of 3 numbers", row)
+        rows.append(tuple(check_finite(x, f"{field_name}[{r}][{c}]") for c, x in enumerate(row)))
+    m = np.array(rows, dtype=float)
+    if not np.allclose(m, m.T, rtol=1e-9, atol=1e-12 * float(np.max(np.abs(m)) or 1.0)):
+        raise InvalidInputError(field_name, "must be symmetric", value)
+    try:
+        np.linalg.cholesky(m)
+    except np.linalg.LinAlgError:
+        raise InvalidInputError(field_name, "must be positive definite", value) from None
+    return tuple((float(a), float(b), float(c)) for a, b, c in rows)
+
+
+def prior_from_dict(data: Any, field_name: str = "prior") -> Prior:
+    """``{"mean": pose, "covariance": 3x3}`` (Gaussian) or ``{"low": pose, "high": pose}``
+    (uniform box); ``kind`` (``gaussian`` or ``box``) may say which."""
+    if not isinstance(data, Mapping):
+        raise InvalidInputError(field_name, "must be an object", data)
+    kind = data.get("kind", "box" if "low" in data or "high" in data else "gaussian")
+    if kind == "gaussian":
+        unknown = sorted(set(data) - {"kind", "mean", "covariance"})
+        if unknown:
+            raise InvalidInputError(f"{field_name}.{unknown[0]}", "is not a Gaussian prior field")
+        mean = check_pose(data.get("mean"), f"{field_name}.mean")
+        cov = check_covariance3(data.get("covariance"), f"{field_name}.covariance")
+        return GaussianPrior(mean, cov)
+    if kind == "box":
+        unknown = sorted(set(data) - {"kind", "low", "high"})
+        if unknown:
+            raise InvalidInputError(f"{field_name}.{unknown[0]}", "is not a box prior field")
+        low = check_pose(data.get("low"), f"{field_name}.low")
+        high = check_pose(data.get("high"), f"{field_name}.high")
+        for k in ("x", "y", "theta"):
+            if not getattr(low, k) < getattr(high, k):
+                raise InvalidInputError(f"{field_name}.high.{k}", "must exceed low", data)
+        if high.theta - low.theta > 2 * math.pi:
+            raise InvalidInputError(f"{field_name}.high.theta", "must lie within 2 pi of low")
+        return BoxPrior(low, high)
+    raise InvalidInputError(f"{field_name}.kind", "must be gaussian or box", kind)
+
+
+def prior_to_dict(prior: Prior) -> dict[str, Any]:
+    """The wire form of a prior (what :func:`prior_from_dict` reads)."""
+
+    def pose(p: Pose) -> dict[str, float]:
+        return {"x": p.x, "y": p.y, "theta": p.theta}
+
+    if isinstance(prior, GaussianPrior):
+        return {
+            "kind": "gaussian",
+            "mean": pose(prior.mean),
+            "covariance": [list(r) for r in prior.covariance],
+        }
+    return {"kind": "box", "low": pose(prior.low), "high": pose(prior.high)}

@@ -12,6 +12,7 @@ from graspose.core.errors import GraspSimulationError, InvalidInputError
 from graspose.core.geometry import world_from_object
 from graspose.core.kinematics import EDGE_NAMES, hand_geometry
 from graspose.core.model import (
+    Candidate,
     Contact,
     Finger,
     GraspReading,
@@ -206,6 +207,32 @@ def pose_equivalent(obj: ObjectModel, a: Pose, b: Pose, eps: float) -> bool:
     pb = world_from_object(obj.vertex_array, b.as_array())
     d = np.linalg.norm(pa[:, None] - pb[None], axis=-1)
     return bool(d.min(axis=1).max() <= eps and d.min(axis=0).max() <= eps)
+
+
+def candidate_poses(c: Candidate) -> list[Pose]:
+    """A candidate's pose and, for a family, its branches' ends and samples."""
+    if c.family is None:
+        return [c.pose]
+    return [c.pose, *(b.end for b in c.family.branches), *c.family.samples]
+
+
+def candidate_holds(obj: ObjectModel, c: Candidate, truth: Pose, eps: float) -> bool:
+    """Whether candidate ``c`` stands for ``truth``: its pose or, for a family, one of its
+    branches' ends puts the part on the truth's points within ``eps`` (m), or one of its
+    sampled poses does within ``10 eps`` plus the samples' spacing."""
+    if c.object_id != obj.id:
+        return False
+    if pose_equivalent(obj, c.pose, truth, eps):
+        return True
+    if c.family is None:
+        return False
+    if any(pose_equivalent(obj, b.end, truth, eps) for b in c.family.branches):
+        return True
+    samples = c.family.samples
+    if len(samples) < 2:
+        return False
+    spacing = sum(b.length for b in c.family.branches) / (len(samples) - 1)
+    return any(pose_equivalent(obj, p, truth, 10 * eps + spacing) for p in samples)
 
 
 def noisy_reading(rng: np.random.Generator, sc: Scenario, sigma: float) -> GraspReading:

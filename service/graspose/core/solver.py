@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.covariance import contact_jacobians, pose_covariance
+from graspose.core.disambiguation import advise
 from graspose.core.errors import InvalidInputError
 from graspose.core.geometry import (
     SCALAR_TRIG,
@@ -57,6 +58,7 @@ from graspose.core.kinematics import (
     hand_geometry,
     norm2,
 )
+from graspose.core.likelihood import rank_candidates, ranking_context
 from graspose.core.model import (
     AnswerBasis,
     Candidate,
@@ -331,8 +333,46 @@ def solve(
                     tuple(dict.fromkeys(wide.basis.rejected + result.basis.rejected)),
                 )
             result = wide
+    _rank_and_cut(result, hand, objects, reading, options)
     result.stats.solve_ms = (time.perf_counter() - t0) * 1000.0
     return result
+
+
+def _rank_and_cut(
+    result: SolveResult,
+    hand: Hand,
+    objects: Sequence[ObjectModel],
+    reading: GraspReading,
+    options: SolveOptions,
+) -> None:
+    """Give ``result``'s candidates their probabilities, families and determinacy, best
+    first, and keep at most ``options.max_candidates`` (the probabilities are shares of
+    every verified pose, so a cut answer's sum to less than 1)."""
+    state = request_state(hand, reading, options.joint_noise, options.closing_for(hand))
+    rc = ranking_context(
+        hand,
+        reading,
+        state.tol,
+        state.geo,
+        state.ctx,
+        options.closing_for(hand),
+        options.prior,
+        options.family_samples,
+    )
+    ranked, determinate, warnings = rank_candidates(rc, objects, result.candidates)
+    result.candidates = ranked[: options.max_candidates]
+    result.determinate = determinate
+    result.warnings.extend(warnings)
+    if result.ambiguous and options.disambiguation != "none":
+        result.disambiguation = advise(
+            hand,
+            objects,
+            reading,
+            state.tol,
+            state.geo,
+            result.candidates,
+            regrasp=options.disambiguation == "regrasp",
+        )
 
 
 def _add_stats(a: SolveStats, b: SolveStats) -> SolveStats:
@@ -456,9 +496,8 @@ def _search(
             watch.extend(_near_misses(search, poses, triples, found, state, wide))
     if time.perf_counter() > verify_until:
         complete = False
-    candidates.sort(key=lambda c: -c.score)
     return SolveResult(
-        candidates=candidates[: options.max_candidates],
+        candidates=candidates,  # every verified pose: :func:`_rank_and_cut` ranks and cuts
         complete=complete,
         stats=stats,
         basis=basis_of(candidates, watch, objects) if complete and wide is not None else None,
@@ -1202,12 +1241,13 @@ def resolve(
         )
         stats.verified_poses += len(found)
         candidates.extend(found)
-    candidates.sort(key=lambda c: -c.score)
-    stats.solve_ms = (time.perf_counter() - t0) * 1000.0
-    return SolveResult(
-        candidates=candidates[: options.max_candidates],
+    result = SolveResult(
+        candidates=candidates,
         complete=True,
         stats=stats,
         source="memory",
         basis=basis_of(candidates, (), objects),
     )
+    _rank_and_cut(result, hand, objects, reading, options)
+    stats.solve_ms = (time.perf_counter() - t0) * 1000.0
+    return result

@@ -23,7 +23,8 @@ _FLAG_IN: dict[int, bool | None] = {
     ppb.FLAG_TRUE: True,
     ppb.FLAG_FALSE: False,
 }
-_OPTION_FIELDS = OPTION_NAMES  # each is an optional field of the Options message
+#: Each is an optional field of the Options message (the prior is a message of its own).
+_OPTION_FIELDS = tuple(n for n in OPTION_NAMES if n != "prior")
 _CONTACT_FIELDS = ("vertex", "finger", "link", "face", "end", "edge")
 _STATS_FIELDS = (
     "expanded_nodes",
@@ -84,8 +85,37 @@ def object_to_dict(obj: ppb.ObjectModel) -> dict[str, Any]:
     return out
 
 
+def _pose_to_dict(p: ppb.Pose) -> dict[str, float]:
+    return {"x": p.x, "y": p.y, "theta": p.theta}
+
+
+def prior_to_dict(prior: ppb.Prior) -> dict[str, Any]:
+    """A ``Prior`` in the JSON shape; a covariance without 9 values stays flat (refused later)."""
+    kind = prior.WhichOneof("kind")
+    if kind == "gaussian":
+        g = prior.gaussian
+        values = list(g.covariance)
+        cov: Any = [values[0:3], values[3:6], values[6:9]] if len(values) == 9 else values
+        out: dict[str, Any] = {"kind": "gaussian", "covariance": cov}
+        if g.HasField("mean"):
+            out["mean"] = _pose_to_dict(g.mean)
+        return out
+    if kind == "box":
+        b = prior.box
+        out = {"kind": "box"}
+        if b.HasField("low"):
+            out["low"] = _pose_to_dict(b.low)
+        if b.HasField("high"):
+            out["high"] = _pose_to_dict(b.high)
+        return out
+    return {"kind": "none"}  # an empty Prior message: refused, naming options.prior.kind
+
+
 def options_to_dict(options: ppb.Options) -> dict[str, Any]:
-    return {name: getattr(options, name) for name in _OPTION_FIELDS if options.HasField(name)}
+    out = {name: getattr(options, name) for name in _OPTION_FIELDS if options.HasField(name)}
+    if options.HasField("prior"):
+        out["prior"] = prior_to_dict(options.prior)
+    return out
 
 
 def pose_request_to_dict(msg: ppb.PoseRequest) -> dict[str, Any]:
@@ -122,13 +152,43 @@ def contact_from_dict(data: Mapping[str, Any]) -> ppb.Contact:
     return msg
 
 
+def _pose(p: Mapping[str, float]) -> ppb.Pose:
+    return ppb.Pose(x=p["x"], y=p["y"], theta=p["theta"])
+
+
+def family_from_dict(f: Mapping[str, Any]) -> ppb.Family:
+    return ppb.Family(
+        branches=[
+            ppb.FamilyBranch(direction=b["direction"], length=b["length"], end=_pose(b["end"]))
+            for b in f["branches"]
+        ],
+        samples=[_pose(p) for p in f.get("samples", [])],
+    )
+
+
+def advice_from_dict(a: Mapping[str, Any]) -> ppb.Advice:
+    return ppb.Advice(
+        action=a["action"],
+        params={k: float(v) for k, v in a["params"].items()},
+        outcomes=[
+            ppb.Outcome(label=o["label"], probability=o["probability"], candidates=o["candidates"])
+            for o in a["outcomes"]
+        ],
+        expected_candidates=a["expected_candidates"],
+        expected_entropy=a["expected_entropy"],
+    )
+
+
 def candidate_from_dict(c: Mapping[str, Any]) -> ppb.Candidate:
     msg = ppb.Candidate(
         object_id=c["object_id"],
-        pose=ppb.Pose(x=c["pose"]["x"], y=c["pose"]["y"], theta=c["pose"]["theta"]),
+        pose=_pose(c["pose"]),
         score=c["score"],
         contacts=[contact_from_dict(k) for k in c["contacts"]],
+        constraints=c.get("constraints", 3),
     )
+    if c.get("family") is not None:
+        msg.family.CopyFrom(family_from_dict(c["family"]))
     if c.get("covariance") is not None:
         msg.covariance.extend(x for row in c["covariance"] for x in row)
         u = c["uncertainty"]
@@ -148,6 +208,8 @@ def pose_response_from_dict(data: Mapping[str, Any]) -> ppb.PoseResponse:
         complete=data["complete"],
         stats=ppb.Stats(**{k: stats[k] for k in _STATS_FIELDS if k in stats}),
         warnings=list(data.get("warnings") or []),
+        determinate=data.get("determinate", False),
+        disambiguation=[advice_from_dict(a) for a in data.get("disambiguation", [])],
     )
 
 

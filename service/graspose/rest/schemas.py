@@ -102,6 +102,28 @@ class PoseSchema(Strict):
     theta: float = Field(description="rad")
 
 
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3, description="[x, y, z]")]
+Matrix3 = Annotated[list[Vec3], Field(min_length=3, max_length=3, description="3x3, row-major")]
+
+
+class GaussianPriorSchema(Strict):
+    """A Gaussian belief about the pre-grasp pose."""
+
+    kind: Literal["gaussian"] = "gaussian"
+    mean: PoseSchema
+    covariance: Matrix3 = Field(
+        description="Of (x, y, theta) (m^2, m rad, rad^2), symmetric positive definite"
+    )
+
+
+class BoxPriorSchema(Strict):
+    """A uniform belief about the pre-grasp pose: low <= (x, y, theta) <= high."""
+
+    kind: Literal["box"] = "box"
+    low: PoseSchema
+    high: PoseSchema
+
+
 class OptionsSchema(Strict):
     joint_noise: float = Field(default=0.0, ge=0.0, le=0.2, description="Declared sigma (rad)")
     mode: Literal["exact", "memory", "precomputed", "interpolate"] = "exact"
@@ -111,6 +133,19 @@ class OptionsSchema(Strict):
     faces: Literal["auto", "all", "inner"] = "auto"
     closing: Closing | None = Field(
         default=None, description="Overrides the hand's closing strategy for this request"
+    )
+    prior: GaussianPriorSchema | BoxPriorSchema | None = Field(
+        default=None,
+        description="What is known of the pre-grasp pose: weighs the candidates' "
+        "probabilities (for simultaneous closing widened by how far parts slide)",
+    )
+    family_samples: int = Field(
+        default=0, ge=0, le=100, description="Poses to sample along each family (0: none)"
+    )
+    disambiguation: Literal["sensing", "regrasp", "none"] = Field(
+        default="sensing",
+        description="Advice for an ambiguous answer: sensing (contact sensors, closing a joint "
+        "further), regrasp (also simulated re-grasps: tens of ms more) or none",
     )
 
 
@@ -136,8 +171,6 @@ class PoseRequestSchema(Strict):
     options: OptionsSchema | None = None
 
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3, description="[x, y, z]")]
-Matrix3 = Annotated[list[Vec3], Field(min_length=3, max_length=3, description="3x3, row-major")]
 MaybeFloat = float | None
 
 
@@ -209,10 +242,45 @@ class UncertaintySchema(BaseModel):
     theta_deg: float = Field(description="Standard deviation of theta (degrees)")
 
 
+class FamilyBranchSchema(BaseModel):
+    """One curve of poses leaving the candidate that the reading cannot tell from it."""
+
+    direction: list[float] = Field(
+        min_length=3, max_length=3, description="Unit tangent (x, y, theta x hand size)"
+    )
+    length: float = Field(description="How far it reaches (m, in the same measure)")
+    end: PoseSchema
+
+
+class FamilySchema(BaseModel):
+    branches: list[FamilyBranchSchema]
+    samples: list[PoseSchema] = Field(description="Poses along it (options.family_samples)")
+
+
+class OutcomeSchema(BaseModel):
+    label: str
+    probability: float
+    candidates: list[int] = Field(description="Indices of the candidates predicting it")
+
+
+class AdviceSchema(BaseModel):
+    """One thing the hand could sense or do, and how well it splits the candidates."""
+
+    action: Literal[
+        "sense_link_contact", "sense_palm_contact", "close_joint_further", "regrasp_rotated"
+    ]
+    params: dict[str, float]
+    outcomes: list[OutcomeSchema]
+    expected_candidates: float
+    expected_entropy: float = Field(description="bits")
+
+
 class CandidateSchema(BaseModel):
     object_id: str
     pose: PoseSchema
-    score: float
+    score: float = Field(
+        description="Posterior probability among every verified candidate of the request"
+    )
     contacts: list[ContactSchema]
     covariance: Matrix3 | None = Field(
         default=None,
@@ -220,6 +288,12 @@ class CandidateSchema(BaseModel):
         "rad^2), row-major; null when the contacts do not fix the pose",
     )
     uncertainty: UncertaintySchema | None = None
+    constraints: int = Field(
+        default=3, description="Independent contact constraints (3: the pose is fixed)"
+    )
+    family: FamilySchema | None = Field(
+        default=None, description="The poses the grasp cannot tell from this one (null: none)"
+    )
 
 
 class StatsSchema(BaseModel):
@@ -241,6 +315,13 @@ class PoseResponseSchema(BaseModel):
         description="memory: re-solved exactly from stored contact triples"
     )
     complete: bool = Field(description="false when a budget or the deadline cut the search")
+    determinate: bool = Field(
+        default=False,
+        description="true when the grasp fixes the pose: no candidate lies in a family",
+    )
+    disambiguation: list[AdviceSchema] = Field(
+        default_factory=list, description="When ambiguous: what would tell them apart, best first"
+    )
     stats: StatsSchema
     warnings: list[str] | None = None
 

@@ -99,7 +99,7 @@ class FingerFlags(_message.Message):
     def __init__(self, flags: _Optional[_Iterable[_Union[Flag, str]]] = ...) -> None: ...
 
 class Options(_message.Message):
-    __slots__ = ("joint_noise", "mode", "max_candidates", "deadline_ms", "max_nodes", "faces", "closing")
+    __slots__ = ("joint_noise", "mode", "max_candidates", "deadline_ms", "max_nodes", "faces", "closing", "prior", "family_samples", "disambiguation")
     JOINT_NOISE_FIELD_NUMBER: _ClassVar[int]
     MODE_FIELD_NUMBER: _ClassVar[int]
     MAX_CANDIDATES_FIELD_NUMBER: _ClassVar[int]
@@ -107,6 +107,9 @@ class Options(_message.Message):
     MAX_NODES_FIELD_NUMBER: _ClassVar[int]
     FACES_FIELD_NUMBER: _ClassVar[int]
     CLOSING_FIELD_NUMBER: _ClassVar[int]
+    PRIOR_FIELD_NUMBER: _ClassVar[int]
+    FAMILY_SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    DISAMBIGUATION_FIELD_NUMBER: _ClassVar[int]
     joint_noise: float
     mode: str
     max_candidates: int
@@ -114,7 +117,34 @@ class Options(_message.Message):
     max_nodes: int
     faces: str
     closing: str
-    def __init__(self, joint_noise: _Optional[float] = ..., mode: _Optional[str] = ..., max_candidates: _Optional[int] = ..., deadline_ms: _Optional[float] = ..., max_nodes: _Optional[int] = ..., faces: _Optional[str] = ..., closing: _Optional[str] = ...) -> None: ...
+    prior: Prior
+    family_samples: int
+    disambiguation: str
+    def __init__(self, joint_noise: _Optional[float] = ..., mode: _Optional[str] = ..., max_candidates: _Optional[int] = ..., deadline_ms: _Optional[float] = ..., max_nodes: _Optional[int] = ..., faces: _Optional[str] = ..., closing: _Optional[str] = ..., prior: _Optional[_Union[Prior, _Mapping]] = ..., family_samples: _Optional[int] = ..., disambiguation: _Optional[str] = ...) -> None: ...
+
+class Prior(_message.Message):
+    __slots__ = ("gaussian", "box")
+    GAUSSIAN_FIELD_NUMBER: _ClassVar[int]
+    BOX_FIELD_NUMBER: _ClassVar[int]
+    gaussian: GaussianPrior
+    box: BoxPrior
+    def __init__(self, gaussian: _Optional[_Union[GaussianPrior, _Mapping]] = ..., box: _Optional[_Union[BoxPrior, _Mapping]] = ...) -> None: ...
+
+class GaussianPrior(_message.Message):
+    __slots__ = ("mean", "covariance")
+    MEAN_FIELD_NUMBER: _ClassVar[int]
+    COVARIANCE_FIELD_NUMBER: _ClassVar[int]
+    mean: Pose
+    covariance: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, mean: _Optional[_Union[Pose, _Mapping]] = ..., covariance: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class BoxPrior(_message.Message):
+    __slots__ = ("low", "high")
+    LOW_FIELD_NUMBER: _ClassVar[int]
+    HIGH_FIELD_NUMBER: _ClassVar[int]
+    low: Pose
+    high: Pose
+    def __init__(self, low: _Optional[_Union[Pose, _Mapping]] = ..., high: _Optional[_Union[Pose, _Mapping]] = ...) -> None: ...
 
 class PoseRequest(_message.Message):
     __slots__ = ("hand", "hand_id", "objects", "object_ids", "joint_angles", "torque_flags", "link_contacts", "palm_contact", "options")
@@ -175,20 +205,73 @@ class Uncertainty(_message.Message):
     def __init__(self, semi_axes_mm: _Optional[_Iterable[float]] = ..., theta_deg: _Optional[float] = ...) -> None: ...
 
 class Candidate(_message.Message):
-    __slots__ = ("object_id", "pose", "score", "contacts", "covariance", "uncertainty")
+    __slots__ = ("object_id", "pose", "score", "contacts", "covariance", "uncertainty", "constraints", "family")
     OBJECT_ID_FIELD_NUMBER: _ClassVar[int]
     POSE_FIELD_NUMBER: _ClassVar[int]
     SCORE_FIELD_NUMBER: _ClassVar[int]
     CONTACTS_FIELD_NUMBER: _ClassVar[int]
     COVARIANCE_FIELD_NUMBER: _ClassVar[int]
     UNCERTAINTY_FIELD_NUMBER: _ClassVar[int]
+    CONSTRAINTS_FIELD_NUMBER: _ClassVar[int]
+    FAMILY_FIELD_NUMBER: _ClassVar[int]
     object_id: str
     pose: Pose
     score: float
     contacts: _containers.RepeatedCompositeFieldContainer[Contact]
     covariance: _containers.RepeatedScalarFieldContainer[float]
     uncertainty: Uncertainty
-    def __init__(self, object_id: _Optional[str] = ..., pose: _Optional[_Union[Pose, _Mapping]] = ..., score: _Optional[float] = ..., contacts: _Optional[_Iterable[_Union[Contact, _Mapping]]] = ..., covariance: _Optional[_Iterable[float]] = ..., uncertainty: _Optional[_Union[Uncertainty, _Mapping]] = ...) -> None: ...
+    constraints: int
+    family: Family
+    def __init__(self, object_id: _Optional[str] = ..., pose: _Optional[_Union[Pose, _Mapping]] = ..., score: _Optional[float] = ..., contacts: _Optional[_Iterable[_Union[Contact, _Mapping]]] = ..., covariance: _Optional[_Iterable[float]] = ..., uncertainty: _Optional[_Union[Uncertainty, _Mapping]] = ..., constraints: _Optional[int] = ..., family: _Optional[_Union[Family, _Mapping]] = ...) -> None: ...
+
+class Family(_message.Message):
+    __slots__ = ("branches", "samples")
+    BRANCHES_FIELD_NUMBER: _ClassVar[int]
+    SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    branches: _containers.RepeatedCompositeFieldContainer[FamilyBranch]
+    samples: _containers.RepeatedCompositeFieldContainer[Pose]
+    def __init__(self, branches: _Optional[_Iterable[_Union[FamilyBranch, _Mapping]]] = ..., samples: _Optional[_Iterable[_Union[Pose, _Mapping]]] = ...) -> None: ...
+
+class FamilyBranch(_message.Message):
+    __slots__ = ("direction", "length", "end")
+    DIRECTION_FIELD_NUMBER: _ClassVar[int]
+    LENGTH_FIELD_NUMBER: _ClassVar[int]
+    END_FIELD_NUMBER: _ClassVar[int]
+    direction: _containers.RepeatedScalarFieldContainer[float]
+    length: float
+    end: Pose
+    def __init__(self, direction: _Optional[_Iterable[float]] = ..., length: _Optional[float] = ..., end: _Optional[_Union[Pose, _Mapping]] = ...) -> None: ...
+
+class Advice(_message.Message):
+    __slots__ = ("action", "params", "outcomes", "expected_candidates", "expected_entropy")
+    class ParamsEntry(_message.Message):
+        __slots__ = ("key", "value")
+        KEY_FIELD_NUMBER: _ClassVar[int]
+        VALUE_FIELD_NUMBER: _ClassVar[int]
+        key: str
+        value: float
+        def __init__(self, key: _Optional[str] = ..., value: _Optional[float] = ...) -> None: ...
+    ACTION_FIELD_NUMBER: _ClassVar[int]
+    PARAMS_FIELD_NUMBER: _ClassVar[int]
+    OUTCOMES_FIELD_NUMBER: _ClassVar[int]
+    EXPECTED_CANDIDATES_FIELD_NUMBER: _ClassVar[int]
+    EXPECTED_ENTROPY_FIELD_NUMBER: _ClassVar[int]
+    action: str
+    params: _containers.ScalarMap[str, float]
+    outcomes: _containers.RepeatedCompositeFieldContainer[Outcome]
+    expected_candidates: float
+    expected_entropy: float
+    def __init__(self, action: _Optional[str] = ..., params: _Optional[_Mapping[str, float]] = ..., outcomes: _Optional[_Iterable[_Union[Outcome, _Mapping]]] = ..., expected_candidates: _Optional[float] = ..., expected_entropy: _Optional[float] = ...) -> None: ...
+
+class Outcome(_message.Message):
+    __slots__ = ("label", "probability", "candidates")
+    LABEL_FIELD_NUMBER: _ClassVar[int]
+    PROBABILITY_FIELD_NUMBER: _ClassVar[int]
+    CANDIDATES_FIELD_NUMBER: _ClassVar[int]
+    label: str
+    probability: float
+    candidates: _containers.RepeatedScalarFieldContainer[int]
+    def __init__(self, label: _Optional[str] = ..., probability: _Optional[float] = ..., candidates: _Optional[_Iterable[int]] = ...) -> None: ...
 
 class Stats(_message.Message):
     __slots__ = ("expanded_nodes", "expanded_paths", "generated_poses", "verified_poses", "full_tree_paths", "solve_ms", "hypotheses")
@@ -209,17 +292,21 @@ class Stats(_message.Message):
     def __init__(self, expanded_nodes: _Optional[int] = ..., expanded_paths: _Optional[int] = ..., generated_poses: _Optional[int] = ..., verified_poses: _Optional[int] = ..., full_tree_paths: _Optional[float] = ..., solve_ms: _Optional[float] = ..., hypotheses: _Optional[int] = ...) -> None: ...
 
 class PoseResponse(_message.Message):
-    __slots__ = ("candidates", "ambiguous", "source", "complete", "stats", "warnings")
+    __slots__ = ("candidates", "ambiguous", "source", "complete", "stats", "warnings", "determinate", "disambiguation")
     CANDIDATES_FIELD_NUMBER: _ClassVar[int]
     AMBIGUOUS_FIELD_NUMBER: _ClassVar[int]
     SOURCE_FIELD_NUMBER: _ClassVar[int]
     COMPLETE_FIELD_NUMBER: _ClassVar[int]
     STATS_FIELD_NUMBER: _ClassVar[int]
     WARNINGS_FIELD_NUMBER: _ClassVar[int]
+    DETERMINATE_FIELD_NUMBER: _ClassVar[int]
+    DISAMBIGUATION_FIELD_NUMBER: _ClassVar[int]
     candidates: _containers.RepeatedCompositeFieldContainer[Candidate]
     ambiguous: bool
     source: str
     complete: bool
     stats: Stats
     warnings: _containers.RepeatedScalarFieldContainer[str]
-    def __init__(self, candidates: _Optional[_Iterable[_Union[Candidate, _Mapping]]] = ..., ambiguous: _Optional[bool] = ..., source: _Optional[str] = ..., complete: _Optional[bool] = ..., stats: _Optional[_Union[Stats, _Mapping]] = ..., warnings: _Optional[_Iterable[str]] = ...) -> None: ...
+    determinate: bool
+    disambiguation: _containers.RepeatedCompositeFieldContainer[Advice]
+    def __init__(self, candidates: _Optional[_Iterable[_Union[Candidate, _Mapping]]] = ..., ambiguous: _Optional[bool] = ..., source: _Optional[str] = ..., complete: _Optional[bool] = ..., stats: _Optional[_Union[Stats, _Mapping]] = ..., warnings: _Optional[_Iterable[str]] = ..., determinate: _Optional[bool] = ..., disambiguation: _Optional[_Iterable[_Union[Advice, _Mapping]]] = ...) -> None: ...
