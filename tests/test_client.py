@@ -220,8 +220,12 @@ def test_cell_controller_example(live: Live) -> None:
         env={**os.environ, "PYTHONPATH": str(CLIENT)},
     )  # fmt: skip
     assert run.returncode == 0, run.stderr + run.stdout
-    assert "grasp of square: best " in run.stdout
-    assert "grasp of wedge: best " in run.stdout
+    # two fingertips on a square leave a family of poses: the cell must not act on it
+    square = run.stdout.split("grasp of square")[1].split("grasp of wedge")[0]
+    assert "does NOT fix the pose" in square and "not acting on this grasp" in square
+    # the wedge is fixed, and the feeder's prior makes its truth the likely one
+    wedge = run.stdout.split("grasp of wedge")[1]
+    assert "acting on wedge at x=0.0040 y=0.0550 theta=-0.2000" in wedge, run.stdout
     assert "calibration final after 20 samples: weight 98.10 N" in run.stdout
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import json
 import math
 import sys
 from collections.abc import AsyncIterator
@@ -258,3 +259,25 @@ async def test_rest_and_grpc_carry_the_prior_and_refuse_a_bad_one(
     with pytest.raises(GrasposeClientError) as err:
         await stack.grpc.poses(bad)
     assert err.value.code == "INVALID_ARGUMENT" and "options.prior.mean.x" in str(err.value)
+
+
+def test_the_client_and_the_cli_say_when_not_to_act(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from graspose_client import act_on, summary
+
+    from graspose.cli import main as cli_main
+
+    body, _obj, _truth = bench.two_contact_grasps(np.random.default_rng(2030), 1)[0]
+    loose = solve_request(body)
+    assert act_on(loose) is None and "does NOT fix the pose" in summary(loose)
+    case = next(iter(refsim.random_grasps(np.random.default_rng(3), 1, ve_only=True)))
+    fixed = solve_request(case.request)
+    if fixed["determinate"] and fixed["candidates"][0]["score"] >= 0.9:
+        assert act_on(fixed) == fixed["candidates"][0]
+    assert act_on({**fixed, "determinate": True, "candidates": []}) is None
+    path = tmp_path / "req.json"
+    path.write_text(json.dumps(body))
+    assert cli_main(["solve", str(path), "--summary"]) == 0
+    out = capsys.readouterr().out
+    assert "does NOT fix the pose" in out and "family:" in out and "p=" in out

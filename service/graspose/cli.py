@@ -129,8 +129,41 @@ def cmd_solve(args: argparse.Namespace) -> int:
             print(json.dumps({"error": error_dict(exc, line)}))
             failed += 1
             continue
-        print(json.dumps(out, indent=args.indent or None))
+        if args.summary:
+            print("\n".join(summary_lines(out)))
+        else:
+            print(json.dumps(out, indent=args.indent or None))
     return 1 if failed else 0
+
+
+def summary_lines(answer: dict[str, Any]) -> list[str]:
+    """The answer in plain lines: whether the grasp fixes the pose, each candidate with its
+    probability (and family), and the advice."""
+    cands = answer["candidates"]
+    if not cands:
+        return ["no consistent pose"]
+    fixed = "fixes the pose" if answer["determinate"] else "does NOT fix the pose"
+    out = [f"{len(cands)} candidate(s), {answer['source']}; the grasp {fixed}"]
+    for i, c in enumerate(cands):
+        p = c["pose"]
+        line = (
+            f"  [{i}] p={c['score']:.3f} {c['object_id']} x={p['x']:.5f} y={p['y']:.5f} "
+            f"theta={p['theta']:.4f} constraints={c['constraints']}"
+        )
+        if c["family"]:
+            line += " family: " + "; ".join(
+                f"{b['length'] * 1000:.1f} mm to x={b['end']['x']:.5f} y={b['end']['y']:.5f} "
+                f"theta={b['end']['theta']:.4f}"
+                for b in c["family"]["branches"]
+            )
+        out.append(line)
+    for a in answer["disambiguation"][:3]:
+        params = ", ".join(f"{k}={v:g}" for k, v in a["params"].items())
+        out.append(
+            f"  advice: {a['action']}({params}) leaves {a['expected_candidates']:.2f} "
+            f"candidate(s), {a['expected_entropy']:.2f} bits"
+        )
+    return out
 
 
 def _load_json_file(path: str, what: str) -> Any:
@@ -297,6 +330,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", help="request file, or - for standard input")
     p.add_argument("--indent", type=int, default=0, help="pretty-print (breaks JSON Lines)")
     p.add_argument("--memory", help="object-space memory file for mode precomputed/interpolate")
+    p.add_argument(
+        "--summary",
+        action="store_true",
+        help="plain lines instead of JSON: determinacy, probabilities, families, advice",
+    )
     p.set_defaults(func=cmd_solve)
 
     p = sub.add_parser("simulate", help="simulate a grasp: hand + object + pose -> request body")

@@ -1,7 +1,9 @@
 """A robot cell controller's loop with graspose_client.
 
 Once: register the hand and the parts (REST).  Then, after each grasp: send only the joint
-angles and torque flags (gRPC) and act on the best candidate.  Finally: stream fingertip
+angles and torque flags (gRPC) and act on the first candidate only when the grasp fixes the
+pose and that candidate is likely (``act_on``); otherwise print what would tell the
+candidates apart.  Finally: stream fingertip
 force samples to the calibration service and print its estimates as they arrive.
 
     python examples/cell_controller.py --rest http://127.0.0.1:8080 --grpc 127.0.0.1:50051
@@ -19,7 +21,7 @@ import random
 from collections.abc import Iterator
 from typing import Any
 
-from graspose_client import GrasposeClientError, GrpcClient, RestClient
+from graspose_client import GrasposeClientError, GrpcClient, RestClient, act_on, summary
 
 HAND: dict[str, Any] = {
     "palm": {"start": [-0.05, 0.0], "end": [0.05, 0.0], "width": 0.02},
@@ -41,6 +43,19 @@ PARTS = {
 }
 #: Where the parts happen to lie when the hand closes (unknown to the controller).
 GRASPS = [("square", (0.0, 0.05, 0.3)), ("wedge", (0.004, 0.055, -0.2))]
+#: Where the feeder presents each part, to within about 1 cm and 15 degrees (known to it).
+NOMINAL = {"square": (0.0, 0.05, 0.25), "wedge": (0.0, 0.05, -0.3)}
+SPREAD = (0.01, 0.01, math.radians(15))
+
+
+def presented(part: str) -> dict[str, Any]:
+    """The cell's prior on the pre-grasp pose: a Gaussian around the feeder's position."""
+    x, y, theta = NOMINAL[part]
+    sx, sy, st = SPREAD
+    return {
+        "mean": {"x": x, "y": y, "theta": theta},
+        "covariance": [[sx * sx, 0.0, 0.0], [0.0, sy * sy, 0.0], [0.0, 0.0, st * st]],
+    }
 
 
 def read_joints(rest: RestClient, part: str, pose: tuple[float, float, float]) -> dict[str, Any]:
@@ -99,19 +114,20 @@ def main(argv: list[str] | None = None) -> int:
                     "object_ids": list(PARTS),
                     "joint_angles": reading["joint_angles"],
                     "torque_flags": reading["torque_flags"],
-                    "options": {"deadline_ms": 500},
+                    "options": {"deadline_ms": 500, "prior": presented(part)},
                 },
                 deadline_s=2.0,
             )
-            if not answer["candidates"]:
-                print(f"grasp of {part}: no consistent pose; re-grasp")
+            print(f"grasp of {part} ({answer['source']}):")
+            print(summary(answer))
+            best = act_on(answer)  # determinate, and the first candidate at p >= 0.9
+            if best is None:
+                print("  -> not acting on this grasp: follow the advice above, or re-grasp")
                 continue
-            best = answer["candidates"][0]
             p = best["pose"]
             print(
-                f"grasp of {part}: best {best['object_id']} at x={p['x']:.4f} y={p['y']:.4f} "
-                f"theta={p['theta']:.4f} ({len(answer['candidates'])} candidate(s), "
-                f"{answer['source']})"
+                f"  -> acting on {best['object_id']} at x={p['x']:.4f} y={p['y']:.4f} "
+                f"theta={p['theta']:.4f}"
             )
 
         # fingertip calibration, streamed

@@ -96,6 +96,9 @@ _RANK_RTOL = 1e-7
 _TRACE_REACH = 1.5
 _REFINE = 3
 _REFINE_POINTS = 17
+#: Two candidates closer than this (hand sizes) along a family are its two ends: the traced
+#: bounds are found to (1.5 / 24) / 16^3 = 1.5e-5 of the hand's size.
+_MERGE_TOL = 5e-5
 
 _VERTEX_KINDS = ("vertex_on_palm", "vertex_on_link")
 
@@ -457,7 +460,8 @@ def _analyse_object(
     # A branch that runs along another candidate's branch (the same curve seen from its
     # other end) is dropped; a family candidate left with no branch of its own and lying
     # on another's family is the same answer.
-    tol = max(rc.tol.distance, 1e-5 * L)  # within the fit of the other end's own contacts
+    # within the fit of the other end's own contacts, and the precision of a traced bound
+    tol = max(rc.tol.distance, _MERGE_TOL * L)
     period = 2 * math.pi * L
 
     def on_path(pose: FloatArray, path: FloatArray) -> bool:
