@@ -177,7 +177,7 @@ def evaluate(
         ):
             out, ms = answer(b)
             rank = rank_of(obj, truth, out, noisy)
-            row[label] = {"rank": rank, "ms": ms}
+            row[label] = {"rank": rank, "ms": ms, "top1_shared": shared_top1(out, rank)}
             if out is not None:
                 if label == "none":
                     row["candidates"] = len(out["candidates"])
@@ -193,6 +193,7 @@ def evaluate(
         summary[label] = {
             "recall": sum(x is not None for x in ranks) / n,
             "top1": sum(x == 0 for x in ranks) / n,
+            "top1_ties_shared": sum(r[label]["top1_shared"] for r in rows) / n,
             "solve_ms_p50": float(np.median([r[label]["ms"] for r in rows])),
             "solve_ms_p90": float(np.percentile([r[label]["ms"] for r in rows], 90)),
             "reliability": reliability(pairs[label]),
@@ -206,6 +207,19 @@ def evaluate(
     )
     summary["with_family"] = sum(bool(r.get("families")) for r in rows) / n
     return summary
+
+
+def shared_top1(out: dict[str, Any] | None, rank: int | None) -> float:
+    """Top-1 with exact ties broken at random: 1/m when the truth shares the first score with
+    m - 1 others (a notched part turned half a turn touches the hand at the same points: the
+    reading cannot tell them apart, and which one a solver lists first is chance)."""
+    if out is None or rank is None:
+        return 0.0
+    scores = [float(c["score"]) for c in out["candidates"]]
+    if abs(scores[rank] - scores[0]) > 1e-9 * max(abs(scores[0]), 1e-300):
+        return 0.0
+    tied = sum(abs(x - scores[0]) <= 1e-9 * max(abs(scores[0]), 1e-300) for x in scores)
+    return 1.0 / tied
 
 
 def reliability(pairs: list[tuple[float, bool]]) -> list[dict[str, Any]]:
@@ -492,8 +506,9 @@ def print_set(name: str, s: dict[str, Any]) -> None:
     for label in ("none", "prior"):
         r = s[label]
         print(
-            f"  {label:5s} recall {pc(r['recall'])} top-1 {pc(r['top1'])} solve p50 "
-            f"{r['solve_ms_p50']:.0f} ms p90 {r['solve_ms_p90']:.0f} ms"
+            f"  {label:5s} recall {pc(r['recall'])} top-1 {pc(r['top1'])} (ties shared "
+            f"{pc(r['top1_ties_shared'])}) solve p50 {r['solve_ms_p50']:.0f} ms p90 "
+            f"{r['solve_ms_p90']:.0f} ms"
         )
         for b in r["reliability"]:
             print(
