@@ -1,4 +1,4 @@
-"""Candidate probabilities, determinacy and families of poses (``docs/solver.md``, "Ranking").
+"""Candidate probabilities, determinacy and families of poses (``docs/solver.md`` 6a-6b).
 
 The measurement model: the part lies at a pose ``p`` drawn from a prior (uniform over
 placements unless ``options.prior`` says more), the hand closes, and each joint that stopped
@@ -25,12 +25,13 @@ computed to first order from its contact constraints (``g_c(p, q) = 0`` for each
   transverse covariance over the ``m`` observed directions: its length counts, so a family
   outweighs an isolated pose whenever the noise is small next to the family's extent.
 
-Every contact enters through its constraint row once: one touch listed as several contacts
-(a vertex at a knuckle) adds rows that are repeats or that the touch's own geometry makes
-dependent, and neither changes a rank, a volume or a fit.  Probabilities are the masses
-normalised over every candidate of every object in the request (a uniform prior over the
-objects).  The pose metric is ``(x, y, L theta)`` with ``L`` the hand's size, so lengths and
-volumes compare across directions and objects.
+Each informative joint is matched to the one contact that sets its reading (an assignment:
+the contacts needing the smallest joint changes, one per joint; for ``simultaneous`` closing
+one distal contact may stop several joints), so a touch listed as several contacts (a vertex
+at a knuckle) or a near-contact within the tolerance adds no constraint.  Probabilities
+are the masses normalised over every candidate of every object in the request (a uniform
+prior over the objects).  The pose metric is ``(x, y, L theta)`` with ``L`` the hand's
+size, so lengths and volumes compare across directions and objects.
 """
 
 from __future__ import annotations
