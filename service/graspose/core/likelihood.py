@@ -517,6 +517,10 @@ class _Move:
         return gap / self.parting if self.parting > 0 else gap
 
 
+#: Duties are finger indices, and body indices offset by this (a sensed body's contact).
+_BODY_DUTY = 1000
+
+
 def _covers(rc: RankingContext, features: _Features) -> list[frozenset[int]]:
     """For each contact, which of the reading's *duties* it can carry on its own.
 
@@ -536,7 +540,7 @@ def _covers(rc: RankingContext, features: _Features) -> list[frozenset[int]]:
             last = max((j for j, f in enumerate(flags) if f is True), default=-1)
             if last >= 0 and link >= last:
                 duties.add(finger)
-        out.append(frozenset(duties | {1000 + body}))
+        out.append(frozenset(duties | {_BODY_DUTY + body}))
     return out
 
 
@@ -545,12 +549,12 @@ def _duties(rc: RankingContext) -> frozenset[int]:
     reading, geo = rc.reading, rc.geo
     need = {f for f, flags in enumerate(reading.torque_flags) if any(x is True for x in flags)}
     if reading.palm_contact is True:
-        need.add(1000)
+        need.add(_BODY_DUTY)
     if reading.link_contacts is not None:
         for f, row in enumerate(reading.link_contacts):
             for j, flag in enumerate(row):
                 if flag is True:
-                    need.add(1000 + int(geo.finger_bodies[f][j]))
+                    need.add(_BODY_DUTY + int(geo.finger_bodies[f][j]))
     return frozenset(need)
 
 
