@@ -378,12 +378,15 @@ def reference_blocked(case: Any, f: int, j: int, by: float) -> bool:
     return False
 
 
-def evaluate_advice(cases: list[Any]) -> dict[str, Any]:
+def evaluate_advice(cases: list[Any], kind: str) -> dict[str, Any]:
+    """The first advice of ``options.disambiguation: kind`` applied to every ambiguous grasp."""
     results = []
+    ambiguous = 0
     for case in cases:
-        out, _ = answer(with_options(case.request, family_samples=20))
+        out, _ = answer(with_options(case.request, family_samples=20, disambiguation=kind))
         if out is None or not out.get("ambiguous"):
             continue
+        ambiguous += 1
         applied = apply_advice(case, out)
         if applied is not None:
             results.append(applied)
@@ -392,6 +395,8 @@ def evaluate_advice(cases: list[Any]) -> dict[str, Any]:
     for action, before, after in results:
         by_action.setdefault(action, []).append(int(after < before))
     return {
+        "disambiguation": kind,
+        "ambiguous": ambiguous,
         "ambiguous_with_advice": n,
         "fewer_left": sum(a < b for _, b, a in results) / n if n else None,
         "by_action": {
@@ -442,6 +447,11 @@ def main() -> None:
     ap.add_argument("--skip-physics", action="store_true")
     ap.add_argument("--skip-advice", action="store_true")
     ap.add_argument(
+        "--only-advice",
+        action="store_true",
+        help="only the advice part (both kinds), into --out",
+    )
+    ap.add_argument(
         "--baseline",
         action="store_true",
         help="an older checkout (PYTHONPATH=<old>/service): no prior, no family samples; "
@@ -476,6 +486,14 @@ def main() -> None:
         "sets": {},
     }
     sets = out["sets"]
+    if args.only_advice:
+        out["advice"] = {
+            kind: evaluate_advice(list(ve) + list(ev), kind) for kind in ("sensing", "regrasp")
+        }
+        for kind, a in out["advice"].items():
+            print(f"advice ({kind}): {a}")
+        finish(out, Path(args.out), t0)
+        return
     sets["ve"] = evaluate([(c.request, c.obj, c.pose) for c in ve], False, prior_rng)
     print_set("ve (noise-free, VE only)", sets["ve"])
     sets["ev"] = evaluate([(c.request, c.obj, c.pose) for c in ev], False, prior_rng)
@@ -492,8 +510,11 @@ def main() -> None:
     )
     print(f"two-contact grasps: {out['two_contacts']}")
     if not args.skip_advice:
-        out["advice"] = evaluate_advice(list(ve) + list(ev))
-        print(f"advice: {out['advice']}")
+        out["advice"] = {
+            kind: evaluate_advice(list(ve) + list(ev), kind) for kind in ("sensing", "regrasp")
+        }
+        for kind, a in out["advice"].items():
+            print(f"advice ({kind}): {a}")
     finish(out, Path(args.out), t0)
 
 
