@@ -30,9 +30,10 @@ that the reference closes with exactly two contacts and no palm contact: the ans
 ``advice``: for every ambiguous noise-free ``ve``/``ev`` grasp (sequential closing), the advice
 ranked first is applied with the *reference* simulator: a sensed link or palm flag is added to
 the request and it is solved again; a joint closed further is checked against the true pose
-(shapely overlap); a re-grasp turns the true pose about the advised point, closes the reference
-hand again and solves that reading; candidates left are those whose prediction matches.  The
-figure: the share of grasps where fewer candidates are left.
+(shapely overlap); a re-grasp turns the true pose about the advised point and closes the
+reference hand again, and a candidate is left when one of its poses (its own, or a family's
+branch end) turned the same way gives that reading within 1e-6 rad in the solver's simulator.
+The figure: the share of grasps where fewer candidates are left.
 """
 
 from __future__ import annotations
@@ -55,7 +56,10 @@ sys.path.insert(0, str(ROOT / "bench"))
 from report import finish, invocation, machine, mujoco_version, pc, source  # noqa: E402
 
 from graspose.cli import solve_request  # noqa: E402
+from graspose.core.errors import GraspSimulationError  # noqa: E402
 from graspose.core.geometry import world_from_object  # noqa: E402
+from graspose.core.model import Pose, hand_from_dict, object_from_dict  # noqa: E402
+from graspose.core.simulate import simulate_grasp  # noqa: E402
 from support import refsim  # type: ignore[import-not-found]  # noqa: E402
 
 EXACT_TOL = 1e-6
@@ -328,26 +332,24 @@ def apply_advice(case: Any, out: dict[str, Any]) -> tuple[str, int, int] | None:
         label = "blocked"
         left = sum(len(o["candidates"]) for o in best["outcomes"] if o["label"] == label)
         return action, before, left
-    body = {
-        "hand": case.hand,
-        "objects": [obj],
-        "joint_angles": g.joint_angles,
-        "torque_flags": g.torque_flags,
-    }
-    again, _ = answer(with_options(body, family_samples=20))
-    if again is None:
-        return action, before, before
+    # a candidate is left when one of its poses, turned the same way and closed on by the
+    # solver's own simulator, gives the reading the reference gave for the truth
+    hand = hand_from_dict(case.hand, "hand")
+    part = object_from_dict(obj, "object")
+    seen = np.concatenate([np.asarray(r, dtype=float) for r in g.joint_angles])
     left = 0
     for c in out["candidates"]:
-        exact, samples = poses_of(c)
-        moved = [turn((p["x"], p["y"], p["theta"]), angle, about) for p in exact + samples]
-        if any(
-            same_points(obj, m, q, 1e-5)
-            for m in moved
-            for d in again["candidates"]
-            for q in poses_of(d)[0] + poses_of(d)[1]
-        ):
-            left += 1
+        for p in poses_of(c)[0]:
+            moved = turn((p["x"], p["y"], p["theta"]), angle, about)
+            try:
+                pred = simulate_grasp(hand, part, Pose(*moved))
+            except GraspSimulationError:
+                continue
+            q = np.concatenate([np.asarray(r, dtype=float) for r in pred.joint_angles])
+            flags = [list(r) for r in pred.torque_flags] == [list(r) for r in g.torque_flags]
+            if flags and float(np.max(np.abs(q - seen))) <= 1e-6:
+                left += 1
+                break
     return action, before, left
 
 

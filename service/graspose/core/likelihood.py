@@ -91,6 +91,13 @@ SLIDE_COVARIANCE = np.array(
         [-1.420e-04, 2.792e-04, 2.104e-01],
     ]
 )
+#: The prior odds of each point where the part touches the hand.  A uniform prior over
+#: placements makes a contact beyond those that set the readings a coincidence; real parts
+#: rest on the palm, and parts squeezed by fingers closing at once settle where more
+#: contacts hold.  Measured by ``python bench/contact_odds.py`` (top-1 over odds 1-64 on
+#: reference and MuJoCo grasps): 1 gives 76 / 77 / 44 / 43 % (VE, EV, noisy, MuJoCo), 4 gives
+#: 78 / 80 / 46 / 48 %; more changes little.
+CONTACT_ODDS = 4.0
 #: Singular values below this share of the largest are dependent directions.
 _RANK_RTOL = 1e-7
 #: Family tracing: points along the family, and how far it may reach (hand sizes).
@@ -497,8 +504,26 @@ def _analyse_object(
             _family_mass(rc, a)
         else:
             _isolated_mass(rc, a)
+        a.log_mass += math.log(CONTACT_ODDS) * touch_points(rc, verts, a.candidate)
         out.append(a)
     return out
+
+
+def touch_points(rc: RankingContext, verts: FloatArray, c: Candidate) -> int:
+    """How many distinct points the part touches the hand at (one touch listed as several
+    contacts, a vertex at a knuckle seen by two faces and two corners, is one point)."""
+    features = resolve_contacts(c.contacts, rc.geo, len(verts))
+    if len(features) == 0:
+        return 0
+    world = world_from_object(verts, c.pose.as_array())
+    on = features.on_body
+    pts = np.where(on[:, None], world[features.part], rc.geo.corners[features.body, features.index])
+    tol = max(10.0 * rc.tol.distance, 1e-6 * rc.scale)
+    distinct: list[FloatArray] = []
+    for p in pts:
+        if not any(float(np.hypot(*(p - q))) <= tol for q in distinct):
+            distinct.append(p)
+    return len(distinct)
 
 
 @dataclass(frozen=True)
