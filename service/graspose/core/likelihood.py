@@ -94,9 +94,9 @@ SLIDE_COVARIANCE = np.array(
 #: The prior odds of each point where the part touches the hand.  A uniform prior over
 #: placements makes a contact beyond those that set the readings a coincidence; real parts
 #: rest on the palm, and parts squeezed by fingers closing at once settle where more
-#: contacts hold.  Measured by ``python bench/contact_odds.py`` (top-1 over odds 1-64 on
-#: reference and MuJoCo grasps): 1 gives 76 / 77 / 44 / 43 % (VE, EV, noisy, MuJoCo), 4 gives
-#: 78 / 80 / 46 / 48 %; more changes little.
+#: contacts hold.  Measured by ``python bench/contact_odds.py`` (top-1, exact ties shared, on
+#: 100 grasps per set; ``bench/results/contact_odds.json``): odds 1 gives 76 / 78 / 49 / 43 %
+#: (VE, EV, noisy, MuJoCo), 4 gives 78 / 80 / 50 / 48 %, 16 and more 78 / 81 / 48 / 49 %.
 CONTACT_ODDS = 4.0
 #: Singular values below this share of the largest are dependent directions.
 _RANK_RTOL = 1e-7
