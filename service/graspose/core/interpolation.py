@@ -58,7 +58,7 @@ from graspose.core.precomputed import (
     Triple,
     bucket_key,
 )
-from graspose.core.solver import describe_pose, resolve
+from graspose.core.solver import describe_pose, rank_answer, resolve
 from graspose.core.verify import make_context, tolerances_for, verify_poses
 
 FloatArray = NDArray[np.float64]
@@ -477,20 +477,18 @@ def interpolate_answer(
         ):
             unique.append(c)
     stats.verified_poses = len(unique)
-    stats.solve_ms = (time.perf_counter() - t0) * 1000.0
     warnings = []
     if snapped:
         warnings.append(f"{snapped} prediction(s) snapped onto their configuration's contacts")
     if not unique:
         warnings.append("no interpolated configuration verifies for this hand shape")
     warnings.append(APPROXIMATE)
-    return SolveResult(
-        candidates=unique[: options.max_candidates],
-        complete=False,
-        stats=stats,
-        source="interpolate",
-        warnings=warnings,
+    result = SolveResult(
+        candidates=unique, complete=False, stats=stats, source="interpolate", warnings=warnings
     )
+    rank_answer(result, hand, list(objects), reading, options)  # predicted or snapped alike
+    stats.solve_ms = (time.perf_counter() - t0) * 1000.0
+    return result
 
 
 def _pose_distance(pose: Pose, pred: FloatArray, scale: float) -> float:

@@ -59,7 +59,7 @@ from graspose.core.model import (
 )
 from graspose.core.scenarios import pose_equivalent
 from graspose.core.simulate import simulate_grasp
-from graspose.core.solver import describe_pose, resolve
+from graspose.core.solver import describe_pose, rank_answer, resolve
 from graspose.core.verify import make_context, tolerances_for, verify_poses
 
 FloatArray = NDArray[np.float64]
@@ -833,16 +833,17 @@ def precomputed_answer(
                 contacts, score = describe_pose(geo, verts, pose, tol)
                 candidates.append(Candidate(obj.id, e.pose, round(score, 6), contacts, None))
         if candidates:
-            candidates.sort(key=lambda c: -c.score)
             stats.verified_poses = len(candidates)
-            stats.solve_ms = (time.perf_counter() - t0) * 1000.0
-            return SolveResult(
-                candidates=candidates[: options.max_candidates],
+            result = SolveResult(
+                candidates=candidates,
                 complete=False,
                 stats=stats,
                 source="precomputed",
                 warnings=[*warnings, f"answered from {label}", APPROXIMATE],
             )
+            rank_answer(result, hand, objects, reading, options)  # re-solved or looked up
+            stats.solve_ms = (time.perf_counter() - t0) * 1000.0
+            return result
     stats.solve_ms = (time.perf_counter() - t0) * 1000.0
     return SolveResult(
         candidates=[],

@@ -333,12 +333,12 @@ def solve(
                     tuple(dict.fromkeys(wide.basis.rejected + result.basis.rejected)),
                 )
             result = wide
-    _rank_and_cut(result, hand, objects, reading, options)
+    rank_answer(result, hand, objects, reading, options)
     result.stats.solve_ms = (time.perf_counter() - t0) * 1000.0
     return result
 
 
-def _rank_and_cut(
+def rank_answer(
     result: SolveResult,
     hand: Hand,
     objects: Sequence[ObjectModel],
@@ -497,7 +497,7 @@ def _search(
     if time.perf_counter() > verify_until:
         complete = False
     return SolveResult(
-        candidates=candidates,  # every verified pose: :func:`_rank_and_cut` ranks and cuts
+        candidates=candidates,  # every verified pose: :func:`rank_answer` ranks and cuts
         complete=complete,
         stats=stats,
         basis=basis_of(candidates, watch, objects) if complete and wide is not None else None,
@@ -1248,6 +1248,6 @@ def resolve(
         source="memory",
         basis=basis_of(candidates, (), objects),
     )
-    _rank_and_cut(result, hand, objects, reading, options)
+    rank_answer(result, hand, objects, reading, options)
     stats.solve_ms = (time.perf_counter() - t0) * 1000.0
     return result
