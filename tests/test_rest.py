@@ -186,6 +186,32 @@ async def test_concurrent_identical_misses_solve_once(client: httpx.AsyncClient)
     assert after["singleflight_joined_local"] >= 1
 
 
+async def test_a_joiner_with_another_prior_gets_its_own_ranking(
+    client: httpx.AsyncClient,
+) -> None:
+    """The memory key leaves the prior out (it ranks, it does not find poses): requests that
+    join one in-flight solve are each ranked with their own prior."""
+    from graspose.cli import solve_request
+
+    body = pose_request(WEDGE, (-0.003, 0.052, 0.4))
+    fp = hand_fingerprint(parse_pose_request(body).hand)
+    assert (await client.delete(f"/v1/memory/hands/{fp}")).status_code == 200
+    cov = [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 0.05]]
+    bodies = [
+        {**body, "options": {**body.get("options", {}), "prior": {"mean": mean, "covariance": cov}}}
+        for mean in (
+            {"x": -0.003, "y": 0.052, "theta": 0.4},
+            {"x": 0.0, "y": 0.05, "theta": -2.0},
+        )
+    ] * 3
+    rs = await asyncio.gather(*(client.post("/v1/poses", json=b) for b in bodies))
+    for b, r in zip(bodies, rs, strict=True):
+        assert r.status_code == 200, r.text
+        expected = solve_request({**b, "options": {**b["options"], "mode": "exact"}})
+        got = [(c["pose"], c["score"]) for c in r.json()["candidates"]]
+        assert got == [(c["pose"], c["score"]) for c in expected["candidates"]]
+
+
 async def test_corrupt_entry_is_ignored_and_rewritten(client: httpx.AsyncClient) -> None:
     from graspose.app.access import SHARED
     from graspose.app.memory import memory_key

@@ -364,7 +364,9 @@ class PoseService:
             if isinstance(outcome.error, GrasposeError):
                 raise outcome.error
             return await self._lead(req, key)
-        if outcome.request.reading == req.reading:
+        if outcome.request.reading == req.reading and outcome.request.options == req.options:
+            # the same question (a prior, the family samples or the advice asked for, which
+            # the key leaves out, would rank it differently: those re-solve below)
             return dataclasses.replace(
                 outcome.result,
                 candidates=list(outcome.result.candidates),
