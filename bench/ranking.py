@@ -53,14 +53,17 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))
 
+import real_grasps  # noqa: E402
+from real_grasps import _pose_close as pose_close  # noqa: E402
 from report import finish, invocation, machine, mujoco_version, pc, source  # noqa: E402
 
 from graspose.cli import solve_request  # noqa: E402
 from graspose.core.errors import GraspSimulationError  # noqa: E402
-from graspose.core.geometry import world_from_object  # noqa: E402
 from graspose.core.model import Pose, hand_from_dict, object_from_dict  # noqa: E402
 from graspose.core.simulate import simulate_grasp  # noqa: E402
 from support import refsim  # type: ignore[import-not-found]  # noqa: E402
+from support.neighbours import same_points  # type: ignore[import-not-found]  # noqa: E402
+from support.neighbours import stands_for as stands_exactly  # noqa: E402
 
 EXACT_TOL = 1e-6
 SIGMA = 0.003
@@ -70,20 +73,8 @@ BINS = np.linspace(0.0, 1.0, 11)
 QUICK = {"n_ve": 30, "n_ev": 20, "n_physics": 10, "n_two": 10}
 
 
-def _verts(obj: dict[str, Any]) -> np.ndarray:
-    return np.asarray(obj["vertices"], dtype=float)
-
-
-def same_points(obj: dict[str, Any], a: tuple[float, ...], b: dict[str, float], tol: float) -> bool:
-    pa = world_from_object(_verts(obj), np.asarray(a, dtype=float))
-    pb = world_from_object(_verts(obj), np.array([b["x"], b["y"], b["theta"]]))
-    d = np.linalg.norm(pa[:, None] - pb[None], axis=-1)
-    return bool(d.min(axis=1).max() <= tol and d.min(axis=0).max() <= tol)
-
-
-def close(a: tuple[float, ...], b: dict[str, float]) -> bool:
-    dt = (a[2] - b["theta"] + math.pi) % (2 * math.pi) - math.pi
-    return math.hypot(a[0] - b["x"], a[1] - b["y"]) <= 0.002 and abs(dt) <= math.radians(2)
+def _pose(p: dict[str, float]) -> tuple[float, float, float]:
+    return (p["x"], p["y"], p["theta"])
 
 
 def poses_of(c: dict[str, Any]) -> tuple[list[dict[str, float]], list[dict[str, float]]]:
@@ -101,13 +92,13 @@ def stands_for(
         return False
     exact, samples = poses_of(c)
     if noisy:
-        return any(close(truth, p) for p in exact + samples)
-    if any(same_points(obj, truth, p, EXACT_TOL) for p in exact):
+        return any(pose_close(Pose(*truth), p) for p in exact + samples)
+    if stands_exactly(obj, c, truth, EXACT_TOL):
         return True
     if len(samples) < 2:
         return False
     spacing = sum(b["length"] for b in c["family"]["branches"]) / (len(samples) - 1)
-    return any(same_points(obj, truth, p, 1e-5 + spacing) for p in samples)
+    return any(same_points(obj, truth, _pose(p), 1e-5 + spacing) for p in samples)
 
 
 def honest_prior(rng: np.random.Generator, truth: tuple[float, ...]) -> dict[str, Any]:
@@ -141,17 +132,8 @@ def with_options(body: dict[str, Any], **options: Any) -> dict[str, Any]:
 
 
 def noisy_body(case: Any, rng: np.random.Generator) -> dict[str, Any]:
-    body: dict[str, Any] = copy.deepcopy(case.request)
-    angles = []
-    for finger, q in zip(case.hand["fingers"], case.grasp.joint_angles, strict=True):
-        lim = np.asarray(finger["joint_limits"], dtype=float).reshape(-1, 2)
-        noisy = np.asarray(q, dtype=float) + rng.normal(0.0, SIGMA, len(q))
-        angles.append(
-            [float(a) for a in np.clip(noisy, lim[:, 0] - 3 * SIGMA, lim[:, 1] + 3 * SIGMA)]
-        )
-    body["joint_angles"] = angles
-    body.setdefault("options", {})["joint_noise"] = SIGMA
-    return body
+    """The reference grasp re-read with Gaussian noise :data:`SIGMA` (real_grasps' rule)."""
+    return real_grasps.noisy_body(case, rng, SIGMA)
 
 
 def rank_of(
@@ -340,7 +322,7 @@ def apply_advice(case: Any, out: dict[str, Any]) -> tuple[str, int, int] | None:
     left = 0
     for c in out["candidates"]:
         for p in poses_of(c)[0]:
-            moved = turn((p["x"], p["y"], p["theta"]), angle, about)
+            moved = turn(_pose(p), angle, about)
             try:
                 pred = simulate_grasp(hand, part, Pose(*moved))
             except GraspSimulationError:
