@@ -2,11 +2,21 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
 from typing import Any
 
+import grpc
+import httpx
+from graspose_client import AsyncGrpcClient
+
+from graspose.app.settings import Settings
 from graspose.core.model import Pose, hand_from_dict, object_from_dict
 from graspose.core.simulate import simulate_grasp
+from graspose.grpc.server import attach_to_app
+from graspose.rest import create_app
 
 HAND: dict[str, Any] = {
     "palm": {"start": [-0.05, 0.0], "end": [0.05, 0.0], "width": 0.02},
@@ -58,3 +68,25 @@ def pose_request(
     }
     body.update(extra)
     return body
+
+
+@dataclass
+class Stack:
+    """One app in process: its REST side over ASGI and its gRPC side on a free port."""
+
+    rest: httpx.AsyncClient
+    grpc: AsyncGrpcClient
+
+
+@contextlib.asynccontextmanager
+async def rest_and_grpc() -> AsyncIterator[Stack]:
+    """The default app (embedded store), started, with a client for each interface."""
+    settings = Settings(grpc_port=0)
+    app = create_app(settings)
+    attach_to_app(app, settings)
+    async with app.router.lifespan_context(app):
+        channel = grpc.aio.insecure_channel(f"127.0.0.1:{app.state.grpc_port}")
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://graspose") as rest:
+            yield Stack(rest, AsyncGrpcClient(transport=channel, deadline_s=20.0))
+        await channel.close()

@@ -5,43 +5,23 @@ from __future__ import annotations
 import copy
 import json
 from collections.abc import AsyncIterator
-from dataclasses import dataclass
 from typing import Any
 
-import grpc
-import httpx
 import pytest
-from graspose_client import AsyncGrpcClient
 from graspose_client.errors import GrasposeClientError
 
-from graspose.app.settings import Settings
 from graspose.cli import main as cli_main
 from graspose.cli import solve_request
-from graspose.grpc.server import attach_to_app
-from graspose.rest import create_app
-from service_fixtures import HAND, POSES, SQUARE, pose_request
+from service_fixtures import HAND, POSES, SQUARE, Stack, pose_request, rest_and_grpc
 
 pytestmark = pytest.mark.anyio
 PROBLEM = "application/problem+json"
 
 
-@dataclass
-class Stack:
-    rest: httpx.AsyncClient
-    grpc: AsyncGrpcClient
-
-
 @pytest.fixture(scope="module")
 async def stack() -> AsyncIterator[Stack]:
-    settings = Settings(grpc_port=0)
-    app = create_app(settings)
-    attach_to_app(app, settings)
-    async with app.router.lifespan_context(app):
-        channel = grpc.aio.insecure_channel(f"127.0.0.1:{app.state.grpc_port}")
-        transport = httpx.ASGITransport(app=app)
-        async with httpx.AsyncClient(transport=transport, base_url="http://graspose") as rest:
-            yield Stack(rest, AsyncGrpcClient(transport=channel, deadline_s=20.0))
-        await channel.close()
+    async with rest_and_grpc() as both:
+        yield both
 
 
 def body_with(closing_option: str | None = None, hand_closing: str | None = None) -> Any:

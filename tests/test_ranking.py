@@ -12,18 +12,13 @@ import json
 import math
 import sys
 from collections.abc import AsyncIterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import grpc
-import httpx
 import numpy as np
 import pytest
-from graspose_client import AsyncGrpcClient
 from graspose_client.errors import GrasposeClientError
 
-from graspose.app.settings import Settings
 from graspose.cli import solve_request
 from graspose.core.errors import InvalidInputError
 from graspose.core.likelihood import (
@@ -35,9 +30,8 @@ from graspose.core.likelihood import (
 )
 from graspose.core.model import BoxPrior, GaussianPrior, Pose, options_from_dict
 from graspose.core.solver import request_state, resolve, solve
-from graspose.grpc.server import attach_to_app
-from graspose.rest import create_app
 from graspose.wire_json import parse_pose_request
+from service_fixtures import Stack, rest_and_grpc
 from support import refsim
 from support.neighbours import stands_for
 
@@ -210,23 +204,10 @@ def test_a_prior_with_nan_is_refused() -> None:
     assert err.value.field == "options.prior.mean.x"
 
 
-@dataclass
-class Stack:
-    rest: httpx.AsyncClient
-    grpc: AsyncGrpcClient
-
-
 @pytest.fixture(scope="module")
 async def stack() -> AsyncIterator[Stack]:
-    settings = Settings(grpc_port=0)
-    app = create_app(settings)
-    attach_to_app(app, settings)
-    async with app.router.lifespan_context(app):
-        channel = grpc.aio.insecure_channel(f"127.0.0.1:{app.state.grpc_port}")
-        transport = httpx.ASGITransport(app=app)
-        async with httpx.AsyncClient(transport=transport, base_url="http://graspose") as rest:
-            yield Stack(rest, AsyncGrpcClient(transport=channel, deadline_s=20.0))
-        await channel.close()
+    async with rest_and_grpc() as both:
+        yield both
 
 
 @pytest.mark.anyio
