@@ -929,9 +929,7 @@ def options_from_dict(data: Mapping[str, Any] | None) -> SolveOptions:
         return SolveOptions()
     if not isinstance(data, Mapping):
         raise InvalidInputError("options", "must be an object", data)
-    unknown = sorted(set(data) - set(OPTION_NAMES))
-    if unknown:
-        raise InvalidInputError(f"options.{unknown[0]}", "is not a known option")
+    reject_unknown(data, OPTION_NAMES, "options", "is not a known option")
     d = SolveOptions()
     noise = check_finite(data.get("joint_noise", d.joint_noise), "options.joint_noise")
     if noise < 0 or noise > 0.2:
@@ -983,13 +981,20 @@ def options_from_dict(data: Mapping[str, Any] | None) -> SolveOptions:
     )
 
 
+def reject_unknown(
+    data: Mapping[str, Any], allowed: Sequence[str], field_name: str, message: str
+) -> None:
+    """Raise naming ``field_name.key`` for the first (sorted) key of ``data`` not allowed."""
+    unknown = sorted(set(data) - set(allowed))
+    if unknown:
+        raise InvalidInputError(f"{field_name}.{unknown[0]}", message)
+
+
 def check_pose(value: Any, field_name: str) -> Pose:
     """Coerce ``{"x", "y", "theta"}`` to a :class:`Pose` or raise naming the bad field."""
     if not isinstance(value, Mapping):
         raise InvalidInputError(field_name, "must be an object {x, y, theta}", value)
-    unknown = sorted(set(value) - {"x", "y", "theta"})
-    if unknown:
-        raise InvalidInputError(f"{field_name}.{unknown[0]}", "is not a pose field")
+    reject_unknown(value, ("x", "y", "theta"), field_name, "is not a pose field")
     x, y, theta = (check_finite(value.get(k), f"{field_name}.{k}") for k in ("x", "y", "theta"))
     return Pose(x, y, theta)
 
@@ -1020,16 +1025,13 @@ def prior_from_dict(data: Any, field_name: str = "prior") -> Prior:
         raise InvalidInputError(field_name, "must be an object", data)
     kind = data.get("kind", "box" if "low" in data or "high" in data else "gaussian")
     if kind == "gaussian":
-        unknown = sorted(set(data) - {"kind", "mean", "covariance"})
-        if unknown:
-            raise InvalidInputError(f"{field_name}.{unknown[0]}", "is not a Gaussian prior field")
+        allowed = ("kind", "mean", "covariance")
+        reject_unknown(data, allowed, field_name, "is not a Gaussian prior field")
         mean = check_pose(data.get("mean"), f"{field_name}.mean")
         cov = check_covariance3(data.get("covariance"), f"{field_name}.covariance")
         return GaussianPrior(mean, cov)
     if kind == "box":
-        unknown = sorted(set(data) - {"kind", "low", "high"})
-        if unknown:
-            raise InvalidInputError(f"{field_name}.{unknown[0]}", "is not a box prior field")
+        reject_unknown(data, ("kind", "low", "high"), field_name, "is not a box prior field")
         low = check_pose(data.get("low"), f"{field_name}.low")
         high = check_pose(data.get("high"), f"{field_name}.high")
         for k in ("x", "y", "theta"):
