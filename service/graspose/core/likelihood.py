@@ -242,6 +242,7 @@ def ranking_context(
     closing: ClosingStrategy,
     prior: Prior | None = None,
     family_samples: int = 0,
+    exact: tuple[Tolerances, VerifyContext] | None = None,
 ) -> RankingContext:
     """The :class:`RankingContext` of a request (``geo``, ``ctx``: at its reading)."""
     h = 1e-6
@@ -253,8 +254,12 @@ def ranking_context(
             q[f][j] += sign * h
             pair.append(hand_geometry(hand, q))
         turned.append((pair[0], pair[1]))
-    exact_tol = tolerances_for(hand, 0.0)
-    exact_ctx = ctx if tol == exact_tol else make_context(hand, reading, exact_tol, geo, closing)
+    if exact is not None:  # the caller's memoised context at the noise floor
+        exact_tol, exact_ctx = exact
+    else:
+        exact_tol = tolerances_for(hand, 0.0)
+        same = tol == exact_tol
+        exact_ctx = ctx if same else make_context(hand, reading, exact_tol, geo, closing)
     return RankingContext(
         hand,
         reading,

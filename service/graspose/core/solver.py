@@ -348,16 +348,19 @@ def rank_answer(
     """Give ``result``'s candidates their probabilities, families and determinacy, best
     first, and keep at most ``options.max_candidates`` (the probabilities are shares of
     every verified pose, so a cut answer's sum to less than 1)."""
-    state = request_state(hand, reading, options.joint_noise, options.closing_for(hand))
+    closing = options.closing_for(hand)
+    state = request_state(hand, reading, options.joint_noise, closing)
+    floor = request_state(hand, reading, 0.0, closing)  # memoised, as the state is
     rc = ranking_context(
         hand,
         reading,
         state.tol,
         state.geo,
         state.ctx,
-        options.closing_for(hand),
+        closing,
         options.prior,
         options.family_samples,
+        exact=(floor.tol, floor.ctx),
     )
     ranked, determinate, warnings = rank_candidates(rc, objects, result.candidates)
     result.candidates = ranked[: options.max_candidates]
