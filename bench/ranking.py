@@ -32,7 +32,8 @@ ranked first is applied with the *reference* simulator: a sensed link or palm fl
 the request and it is solved again; a joint closed further is checked against the true pose
 (shapely overlap); a re-grasp turns the true pose about the advised point and closes the
 reference hand again, and a candidate is left when one of its poses (its own, or a family's
-branch end) turned the same way gives that reading within 1e-6 rad in the solver's simulator.
+branch end) turned the same way gives that reading within 1e-4 rad in the solver's simulator
+(``READING_TOL``); none left means the truth was lost, which does not count as fewer.
 The figure: the share of grasps where fewer candidates are left.
 """
 
@@ -66,6 +67,10 @@ from support.neighbours import same_points  # type: ignore[import-not-found]  # 
 from support.neighbours import stands_for as stands_exactly  # noqa: E402
 
 EXACT_TOL = 1e-6
+#: Two readings are one re-grasp outcome within this (rad): a family's end is found to
+#: 1.5e-5 of the hand's size, which moves a reading by up to about 1e-5 rad; distinct
+#: candidates' readings differ by 1e-3 rad and more.
+READING_TOL = 1e-4
 SIGMA = 0.003
 PRIOR_XY = 0.01
 PRIOR_THETA = math.radians(15)
@@ -329,7 +334,7 @@ def apply_advice(case: Any, out: dict[str, Any]) -> tuple[str, int, int] | None:
                 continue
             q = np.concatenate([np.asarray(r, dtype=float) for r in pred.joint_angles])
             flags = [list(r) for r in pred.torque_flags] == [list(r) for r in g.torque_flags]
-            if flags and float(np.max(np.abs(q - seen))) <= 1e-6:
+            if flags and float(np.max(np.abs(q - seen))) <= READING_TOL:
                 left += 1
                 break
     return action, before, left
@@ -377,12 +382,14 @@ def evaluate_advice(cases: list[Any], kind: str) -> dict[str, Any]:
     n = len(results)
     by_action: dict[str, list[int]] = {}
     for action, before, after in results:
-        by_action.setdefault(action, []).append(int(after < before))
+        by_action.setdefault(action, []).append(int(1 <= after < before))
     return {
         "disambiguation": kind,
         "ambiguous": ambiguous,
         "ambiguous_with_advice": n,
-        "fewer_left": sum(a < b for _, b, a in results) / n if n else None,
+        # fewer, and not none: an outcome no candidate predicted means the truth was lost
+        "fewer_left": sum(1 <= a < b for _, b, a in results) / n if n else None,
+        "none_left": sum(a == 0 for _, _, a in results),
         "by_action": {
             k: {"n": len(v), "fewer_left": sum(v) / len(v)} for k, v in by_action.items()
         },

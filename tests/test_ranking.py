@@ -155,7 +155,7 @@ def test_the_best_advice_splits_the_candidates(cases: list[refsim.RefCase]) -> N
             if result is not None:
                 applied.append(result)
         assert len(applied) >= 5, kind
-        fewer = sum(after < before for _, before, after in applied)
+        fewer = sum(1 <= after < before for _, before, after in applied)
         assert fewer >= share * len(applied), (kind, applied)
 
 
