@@ -2,7 +2,7 @@
 
 Run ``python bench/calibration.py [--quick] [--out DIR]`` (default ``bench/results/``).  Writes
 ``calibration_results.json``, ``calibration_summary.md`` and ``calibration_*.png`` and prints a
-summary table.  Every trial is simulated with :func:`graspose.core.wrench_sim.simulate_wrenches`
+summary table.  Every trial is simulated with :func:`~.wrench_sim.simulate_wrenches`
 (3 tips, 100 N object, internal squeeze 3x the weight, orientations uniform over SO(3), weight
 unknown unless stated) and solved through the public wire path
 (``calibration_request_from_dict`` + ``calibrate``).
@@ -34,12 +34,12 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from graspose.core.calibration import (
+from graspose.core.calibration.fit import (
     CalibrationResult,
     calibrate,
     calibration_request_from_dict,
 )
-from graspose.core.wrench_sim import random_tip_errors, simulate_wrenches
+from graspose.core.calibration.wrench_sim import random_tip_errors, simulate_wrenches
 
 FloatArray = NDArray[np.float64]
 

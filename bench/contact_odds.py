@@ -4,7 +4,7 @@ Solves reference grasps (``refsim``: VE only, with an EV contact, the VE ones wi
 sigma = 0.003) and MuJoCo grasps once with ``CONTACT_ODDS = 1`` (the likelihood alone), then
 re-weighs each candidate's probability by ``odds ** touch_points`` for odds 1 to 64 and
 prints top-1 (exact ties shared) per set.  Writes ``bench/results/contact_odds.json``.
-``graspose.core.likelihood.CONTACT_ODDS`` is set from this.
+``graspose.core.solver.likelihood.CONTACT_ODDS`` is set from this.
 """
 
 from __future__ import annotations
@@ -25,8 +25,8 @@ sys.path.insert(0, str(ROOT / "bench"))
 import ranking as R  # noqa: E402, N812
 from report import finish, invocation, machine, mujoco_version, source  # noqa: E402
 
-from graspose.core import likelihood  # noqa: E402
-from graspose.core.solver import request_state, solve  # noqa: E402
+from graspose.core.solver import likelihood  # noqa: E402
+from graspose.core.solver.search import request_state, solve  # noqa: E402
 from graspose.wire_json import candidate_to_dict, parse_pose_request  # noqa: E402
 from support import refsim  # type: ignore[import-not-found]  # noqa: E402
 

@@ -39,7 +39,7 @@ from report import mujoco_version
 
 from graspose.cli import solve_request
 from graspose.core.errors import GrasposeError
-from graspose.core.geometry import world_from_object
+from graspose.core.geometry.planar import world_from_object
 from graspose.core.model import ObjectModel, Pose
 from graspose.physics.mujoco_grasp import conditioning, contact_jacobian, is_determinate
 from graspose.physics.scenarios import PhysicsScenario, random_physics_grasps

@@ -61,7 +61,7 @@ from report import finish, invocation, machine, mujoco_version, pc, source  # no
 from graspose.cli import solve_request  # noqa: E402
 from graspose.core.errors import GraspSimulationError  # noqa: E402
 from graspose.core.model import Pose, hand_from_dict, object_from_dict  # noqa: E402
-from graspose.core.simulate import simulate_grasp  # noqa: E402
+from graspose.core.simulation.grasp import simulate_grasp  # noqa: E402
 from support import refsim  # type: ignore[import-not-found]  # noqa: E402
 from support.neighbours import same_points  # type: ignore[import-not-found]  # noqa: E402
 from support.neighbours import stands_for as stands_exactly  # noqa: E402

@@ -55,7 +55,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 from report import finish, fmt, invocation, machine, mujoco_version, pc, pct, source  # noqa: E402
 
 from graspose.cli import solve_request  # noqa: E402
-from graspose.core.geometry import world_from_object  # noqa: E402
+from graspose.core.geometry.planar import world_from_object  # noqa: E402
 from graspose.core.model import ObjectModel, Pose  # noqa: E402
 from support import refsim  # type: ignore[import-not-found]  # noqa: E402
 

@@ -19,7 +19,7 @@ import numpy as np
 import graspose
 from graspose.benchmarks.solver import _scenarios
 from graspose.core.model import GraspReading, SolveOptions
-from graspose.core.solver import solve
+from graspose.core.solver.search import solve
 
 
 def main() -> None:

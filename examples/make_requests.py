@@ -31,11 +31,11 @@ from typing import Any
 import numpy as np
 
 from graspose.core.errors import GraspSimulationError
-from graspose.core.geometry import rotation_matrix
-from graspose.core.kinematics import hand_geometry
+from graspose.core.geometry.kinematics import hand_geometry
+from graspose.core.geometry.overlap import bodies_overlap
+from graspose.core.geometry.planar import rotation_matrix
 from graspose.core.model import Hand, ObjectModel, Pose, hand_from_dict, object_from_dict
-from graspose.core.overlap import bodies_overlap
-from graspose.core.simulate import SimulatedGrasp, simulate_grasp
+from graspose.core.simulation.grasp import SimulatedGrasp, simulate_grasp
 from graspose.render import contact_points, render_svg
 
 HERE = Path(__file__).resolve().parent

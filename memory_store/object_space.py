@@ -17,7 +17,7 @@ from typing import Any
 import redis
 from redis.cluster import RedisCluster
 
-from graspose.core.precomputed import ObjectSpaceMemory
+from graspose.core.memory.precomputed import ObjectSpaceMemory
 from memory_store.redis_store import connection_kwargs, redact_url
 
 

@@ -14,7 +14,7 @@ from graspose_client import AsyncGrpcClient
 
 from graspose.app.settings import Settings
 from graspose.core.model import Pose, hand_from_dict, object_from_dict
-from graspose.core.simulate import simulate_grasp
+from graspose.core.simulation.grasp import simulate_grasp
 from graspose.grpc.server import attach_to_app
 from graspose.rest import create_app
 

@@ -343,7 +343,7 @@ def _calibration_settings() -> dict[str, Any]:
 
 
 def _samples(n: int) -> list[dict[str, Any]]:
-    from graspose.core.wrench_sim import simulate_wrenches
+    from graspose.core.calibration.wrench_sim import simulate_wrenches
 
     request, _ = simulate_wrenches(3, n, seed=3)
     samples: list[dict[str, Any]] = request["samples"]

@@ -28,7 +28,7 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 
 from graspose.app.service import PoseService
 from graspose.app.settings import Settings
-from graspose.core.wrench_sim import simulate_wrenches
+from graspose.core.calibration.wrench_sim import simulate_wrenches
 from graspose.grpc import create_server
 from graspose.grpc.gen import calibration_pb2 as cpb
 from graspose.grpc.gen import poses_pb2 as ppb

@@ -23,7 +23,7 @@ import pytest
 import uvicorn
 
 from graspose.app.settings import Settings
-from graspose.core.wrench_sim import simulate_wrenches
+from graspose.core.calibration.wrench_sim import simulate_wrenches
 from graspose.rest import create_app
 from service_fixtures import HAND, SQUARE, pose_request
 

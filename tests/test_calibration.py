@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from graspose.core import calibration as cal
-from graspose.core.calibration import (
+from graspose.core.calibration import fit as cal
+from graspose.core.calibration.fit import (
     GAUGE_HAND,
     GAUGE_WORLD,
     GRAVITY,
@@ -22,8 +22,8 @@ from graspose.core.calibration import (
     calibrate_dict,
     calibration_request_from_dict,
 )
+from graspose.core.calibration.wrench_sim import random_tip_errors, simulate_wrenches
 from graspose.core.errors import InvalidInputError
-from graspose.core.wrench_sim import random_tip_errors, simulate_wrenches
 
 WEIGHT = 100.0
 

@@ -11,7 +11,7 @@ import pytest
 
 from graspose.cli import main
 from graspose.core.model import ObjectModel, Pose
-from graspose.core.scenarios import pose_equivalent
+from graspose.core.simulation.scenarios import pose_equivalent
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from graspose.core.interpolation import (
+from graspose.core.memory.interpolation import (
     InsufficientSamplesError,
     build_interpolation,
     design_matrix,
@@ -18,15 +18,15 @@ from graspose.core.interpolation import (
     interpolate_answer,
     n_coefficients,
 )
-from graspose.core.model import Contact, Pose, SolveOptions
-from graspose.core.precomputed import (
+from graspose.core.memory.precomputed import (
     MemoryEntry,
     ObjectSpaceMemory,
     build_object_space_memory,
     workspace_grid,
 )
-from graspose.core.scenarios import pose_equivalent
-from graspose.core.verify import make_context, tolerances_for, verify_poses
+from graspose.core.model import Contact, Pose, SolveOptions
+from graspose.core.simulation.scenarios import pose_equivalent
+from graspose.core.solver.verify import make_context, tolerances_for, verify_poses
 
 
 def test_counts_and_design_matrix() -> None:
@@ -123,7 +123,7 @@ def test_answers_verify_and_hit_the_truth_on_memory_shapes(memory: ObjectSpaceMe
     assert model.fits and model.refused
     hand, obj = memory.hand, memory.objects[0]
     fitted = {f.key for f in model.fits}
-    from graspose.core.interpolation import ConfigurationKey
+    from graspose.core.memory.interpolation import ConfigurationKey
 
     sample = [
         e for e in memory.entries if e.triple is not None and ConfigurationKey.of(e) in fitted

@@ -98,7 +98,7 @@ def test_build_resume_and_query_commands(
     again = json.loads(capsys.readouterr().out)
     assert again["entries"] == summary["entries"]
 
-    from graspose.core.precomputed import ObjectSpaceMemory
+    from graspose.core.memory.precomputed import ObjectSpaceMemory
 
     mem = ObjectSpaceMemory.load(out)
     e = next(x for x in mem.entries if x.triple is not None)

@@ -30,7 +30,7 @@ from graspose.core.model import (
     canonical_contacts,
     object_from_dict,
 )
-from graspose.core.solver import solve
+from graspose.core.solver.search import solve
 from graspose.rest import create_app
 from graspose.wire_json import parse_pose_request
 from support import refsim

@@ -15,10 +15,10 @@ import pytest
 from graspose.app.settings import Settings
 from graspose.cli import main
 from graspose.core.errors import InvalidInputError
-from graspose.core.interpolation import group_by_configuration
+from graspose.core.memory.interpolation import group_by_configuration
+from graspose.core.memory.precomputed import build_object_space_memory, workspace_grid
 from graspose.core.model import Pose, hand_from_dict, hand_to_dict, object_from_dict
-from graspose.core.precomputed import build_object_space_memory, workspace_grid
-from graspose.core.scenarios import pose_equivalent
+from graspose.core.simulation.scenarios import pose_equivalent
 from graspose.rest import create_app
 from graspose.wire_json import reading_to_dict
 
@@ -123,7 +123,7 @@ def test_cli_solve_with_a_memory_file(
 def test_object_space_memory_round_trips_through_redis(
     memory_file: tuple[Path, Any], redis_server: Any
 ) -> None:
-    from graspose.core.precomputed import ObjectSpaceMemory
+    from graspose.core.memory.precomputed import ObjectSpaceMemory
     from memory_store.object_space import load_memory, save_to_redis
 
     path, _entry = memory_file
@@ -139,7 +139,7 @@ def test_object_space_memory_round_trips_through_redis(
 async def test_service_loads_a_memory_from_redis(
     memory_file: tuple[Path, Any], redis_server: Any
 ) -> None:
-    from graspose.core.precomputed import ObjectSpaceMemory
+    from graspose.core.memory.precomputed import ObjectSpaceMemory
     from memory_store.object_space import save_to_redis
 
     path, entry = memory_file
@@ -161,7 +161,7 @@ async def test_service_loads_a_memory_from_a_secured_cluster(memory_file: tuple[
     """
     from redis.exceptions import RedisClusterException
 
-    from graspose.core.precomputed import ObjectSpaceMemory
+    from graspose.core.memory.precomputed import ObjectSpaceMemory
     from memory_store.object_space import RedisOptions, load_memory, save_to_redis
     from redis_cluster import RedisClusterServers
 

@@ -11,12 +11,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from graspose.core.errors import InvalidInputError
-from graspose.core.orientation import (
+from graspose.core.calibration.orientation import (
     fit_orientation,
     fit_orientation_dict,
     orientation_request_from_dict,
 )
+from graspose.core.errors import InvalidInputError
 
 BOX = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [-1, 0, 0]], dtype=float)
 

@@ -18,10 +18,10 @@ import pytest
 
 from graspose.cli import main
 from graspose.core.errors import GraspSimulationError, InvalidInputError
-from graspose.core.geometry import world_from_object
-from graspose.core.kinematics import hand_geometry
+from graspose.core.geometry.kinematics import hand_geometry
+from graspose.core.geometry.overlap import bodies_overlap
+from graspose.core.geometry.planar import world_from_object
 from graspose.core.model import Hand, ObjectModel, Pose, hand_from_dict, object_from_dict
-from graspose.core.overlap import bodies_overlap
 from graspose.physics.mujoco_grasp import (
     PhysicsGrasp,
     PhysicsSettings,

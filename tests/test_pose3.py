@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from graspose.core.geometry import polygon_edge_normals, world_from_object
-from graspose.core.pose3 import (
+from graspose.core.geometry.planar import polygon_edge_normals, world_from_object
+from graspose.core.solver.pose3 import (
     determinant_coefficients,
     determinant_roots,
     ev_rows,
     translations,
 )
-from graspose.core.pose3 import ve_rows as _ve_rows
+from graspose.core.solver.pose3 import ve_rows as _ve_rows
 
 SQUARE = np.array([[-0.02, -0.02], [0.02, -0.02], [0.02, 0.02], [-0.02, 0.02]])
 

@@ -10,6 +10,14 @@ import numpy as np
 import pytest
 
 from graspose.core.errors import InvalidInputError
+from graspose.core.memory.precomputed import (
+    ObjectSpaceMemory,
+    PoseGrid,
+    bucket_key,
+    build_object_space_memory,
+    precomputed_answer,
+    workspace_grid,
+)
 from graspose.core.model import (
     GraspReading,
     Hand,
@@ -18,17 +26,9 @@ from graspose.core.model import (
     hand_from_dict,
     object_from_dict,
 )
-from graspose.core.precomputed import (
-    ObjectSpaceMemory,
-    PoseGrid,
-    bucket_key,
-    build_object_space_memory,
-    precomputed_answer,
-    workspace_grid,
-)
-from graspose.core.scenarios import pose_equivalent
-from graspose.core.solver import solve
-from graspose.core.verify import make_context, tolerances_for, verify_poses
+from graspose.core.simulation.scenarios import pose_equivalent
+from graspose.core.solver.search import solve
+from graspose.core.solver.verify import make_context, tolerances_for, verify_poses
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -21,15 +21,15 @@ from graspose_client.errors import GrasposeClientError
 
 from graspose.cli import solve_request
 from graspose.core.errors import InvalidInputError
-from graspose.core.likelihood import (
+from graspose.core.model import BoxPrior, GaussianPrior, Pose, options_from_dict
+from graspose.core.solver.likelihood import (
     SLIDE_COVARIANCE,
     SLIDE_MEAN,
     effective_prior,
     rank_candidates,
     ranking_context,
 )
-from graspose.core.model import BoxPrior, GaussianPrior, Pose, options_from_dict
-from graspose.core.solver import request_state, resolve, solve
+from graspose.core.solver.search import request_state, resolve, solve
 from graspose.wire_json import parse_pose_request
 from service_fixtures import Stack, rest_and_grpc
 from support import refsim

@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from graspose.core.geometry import point_segment_distance, world_from_object
-from graspose.core.kinematics import hand_geometry
+from graspose.core.geometry.kinematics import hand_geometry
+from graspose.core.geometry.planar import point_segment_distance, world_from_object
 from graspose.core.model import Contact, Hand, ObjectModel, Pose, hand_from_dict, object_from_dict
-from graspose.core.simulate import simulate_grasp
+from graspose.core.simulation.grasp import simulate_grasp
 from graspose.render import RenderPanel, contact_points, render_grid_png, render_png, render_svg
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

@@ -16,7 +16,7 @@ import pytest
 from graspose.app.memory import hand_fingerprint
 from graspose.app.settings import Settings
 from graspose.core.model import GraspReading, Pose, hand_from_dict, object_from_dict
-from graspose.core.simulate import simulate_grasp
+from graspose.core.simulation.grasp import simulate_grasp
 from graspose.rest import create_app
 from graspose.wire_json import parse_pose_request, result_to_dict
 from service_fixtures import HAND, POSES, SQUARE, WEDGE, pose_request
@@ -38,7 +38,7 @@ async def client() -> AsyncIterator[httpx.AsyncClient]:
 
 def fresh_solve(body: dict[str, Any]) -> dict[str, Any]:
     """What the CLI answers for the same body: solve + result_to_dict."""
-    from graspose.core.solver import solve
+    from graspose.core.solver.search import solve
 
     req = parse_pose_request(body)
     return result_to_dict(solve(req.hand, req.objects, req.reading, req.options))
@@ -151,7 +151,7 @@ async def test_poses_equal_the_solver_then_hit_memory(
 
 async def test_hit_nearby_reading_is_resolved_exactly(client: httpx.AsyncClient) -> None:
     """A nearby placement lands in a coarse bucket: the hit is re-solved for its own angles."""
-    from graspose.core.solver import solve
+    from graspose.core.solver.search import solve
 
     base = (0.003, 0.052, 0.4)
     near = (0.003, 0.0521, 0.4005)

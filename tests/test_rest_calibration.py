@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from graspose.app.settings import Settings
-from graspose.core.calibration import calibrate_dict
-from graspose.core.orientation import fit_orientation_dict
-from graspose.core.wrench_sim import simulate_wrenches
+from graspose.core.calibration.fit import calibrate_dict
+from graspose.core.calibration.orientation import fit_orientation_dict
+from graspose.core.calibration.wrench_sim import simulate_wrenches
 from graspose.rest import create_app
 
 pytestmark = pytest.mark.anyio

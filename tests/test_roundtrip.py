@@ -23,7 +23,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from graspose.core.model import GraspReading, SolveOptions
-from graspose.core.scenarios import (
+from graspose.core.simulation.scenarios import (
     Scenario,
     candidate_holds,
     candidate_poses,
@@ -31,7 +31,7 @@ from graspose.core.scenarios import (
     pose_error,
     random_scenario,
 )
-from graspose.core.solver import solve
+from graspose.core.solver.search import solve
 
 SETTINGS = settings(
     max_examples=120,

@@ -24,7 +24,7 @@ import httpx
 import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
-from graspose.core.wrench_sim import simulate_wrenches
+from graspose.core.calibration.wrench_sim import simulate_wrenches
 from redis_server import free_port
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -7,12 +7,12 @@ import pytest
 
 from core_gallery import PENTAGON, SQUARE, gallery_object, two_link_hand
 from graspose.core.errors import GraspSimulationError
-from graspose.core.geometry import world_from_object
-from graspose.core.kinematics import finger_link_corners
+from graspose.core.geometry.kinematics import finger_link_corners
+from graspose.core.geometry.overlap import bodies_overlap
+from graspose.core.geometry.planar import world_from_object
+from graspose.core.geometry.sweep import first_touch
 from graspose.core.model import Pose
-from graspose.core.overlap import bodies_overlap
-from graspose.core.simulate import simulate_grasp
-from graspose.core.sweep import first_touch
+from graspose.core.simulation.grasp import simulate_grasp
 
 
 def test_first_touch_is_exact_to_1e9() -> None:

@@ -9,9 +9,9 @@ import pytest
 
 from core_gallery import NOTCHED, PENTAGON, SQUARE, TRIANGLE, gallery_object, two_link_hand
 from graspose.core.model import GraspReading, ObjectModel, Pose, SolveOptions
-from graspose.core.scenarios import pose_equivalent, random_scenario
-from graspose.core.simulate import simulate_grasp
-from graspose.core.solver import resolve, solve
+from graspose.core.simulation.grasp import simulate_grasp
+from graspose.core.simulation.scenarios import pose_equivalent, random_scenario
+from graspose.core.solver.search import resolve, solve
 
 HAND = two_link_hand()
 
@@ -184,7 +184,7 @@ def _many_gon(n: int, radius: float) -> ObjectModel:
 def test_an_oversized_object_is_skipped_not_the_others() -> None:
     """An object whose hypotheses pass MAX_PAIRWISE_HYPOTHESES is cut (complete: false) while the
     grasped part beside it is still found: the big table never costs the small answer."""
-    from graspose.core import solver as solver_module
+    from graspose.core.solver import search as solver_module
 
     obj = gallery_object(PENTAGON)
     pose = Pose(0.0, 0.045, 0.2)
@@ -220,7 +220,7 @@ def test_building_hypotheses_counts_against_the_deadline() -> None:
 
 
 def test_tree_size_saturates_instead_of_overflowing() -> None:
-    from graspose.core.solver import full_tree_paths
+    from graspose.core.solver.search import full_tree_paths
 
     assert full_tree_paths(2, 3, 0, 3) == 27.0
     assert full_tree_paths(260, 64, 130, 64) == 1e300

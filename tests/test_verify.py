@@ -8,11 +8,11 @@ import dataclasses
 import numpy as np
 
 from core_gallery import PENTAGON, TWO_LINK_HAND, gallery_object, two_link_hand
-from graspose.core.geometry import world_from_object
+from graspose.core.geometry.overlap import any_overlap
+from graspose.core.geometry.planar import world_from_object
 from graspose.core.model import GraspReading, Pose, hand_from_dict
-from graspose.core.overlap import any_overlap
-from graspose.core.simulate import simulate_grasp
-from graspose.core.verify import make_context, tolerances_for, verify_poses
+from graspose.core.simulation.grasp import simulate_grasp
+from graspose.core.solver.verify import make_context, tolerances_for, verify_poses
 
 HAND = two_link_hand()
 OBJ = gallery_object(PENTAGON)

@@ -6,9 +6,13 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from graspose.core.calibration import GRAVITY, calibration_request_from_dict, skew
+from graspose.core.calibration.fit import GRAVITY, calibration_request_from_dict, skew
+from graspose.core.calibration.wrench_sim import (
+    random_orientations,
+    random_tip_errors,
+    simulate_wrenches,
+)
 from graspose.core.errors import InvalidInputError
-from graspose.core.wrench_sim import random_orientations, random_tip_errors, simulate_wrenches
 
 WEIGHT = 50.0
 

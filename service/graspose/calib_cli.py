@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from graspose.core.calibration import FRAMES, LOSSES, METHODS, calibrate_dict
+from graspose.core.calibration.fit import FRAMES, LOSSES, METHODS, calibrate_dict
+from graspose.core.calibration.orientation import fit_orientation_dict
+from graspose.core.calibration.wrench_sim import random_tip_errors, simulate_wrenches
 from graspose.core.errors import InvalidInputError
-from graspose.core.orientation import fit_orientation_dict
-from graspose.core.wrench_sim import random_tip_errors, simulate_wrenches
 
 
 def add_calib_commands(subparsers: argparse._SubParsersAction[Any]) -> None:

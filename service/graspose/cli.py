@@ -23,8 +23,8 @@ from graspose.core.model import (
     object_from_dict,
     object_to_dict,
 )
-from graspose.core.simulate import simulate_grasp
-from graspose.core.solver import solve
+from graspose.core.simulation.grasp import simulate_grasp
+from graspose.core.solver.search import solve
 from graspose.wire_json import parse_pose_request, pose_to_dict, result_to_dict
 
 
@@ -95,8 +95,8 @@ def solve_request(data: Any, memory_file: str | None = None) -> dict[str, Any]:
             raise InvalidInputError(
                 "options.mode", "needs an object-space memory: graspose solve --memory FILE", mode
             )
-        from graspose.core.interpolation import build_interpolation, interpolate_answer
-        from graspose.core.precomputed import ObjectSpaceMemory, precomputed_answer
+        from graspose.core.memory.interpolation import build_interpolation, interpolate_answer
+        from graspose.core.memory.precomputed import ObjectSpaceMemory, precomputed_answer
 
         memory = _load_memory(memory_file, ObjectSpaceMemory.load)
         args = (request.hand, request.objects, request.reading, request.options)

@@ -25,14 +25,14 @@ from pathlib import Path
 from typing import Any
 
 from graspose.core.errors import InvalidInputError
-from graspose.core.model import hand_from_dict, object_from_dict
-from graspose.core.precomputed import (
+from graspose.core.memory.precomputed import (
     DEFAULT_SCALES,
     ObjectSpaceMemory,
     build_object_space_memory,
     precomputed_answer,
     workspace_grid,
 )
+from graspose.core.model import hand_from_dict, object_from_dict
 
 
 def add_memory_commands(subparsers: argparse._SubParsersAction[Any]) -> None:
@@ -177,7 +177,7 @@ def cmd_build(args: argparse.Namespace) -> int:
 
 
 def cmd_query(args: argparse.Namespace) -> int:
-    from graspose.core.interpolation import build_interpolation, interpolate_answer
+    from graspose.core.memory.interpolation import build_interpolation, interpolate_answer
     from graspose.wire_json import parse_pose_request, result_to_dict
 
     text = sys.stdin.read() if args.file == "-" else Path(args.file).read_text(encoding="utf-8")

@@ -24,8 +24,8 @@ from xml.sax.saxutils import escape, quoteattr
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.geometry import world_from_object
-from graspose.core.kinematics import hand_geometry
+from graspose.core.geometry.kinematics import hand_geometry
+from graspose.core.geometry.planar import world_from_object
 from graspose.core.model import Contact, Hand, ObjectModel, Pose
 
 FloatArray = NDArray[np.float64]
@@ -257,7 +257,7 @@ def contact_points(
     ndarray, shape (K, 2)
         One point per contact, metres; contacts it cannot place are skipped.
     """
-    from graspose.core.kinematics import CORNER_NAMES, PALM_CORNER_NAMES
+    from graspose.core.geometry.kinematics import CORNER_NAMES, PALM_CORNER_NAMES
 
     geo = hand_geometry(hand, [list(map(float, row)) for row in joint_angles])
     polygon = world_from_object(obj.vertex_array, pose.as_array())

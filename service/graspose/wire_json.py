@@ -13,12 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from graspose.core.covariance import uncertainty_of
 from graspose.core.errors import InvalidInputError
 from graspose.core.model import (
     Advice,
     Candidate,
-    Contact,
     GraspReading,
     Hand,
     ObjectModel,
@@ -33,6 +31,7 @@ from graspose.core.model import (
     options_from_dict,
     reading_from_dict,
 )
+from graspose.core.solver.covariance import uncertainty_of
 
 #: Most object models one request may name (small-set recognition).
 MAX_OBJECTS = 16
@@ -115,34 +114,6 @@ def parse_pose_request(
 
 def pose_to_dict(pose: Pose) -> dict[str, float]:
     return {"x": pose.x, "y": pose.y, "theta": pose.theta}
-
-
-def contact_from_dict(data: Mapping[str, Any]) -> Contact:
-    kind = data.get("kind")
-    if not isinstance(kind, str):
-        raise InvalidInputError("contact.kind", "must be a string", kind)
-
-    def _int(key: str) -> int | None:
-        value = data.get(key)
-        if value is None or (isinstance(value, int) and not isinstance(value, bool)):
-            return value
-        raise InvalidInputError(f"contact.{key}", "must be an integer", value)
-
-    def _str(key: str) -> str | None:
-        value = data.get(key)
-        if value is None or isinstance(value, str):
-            return value
-        raise InvalidInputError(f"contact.{key}", "must be a string", value)
-
-    return Contact(
-        kind=kind,
-        vertex=_int("vertex"),
-        edge=_int("edge"),
-        finger=_int("finger"),
-        link=_int("link"),
-        face=_str("face"),
-        end=_str("end"),
-    )
 
 
 def candidate_to_dict(c: Candidate) -> dict[str, Any]:

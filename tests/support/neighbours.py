@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from graspose.core.geometry import world_from_object
-from graspose.core.verify import tolerances_for
+from graspose.core.geometry.planar import world_from_object
+from graspose.core.solver.verify import tolerances_for
 from graspose.wire_json import parse_pose_request
 from support import refsim
 

@@ -32,7 +32,7 @@ import httpx
 
 from graspose.core.errors import GraspSimulationError
 from graspose.core.model import Pose, hand_from_dict, object_from_dict
-from graspose.core.simulate import simulate_grasp
+from graspose.core.simulation.grasp import simulate_grasp
 
 HAND: dict[str, Any] = {
     "palm": {"start": [-0.05, 0.0], "end": [0.05, 0.0], "width": 0.02},

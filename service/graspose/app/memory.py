@@ -11,6 +11,7 @@ import graspose
 from graspose.app.access import Cell
 from graspose.core.model import (
     AnswerBasis,
+    Contact,
     Hand,
     Interpretation,
     ObjectModel,
@@ -21,7 +22,7 @@ from graspose.core.model import (
     hand_to_dict,
     object_to_dict,
 )
-from graspose.wire_json import PoseRequest, contact_from_dict
+from graspose.wire_json import PoseRequest
 from memory_store import (
     ENTRY_SCHEMA_VERSION,
     MemoryEntry,
@@ -113,7 +114,7 @@ def _triple_dict(t: Triple) -> ContactTriple:
 
 
 def _triple(t: ContactTriple) -> Triple:
-    return (contact_from_dict(t[0]), contact_from_dict(t[1]), contact_from_dict(t[2]))
+    return (Contact.from_dict(t[0]), Contact.from_dict(t[1]), Contact.from_dict(t[2]))
 
 
 def basis_of_entry(entry: MemoryEntry) -> AnswerBasis:
@@ -121,7 +122,7 @@ def basis_of_entry(entry: MemoryEntry) -> AnswerBasis:
     verified = tuple(
         Interpretation(
             v.object_id,
-            frozenset(contact_from_dict(c) for c in v.contacts),
+            frozenset(Contact.from_dict(c) for c in v.contacts),
             tuple(_triple(t) for t in v.triples),
         )
         for v in entry.verified

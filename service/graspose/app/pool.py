@@ -28,7 +28,7 @@ log = logging.getLogger("graspose.pool")
 def _solve_in_worker(
     hand: Hand, objects: Sequence[ObjectModel], reading: GraspReading, options: SolveOptions
 ) -> SolveResult:
-    from graspose.core.solver import solve
+    from graspose.core.solver.search import solve
 
     return solve(hand, objects, reading, options)
 
@@ -55,7 +55,7 @@ def _exit_with_parent(parent_pid: int) -> None:
 def _warm_worker() -> bool:
     """Import the solver in the worker so the first request does not pay for it."""
     try:
-        import graspose.core.solver  # noqa: F401
+        import graspose.core.solver.search  # noqa: F401
     except ImportError:
         return False
     return True

@@ -36,13 +36,15 @@ from graspose.app.pool import SolverPool
 from graspose.app.registry import Registry
 from graspose.app.settings import Settings
 from graspose.app.stores import redis_options
-from graspose.core.calibration import CalibrationAccumulator, calibrate_dict
+from graspose.core.calibration.fit import CalibrationAccumulator, calibrate_dict
+from graspose.core.calibration.orientation import fit_orientation_dict
 from graspose.core.errors import GrasposeError, InvalidInputError, UnknownResourceError
-from graspose.core.interpolation import (
+from graspose.core.memory.interpolation import (
     InterpolationModel,
     build_interpolation,
     interpolate_answer,
 )
+from graspose.core.memory.precomputed import find_memory, precomputed_answer
 from graspose.core.model import (
     Hand,
     ObjectModel,
@@ -54,9 +56,7 @@ from graspose.core.model import (
     hand_from_dict,
     object_from_dict,
 )
-from graspose.core.orientation import fit_orientation_dict
-from graspose.core.precomputed import find_memory, precomputed_answer
-from graspose.core.simulate import simulate_grasp
+from graspose.core.simulation.grasp import simulate_grasp
 from graspose.wire_json import PoseRequest, parse_pose_request
 from memory_store import (
     CircuitBreaker,
@@ -74,7 +74,7 @@ ResolveFn = Callable[..., SolveResult]
 
 
 def _solver_resolve() -> ResolveFn:
-    from graspose.core.solver import resolve
+    from graspose.core.solver.search import resolve
 
     return resolve
 

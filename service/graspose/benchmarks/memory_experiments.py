@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.errors import GraspSimulationError
-from graspose.core.interpolation import (
+from graspose.core.memory.interpolation import (
     InsufficientSamplesError,
     build_interpolation,
     configuration_arrays,
@@ -42,6 +42,14 @@ from graspose.core.interpolation import (
     interpolate_answer,
     lower_limits,
     n_coefficients,
+)
+from graspose.core.memory.precomputed import (
+    MemoryEntry,
+    ObjectSpaceMemory,
+    PoseGrid,
+    build_object_space_memory,
+    precomputed_answer,
+    workspace_grid,
 )
 from graspose.core.model import (
     Contact,
@@ -55,18 +63,10 @@ from graspose.core.model import (
     SolveOptions,
     SolveResult,
 )
-from graspose.core.precomputed import (
-    MemoryEntry,
-    ObjectSpaceMemory,
-    PoseGrid,
-    build_object_space_memory,
-    precomputed_answer,
-    workspace_grid,
-)
-from graspose.core.scenarios import pose_equivalent
-from graspose.core.simulate import simulate_grasp
-from graspose.core.solver import resolve, solve
-from graspose.core.verify import make_context, tolerances_for, verify_poses
+from graspose.core.simulation.grasp import simulate_grasp
+from graspose.core.simulation.scenarios import pose_equivalent
+from graspose.core.solver.search import resolve, solve
+from graspose.core.solver.verify import make_context, tolerances_for, verify_poses
 
 FloatArray = NDArray[np.float64]
 Triple = tuple[Contact, Contact, Contact]

@@ -25,15 +25,15 @@ from typing import Any
 import numpy as np
 
 from graspose.core.model import GraspReading, Hand, ObjectModel, Pose, SolveOptions
-from graspose.core.scenarios import (
+from graspose.core.simulation.scenarios import (
     Scenario,
     noisy_reading,
     pose_equivalent,
     pose_error,
     random_scenario,
 )
-from graspose.core.solver import solve
-from graspose.core.verify import Tolerances, make_context, tolerances_for, verify_poses
+from graspose.core.solver.search import solve
+from graspose.core.solver.verify import Tolerances, make_context, tolerances_for, verify_poses
 
 SIZES = [(3, 4), (5, 5), (7, 8), (9, 9)]  # (hand faces, object vertices), like the paper's runs
 #: sigma_min / sigma_max of the contact Jacobian from which a grasp counts as well conditioned

@@ -1,4 +1,15 @@
-"""The pure numeric core: geometry, kinematics, simulation, search and verification.
+"""The pure numeric core: nothing here imports web, gRPC, Redis or wire-format code.
 
-Nothing in this package imports web, gRPC or Redis code.
+Layers, each importing only those above it (``tests/test_layers.py`` checks this):
+
+* :mod:`graspose.core.errors`, :mod:`graspose.core.model` -- the base: one root exception
+  and the validated domain types (hands, objects, readings, options, candidates, answers);
+* :mod:`graspose.core.geometry` -- planar geometry, forward kinematics, overlap and sweeps;
+* :mod:`graspose.core.simulation` -- the move-until-contact simulator and random scenarios;
+* :mod:`graspose.core.solver` -- hypotheses, pose from three, search, verification, the
+  memory hit's re-solve, covariance, ranking and advice;
+* :mod:`graspose.core.memory` -- the precomputed object-space memory and interpolation.
+
+:mod:`graspose.core.calibration` (force-sensor frames, orientation from normals, the wrench
+simulator) stands apart: it imports only the base.
 """

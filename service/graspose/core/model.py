@@ -357,6 +357,37 @@ class Contact:
                 out[key] = value
         return out
 
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Contact:
+        """The inverse of :meth:`to_dict` (a stored or wire contact), checking each type."""
+        if not isinstance(data, Mapping):
+            raise InvalidInputError("contact", "must be an object", data)
+        kind = data.get("kind")
+        if not isinstance(kind, str):
+            raise InvalidInputError("contact.kind", "must be a string", kind)
+
+        def _int(key: str) -> int | None:
+            value = data.get(key)
+            if value is None or (isinstance(value, int) and not isinstance(value, bool)):
+                return value
+            raise InvalidInputError(f"contact.{key}", "must be an integer", value)
+
+        def _str(key: str) -> str | None:
+            value = data.get(key)
+            if value is None or isinstance(value, str):
+                return value
+            raise InvalidInputError(f"contact.{key}", "must be a string", value)
+
+        return cls(
+            kind=kind,
+            vertex=_int("vertex"),
+            edge=_int("edge"),
+            finger=_int("finger"),
+            link=_int("link"),
+            face=_str("face"),
+            end=_str("end"),
+        )
+
 
 @dataclass(frozen=True)
 class FamilyBranch:
@@ -479,7 +510,7 @@ class AnswerBasis:
         One per verified pose, before the ``max_candidates`` cut.
     rejected : tuple of (object_id, Triple)
         Near misses: triples the search placed whose pose failed verification but passes
-        it at wider tolerances (:data:`graspose.core.solver.WATCH_NOISE`); a small change
+        it at wider tolerances (:data:`graspose.core.solver.search.WATCH_NOISE`); a small change
         of the reading can make them consistent.
     """
 

@@ -143,7 +143,7 @@ def pose_request_to_dict(msg: ppb.PoseRequest) -> dict[str, Any]:
 # ---------------------------------------------------------------------- poses out
 
 
-def contact_from_dict(data: Mapping[str, Any]) -> ppb.Contact:
+def contact_to_message(data: Mapping[str, Any]) -> ppb.Contact:
     msg = ppb.Contact(kind=data["kind"])
     for name in _CONTACT_FIELDS:
         value = data.get(name)
@@ -184,7 +184,7 @@ def candidate_from_dict(c: Mapping[str, Any]) -> ppb.Candidate:
         object_id=c["object_id"],
         pose=_pose(c["pose"]),
         score=c["score"],
-        contacts=[contact_from_dict(k) for k in c["contacts"]],
+        contacts=[contact_to_message(k) for k in c["contacts"]],
         constraints=c.get("constraints", 3),
     )
     if c.get("family") is not None:

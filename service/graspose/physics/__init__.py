@@ -1,6 +1,6 @@
 """Physics-engine grasp simulation (MuJoCo), for hands that close every joint at once.
 
-Our own simulator (:mod:`graspose.core.simulate`) implements the paper's move-until-contact
+Our own simulator (:mod:`graspose.core.simulation.grasp`) implements the paper's move-until-contact
 strategy: the object stays put and each joint stops at the first touch.  Hands that close all
 joints at once under a torque limit (``closing: "simultaneous"``, DESIGN.md §2) push the part
 around while they close; friction decides where it ends.  That cannot be checked by the

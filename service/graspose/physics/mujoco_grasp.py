@@ -53,8 +53,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.errors import GrasposeError, GraspSimulationError, InvalidInputError
-from graspose.core.geometry import point_segment_distance, world_from_object
-from graspose.core.kinematics import HandGeometry, body_contact, hand_geometry, open_angles
+from graspose.core.geometry.kinematics import HandGeometry, body_contact, hand_geometry, open_angles
+from graspose.core.geometry.overlap import bodies_overlap
+from graspose.core.geometry.planar import point_segment_distance, world_from_object
 from graspose.core.model import (
     Contact,
     Hand,
@@ -63,7 +64,6 @@ from graspose.core.model import (
     hand_to_dict,
     object_to_dict,
 )
-from graspose.core.overlap import bodies_overlap
 
 if TYPE_CHECKING:  # pragma: no cover
     from types import ModuleType

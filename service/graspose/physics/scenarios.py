@@ -1,7 +1,7 @@
 """Random grasps closed by the physics engine (deterministic per seed), for tests and benchmarks.
 
 Hands have 2 or 3 fingers of 2 to 4 links each (drawn per finger); a third finger shares the
-right finger's base, as in :func:`graspose.core.scenarios.random_hand` (the two sit side by
+right finger's base, as in :func:`~.scenarios.random_hand` (the two sit side by
 side out of the plane and pass each other).  Friction is drawn in [0.2, 0.8], the proximal
 torque limit in [0.1, 0.4] N m and every other joint's limit as a ratio of it in [0.3, 1.0].
 Parts are convex polygons of 3 to 8 vertices of radius 0.3-0.45 palm widths, started at a
@@ -19,9 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from graspose.core.geometry import world_from_object
+from graspose.core.geometry.planar import world_from_object
 from graspose.core.model import Hand, Link, ObjectModel, Palm, Pose
-from graspose.core.scenarios import opposed_finger, random_polygon
+from graspose.core.simulation.scenarios import opposed_finger, random_polygon
 from graspose.physics.mujoco_grasp import (
     PhysicsGrasp,
     PhysicsSettings,

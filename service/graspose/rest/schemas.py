@@ -13,9 +13,9 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from graspose.core.calibration import MAX_ITERATIONS, MAX_SAMPLES, MAX_TIPS
+from graspose.core.calibration.fit import MAX_ITERATIONS, MAX_SAMPLES, MAX_TIPS
+from graspose.core.calibration.orientation import MAX_FACES
 from graspose.core.model import MAX_FINGERS, MAX_LINKS_PER_FINGER, MAX_OBJECT_VERTICES
-from graspose.core.orientation import MAX_FACES
 from graspose.wire_json import MAX_OBJECTS
 
 ResourceId = Annotated[

@@ -18,10 +18,18 @@ from typing import cast
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.covariance import contact_jacobians, pose_covariance
-from graspose.core.disambiguation import advise
 from graspose.core.errors import InvalidInputError
-from graspose.core.geometry import (
+from graspose.core.geometry.kinematics import (
+    CORNER_NAMES,
+    EDGE_NAMES,
+    PALM_CORNER_NAMES,
+    HandGeometry,
+    frozen_hand,
+    hand_arrays,
+    hand_geometry,
+    norm2,
+)
+from graspose.core.geometry.planar import (
     SCALAR_TRIG,
     TWO_PI,
     PolygonArrays,
@@ -29,7 +37,26 @@ from graspose.core.geometry import (
     polygon_arrays,
     world_from_object,
 )
-from graspose.core.hypotheses import (
+from graspose.core.model import (
+    AnswerBasis,
+    Candidate,
+    ClosingStrategy,
+    Contact,
+    FaceSet,
+    GraspReading,
+    Hand,
+    ObjectModel,
+    Pose,
+    SolveOptions,
+    SolveResult,
+    SolveStats,
+    Triple,
+    basis_of,
+)
+from graspose.core.simulation.grasp import contact_factor, contacts_with_gaps
+from graspose.core.solver.covariance import contact_jacobians, pose_covariance
+from graspose.core.solver.disambiguation import advise
+from graspose.core.solver.hypotheses import (
     BIN_CENTRES,
     BIN_WIDTH,
     EV,
@@ -48,41 +75,14 @@ from graspose.core.hypotheses import (
     pair_consistency,
     theta_bin,
 )
-from graspose.core.kinematics import (
-    CORNER_NAMES,
-    EDGE_NAMES,
-    PALM_CORNER_NAMES,
-    HandGeometry,
-    frozen_hand,
-    hand_arrays,
-    hand_geometry,
-    norm2,
-)
-from graspose.core.likelihood import rank_candidates, ranking_context
-from graspose.core.model import (
-    AnswerBasis,
-    Candidate,
-    ClosingStrategy,
-    Contact,
-    FaceSet,
-    GraspReading,
-    Hand,
-    ObjectModel,
-    Pose,
-    SolveOptions,
-    SolveResult,
-    SolveStats,
-    Triple,
-    basis_of,
-)
-from graspose.core.pose3 import (
+from graspose.core.solver.likelihood import rank_candidates, ranking_context
+from graspose.core.solver.pose3 import (
     determinant_coefficients,
     determinant_roots,
     few_roots,
     translations,
 )
-from graspose.core.simulate import contact_factor, contacts_with_gaps
-from graspose.core.verify import (
+from graspose.core.solver.verify import (
     Tolerances,
     VerifyContext,
     make_context,
@@ -173,7 +173,7 @@ class RequestState:
         return self._points
 
     def contact_factor(self) -> FloatArray:
-        """:func:`~graspose.core.simulate.contact_factor` of :attr:`geo`."""
+        """:func:`~graspose.core.simulation.grasp.contact_factor` of :attr:`geo`."""
         if self._factor is None:
             self._factor = contact_factor(self.geo)
         return self._factor
@@ -875,7 +875,7 @@ def _verify_and_rank(
 ) -> list[Candidate]:
     """Verify placements, merge equivalent ones, pick and score one pose per group.
 
-    ``factor``: :func:`~graspose.core.simulate.contact_factor` of ``geo``, if known;
+    ``factor``: :func:`~graspose.core.simulation.grasp.contact_factor` of ``geo``, if known;
     ``deadline``: placements still unverified then are dropped (:func:`verify_polygons`).
 
     Placements that put the object on the same points (within the tolerance)

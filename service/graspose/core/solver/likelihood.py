@@ -10,7 +10,7 @@ probability of the poses near it that produce the observed reading,
     mass = integral prior(p) N(q_obs; F(p), sigma^2 I) dp,
 
 computed to first order from its contact constraints (``g_c(p, q) = 0`` for each contact
-``c``; :mod:`graspose.core.covariance` has the same rows):
+``c``; :mod:`graspose.core.solver.covariance` has the same rows):
 
 * An **isolated** candidate (the readings observe all three pose directions) has
   ``mass = prior(p) (2 pi)^(3/2) sqrt(det Sigma) exp(-chi^2 / 2)``, ``Sigma`` the
@@ -45,14 +45,14 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from graspose.core.geometry import world_from_object
-from graspose.core.kinematics import (
+from graspose.core.geometry.kinematics import (
     CORNER_NAMES,
     EDGE_NAMES,
     PALM_CORNER_NAMES,
     HandGeometry,
     hand_geometry,
 )
+from graspose.core.geometry.planar import world_from_object
 from graspose.core.model import (
     BoxPrior,
     Candidate,
@@ -69,7 +69,7 @@ from graspose.core.model import (
     canonical_contacts,
     contact_key,
 )
-from graspose.core.verify import (
+from graspose.core.solver.verify import (
     Tolerances,
     VerifyContext,
     make_context,
@@ -919,7 +919,7 @@ def _trace_all(rc: RankingContext, verts: FloatArray, curves: list[_PairCurve]) 
     kept: list[list[float]] = [[0.0] for _ in curves]
     for _ in range(_REFINE + 1):
         batch: list[FloatArray] = []
-        spans: list[tuple[int, int, FloatArray]] = []  # curve, offset, its finite mask
+        spans: list[tuple[int, int, NDArray[np.bool_]]] = []  # curve, offset, its finite mask
         for i, (curve, s) in enumerate(zip(curves, grids, strict=True)):
             if s is None:
                 continue

@@ -19,10 +19,10 @@ A coarse map (bucketed joint angles + flags at a wide bucket width) sends a hand
 configurations seen there; the configurations of the samples nearest the query in joint space
 are added (a query at a coarse bucket's edge).  :func:`interpolate_answer` evaluates those
 configurations' polynomials, verifies each prediction against the query with
-:func:`~graspose.core.verify.verify_poses`, and -- because a prediction is only as exact as the
+:func:`~.verify.verify_poses`, and -- because a prediction is only as exact as the
 fit, and verification at the declared noise admits float error only -- snaps a prediction
 that does not verify onto the configuration's contacts: its stored contact triples are
-re-solved exactly with :func:`~graspose.core.solver.resolve` and the verified solution nearest
+re-solved exactly with :func:`~.search.resolve` and the verified solution nearest
 to the prediction is returned.  ``source`` is ``"interpolate"``.
 """
 
@@ -38,7 +38,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.errors import GrasposeError, InvalidInputError
-from graspose.core.kinematics import hand_geometry
+from graspose.core.geometry.kinematics import hand_geometry
+from graspose.core.memory.precomputed import (
+    APPROXIMATE,
+    BucketKey,
+    MemoryEntry,
+    ObjectSpaceMemory,
+    Triple,
+    bucket_key,
+)
 from graspose.core.model import (
     Candidate,
     Contact,
@@ -50,16 +58,8 @@ from graspose.core.model import (
     SolveResult,
     SolveStats,
 )
-from graspose.core.precomputed import (
-    APPROXIMATE,
-    BucketKey,
-    MemoryEntry,
-    ObjectSpaceMemory,
-    Triple,
-    bucket_key,
-)
-from graspose.core.solver import describe_pose, rank_answer, resolve
-from graspose.core.verify import make_context, tolerances_for, verify_poses
+from graspose.core.solver.search import describe_pose, rank_answer, resolve
+from graspose.core.solver.verify import make_context, tolerances_for, verify_poses
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -429,7 +429,7 @@ def interpolate_answer(
     nearest the prediction kept).  ``source`` is ``"interpolate"``.  ``complete`` is always
     false: the fits cover the configurations seen when the memory was built, not every
     interpretation of this reading (the warnings say so:
-    :data:`~graspose.core.precomputed.APPROXIMATE`).
+    :data:`~graspose.core.memory.precomputed.APPROXIMATE`).
     """
     t0 = time.perf_counter()
     if model.hand != hand:

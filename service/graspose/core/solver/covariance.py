@@ -42,13 +42,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.geometry import polygon_edge_normals, world_from_object
-from graspose.core.kinematics import (
+from graspose.core.geometry.kinematics import (
     CORNER_NAMES,
     EDGE_NAMES,
     PALM_CORNER_NAMES,
     HandGeometry,
 )
+from graspose.core.geometry.planar import polygon_edge_normals, world_from_object
 from graspose.core.model import Contact, Hand
 
 FloatArray = NDArray[np.float64]

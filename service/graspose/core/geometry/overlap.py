@@ -7,7 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.geometry import (
+from graspose.core.geometry.kinematics import body_edge_normals, norm2
+from graspose.core.geometry.planar import (
     F_D,
     F_DXX,
     F_ONE,
@@ -18,7 +19,6 @@ from graspose.core.geometry import (
     points_in_polygon,
     segments_intersect,
 )
-from graspose.core.kinematics import body_edge_normals, norm2
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -98,7 +98,7 @@ class BodySet:
     body : ndarray, shape (B, 4, 2)
         Inset corners.
     factor : ndarray, shape (N_FEATURES, 8B)
-        With :attr:`~graspose.core.geometry.PlacedPolygons.features`: first
+        With :attr:`~graspose.core.geometry.planar.PlacedPolygons.features`: first
         ``n . x - n . corner`` for each body edge (signed distance of each
         object vertex to its line), then ``d x (corner - x)`` for each body
         corner (the side of the object edge ``x -> x + d`` it lies on).

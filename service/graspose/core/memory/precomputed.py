@@ -1,14 +1,14 @@
 """The precomputed tessellated object-space memory (Siegel 1991, chapter 4; DESIGN.md §4.5).
 
 Build: sample object poses ``(x, y, theta)`` on a grid over the hand's workspace, close the
-hand on the object at every pose with :func:`~graspose.core.simulate.simulate_grasp`, and store
+hand on the object at every pose with :func:`~.grasp.simulate_grasp`, and store
 the resulting hand shape -> (object, pose, contact configuration, generating contact triple).
 Entries are indexed by their joint angles quantised at several bucket widths (finest first)
 plus the torque flags.
 
 Use: :func:`precomputed_answer` looks the query's hand shape up, orders the bucket's entries by
 their distance in joint space to the query, and re-solves the best entries' contact triples
-exactly for the query's joint angles with :func:`~graspose.core.solver.resolve` (so every answer
+exactly for the query's joint angles with :func:`~.search.resolve` (so every answer
 passes the same verification as a fresh solve).  Entries without a determinate triple (fewer
 than three independent contacts) are answered with their stored pose, verified directly.
 
@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.errors import GraspSimulationError, InvalidInputError
-from graspose.core.kinematics import hand_geometry
+from graspose.core.geometry.kinematics import hand_geometry
 from graspose.core.model import (
     Candidate,
     Contact,
@@ -57,10 +57,10 @@ from graspose.core.model import (
     object_from_dict,
     object_to_dict,
 )
-from graspose.core.scenarios import pose_equivalent
-from graspose.core.simulate import simulate_grasp
-from graspose.core.solver import describe_pose, rank_answer, resolve
-from graspose.core.verify import make_context, tolerances_for, verify_poses
+from graspose.core.simulation.grasp import simulate_grasp
+from graspose.core.simulation.scenarios import pose_equivalent
+from graspose.core.solver.search import describe_pose, rank_answer, resolve
+from graspose.core.solver.verify import make_context, tolerances_for, verify_poses
 
 FloatArray = NDArray[np.float64]
 Triple = tuple[Contact, Contact, Contact]
@@ -248,13 +248,11 @@ class MemoryEntry:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> MemoryEntry:
-        from graspose.wire_json import contact_from_dict
-
         try:
             t = data["t"]
             triple: Triple | None = None
             if t is not None:
-                a, b, c = (contact_from_dict(x) for x in t)
+                a, b, c = (Contact.from_dict(x) for x in t)
                 triple = (a, b, c)
             p = data["p"]
             return cls(
@@ -265,7 +263,7 @@ class MemoryEntry:
                 torque_flags=tuple(tuple(bool(x) for x in r) for r in data["f"]),
                 link_contacts=tuple(tuple(bool(x) for x in r) for r in data["l"]),
                 palm_contact=bool(data["pc"]),
-                contacts=tuple(contact_from_dict(c) for c in data["c"]),
+                contacts=tuple(Contact.from_dict(c) for c in data["c"]),
                 triple=triple,
             )
         except (KeyError, IndexError, TypeError, ValueError) as exc:
@@ -771,7 +769,7 @@ def precomputed_answer(
 
     Scales are tried finest first; at each, the distinct generating triples of the bucket's
     entries (closest hand shapes first, at most ``max_entries``) are re-solved by
-    :func:`~graspose.core.solver.resolve`; entries without a triple contribute their stored
+    :func:`~graspose.core.solver.search.resolve`; entries without a triple contribute their stored
     pose if it verifies against the query.  When no bucket yields a verified pose, the
     ``8 * max_entries`` entries nearest in joint space (any bucket, compatible flags) are
     tried the same way.  The first attempt that yields a verified pose answers.  ``source`` is

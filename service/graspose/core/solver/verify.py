@@ -26,7 +26,18 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.geometry import (
+from graspose.core.geometry.kinematics import (
+    HandArrays,
+    HandGeometry,
+    body_edge_normals,
+    hand_arrays,
+    hand_geometry,
+    link_corners_rows,
+    norm2,
+    padded_angles,
+)
+from graspose.core.geometry.overlap import BodySet, body_set_of, inset_bodies, overlap_any
+from graspose.core.geometry.planar import (
     F_M,
     F_MX,
     F_ONE,
@@ -39,16 +50,7 @@ from graspose.core.geometry import (
     polygon_edge_normals,
     world_from_object,
 )
-from graspose.core.kinematics import (
-    HandArrays,
-    HandGeometry,
-    body_edge_normals,
-    hand_arrays,
-    hand_geometry,
-    link_corners_rows,
-    norm2,
-    padded_angles,
-)
+from graspose.core.geometry.sweep import SweepRows, sweep_rows, touches_before
 from graspose.core.model import (
     JOINT_NOISE_FLOOR,
     ClosingStrategy,
@@ -56,8 +58,6 @@ from graspose.core.model import (
     Hand,
     effective_noise,
 )
-from graspose.core.overlap import BodySet, body_set_of, inset_bodies, overlap_any
-from graspose.core.sweep import SweepRows, sweep_rows, touches_before
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -326,7 +326,7 @@ class BlockRows:
         The joint (0..J-1) of each row.
     n_joints : int
     factor : ndarray, shape (N_FEATURES, R)
-        With :attr:`~graspose.core.geometry.PlacedPolygons.features`, each row's
+        With :attr:`~graspose.core.geometry.planar.PlacedPolygons.features`, each row's
         signed distance to the line it is tested against: a corner's to each
         object edge line, an object vertex's to a body edge line.
     corner : ndarray, shape (n_corner, 2)

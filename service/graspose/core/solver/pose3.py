@@ -20,7 +20,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.geometry import SCALAR_TRIG, TWO_PI, mod_two_pi
+from graspose.core.geometry.planar import SCALAR_TRIG, TWO_PI, mod_two_pi
 
 FloatArray = NDArray[np.float64]
 

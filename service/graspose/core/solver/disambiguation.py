@@ -26,8 +26,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.errors import GraspSimulationError
-from graspose.core.geometry import world_from_object
-from graspose.core.kinematics import HandGeometry, hand_geometry
+from graspose.core.geometry.kinematics import HandGeometry, hand_geometry
+from graspose.core.geometry.overlap import bodies_overlap
+from graspose.core.geometry.planar import world_from_object
 from graspose.core.model import (
     Advice,
     Candidate,
@@ -36,9 +37,8 @@ from graspose.core.model import (
     ObjectModel,
     Pose,
 )
-from graspose.core.overlap import bodies_overlap
-from graspose.core.simulate import find_contacts, simulate_grasp
-from graspose.core.verify import Tolerances
+from graspose.core.simulation.grasp import find_contacts, simulate_grasp
+from graspose.core.solver.verify import Tolerances
 
 FloatArray = NDArray[np.float64]
 

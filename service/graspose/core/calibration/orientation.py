@@ -1,7 +1,7 @@
 """Object orientation from measured contact normals.
 
 Given unit normals measured at contacts on ``K >= 3`` known faces (world frame, after the tip
-corrections of :mod:`graspose.core.calibration`) and the same faces' normals in the object
+corrections of :mod:`graspose.core.calibration.fit`) and the same faces' normals in the object
 model's frame, find the rotation ``R`` (object to world) minimising the sum of squared angles
 between ``R @ model_k`` and ``measured_k``.
 
@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from graspose.core.calibration import check_array
+from graspose.core.calibration.fit import check_array
 from graspose.core.errors import InvalidInputError
 
 FloatArray = NDArray[np.float64]

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.geometry import (
+from graspose.core.geometry.kinematics import body_edge_normals
+from graspose.core.geometry.planar import (
     F_D,
     F_D2,
     F_DX,
@@ -28,7 +29,6 @@ from graspose.core.geometry import (
     mod_two_pi,
     polygon_edge_normals,
 )
-from graspose.core.kinematics import body_edge_normals
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -252,7 +252,7 @@ class SweepRows:
     enters the body through them).  Every row carries its joint's pivot, turn
     sense and limit, so all joints are tested in one pass.  The root and
     segment coefficients are bilinear in (object feature, row): they are
-    ``features @ factor`` (:class:`~graspose.core.geometry.PlacedPolygons`).
+    ``features @ factor`` (:class:`~graspose.core.geometry.planar.PlacedPolygons`).
 
     Attributes
     ----------
@@ -299,7 +299,7 @@ def sweep_rows(
     sense : ndarray, shape (J,)
     limit : ndarray, shape (J,)
     normals : ndarray, shape (N, 4, 2), optional
-        :func:`~graspose.core.kinematics.body_edge_normals` of ``bodies``, if known.
+        :func:`~graspose.core.geometry.kinematics.body_edge_normals` of ``bodies``, if known.
     """
     owner4 = np.repeat(np.array(owner, dtype=np.int64), 4)  # joint of each corner / edge
     corners = bodies.reshape(-1, 2)

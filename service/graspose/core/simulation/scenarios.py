@@ -9,8 +9,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.errors import GraspSimulationError, InvalidInputError
-from graspose.core.geometry import world_from_object
-from graspose.core.kinematics import EDGE_NAMES, hand_geometry
+from graspose.core.geometry.kinematics import EDGE_NAMES, hand_geometry
+from graspose.core.geometry.planar import world_from_object
 from graspose.core.model import (
     Candidate,
     Contact,
@@ -23,7 +23,7 @@ from graspose.core.model import (
     Pose,
     check_simple_ccw_polygon,
 )
-from graspose.core.simulate import SimulatedGrasp, simulate_grasp
+from graspose.core.simulation.grasp import SimulatedGrasp, simulate_grasp
 
 FloatArray = NDArray[np.float64]
 
@@ -117,7 +117,7 @@ def contact_jacobian(hand: Hand, grasp: SimulatedGrasp, obj: ObjectModel, pose: 
             b = poly[(c.edge + 1) % poly.shape[0]]
             d = (b - a) / np.linalg.norm(b - a)
             m = np.array([d[1], -d[0]])
-            from graspose.core.kinematics import CORNER_NAMES, PALM_CORNER_NAMES
+            from graspose.core.geometry.kinematics import CORNER_NAMES, PALM_CORNER_NAMES
 
             names = PALM_CORNER_NAMES if body == 0 else CORNER_NAMES
             h = geo.corners[body, names.index(c.end or "")]
@@ -128,7 +128,7 @@ def contact_jacobian(hand: Hand, grasp: SimulatedGrasp, obj: ObjectModel, pose: 
 
 
 def _body(geo: object, c: Contact) -> int:
-    from graspose.core.kinematics import HandGeometry
+    from graspose.core.geometry.kinematics import HandGeometry
 
     assert isinstance(geo, HandGeometry)
     if c.finger is None:

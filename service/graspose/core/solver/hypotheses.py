@@ -10,7 +10,7 @@ A hypothesis is one of
 The tree assigns hypotheses one at a time.  Every pair on a path must pass a
 distance-interval test that never rejects a true pair (inflated by the
 tolerance the declared joint noise implies); once three hypotheses are on a
-path the pose is fixed (:mod:`graspose.core.pose3`) and the remaining features
+path the pose is fixed (:mod:`graspose.core.solver.pose3`) and the remaining features
 are checked at the pose by the verifier instead of being branched on.
 """
 
@@ -22,7 +22,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.geometry import (
+from graspose.core.geometry.kinematics import (
+    HandGeometry,
+    body_contact,
+    norm2,
+)
+from graspose.core.geometry.planar import (
     PolygonArrays,
     interior_angles,
     mod_two_pi,
@@ -31,13 +36,8 @@ from graspose.core.geometry import (
     polygon_arrays,
     segment_segment_range,
 )
-from graspose.core.kinematics import (
-    HandGeometry,
-    body_contact,
-    norm2,
-)
 from graspose.core.model import Contact, FaceSet
-from graspose.core.pose3 import ev_rows, ve_rows
+from graspose.core.solver.pose3 import ev_rows, ve_rows
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -597,7 +597,7 @@ def few_table(
     """:func:`hypothesis_table` without masks (``masks=False``) for a few hypotheses.
 
     The same values, computed on Python floats with the arithmetic of
-    :func:`~graspose.core.pose3.ve_rows` and :func:`~graspose.core.pose3.ev_rows`.
+    :func:`~graspose.core.solver.pose3.ve_rows` and :func:`~graspose.core.solver.pose3.ev_rows`.
     """
     verts_l, prev_l, next_l, m_all = shape.lists or (
         shape.vertices.tolist(),

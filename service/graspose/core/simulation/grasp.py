@@ -5,7 +5,7 @@ joint, proximal to distal.  A joint turns toward its upper limit carrying all
 links beyond it and stops at the first touch between any of those link bodies
 and the object (torque flag ``true``), or at its limit (``false``).  The object
 does not move.  First-touch angles are exact (closed form, see
-:mod:`graspose.core.sweep`).
+:mod:`graspose.core.geometry.sweep`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.errors import GraspSimulationError
-from graspose.core.geometry import (
+from graspose.core.geometry.kinematics import (
+    HandGeometry,
+    body_contact,
+    finger_link_corners,
+    hand_geometry,
+    open_angles,
+)
+from graspose.core.geometry.overlap import bodies_overlap
+from graspose.core.geometry.planar import (
     F_M,
     F_MX,
     F_ONE,
@@ -27,16 +35,8 @@ from graspose.core.geometry import (
     polygon_edge_normals,
     world_from_object,
 )
-from graspose.core.kinematics import (
-    HandGeometry,
-    body_contact,
-    finger_link_corners,
-    hand_geometry,
-    open_angles,
-)
+from graspose.core.geometry.sweep import first_touch
 from graspose.core.model import Contact, Hand, ObjectModel, Pose
-from graspose.core.overlap import bodies_overlap
-from graspose.core.sweep import first_touch
 
 FloatArray = NDArray[np.float64]
 
@@ -132,7 +132,7 @@ def find_contacts(geo: HandGeometry, polygon: FloatArray, eps: float) -> list[Co
 def contact_factor(geo: HandGeometry) -> FloatArray:
     """The factor (N_FEATURES, 8B) of :func:`contacts_with_gaps`' line distances.
 
-    With a placement's :attr:`~graspose.core.geometry.PlacedPolygons.features`
+    With a placement's :attr:`~graspose.core.geometry.planar.PlacedPolygons.features`
     (V rows), columns ``[0, 4B)`` give each object vertex's signed distance to
     each body edge line and columns ``[4B, 8B)`` each body corner's signed
     distance to each object edge line.
@@ -163,7 +163,7 @@ def contacts_with_gaps(
     polygon's edge ends (V, 2), unit normals (V, 2) and ``normal . start`` (V,)
     when the caller has them; ``features`` the placement's feature rows
     (V, N_FEATURES) and :func:`contact_factor` of ``geo``
-    (:class:`~graspose.core.geometry.PlacedPolygons`); ``corner_lists`` the
+    (:class:`~graspose.core.geometry.planar.PlacedPolygons`); ``corner_lists`` the
     body corners (4B, 2) and their edges' end corners (4B, 2) as lists.
     """
     out: list[tuple[Contact, float]] = []
