@@ -378,17 +378,10 @@
           "required": true
           "schema":
             "type": "string"
-            "maxLength": 128
             "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
             "description": "Resource id"
             "title": "Hand Id"
           "description": "Resource id"
-      "requestBody":
-        "required": true
-        "content":
-          "application/json":
-            "schema":
-              "$ref": "#/components/schemas/HandSchema"
       "responses":
         "200":
           "description": "Successful Response"
@@ -438,6 +431,12 @@
             "application/problem+json":
               "schema":
                 "$ref": "#/components/schemas/ProblemSchema"
+      "requestBody":
+        "content":
+          "application/json":
+            "schema":
+              "$ref": "#/components/schemas/HandSchema"
+        "required": true
     "get":
       "tags":
         - "registry"
@@ -452,7 +451,6 @@
           "required": true
           "schema":
             "type": "string"
-            "maxLength": 128
             "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
             "description": "Resource id"
             "title": "Hand Id"
@@ -502,7 +500,6 @@
           "required": true
           "schema":
             "type": "string"
-            "maxLength": 128
             "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
             "description": "Resource id"
             "title": "Hand Id"
@@ -550,17 +547,10 @@
           "required": true
           "schema":
             "type": "string"
-            "maxLength": 128
             "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
             "description": "Resource id"
             "title": "Object Id"
           "description": "Resource id"
-      "requestBody":
-        "required": true
-        "content":
-          "application/json":
-            "schema":
-              "$ref": "#/components/schemas/ObjectBodySchema"
       "responses":
         "200":
           "description": "Successful Response"
@@ -610,6 +600,12 @@
             "application/problem+json":
               "schema":
                 "$ref": "#/components/schemas/ProblemSchema"
+      "requestBody":
+        "content":
+          "application/json":
+            "schema":
+              "$ref": "#/components/schemas/ObjectBodySchema"
+        "required": true
     "get":
       "tags":
         - "registry"
@@ -624,7 +620,6 @@
           "required": true
           "schema":
             "type": "string"
-            "maxLength": 128
             "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
             "description": "Resource id"
             "title": "Object Id"
@@ -674,7 +669,6 @@
           "required": true
           "schema":
             "type": "string"
-            "maxLength": 128
             "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
             "description": "Resource id"
             "title": "Object Id"
@@ -744,7 +738,7 @@
           "required": true
           "schema":
             "type": "string"
-            "maxLength": 128
+            "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
             "description": "A hand fingerprint or a hand id"
             "title": "Hand"
           "description": "A hand fingerprint or a hand id"
@@ -818,89 +812,93 @@
       "title": "AdviceSchema"
       "description": "One thing the hand could sense or do, and how well it splits the candidates."
     "BoxPriorSchema":
+      "additionalProperties": false
+      "description": "A uniform belief about the pre-grasp pose: low <= (x, y, theta) <= high."
       "properties":
         "kind":
-          "type": "string"
           "const": "box"
-          "title": "Kind"
           "default": "box"
+          "title": "Kind"
+          "type": "string"
         "low":
           "$ref": "#/components/schemas/PoseSchema"
         "high":
           "$ref": "#/components/schemas/PoseSchema"
-      "additionalProperties": false
-      "type": "object"
       "required":
         - "low"
         - "high"
       "title": "BoxPriorSchema"
-      "description": "A uniform belief about the pre-grasp pose: low <= (x, y, theta) <= high."
+      "type": "object"
     "CalibrationRequestSchema":
+      "additionalProperties": false
+      "description": "``POST /v1/calibrations``: a batch of samples (docs/calibration.md)."
       "properties":
         "samples":
           "items":
             "$ref": "#/components/schemas/CalibrationSampleSchema"
-          "type": "array"
           "maxItems": 20000
           "minItems": 1
           "title": "Samples"
+          "type": "array"
         "weight":
           "anyOf":
             - "type": "number"
             - "type": "null"
-          "title": "Weight"
+          "default": null
           "description": "Object weight (N); null: estimated"
+          "title": "Weight"
         "method":
-          "type": "string"
+          "default": "lm"
           "enum":
             - "lm"
             - "linear"
             - "iterated"
           "title": "Method"
-          "default": "lm"
-        "frame":
           "type": "string"
+        "frame":
+          "default": "world"
           "enum":
             - "world"
             - "hand"
           "title": "Frame"
-          "default": "world"
-        "loss":
           "type": "string"
+        "loss":
+          "default": "linear"
           "enum":
             - "linear"
             - "soft_l1"
             - "huber"
           "title": "Loss"
-          "default": "linear"
+          "type": "string"
         "loss_scale":
           "anyOf":
             - "type": "number"
             - "type": "null"
-          "title": "Loss Scale"
+          "default": null
           "description": "Robust loss scale (N)"
+          "title": "Loss Scale"
         "tip_masses":
           "anyOf":
             - "items":
                 "type": "number"
-              "type": "array"
               "maxItems": 16
+              "type": "array"
             - "type": "null"
-          "title": "Tip Masses"
+          "default": null
           "description": "kg"
+          "title": "Tip Masses"
         "max_iterations":
           "anyOf":
-            - "type": "integer"
-              "maximum": 10000.0
-              "minimum": 1.0
+            - "maximum": 10000
+              "minimum": 1
+              "type": "integer"
             - "type": "null"
+          "default": null
           "title": "Max Iterations"
-      "additionalProperties": false
-      "type": "object"
       "required":
         - "samples"
       "title": "CalibrationRequestSchema"
-      "description": "``POST /v1/calibrations``: a batch of samples (docs/calibration.md)."
+      "type": "object"
     "CalibrationResponseSchema":
       "properties":
         "corrections":
@@ -975,73 +973,77 @@
       "title": "CalibrationResponseSchema"
       "description": "Per-tip corrections, weight, residuals, uncertainty and observability (null: non-finite)."
     "CalibrationSampleSchema":
+      "additionalProperties": false
+      "description": "One static pose: per tip, the force the object applies to it (N).\n\n``forces`` in each tip's nominal world frame, or ``raw_forces`` in the tip frame plus the\nnominal ``tip_rotations`` (tip to world).  ``hand_rotation``: the arm's hand-to-world\nrotation (required for ``frame: \"hand\"``)."
       "properties":
         "forces":
           "anyOf":
             - "items":
+                "description": "[x, y, z]"
                 "items":
                   "type": "number"
-                "type": "array"
                 "maxItems": 3
                 "minItems": 3
-                "description": "[x, y, z]"
-              "type": "array"
+                "type": "array"
               "maxItems": 16
               "minItems": 1
+              "type": "array"
             - "type": "null"
+          "default": null
           "title": "Forces"
         "raw_forces":
           "anyOf":
             - "items":
+                "description": "[x, y, z]"
                 "items":
                   "type": "number"
-                "type": "array"
                 "maxItems": 3
                 "minItems": 3
-                "description": "[x, y, z]"
-              "type": "array"
+                "type": "array"
               "maxItems": 16
               "minItems": 1
+              "type": "array"
             - "type": "null"
+          "default": null
           "title": "Raw Forces"
         "tip_rotations":
           "anyOf":
             - "items":
+                "description": "3x3, row-major"
                 "items":
+                  "description": "[x, y, z]"
                   "items":
                     "type": "number"
-                  "type": "array"
                   "maxItems": 3
                   "minItems": 3
-                  "description": "[x, y, z]"
-                "type": "array"
+                  "type": "array"
                 "maxItems": 3
                 "minItems": 3
-                "description": "3x3, row-major"
-              "type": "array"
+                "type": "array"
               "maxItems": 16
               "minItems": 1
+              "type": "array"
             - "type": "null"
+          "default": null
           "title": "Tip Rotations"
         "hand_rotation":
           "anyOf":
-            - "items":
+            - "description": "3x3, row-major"
+              "items":
+                "description": "[x, y, z]"
                 "items":
                   "type": "number"
-                "type": "array"
                 "maxItems": 3
                 "minItems": 3
-                "description": "[x, y, z]"
-              "type": "array"
+                "type": "array"
               "maxItems": 3
               "minItems": 3
-              "description": "3x3, row-major"
+              "type": "array"
             - "type": "null"
+          "default": null
           "title": "Hand Rotation"
-      "additionalProperties": false
-      "type": "object"
       "title": "CalibrationSampleSchema"
-      "description": "One static pose: per tip, the force the object applies to it (N).\n\n``forces`` in each tip's nominal world frame, or ``raw_forces`` in the tip frame plus the\nnominal ``tip_rotations`` (tip to world).  ``hand_rotation``: the arm's hand-to-world\nrotation (required for ``frame: \"hand\"``)."
+      "type": "object"
     "CandidateSchema":
       "properties":
         "object_id":
@@ -1209,53 +1211,53 @@
         - "samples"
       "title": "FamilySchema"
     "FingerSchema":
+      "additionalProperties": false
+      "description": "A planar serial finger; link i points along base_angle + flex * (q_1 + ... + q_i)."
       "properties":
         "name":
-          "type": "string"
+          "default": ""
           "maxLength": 64
           "title": "Name"
-          "default": ""
+          "type": "string"
         "base":
+          "description": "[x, y] in metres"
           "items":
             "type": "number"
-          "type": "array"
           "maxItems": 2
           "minItems": 2
           "title": "Base"
-          "description": "[x, y] in metres"
+          "type": "array"
         "base_angle":
-          "type": "number"
-          "title": "Base Angle"
           "description": "rad"
+          "title": "Base Angle"
+          "type": "number"
         "flex":
-          "type": "integer"
+          "description": "+1 or -1: the sense in which increasing q curls"
           "enum":
             - 1
             - -1
           "title": "Flex"
-          "description": "+1 or -1: the sense in which increasing q curls"
+          "type": "integer"
         "links":
           "items":
             "$ref": "#/components/schemas/LinkSchema"
-          "type": "array"
           "maxItems": 8
           "minItems": 1
           "title": "Links"
+          "type": "array"
         "joint_limits":
+          "description": "[[lo, hi]] per joint (rad)"
           "items":
+            "description": "[x, y] in metres"
             "items":
               "type": "number"
-            "type": "array"
             "maxItems": 2
             "minItems": 2
-            "description": "[x, y] in metres"
-          "type": "array"
+            "type": "array"
           "maxItems": 8
           "minItems": 1
           "title": "Joint Limits"
-          "description": "[[lo, hi]] per joint (rad)"
-      "additionalProperties": false
-      "type": "object"
+          "type": "array"
       "required":
         - "base"
         - "base_angle"
@@ -1263,62 +1265,62 @@
         - "links"
         - "joint_limits"
       "title": "FingerSchema"
-      "description": "A planar serial finger; link i points along base_angle + flex * (q_1 + ... + q_i)."
+      "type": "object"
     "GaussianPriorSchema":
+      "additionalProperties": false
+      "description": "A Gaussian belief about the pre-grasp pose."
       "properties":
         "kind":
-          "type": "string"
           "const": "gaussian"
-          "title": "Kind"
           "default": "gaussian"
+          "title": "Kind"
+          "type": "string"
         "mean":
           "$ref": "#/components/schemas/PoseSchema"
         "covariance":
+          "description": "Of (x, y, theta) (m^2, m rad, rad^2), symmetric positive definite"
           "items":
+            "description": "[x, y, z]"
             "items":
               "type": "number"
-            "type": "array"
             "maxItems": 3
             "minItems": 3
-            "description": "[x, y, z]"
-          "type": "array"
+            "type": "array"
           "maxItems": 3
           "minItems": 3
           "title": "Covariance"
-          "description": "Of (x, y, theta) (m^2, m rad, rad^2), symmetric positive definite"
-      "additionalProperties": false
-      "type": "object"
+          "type": "array"
       "required":
         - "mean"
         - "covariance"
       "title": "GaussianPriorSchema"
-      "description": "A Gaussian belief about the pre-grasp pose."
+      "type": "object"
     "HandSchema":
+      "additionalProperties": false
+      "description": "A planar hand: palm and fingers, in the palm frame."
       "properties":
         "palm":
           "$ref": "#/components/schemas/PalmSchema"
         "fingers":
           "items":
             "$ref": "#/components/schemas/FingerSchema"
-          "type": "array"
           "maxItems": 8
           "minItems": 1
           "title": "Fingers"
+          "type": "array"
         "closing":
-          "type": "string"
+          "default": "sequential"
+          "description": "How the hand's controller closes it: sequential (joint by joint, move-until-contact, the part stands still) or simultaneous (every joint at once under a torque limit; the part may slide)"
           "enum":
             - "sequential"
             - "simultaneous"
           "title": "Closing"
-          "description": "How the hand's controller closes it: sequential (joint by joint, move-until-contact, the part stands still) or simultaneous (every joint at once under a torque limit; the part may slide)"
-          "default": "sequential"
-      "additionalProperties": false
-      "type": "object"
+          "type": "string"
       "required":
         - "palm"
         - "fingers"
       "title": "HandSchema"
-      "description": "A planar hand: palm and fingers, in the palm frame."
+      "type": "object"
     "HealthSchema":
       "properties":
         "status":
@@ -1338,23 +1340,23 @@
         - "status"
       "title": "HealthSchema"
     "LinkSchema":
+      "additionalProperties": false
       "properties":
         "length":
-          "type": "number"
-          "exclusiveMinimum": 0.0
-          "title": "Length"
           "description": "Joint-to-joint length (m)"
-        "width":
+          "exclusiveMinimum": 0
+          "title": "Length"
           "type": "number"
-          "exclusiveMinimum": 0.0
-          "title": "Width"
+        "width":
           "description": "Depth of the link body behind its face (m)"
-      "additionalProperties": false
-      "type": "object"
+          "exclusiveMinimum": 0
+          "title": "Width"
+          "type": "number"
       "required":
         - "length"
         - "width"
       "title": "LinkSchema"
+      "type": "object"
     "MemoryClearedSchema":
       "properties":
         "namespace":
@@ -1369,63 +1371,60 @@
         - "removed_keys"
       "title": "MemoryClearedSchema"
     "ObjectBodySchema":
+      "additionalProperties": false
+      "description": "``PUT /v1/objects/{id}`` body (the id comes from the path)."
       "properties":
         "id":
           "anyOf":
-            - "type": "string"
-              "maxLength": 128
-              "minLength": 1
+            - "description": "Letters, digits and . _ : - (1-128 characters, a letter or digit first)"
               "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
-              "description": "Letters, digits and . _ : - (1-128 characters)"
+              "type": "string"
             - "type": "null"
-          "title": "Id"
+          "default": null
           "description": "If given, must equal the path id"
+          "title": "Id"
         "vertices":
           "items":
+            "description": "[x, y] in metres"
             "items":
               "type": "number"
-            "type": "array"
             "maxItems": 2
             "minItems": 2
-            "description": "[x, y] in metres"
-          "type": "array"
+            "type": "array"
           "maxItems": 64
           "minItems": 3
           "title": "Vertices"
-      "additionalProperties": false
-      "type": "object"
+          "type": "array"
       "required":
         - "vertices"
       "title": "ObjectBodySchema"
-      "description": "``PUT /v1/objects/{id}`` body (the id comes from the path)."
+      "type": "object"
     "ObjectSchema":
+      "additionalProperties": false
+      "description": "A simple counter-clockwise polygon in the object's own frame."
       "properties":
         "id":
-          "type": "string"
-          "maxLength": 128
-          "minLength": 1
+          "default": "object"
+          "description": "Letters, digits and . _ : - (1-128 characters, a letter or digit first)"
           "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
           "title": "Id"
-          "description": "Letters, digits and . _ : - (1-128 characters)"
-          "default": "object"
+          "type": "string"
         "vertices":
           "items":
+            "description": "[x, y] in metres"
             "items":
               "type": "number"
-            "type": "array"
             "maxItems": 2
             "minItems": 2
-            "description": "[x, y] in metres"
-          "type": "array"
+            "type": "array"
           "maxItems": 64
           "minItems": 3
           "title": "Vertices"
-      "additionalProperties": false
-      "type": "object"
+          "type": "array"
       "required":
         - "vertices"
       "title": "ObjectSchema"
-      "description": "A simple counter-clockwise polygon in the object's own frame."
+      "type": "object"
     "ObservabilitySchema":
       "properties":
         "condition":
@@ -1451,117 +1450,120 @@
         - "weakest_direction"
       "title": "ObservabilitySchema"
     "OptionsSchema":
+      "additionalProperties": false
       "properties":
         "joint_noise":
-          "type": "number"
+          "default": 0.0
+          "description": "Declared sigma (rad)"
           "maximum": 0.2
           "minimum": 0.0
           "title": "Joint Noise"
-          "description": "Declared sigma (rad)"
-          "default": 0.0
+          "type": "number"
         "mode":
-          "type": "string"
+          "default": "exact"
           "enum":
             - "exact"
             - "memory"
             - "precomputed"
             - "interpolate"
           "title": "Mode"
-          "default": "exact"
+          "type": "string"
         "max_candidates":
-          "type": "integer"
-          "maximum": 1000.0
-          "minimum": 1.0
-          "title": "Max Candidates"
           "default": 100
+          "maximum": 1000
+          "minimum": 1
+          "title": "Max Candidates"
+          "type": "integer"
         "deadline_ms":
-          "type": "number"
+          "default": 1000.0
+          "description": "Search budget (ms)"
           "maximum": 60000.0
           "minimum": 1.0
           "title": "Deadline Ms"
-          "default": 1000.0
+          "type": "number"
         "max_nodes":
-          "type": "integer"
-          "maximum": 100000000.0
-          "minimum": 1.0
-          "title": "Max Nodes"
           "default": 2000000
+          "maximum": 100000000
+          "minimum": 1
+          "title": "Max Nodes"
+          "type": "integer"
         "faces":
-          "type": "string"
+          "default": "auto"
           "enum":
             - "auto"
             - "all"
             - "inner"
           "title": "Faces"
-          "default": "auto"
+          "type": "string"
         "closing":
           "anyOf":
-            - "type": "string"
-              "enum":
+            - "enum":
                 - "sequential"
                 - "simultaneous"
+              "type": "string"
             - "type": "null"
-          "title": "Closing"
+          "default": null
           "description": "Overrides the hand's closing strategy for this request"
+          "title": "Closing"
         "prior":
           "anyOf":
             - "$ref": "#/components/schemas/GaussianPriorSchema"
             - "$ref": "#/components/schemas/BoxPriorSchema"
             - "type": "null"
-          "title": "Prior"
+          "default": null
           "description": "What is known of the pre-grasp pose: weighs the candidates' probabilities (for simultaneous closing widened by how far parts slide)"
+          "title": "Prior"
         "family_samples":
-          "type": "integer"
-          "maximum": 100.0
-          "minimum": 0.0
-          "title": "Family Samples"
-          "description": "Poses to sample along each family (0: none)"
           "default": 0
+          "description": "Poses to sample along each family (0: none)"
+          "maximum": 100
+          "minimum": 0
+          "title": "Family Samples"
+          "type": "integer"
         "disambiguation":
-          "type": "string"
+          "default": "sensing"
+          "description": "Advice for an ambiguous answer: sensing (contact sensors, closing a joint further), regrasp (also simulated re-grasps: tens of ms more) or none"
           "enum":
             - "sensing"
             - "regrasp"
             - "none"
           "title": "Disambiguation"
-          "description": "Advice for an ambiguous answer: sensing (contact sensors, closing a joint further), regrasp (also simulated re-grasps: tens of ms more) or none"
-          "default": "sensing"
-      "additionalProperties": false
-      "type": "object"
+          "type": "string"
       "title": "OptionsSchema"
+      "type": "object"
     "OrientationRequestSchema":
+      "additionalProperties": false
+      "description": "``POST /v1/orientations``: measured (world) and model (object) normals of K >= 3 faces."
       "properties":
         "measured_normals":
           "items":
+            "description": "[x, y, z]"
             "items":
               "type": "number"
-            "type": "array"
             "maxItems": 3
             "minItems": 3
-            "description": "[x, y, z]"
-          "type": "array"
+            "type": "array"
           "maxItems": 1000
           "minItems": 3
           "title": "Measured Normals"
+          "type": "array"
         "model_normals":
           "items":
+            "description": "[x, y, z]"
             "items":
               "type": "number"
-            "type": "array"
             "maxItems": 3
             "minItems": 3
-            "description": "[x, y, z]"
-          "type": "array"
+            "type": "array"
           "maxItems": 1000
           "minItems": 3
           "title": "Model Normals"
-      "additionalProperties": false
-      "type": "object"
+          "type": "array"
       "required":
         - "measured_normals"
         - "model_normals"
       "title": "OrientationRequestSchema"
-      "description": "``POST /v1/orientations``: measured (world) and model (object) normals of K >= 3 faces."
+      "type": "object"
     "OrientationResponseSchema":
       "properties":
         "quaternion":
@@ -1624,91 +1626,93 @@
         - "candidates"
       "title": "OutcomeSchema"
     "PalmSchema":
+      "additionalProperties": false
+      "description": "The palm's contact face start -> end (inner normal: its left normal) and its depth."
       "properties":
         "start":
+          "description": "[x, y] in metres"
           "items":
             "type": "number"
-          "type": "array"
           "maxItems": 2
           "minItems": 2
           "title": "Start"
-          "description": "[x, y] in metres"
+          "type": "array"
         "end":
+          "description": "[x, y] in metres"
           "items":
             "type": "number"
-          "type": "array"
           "maxItems": 2
           "minItems": 2
           "title": "End"
-          "description": "[x, y] in metres"
+          "type": "array"
         "width":
-          "type": "number"
-          "exclusiveMinimum": 0.0
-          "title": "Width"
           "description": "Depth of the palm body behind the face (m)"
-      "additionalProperties": false
-      "type": "object"
+          "exclusiveMinimum": 0
+          "title": "Width"
+          "type": "number"
       "required":
         - "start"
         - "end"
         - "width"
       "title": "PalmSchema"
-      "description": "The palm's contact face start -> end (inner normal: its left normal) and its depth."
+      "type": "object"
     "PoseRequestSchema":
+      "additionalProperties": false
+      "description": "``POST /v1/poses``: a hand (or ``hand_id``), objects (or ``object_ids``) and the reading."
       "properties":
         "hand":
           "anyOf":
             - "$ref": "#/components/schemas/HandSchema"
             - "type": "null"
+          "default": null
         "hand_id":
           "anyOf":
-            - "type": "string"
-              "maxLength": 128
-              "minLength": 1
+            - "description": "Letters, digits and . _ : - (1-128 characters, a letter or digit first)"
               "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
-              "description": "Letters, digits and . _ : - (1-128 characters)"
+              "type": "string"
             - "type": "null"
+          "default": null
           "title": "Hand Id"
         "objects":
           "anyOf":
             - "items":
                 "$ref": "#/components/schemas/ObjectSchema"
-              "type": "array"
               "maxItems": 16
+              "type": "array"
             - "type": "null"
+          "default": null
           "title": "Objects"
         "object_ids":
           "anyOf":
             - "items":
-                "type": "string"
-                "maxLength": 128
-                "minLength": 1
+                "description": "Letters, digits and . _ : - (1-128 characters, a letter or digit first)"
                 "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
-                "description": "Letters, digits and . _ : - (1-128 characters)"
-              "type": "array"
+                "type": "string"
               "maxItems": 16
+              "type": "array"
             - "type": "null"
+          "default": null
           "title": "Object Ids"
         "joint_angles":
+          "description": "joint_angles[f][j] (rad)"
           "items":
             "items":
               "type": "number"
             "type": "array"
-          "type": "array"
           "maxItems": 8
           "title": "Joint Angles"
-          "description": "joint_angles[f][j] (rad)"
+          "type": "array"
         "torque_flags":
+          "description": "true: stopped by the object; false: at its upper limit; null: unknown"
           "items":
             "items":
               "anyOf":
                 - "type": "boolean"
                 - "type": "null"
             "type": "array"
-          "type": "array"
           "maxItems": 8
           "title": "Torque Flags"
-          "description": "true: stopped by the object; false: at its upper limit; null: unknown"
+          "type": "array"
         "link_contacts":
           "anyOf":
             - "items":
@@ -1717,26 +1721,27 @@
                     - "type": "boolean"
                     - "type": "null"
                 "type": "array"
-              "type": "array"
               "maxItems": 8
+              "type": "array"
             - "type": "null"
+          "default": null
           "title": "Link Contacts"
         "palm_contact":
           "anyOf":
             - "type": "boolean"
             - "type": "null"
+          "default": null
           "title": "Palm Contact"
         "options":
           "anyOf":
             - "$ref": "#/components/schemas/OptionsSchema"
             - "type": "null"
-      "additionalProperties": false
-      "type": "object"
+          "default": null
       "required":
         - "joint_angles"
         - "torque_flags"
       "title": "PoseRequestSchema"
-      "description": "``POST /v1/poses``: a hand (or ``hand_id``), objects (or ``object_ids``) and the reading."
+      "type": "object"
     "PoseResponseSchema":
       "properties":
         "candidates":
@@ -1788,25 +1793,68 @@
         - "stats"
       "title": "PoseResponseSchema"
     "PoseSchema":
+      "additionalProperties": false
+      "description": "A point p of the object frame lands at R(theta) p + (x, y) in the palm frame."
       "properties":
         "x":
-          "type": "number"
           "title": "X"
+          "type": "number"
         "y":
-          "type": "number"
           "title": "Y"
-        "theta":
           "type": "number"
-          "title": "Theta"
+        "theta":
           "description": "rad"
-      "additionalProperties": false
-      "type": "object"
+          "title": "Theta"
+          "type": "number"
       "required":
         - "x"
         - "y"
         - "theta"
       "title": "PoseSchema"
-      "description": "A point p of the object frame lands at R(theta) p + (x, y) in the palm frame."
+      "type": "object"
+    "ProblemSchema":
+      "description": "RFC 9457 problem details, plus ``field`` and ``errors``."
+      "properties":
+        "type":
+          "title": "Type"
+          "type": "string"
+        "title":
+          "title": "Title"
+          "type": "string"
+        "status":
+          "title": "Status"
+          "type": "integer"
+        "detail":
+          "title": "Detail"
+          "type": "string"
+        "instance":
+          "anyOf":
+            - "type": "string"
+            - "type": "null"
+          "default": null
+          "title": "Instance"
+        "field":
+          "anyOf":
+            - "type": "string"
+            - "type": "null"
+          "default": null
+          "description": "The failing field, dotted path"
+          "title": "Field"
+        "errors":
+          "anyOf":
+            - "items":
+                "$ref": "#/components/schemas/ValidationItemSchema"
+              "type": "array"
+            - "type": "null"
+          "default": null
+          "title": "Errors"
+      "required":
+        - "type"
+        - "title"
+        - "status"
+        - "detail"
+      "title": "ProblemSchema"
+      "type": "object"
     "RegisteredHandSchema":
       "properties":
         "palm":
@@ -1866,41 +1914,41 @@
         - "fingerprint"
       "title": "RegisteredObjectSchema"
     "SimulateRequestSchema":
+      "additionalProperties": false
+      "description": "``POST /v1/grasps:simulate``: close the hand on the object placed at ``pose``."
       "properties":
         "hand":
           "anyOf":
             - "$ref": "#/components/schemas/HandSchema"
             - "type": "null"
+          "default": null
         "hand_id":
           "anyOf":
-            - "type": "string"
-              "maxLength": 128
-              "minLength": 1
+            - "description": "Letters, digits and . _ : - (1-128 characters, a letter or digit first)"
               "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
-              "description": "Letters, digits and . _ : - (1-128 characters)"
+              "type": "string"
             - "type": "null"
+          "default": null
           "title": "Hand Id"
         "object":
           "anyOf":
             - "$ref": "#/components/schemas/ObjectSchema"
             - "type": "null"
+          "default": null
         "object_id":
           "anyOf":
-            - "type": "string"
-              "maxLength": 128
-              "minLength": 1
+            - "description": "Letters, digits and . _ : - (1-128 characters, a letter or digit first)"
               "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
-              "description": "Letters, digits and . _ : - (1-128 characters)"
+              "type": "string"
             - "type": "null"
+          "default": null
           "title": "Object Id"
         "pose":
           "$ref": "#/components/schemas/PoseSchema"
-      "additionalProperties": false
-      "type": "object"
       "required":
         - "pose"
       "title": "SimulateRequestSchema"
-      "description": "``POST /v1/grasps:simulate``: close the hand on the object placed at ``pose``."
+      "type": "object"
     "SimulateResponseSchema":
       "properties":
         "joint_angles":
@@ -2035,49 +2083,6 @@
         - "message"
         - "type"
       "title": "ValidationItemSchema"
-      "type": "object"
-    "ProblemSchema":
-      "description": "RFC 9457 problem details, plus ``field`` and ``errors``."
-      "properties":
-        "type":
-          "title": "Type"
-          "type": "string"
-        "title":
-          "title": "Title"
-          "type": "string"
-        "status":
-          "title": "Status"
-          "type": "integer"
-        "detail":
-          "title": "Detail"
-          "type": "string"
-        "instance":
-          "anyOf":
-            - "type": "string"
-            - "type": "null"
-          "default": null
-          "title": "Instance"
-        "field":
-          "anyOf":
-            - "type": "string"
-            - "type": "null"
-          "default": null
-          "description": "The failing field, dotted path"
-          "title": "Field"
-        "errors":
-          "anyOf":
-            - "items":
-                "$ref": "#/components/schemas/ValidationItemSchema"
-              "type": "array"
-            - "type": "null"
-          "default": null
-          "title": "Errors"
-      "required":
-        - "type"
-        - "title"
-        - "status"
-        - "detail"
-      "title": "ProblemSchema"
       "type": "object"
   "securitySchemes":
     "ApiKey":

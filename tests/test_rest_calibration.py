@@ -68,8 +68,8 @@ async def test_bad_samples_name_the_field(client: httpx.AsyncClient) -> None:
     bad = [dict(s) for s in request["samples"]]
     bad[2] = {"forces": [[1.0, 2.0], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]]}
     r = await client.post("/v1/calibrations", json={"samples": bad})
-    problem(r, 422, "samples[2].forces[0]")
-    # tip count changing mid-batch: a domain rule (the core names the field)
+    assert "non-ragged" in problem(r, 422, "samples[2].forces")["detail"]
+    # tip count changing mid-batch
     bad[2] = {"forces": [[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]]}
     r = await client.post("/v1/calibrations", json={"samples": bad})
     assert problem(r, 422, "samples[2].forces")["type"].endswith("invalid-input")

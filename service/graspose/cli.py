@@ -25,22 +25,13 @@ from graspose.core.model import (
 )
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.core.solver.search import solve
-from graspose.wire_json import parse_pose_request, pose_to_dict, result_to_dict
+from graspose.wire_json import loads_strict, parse_pose_request, pose_to_dict, result_to_dict
 
 
 def _read_text(path: str) -> str:
     if path == "-":
         return sys.stdin.read()
     return Path(path).read_text(encoding="utf-8")
-
-
-def _reject_constant(name: str) -> Any:
-    raise ValueError(f"non-finite number {name} is not allowed")
-
-
-def loads_strict(text: str) -> Any:
-    """``json.loads`` that refuses NaN and Infinity literals."""
-    return json.loads(text, parse_constant=_reject_constant)
 
 
 def iter_requests(text: str) -> Iterator[tuple[int, Any]]:
@@ -410,4 +401,4 @@ if __name__ == "__main__":
     sys.exit(main())
 
 
-__all__ = ["build_parser", "error_dict", "iter_requests", "loads_strict", "main"]
+__all__ = ["build_parser", "error_dict", "iter_requests", "main"]

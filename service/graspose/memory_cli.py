@@ -178,21 +178,25 @@ def cmd_build(args: argparse.Namespace) -> int:
 
 def cmd_query(args: argparse.Namespace) -> int:
     from graspose.core.memory.interpolation import build_interpolation, interpolate_answer
-    from graspose.wire_json import parse_pose_request, result_to_dict
+    from graspose.wire_json import (
+        json_error_reason,
+        loads_strict,
+        parse_pose_request,
+        result_to_dict,
+    )
 
     text = sys.stdin.read() if args.file == "-" else Path(args.file).read_text(encoding="utf-8")
     try:
-        body = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InvalidInputError("body", f"is not JSON ({exc.msg})") from None
+        body = loads_strict(text)
+    except ValueError as exc:
+        raise InvalidInputError("body", f"is not JSON ({json_error_reason(exc)})") from None
     if not isinstance(body, dict):
         raise InvalidInputError("body", "must be a JSON object", type(body).__name__)
     options = dict(body.get("options") or {})
     mode = args.mode or options.get("mode") or "precomputed"
     if mode not in ("precomputed", "interpolate"):
         raise InvalidInputError("options.mode", "memory query answers precomputed or interpolate")
-    # model.py still refuses these two modes (UNAVAILABLE_MODES): validate as exact, answer here.
-    options["mode"] = "exact"
+    options["mode"] = mode
     req = parse_pose_request({**body, "options": options})
     memory = ObjectSpaceMemory.load(args.memory)
     if mode == "precomputed":

@@ -1,12 +1,14 @@
-"""The JSON wire contract of ``POST /v1/poses`` (shared by the CLI, REST and the memory).
+"""The JSON wire contract (shared by REST, the CLI, gRPC's converter and the memory).
 
-One conversion module: dictionaries in the contract's shape to domain types and
-back.  REST's pydantic schemas document the same shape; they hand their
-``model_dump()`` to these functions so validation rules live in one place.
+One conversion module: JSON text to dictionaries (:func:`loads_strict`), dictionaries in the
+contract's shape to domain types and back.  Every interface parses a request here, so each
+rule is checked once, by the same code, with the same field names and messages; REST's
+pydantic schemas only document the shape (``openapi.yaml``).
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -24,17 +26,73 @@ from graspose.core.model import (
     PoseFamily,
     SolveOptions,
     SolveResult,
+    check_pose,
     check_resource_id,
     hand_from_dict,
     object_from_dict,
     options_for_hand,
     options_from_dict,
     reading_from_dict,
+    reject_unknown,
 )
+from graspose.core.simulation.grasp import SimulatedGrasp
 from graspose.core.solver.covariance import uncertainty_of
 
 #: Most object models one request may name (small-set recognition).
 MAX_OBJECTS = 16
+#: The fields of a ``POST /v1/poses`` body.
+REQUEST_FIELDS = (
+    "hand",
+    "hand_id",
+    "objects",
+    "object_ids",
+    "joint_angles",
+    "torque_flags",
+    "link_contacts",
+    "palm_contact",
+    "options",
+)
+#: The fields of a ``POST /v1/grasps:simulate`` body.
+SIMULATE_FIELDS = ("hand", "hand_id", "object", "object_id", "pose")
+
+
+class NonFiniteNumberError(ValueError):
+    """A ``NaN`` / ``Infinity`` literal: JSON has no such number and the contract none."""
+
+    def __init__(self, literal: str) -> None:
+        super().__init__(f"non-finite number literal {literal} is not allowed")
+
+
+def _reject_constant(literal: str) -> Any:
+    raise NonFiniteNumberError(literal)
+
+
+def loads_strict(text: str | bytes) -> Any:
+    """``json.loads`` that refuses the ``NaN``, ``Infinity`` and ``-Infinity`` literals.
+
+    Raises
+    ------
+    ValueError
+        ``json.JSONDecodeError`` for text that is not JSON (or not UTF-8),
+        :class:`NonFiniteNumberError` for a non-finite literal, and :class:`TooDeepError`
+        for nesting deeper than the parser's recursion allows.
+    """
+    try:
+        return json.loads(text, parse_constant=_reject_constant)
+    except RecursionError:
+        raise TooDeepError() from None
+
+
+class TooDeepError(ValueError):
+    """Arrays or objects nested deeper than the parser goes (no valid request nests so)."""
+
+    def __init__(self) -> None:
+        super().__init__("nested too deeply")
+
+
+def json_error_reason(exc: ValueError) -> str:
+    """What :func:`loads_strict` objected to, in a few words (no position: the text is long)."""
+    return exc.msg if isinstance(exc, json.JSONDecodeError) else str(exc)
 
 
 @dataclass(frozen=True)
@@ -64,6 +122,7 @@ def parse_pose_request(
     """
     if not isinstance(data, Mapping):
         raise InvalidInputError("body", "must be a JSON object", type(data).__name__)
+    reject_unknown(data, REQUEST_FIELDS, "", "is not a request field")
     hand_id = data.get("hand_id")
     if data.get("hand") is not None:
         if hand_id is not None:
@@ -110,6 +169,63 @@ def parse_pose_request(
         options=options,
         hand_id=hand_id if isinstance(hand_id, str) else None,
     )
+
+
+@dataclass(frozen=True)
+class SimulateRequest:
+    """A validated ``POST /v1/grasps:simulate`` request."""
+
+    hand: Hand
+    obj: ObjectModel
+    pose: Pose
+
+
+def parse_simulate_request(
+    data: Mapping[str, Any],
+    resolve_hand: Callable[[str], Hand] | None = None,
+    resolve_object: Callable[[str], ObjectModel] | None = None,
+) -> SimulateRequest:
+    """Validate a simulation request; ``hand_id`` / ``object_id`` go through the resolvers."""
+    if not isinstance(data, Mapping):
+        raise InvalidInputError("body", "must be a JSON object", type(data).__name__)
+    reject_unknown(data, SIMULATE_FIELDS, "", "is not a request field")
+    hand = _one_of(data, "hand", "hand_id", hand_from_dict, resolve_hand)
+    obj = _one_of(data, "object", "object_id", object_from_dict, resolve_object)
+    if data.get("pose") is None:
+        raise InvalidInputError("pose", "is required: {x, y, theta}")
+    return SimulateRequest(hand, obj, check_pose(data["pose"], "pose"))
+
+
+def _one_of(
+    data: Mapping[str, Any],
+    key: str,
+    id_key: str,
+    parse: Callable[[Any, str], Any],
+    resolve: Callable[[str], Any] | None,
+) -> Any:
+    """The model given inline under ``key`` or registered under the id at ``id_key``."""
+    resource_id = data.get(id_key)
+    if data.get(key) is not None:
+        if resource_id is not None:
+            raise InvalidInputError(id_key, f"give either {key} or {id_key}, not both")
+        return parse(data[key], key)
+    if resource_id is None:
+        raise InvalidInputError(key, f"is required (or {id_key})")
+    check_resource_id(resource_id, id_key)
+    if resolve is None:
+        raise InvalidInputError(id_key, f"must name a registered {key}", resource_id)
+    return resolve(resource_id)
+
+
+def grasp_to_dict(grasp: SimulatedGrasp) -> dict[str, Any]:
+    """A simulated grasp in the ``POST /v1/grasps:simulate`` response shape."""
+    return {
+        "joint_angles": [list(r) for r in grasp.joint_angles],
+        "torque_flags": [list(r) for r in grasp.torque_flags],
+        "contacts": [c.to_dict() for c in grasp.contacts],
+        "link_contacts": [list(r) for r in grasp.link_contacts],
+        "palm_contact": grasp.palm_contact,
+    }
 
 
 def pose_to_dict(pose: Pose) -> dict[str, float]:

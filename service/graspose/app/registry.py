@@ -43,10 +43,13 @@ def _body_fields(kind: ResourceKind) -> Iterator[None]:
     try:
         yield
     except InvalidInputError as exc:
-        prefix = f"{kind}."
-        if not exc.field.startswith(prefix):
+        if exc.field.startswith(f"{kind}."):
+            field = exc.field.removeprefix(f"{kind}.")
+        elif exc.field.startswith(f"{kind}["):
+            field = exc.field.removeprefix(kind)
+        else:
             raise
-        raise InvalidInputError(exc.field.removeprefix(prefix), exc.message, exc.value) from None
+        raise InvalidInputError(field, exc.message, exc.value) from None
 
 
 class Registry:

@@ -48,22 +48,27 @@ from graspose.core.memory.precomputed import find_memory, precomputed_answer
 from graspose.core.model import (
     Hand,
     ObjectModel,
-    Pose,
     SolveResult,
     Triple,
-    check_finite,
     check_resource_id,
-    hand_from_dict,
-    object_from_dict,
+    hand_to_dict,
+    object_to_dict,
 )
 from graspose.core.simulation.grasp import simulate_grasp
-from graspose.wire_json import PoseRequest, parse_pose_request
+from graspose.wire_json import (
+    PoseRequest,
+    grasp_to_dict,
+    parse_pose_request,
+    parse_simulate_request,
+)
 from memory_store import (
     CircuitBreaker,
     MemoryEntry,
     PoseMemory,
     StoreUnavailableError,
+    fingerprint,
 )
+from memory_store.base import ResourceKind
 from memory_store.object_space import load_memory
 
 log = logging.getLogger("graspose.service")
@@ -455,34 +460,40 @@ class PoseService:
 
     async def simulate(self, data: Mapping[str, Any], cell: Cell) -> dict[str, Any]:
         """Close the hand on the object at ``pose`` (move-until-contact)."""
-        if data.get("hand") is not None:
-            hand = hand_from_dict(data["hand"], "hand")
-        elif isinstance(data.get("hand_id"), str):
-            hand = await self._fetch_hand(data["hand_id"], "hand_id", cell)
-        else:
-            raise InvalidInputError("hand", "is required (or hand_id)")
-        if data.get("object") is not None:
-            obj = object_from_dict(data["object"], "object")
-        elif isinstance(data.get("object_id"), str):
-            obj = await self._fetch_object(data["object_id"], "object_id", cell)
-        else:
-            raise InvalidInputError("object", "is required (or object_id)")
-        raw_pose = data.get("pose")
-        if not isinstance(raw_pose, Mapping):
-            raise InvalidInputError("pose", "is required: {x, y, theta}")
-        pose = Pose(
-            x=check_finite(raw_pose.get("x"), "pose.x"),
-            y=check_finite(raw_pose.get("y"), "pose.y"),
-            theta=check_finite(raw_pose.get("theta"), "pose.theta"),
-        )
-        grasp = await asyncio.to_thread(simulate_grasp, hand, obj, pose)
-        return {
-            "joint_angles": [list(r) for r in grasp.joint_angles],
-            "torque_flags": [list(r) for r in grasp.torque_flags],
-            "contacts": [c.to_dict() for c in grasp.contacts],
-            "link_contacts": [list(r) for r in grasp.link_contacts],
-            "palm_contact": grasp.palm_contact,
-        }
+        hands: dict[str, Hand] = {}
+        objects: dict[str, ObjectModel] = {}
+        if data.get("hand") is None and isinstance(data.get("hand_id"), str):
+            hand_id = check_resource_id(data["hand_id"], "hand_id")
+            hands[hand_id] = await self._fetch_hand(hand_id, "hand_id", cell)
+        if data.get("object") is None and isinstance(data.get("object_id"), str):
+            object_id = check_resource_id(data["object_id"], "object_id")
+            objects[object_id] = await self._fetch_object(object_id, "object_id", cell)
+        req = parse_simulate_request(data, hands.__getitem__, objects.__getitem__)
+        grasp = await asyncio.to_thread(simulate_grasp, req.hand, req.obj, req.pose)
+        return grasp_to_dict(grasp)
+
+    # --------------------------------------------------------------- registry
+
+    async def put_hand(self, hand_id: str, data: Any, cell: Cell) -> dict[str, Any]:
+        """Register (or replace) a hand; the answer is the stored model, id and fingerprint."""
+        hand, fp = await self.registry.put_hand(hand_id, data, cell)
+        return {"id": hand_id, "fingerprint": fp, **hand_to_dict(hand)}
+
+    async def get_hand(self, hand_id: str, cell: Cell) -> dict[str, Any]:
+        hand = await self.registry.get_hand(hand_id, cell)
+        return {"id": hand_id, "fingerprint": hand_fingerprint(hand), **hand_to_dict(hand)}
+
+    async def put_object(self, object_id: str, data: Any, cell: Cell) -> dict[str, Any]:
+        """Register (or replace) an object model; its id is ``object_id``."""
+        obj, fp = await self.registry.put_object(object_id, data, cell)
+        return {**object_to_dict(obj), "fingerprint": fp}
+
+    async def get_object(self, object_id: str, cell: Cell) -> dict[str, Any]:
+        data = object_to_dict(await self.registry.get_object(object_id, cell))
+        return {**data, "fingerprint": fingerprint(data)}
+
+    async def delete_resource(self, kind: ResourceKind, resource_id: str, cell: Cell) -> None:
+        await self.registry.delete(kind, resource_id, cell)
 
     # -------------------------------------------------------------- rendering
 

@@ -11,13 +11,14 @@ Conventions (see ``docs/conventions.md``): SI units, radians, the palm frame
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
@@ -220,8 +221,6 @@ class GraspReading:
 
 
 SolveMode = Literal["exact", "memory", "precomputed", "interpolate"]
-#: Modes the contract names that this version cannot answer yet.
-UNAVAILABLE_MODES: frozenset[str] = frozenset()
 FaceSet = Literal["auto", "all", "inner"]
 Disambiguation = Literal["sensing", "regrasp", "none"]
 
@@ -662,14 +661,33 @@ def _check_list(
 
 
 def _get(data: Mapping[str, Any], key: str, field_name: str) -> Any:
+    """``data[key]``, or raise naming ``field_name.key`` (``key`` when ``field_name`` is "")."""
     if not isinstance(data, Mapping):
-        raise InvalidInputError(field_name, "must be an object", data)
+        raise InvalidInputError(field_name or "body", "must be an object", data)
     if key not in data:
-        raise InvalidInputError(f"{field_name}.{key}", "is required")
+        raise InvalidInputError(f"{field_name}.{key}" if field_name else key, "is required")
     return data[key]
 
 
+#: The fields of each part of a hand and of an object model, as the wire spells them.
+HAND_FIELDS = ("palm", "fingers", "closing")
+PALM_FIELDS = ("start", "end", "width")
+FINGER_FIELDS = ("name", "base", "base_angle", "flex", "links", "joint_limits")
+LINK_FIELDS = ("length", "width")
+OBJECT_FIELDS = ("id", "vertices")
+_UNKNOWN_FIELD = "is not a known field"
+
+
+def _fields(data: Any, allowed: Sequence[str], field_name: str) -> Mapping[str, Any]:
+    """``data`` as a mapping holding no key but ``allowed``, or raise naming the field."""
+    if not isinstance(data, Mapping):
+        raise InvalidInputError(field_name, "must be an object", data)
+    reject_unknown(data, allowed, field_name, _UNKNOWN_FIELD)
+    return data
+
+
 def palm_from_dict(data: Mapping[str, Any], field_name: str = "hand.palm") -> Palm:
+    data = _fields(data, PALM_FIELDS, field_name)
     start = check_point(_get(data, "start", field_name), f"{field_name}.start")
     end = check_point(_get(data, "end", field_name), f"{field_name}.end")
     if math.dist(start, end) < MIN_DIMENSION:
@@ -681,7 +699,8 @@ def palm_from_dict(data: Mapping[str, Any], field_name: str = "hand.palm") -> Pa
 
 
 def finger_from_dict(data: Mapping[str, Any], field_name: str) -> Finger:
-    name = data.get("name", "") if isinstance(data, Mapping) else ""
+    data = _fields(data, FINGER_FIELDS, field_name)
+    name = data.get("name", "")
     if not isinstance(name, str):
         raise InvalidInputError(f"{field_name}.name", "must be a string", name)
     if len(name) > MAX_NAME_LENGTH:
@@ -691,7 +710,7 @@ def finger_from_dict(data: Mapping[str, Any], field_name: str) -> Finger:
     base = check_point(_get(data, "base", field_name), f"{field_name}.base")
     base_angle = check_finite(_get(data, "base_angle", field_name), f"{field_name}.base_angle")
     flex_raw = _get(data, "flex", field_name)
-    if isinstance(flex_raw, bool) or flex_raw not in (1, -1):
+    if isinstance(flex_raw, bool) or not isinstance(flex_raw, int) or flex_raw not in (1, -1):
         raise InvalidInputError(f"{field_name}.flex", "must be +1 or -1", flex_raw)
     links_raw = _check_list(
         _get(data, "links", field_name), f"{field_name}.links", 1, MAX_LINKS_PER_FINGER
@@ -699,6 +718,7 @@ def finger_from_dict(data: Mapping[str, Any], field_name: str) -> Finger:
     links = []
     for i, link in enumerate(links_raw):
         lf = f"{field_name}.links[{i}]"
+        link = _fields(link, LINK_FIELDS, lf)
         links.append(
             Link(
                 length=check_dimension(_get(link, "length", lf), f"{lf}.length"),
@@ -742,6 +762,7 @@ def check_closing(value: Any, field_name: str) -> ClosingStrategy:
 
 def hand_from_dict(data: Mapping[str, Any], field_name: str = "hand") -> Hand:
     """Build and validate a :class:`Hand` from its wire dictionary."""
+    data = _fields(data, HAND_FIELDS, field_name)
     palm = palm_from_dict(_get(data, "palm", field_name), f"{field_name}.palm")
     fingers_raw = _check_list(
         _get(data, "fingers", field_name), f"{field_name}.fingers", 1, MAX_FINGERS
@@ -780,7 +801,8 @@ def hand_to_dict(hand: Hand) -> dict[str, Any]:
 
 def object_from_dict(data: Mapping[str, Any], field_name: str = "objects[0]") -> ObjectModel:
     """Build and validate an :class:`ObjectModel` (simple, counter-clockwise polygon)."""
-    obj_id = data.get("id", "object") if isinstance(data, Mapping) else "object"
+    data = _fields(data, OBJECT_FIELDS, field_name)
+    obj_id = data.get("id", "object")
     check_resource_id(obj_id, f"{field_name}.id")
     verts_raw = _check_list(
         _get(data, "vertices", field_name), f"{field_name}.vertices", 3, MAX_OBJECT_VERTICES
@@ -885,7 +907,7 @@ def reading_from_dict(
     data: Mapping[str, Any], hand: Hand, joint_noise: float = 0.0
 ) -> GraspReading:
     """Validate joint angles and flags against ``hand`` (shapes, finiteness, limits)."""
-    angles_raw = _check_list(_get(data, "joint_angles", "request"), "joint_angles")
+    angles_raw = _check_list(_get(data, "joint_angles", ""), "joint_angles")
     if len(angles_raw) != len(hand.fingers):
         raise InvalidInputError(
             "joint_angles", f"needs one list per finger ({len(hand.fingers)})", len(angles_raw)
@@ -910,7 +932,7 @@ def reading_from_dict(
                 )
             qs.append(qf)
         angles.append(tuple(qs))
-    flags = _flag_matrix(_get(data, "torque_flags", "request"), "torque_flags", hand)
+    flags = _flag_matrix(_get(data, "torque_flags", ""), "torque_flags", hand)
     assert flags is not None
     link_contacts = _flag_matrix(data.get("link_contacts"), "link_contacts", hand)
     palm_contact = _flag(data.get("palm_contact"), "palm_contact")
@@ -954,6 +976,49 @@ OPTION_NAMES = (
 )
 
 
+#: The numeric options' inclusive bounds and units, as every interface states and checks
+#: them (the REST schemas and ``openapi.yaml`` read them from here).
+OPTION_BOUNDS: dict[str, tuple[float, float, str]] = {
+    "joint_noise": (0.0, 0.2, "rad"),
+    "max_candidates": (1, 1000, ""),
+    "deadline_ms": (1.0, 60_000.0, "ms"),
+    "max_nodes": (1, 100_000_000, ""),
+    "family_samples": (0, 100, ""),
+}
+#: The options that name one of a few choices, and the choices (from the domain's types).
+OPTION_CHOICES: dict[str, tuple[str, ...]] = {
+    "mode": get_args(SolveMode),
+    "faces": get_args(FaceSet),
+    "closing": CLOSING_STRATEGIES,
+    "disambiguation": get_args(Disambiguation),
+}
+
+
+def _bounded(data: Mapping[str, Any], name: str, default: float) -> Any:
+    lo, hi, unit = OPTION_BOUNDS[name]
+    value = data.get(name, default)
+    field_name = f"options.{name}"
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+            raise InvalidInputError(field_name, f"must be an integer in [{lo}, {hi}]", value)
+        return value
+    out = check_finite(value, field_name)
+    if not lo <= out <= hi:
+        raise InvalidInputError(field_name, f"must lie in [{lo:g}, {hi:g}] {unit}", value)
+    return out
+
+
+def _choice(data: Mapping[str, Any], name: str, default: str | None) -> Any:
+    value = data.get(name, default)
+    if value is None and default is None:
+        return None
+    choices = OPTION_CHOICES[name]
+    if not isinstance(value, str) or value not in choices:
+        said = ", ".join(choices[:-1]) + f" or {choices[-1]}"
+        raise InvalidInputError(f"options.{name}", f"must be {said}", value)
+    return value
+
+
 def options_from_dict(data: Mapping[str, Any] | None) -> SolveOptions:
     """Validate solver options (absent fields take their defaults)."""
     if data is None:
@@ -962,63 +1027,40 @@ def options_from_dict(data: Mapping[str, Any] | None) -> SolveOptions:
         raise InvalidInputError("options", "must be an object", data)
     reject_unknown(data, OPTION_NAMES, "options", "is not a known option")
     d = SolveOptions()
-    noise = check_finite(data.get("joint_noise", d.joint_noise), "options.joint_noise")
-    if noise < 0 or noise > 0.2:
-        raise InvalidInputError("options.joint_noise", "must lie in [0, 0.2] rad", noise)
-    mode = data.get("mode", d.mode)
-    if mode not in ("exact", "memory", "precomputed", "interpolate"):
-        raise InvalidInputError(
-            "options.mode", "must be exact, memory, precomputed or interpolate", mode
-        )
-    if mode in UNAVAILABLE_MODES:
-        raise InvalidInputError(
-            "options.mode", "is not available yet (needs a built object-space memory)", mode
-        )
-    faces = data.get("faces", d.faces)
-    if faces not in ("auto", "all", "inner"):
-        raise InvalidInputError("options.faces", "must be auto, all or inner", faces)
-    max_c = data.get("max_candidates", d.max_candidates)
-    if isinstance(max_c, bool) or not isinstance(max_c, int) or not 1 <= max_c <= 1000:
-        raise InvalidInputError("options.max_candidates", "must be an integer in [1, 1000]", max_c)
-    max_n = data.get("max_nodes", d.max_nodes)
-    if isinstance(max_n, bool) or not isinstance(max_n, int) or not 1 <= max_n <= 100_000_000:
-        raise InvalidInputError("options.max_nodes", "must be an integer in [1, 1e8]", max_n)
-    deadline = check_finite(data.get("deadline_ms", d.deadline_ms), "options.deadline_ms")
-    if not 1.0 <= deadline <= 60_000.0:
-        raise InvalidInputError("options.deadline_ms", "must lie in [1, 60000] ms", deadline)
-    raw_closing = data.get("closing")
-    closing = None if raw_closing is None else check_closing(raw_closing, "options.closing")
     raw_prior = data.get("prior")
-    prior = None if raw_prior is None else prior_from_dict(raw_prior, "options.prior")
-    samples = data.get("family_samples", d.family_samples)
-    if isinstance(samples, bool) or not isinstance(samples, int) or not 0 <= samples <= 100:
-        raise InvalidInputError("options.family_samples", "must be an integer in [0, 100]", samples)
-    advice = data.get("disambiguation", d.disambiguation)
-    if advice not in ("sensing", "regrasp", "none"):
-        raise InvalidInputError(
-            "options.disambiguation", "must be sensing, regrasp or none", advice
-        )
     return SolveOptions(
-        joint_noise=noise,
-        mode=mode,
-        max_candidates=max_c,
-        deadline_ms=deadline,
-        max_nodes=max_n,
-        faces=faces,
-        closing=closing,
-        prior=prior,
-        family_samples=samples,
-        disambiguation=advice,
+        joint_noise=_bounded(data, "joint_noise", d.joint_noise),
+        mode=_choice(data, "mode", d.mode),
+        max_candidates=_bounded(data, "max_candidates", d.max_candidates),
+        deadline_ms=_bounded(data, "deadline_ms", d.deadline_ms),
+        max_nodes=_bounded(data, "max_nodes", d.max_nodes),
+        faces=_choice(data, "faces", d.faces),
+        closing=_choice(data, "closing", d.closing),
+        prior=None if raw_prior is None else prior_from_dict(raw_prior, "options.prior"),
+        family_samples=_bounded(data, "family_samples", d.family_samples),
+        disambiguation=_choice(data, "disambiguation", d.disambiguation),
     )
 
 
 def reject_unknown(
     data: Mapping[str, Any], allowed: Sequence[str], field_name: str, message: str
 ) -> None:
-    """Raise naming ``field_name.key`` for the first (sorted) key of ``data`` not allowed."""
-    unknown = sorted(set(data) - set(allowed))
+    """Raise naming ``field_name.key`` (``key`` at the top level, ``field_name=""``) for the
+    first (sorted) key of ``data`` not allowed."""
+    unknown = sorted(str(k) for k in set(data) - set(allowed))
     if unknown:
-        raise InvalidInputError(f"{field_name}.{unknown[0]}", message)
+        raise InvalidInputError(member_path(field_name, unknown[0]), message)
+
+
+_PLAIN_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def member_path(field_name: str, key: str) -> str:
+    """The dotted path of ``key`` inside ``field_name`` (``""``: the top level); a key that
+    is not a plain name is written as a JSON string in brackets (``hand[""]``)."""
+    if _PLAIN_KEY.fullmatch(key) is None:
+        return f"{field_name}[{json.dumps(key)}]"
+    return f"{field_name}.{key}" if field_name else key
 
 
 def check_pose(value: Any, field_name: str) -> Pose:

@@ -8,6 +8,7 @@ from contextlib import asynccontextmanager
 from typing import Any
 
 from fastapi import FastAPI
+from pydantic import BaseModel
 
 import graspose
 from graspose.app.metrics import Metrics
@@ -17,7 +18,7 @@ from graspose.app.settings import Settings
 from graspose.app.stores import make_store
 from graspose.rest.middleware import BodyLimitMiddleware, MetricsMiddleware
 from graspose.rest.problems import install_problem_handlers
-from graspose.rest.routes import router, v1
+from graspose.rest.routes import REQUEST_SCHEMAS, router, v1
 from graspose.rest.schemas import ProblemSchema
 
 log = logging.getLogger("graspose.rest")
@@ -78,22 +79,26 @@ def create_app(settings: Settings | None = None, *, warm_pool: bool = True) -> F
     app.include_router(v1)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
-    _document_problems(app)
+    _document_schemas(app)
     return app
 
 
-def _document_problems(app: FastAPI) -> None:
-    """Put the problem schema (referenced by every route's error responses) in the components."""
+def _document_schemas(app: FastAPI) -> None:
+    """Put the problem schema (every route's error responses) and the request bodies' schemas
+    (the routes' ``openapi_extra``: no route validates with them) in the components."""
     base = app.openapi
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
             schema = base()
-            problem = ProblemSchema.model_json_schema(ref_template="#/components/schemas/{model}")
             components = schema.setdefault("components", {}).setdefault("schemas", {})
-            components.update(problem.pop("$defs", {}))
-            components[ProblemSchema.__name__] = problem
-            app.openapi_schema = schema
+            models: list[type[BaseModel]] = [ProblemSchema, *REQUEST_SCHEMAS]
+            for model in models:
+                doc = model.model_json_schema(ref_template="#/components/schemas/{model}")
+                components.update(doc.pop("$defs", {}))
+                components[model.__name__] = doc
+            app.openapi_schema = dict(schema, components={**schema["components"]})
+            app.openapi_schema["components"]["schemas"] = dict(sorted(components.items()))
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]

@@ -1,58 +1,40 @@
-"""Strict JSON in (no NaN / Infinity literals), compact JSON out."""
+"""JSON in (strict, as the domain parser reads it) and compact JSON out."""
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Coroutine
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import Request, Response
+from fastapi import Depends, Request
 from fastapi.responses import JSONResponse
-from fastapi.routing import APIRoute
-from starlette.exceptions import HTTPException
 
-_UNSET = object()
-
-
-class NonFiniteJSONError(HTTPException):
-    """A JSON ``NaN`` / ``Infinity`` literal: not a number the contract allows."""
-
-    def __init__(self, literal: str) -> None:
-        super().__init__(
-            400, f"the body is not valid JSON: non-finite number literal {literal} is not allowed"
-        )
+from graspose.core.errors import InvalidInputError
+from graspose.rest.problems import ProblemError
+from graspose.wire_json import json_error_reason, loads_strict
 
 
-def _reject_constant(literal: str) -> Any:
-    raise NonFiniteJSONError(literal)
+async def json_body(request: Request) -> dict[str, Any]:
+    """The body as a JSON object, for the domain parser that every interface shares.
+
+    No schema validates it here: :mod:`graspose.wire_json` and the domain types check every
+    field, so REST, gRPC and the CLI answer a bad field with the same ``field`` and message.
+    """
+    raw = await request.body()
+    if not raw:
+        raise InvalidInputError("body", "is required: a JSON object")
+    try:
+        data = loads_strict(raw)
+    except ValueError as exc:  # not JSON, not UTF-8, or a NaN / Infinity literal
+        raise ProblemError(
+            "invalid-json", f"the body is not valid JSON: {json_error_reason(exc)}", field="body"
+        ) from None
+    if not isinstance(data, dict):
+        raise InvalidInputError("body", "must be a JSON object", type(data).__name__)
+    return data
 
 
-def loads_strict(body: bytes | str) -> Any:
-    """``json.loads`` that refuses the ``NaN``, ``Infinity`` and ``-Infinity`` literals."""
-    return json.loads(body, parse_constant=_reject_constant)
-
-
-class StrictJSONRequest(Request):
-    """A request whose ``json()`` rejects non-finite literals (Starlette's accepts them)."""
-
-    async def json(self) -> Any:
-        cached = getattr(self, "_strict_json", _UNSET)
-        if cached is _UNSET:
-            cached = loads_strict(await self.body())
-            self._strict_json = cached
-        return cached
-
-
-class StrictJSONRoute(APIRoute):
-    """Routes that parse bodies with :class:`StrictJSONRequest`."""
-
-    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
-        handler = super().get_route_handler()
-
-        async def strict_handler(request: Request) -> Response:
-            return await handler(StrictJSONRequest(request.scope, request.receive))
-
-        return strict_handler
+#: A route's JSON body (documented by a schema through ``openapi_extra``, see routes).
+JsonBody = Annotated[dict[str, Any], Depends(json_body)]
 
 
 class CompactJSONResponse(JSONResponse):

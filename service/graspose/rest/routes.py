@@ -1,4 +1,10 @@
-"""The routes: thin adapters over :class:`graspose.app.service.PoseService`."""
+"""The routes: thin adapters over :class:`graspose.app.service.PoseService`.
+
+A route reads its JSON body as a plain object (:data:`~graspose.rest.jsonio.JsonBody`) and
+hands it to the service, which parses it with the domain rules every interface shares.  The
+pydantic schemas of :mod:`graspose.rest.schemas` document each body (``openapi_extra``) and
+each response; they validate nothing.
+"""
 
 from __future__ import annotations
 
@@ -6,11 +12,11 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Path, Response, status
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
+from pydantic import BaseModel
 
-from graspose.app.memory import hand_fingerprint
-from graspose.core.model import RESOURCE_ID, hand_to_dict, object_to_dict
+from graspose.core.model import RESOURCE_ID
 from graspose.rest.deps import CellDep, MetricsDep, ServiceDep, get_cell
-from graspose.rest.jsonio import CompactJSONResponse, StrictJSONRoute
+from graspose.rest.jsonio import CompactJSONResponse, JsonBody
 from graspose.rest.problems import PROBLEM_JSON
 from graspose.rest.schemas import (
     CalibrationRequestSchema,
@@ -30,10 +36,9 @@ from graspose.rest.schemas import (
     SimulateResponseSchema,
 )
 from graspose.wire_json import result_to_dict
-from memory_store import fingerprint
 
 _ID_PATTERN = f"^{RESOURCE_ID.pattern}$"
-IdPath = Annotated[str, Path(pattern=_ID_PATTERN, max_length=128, description="Resource id")]
+IdPath = Annotated[str, Path(pattern=_ID_PATTERN, description="Resource id")]
 
 
 def _problems(*codes: int) -> dict[int | str, dict[str, Any]]:
@@ -46,11 +51,21 @@ def _problems(*codes: int) -> dict[int | str, dict[str, Any]]:
 
 _BODY_ERRORS = _problems(400, 413, 415, 422)
 
+#: Every request body's schema, for the OpenAPI components (``rest.app``).
+REQUEST_SCHEMAS: list[type[BaseModel]] = []
+
+
+def _body(schema: type[BaseModel]) -> dict[str, Any]:
+    """``openapi_extra`` documenting a route's JSON body by ``schema``."""
+    REQUEST_SCHEMAS.append(schema)
+    ref = {"$ref": f"#/components/schemas/{schema.__name__}"}
+    return {"requestBody": {"content": {"application/json": {"schema": ref}}, "required": True}}
+
+
 #: Health and metrics: open, for probes and scrapers.
-router = APIRouter(route_class=StrictJSONRoute, default_response_class=CompactJSONResponse)
+router = APIRouter(default_response_class=CompactJSONResponse)
 #: The API: every route resolves the caller's cell (401 without a valid key when keys are on).
 v1 = APIRouter(
-    route_class=StrictJSONRoute,
     default_response_class=CompactJSONResponse,
     dependencies=[Depends(get_cell)],
     responses=_problems(401),
@@ -101,12 +116,11 @@ async def metrics(metrics: MetricsDep, service: ServiceDep) -> Response:
     response_model=PoseResponseSchema,
     responses=_problems(400, 404, 413, 415, 422, 503, 504),
     tags=["poses"],
+    openapi_extra=_body(PoseRequestSchema),
 )
-async def post_poses(
-    body: PoseRequestSchema, service: ServiceDep, cell: CellDep
-) -> CompactJSONResponse:
+async def post_poses(body: JsonBody, service: ServiceDep, cell: CellDep) -> CompactJSONResponse:
     """Every object pose consistent with the hand shape (DESIGN.md §3)."""
-    _req, result = await service.poses(body.model_dump(exclude_unset=True), cell)
+    _req, result = await service.poses(body, cell)
     return CompactJSONResponse(result_to_dict(result))
 
 
@@ -118,10 +132,11 @@ async def post_poses(
         **_problems(400, 404, 413, 415, 422, 501, 503, 504),
     },
     tags=["poses"],
+    openapi_extra=_body(PoseRequestSchema),
 )
-async def render_poses(body: PoseRequestSchema, service: ServiceDep, cell: CellDep) -> Response:
+async def render_poses(body: JsonBody, service: ServiceDep, cell: CellDep) -> Response:
     """The hand and every candidate of the answer to the same body as ``POST /v1/poses``."""
-    svg = await service.render(body.model_dump(exclude_unset=True), cell)
+    svg = await service.render(body, cell)
     return Response(svg, media_type="image/svg+xml")
 
 
@@ -130,12 +145,11 @@ async def render_poses(body: PoseRequestSchema, service: ServiceDep, cell: CellD
     response_model=SimulateResponseSchema,
     responses=_problems(400, 404, 413, 415, 422),
     tags=["poses"],
+    openapi_extra=_body(SimulateRequestSchema),
 )
-async def simulate(
-    body: SimulateRequestSchema, service: ServiceDep, cell: CellDep
-) -> CompactJSONResponse:
+async def simulate(body: JsonBody, service: ServiceDep, cell: CellDep) -> CompactJSONResponse:
     """Close the hand on the object at ``pose`` (move-until-contact) and report the reading."""
-    return CompactJSONResponse(await service.simulate(body.model_dump(exclude_unset=True), cell))
+    return CompactJSONResponse(await service.simulate(body, cell))
 
 
 # ----------------------------------------------------------------- calibration
@@ -146,12 +160,11 @@ async def simulate(
     response_model=CalibrationResponseSchema,
     responses=_BODY_ERRORS,
     tags=["calibration"],
+    openapi_extra=_body(CalibrationRequestSchema),
 )
-async def post_calibrations(
-    body: CalibrationRequestSchema, service: ServiceDep
-) -> CompactJSONResponse:
+async def post_calibrations(body: JsonBody, service: ServiceDep) -> CompactJSONResponse:
     """Fingertip force-sensor corrections from a batch of samples (docs/calibration.md)."""
-    return CompactJSONResponse(await service.calibrate(body.model_dump(exclude_unset=True)))
+    return CompactJSONResponse(await service.calibrate(body))
 
 
 @v1.post(
@@ -159,19 +172,14 @@ async def post_calibrations(
     response_model=OrientationResponseSchema,
     responses=_BODY_ERRORS,
     tags=["calibration"],
+    openapi_extra=_body(OrientationRequestSchema),
 )
-async def post_orientations(
-    body: OrientationRequestSchema, service: ServiceDep
-) -> CompactJSONResponse:
+async def post_orientations(body: JsonBody, service: ServiceDep) -> CompactJSONResponse:
     """The object-to-world rotation that best fits corrected contact normals."""
-    return CompactJSONResponse(await service.orient(body.model_dump(exclude_unset=True)))
+    return CompactJSONResponse(await service.orient(body))
 
 
 # -------------------------------------------------------------------- registry
-
-
-def _hand_out(resource_id: str, data: dict[str, Any], fp: str) -> dict[str, Any]:
-    return {"id": resource_id, "fingerprint": fp, **data}
 
 
 @v1.put(
@@ -179,14 +187,13 @@ def _hand_out(resource_id: str, data: dict[str, Any], fp: str) -> dict[str, Any]
     response_model=RegisteredHandSchema,
     responses={**_BODY_ERRORS, **_problems(503, 507)},
     tags=["registry"],
+    openapi_extra=_body(HandSchema),
 )
 async def put_hand(
-    hand_id: IdPath, body: HandSchema, service: ServiceDep, cell: CellDep
+    hand_id: IdPath, body: JsonBody, service: ServiceDep, cell: CellDep
 ) -> CompactJSONResponse:
     """Register (or replace) a hand model (in the caller's cell)."""
-    raw = body.model_dump(exclude_unset=True)
-    hand, fp = await service.registry.put_hand(hand_id, raw, cell)
-    return CompactJSONResponse(_hand_out(hand_id, hand_to_dict(hand), fp))
+    return CompactJSONResponse(await service.put_hand(hand_id, body, cell))
 
 
 @v1.get(
@@ -196,8 +203,7 @@ async def put_hand(
     tags=["registry"],
 )
 async def get_hand(hand_id: IdPath, service: ServiceDep, cell: CellDep) -> CompactJSONResponse:
-    hand = await service.registry.get_hand(hand_id, cell)
-    return CompactJSONResponse(_hand_out(hand_id, hand_to_dict(hand), hand_fingerprint(hand)))
+    return CompactJSONResponse(await service.get_hand(hand_id, cell))
 
 
 @v1.delete(
@@ -208,7 +214,7 @@ async def get_hand(hand_id: IdPath, service: ServiceDep, cell: CellDep) -> Compa
     tags=["registry"],
 )
 async def delete_hand(hand_id: IdPath, service: ServiceDep, cell: CellDep) -> Response:
-    await service.registry.delete("hand", hand_id, cell)
+    await service.delete_resource("hand", hand_id, cell)
     return Response(status_code=204)
 
 
@@ -217,14 +223,13 @@ async def delete_hand(hand_id: IdPath, service: ServiceDep, cell: CellDep) -> Re
     response_model=RegisteredObjectSchema,
     responses={**_BODY_ERRORS, **_problems(503, 507)},
     tags=["registry"],
+    openapi_extra=_body(ObjectBodySchema),
 )
 async def put_object(
-    object_id: IdPath, body: ObjectBodySchema, service: ServiceDep, cell: CellDep
+    object_id: IdPath, body: JsonBody, service: ServiceDep, cell: CellDep
 ) -> CompactJSONResponse:
     """Register (or replace) an object model (in the caller's cell); its id is the path's."""
-    raw = body.model_dump(exclude_unset=True)
-    obj, fp = await service.registry.put_object(object_id, raw, cell)
-    return CompactJSONResponse({**object_to_dict(obj), "fingerprint": fp})
+    return CompactJSONResponse(await service.put_object(object_id, body, cell))
 
 
 @v1.get(
@@ -234,9 +239,7 @@ async def put_object(
     tags=["registry"],
 )
 async def get_object(object_id: IdPath, service: ServiceDep, cell: CellDep) -> CompactJSONResponse:
-    obj = await service.registry.get_object(object_id, cell)
-    data = object_to_dict(obj)
-    return CompactJSONResponse({**data, "fingerprint": fingerprint(data)})
+    return CompactJSONResponse(await service.get_object(object_id, cell))
 
 
 @v1.delete(
@@ -247,7 +250,7 @@ async def get_object(object_id: IdPath, service: ServiceDep, cell: CellDep) -> C
     tags=["registry"],
 )
 async def delete_object(object_id: IdPath, service: ServiceDep, cell: CellDep) -> Response:
-    await service.registry.delete("object", object_id, cell)
+    await service.delete_resource("object", object_id, cell)
     return Response(status_code=204)
 
 
@@ -267,7 +270,7 @@ async def memory_stats(service: ServiceDep) -> CompactJSONResponse:
     tags=["memory"],
 )
 async def clear_hand_memory(
-    hand: Annotated[str, Path(max_length=128, description="A hand fingerprint or a hand id")],
+    hand: Annotated[str, Path(pattern=_ID_PATTERN, description="A hand fingerprint or a hand id")],
     service: ServiceDep,
     cell: CellDep,
 ) -> CompactJSONResponse:

@@ -1,30 +1,41 @@
 """Pydantic schemas of the REST API: they document the wire contract (DESIGN.md §3).
 
-They are kept apart from the domain types: a route validates the body's shape
-here, then hands ``model_dump(exclude_unset=True)`` to :mod:`graspose.wire_json`
-(or the domain constructors), where the rules live.  Extra fields are forbidden,
-numbers must be finite, and numbers, booleans and strings are not coerced into
-one another.
+They are kept apart from the domain types and validate nothing: a route hands its JSON body
+to :mod:`graspose.wire_json` and the domain types, where every rule is checked once for
+every interface.  Their limits, choices, id pattern and defaults are read from the domain
+(:mod:`graspose.core.model`), so ``openapi.yaml`` states the rules the parser applies:
+extra fields are refused, numbers must be finite, and numbers, booleans and strings are
+not coerced into one another.
 """
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from graspose.core.calibration.fit import MAX_ITERATIONS, MAX_SAMPLES, MAX_TIPS
 from graspose.core.calibration.orientation import MAX_FACES
-from graspose.core.model import MAX_FINGERS, MAX_LINKS_PER_FINGER, MAX_OBJECT_VERTICES
+from graspose.core.model import (
+    MAX_FINGERS,
+    MAX_LINKS_PER_FINGER,
+    MAX_NAME_LENGTH,
+    MAX_OBJECT_VERTICES,
+    OPTION_BOUNDS,
+    RESOURCE_ID,
+    ClosingStrategy,
+    Disambiguation,
+    FaceSet,
+    SolveMode,
+    SolveOptions,
+)
 from graspose.wire_json import MAX_OBJECTS
 
 ResourceId = Annotated[
     str,
     Field(
-        min_length=1,
-        max_length=128,
-        pattern=r"^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$",
-        description="Letters, digits and . _ : - (1-128 characters)",
+        pattern=f"^{RESOURCE_ID.pattern}$",
+        description="Letters, digits and . _ : - (1-128 characters, a letter or digit first)",
     ),
 ]
 Point = Annotated[list[float], Field(min_length=2, max_length=2, description="[x, y] in metres")]
@@ -54,7 +65,7 @@ class LinkSchema(Strict):
 class FingerSchema(Strict):
     """A planar serial finger; link i points along base_angle + flex * (q_1 + ... + q_i)."""
 
-    name: str = Field(default="", max_length=64)
+    name: str = Field(default="", max_length=MAX_NAME_LENGTH)
     base: Point
     base_angle: float = Field(description="rad")
     flex: Literal[1, -1] = Field(description="+1 or -1: the sense in which increasing q curls")
@@ -64,7 +75,7 @@ class FingerSchema(Strict):
     )
 
 
-Closing = Literal["sequential", "simultaneous"]
+Closing = ClosingStrategy
 
 
 class HandSchema(Strict):
@@ -124,13 +135,23 @@ class BoxPriorSchema(Strict):
     high: PoseSchema
 
 
+_DEFAULT = SolveOptions()
+
+
+def _bounded(name: str, description: str = "") -> Any:
+    """A numeric option's field: its default and its bounds from the domain."""
+    lo, hi, unit = OPTION_BOUNDS[name]
+    said = f"{description} ({unit})" if unit else description
+    return Field(default=getattr(_DEFAULT, name), ge=lo, le=hi, description=said or None)
+
+
 class OptionsSchema(Strict):
-    joint_noise: float = Field(default=0.0, ge=0.0, le=0.2, description="Declared sigma (rad)")
-    mode: Literal["exact", "memory", "precomputed", "interpolate"] = "exact"
-    max_candidates: int = Field(default=100, ge=1, le=1000)
-    deadline_ms: float = Field(default=1000.0, ge=1.0, le=60000.0)
-    max_nodes: int = Field(default=2_000_000, ge=1, le=100_000_000)
-    faces: Literal["auto", "all", "inner"] = "auto"
+    joint_noise: float = _bounded("joint_noise", "Declared sigma")
+    mode: SolveMode = _DEFAULT.mode
+    max_candidates: int = _bounded("max_candidates")
+    deadline_ms: float = _bounded("deadline_ms", "Search budget")
+    max_nodes: int = _bounded("max_nodes")
+    faces: FaceSet = _DEFAULT.faces
     closing: Closing | None = Field(
         default=None, description="Overrides the hand's closing strategy for this request"
     )
@@ -139,11 +160,9 @@ class OptionsSchema(Strict):
         description="What is known of the pre-grasp pose: weighs the candidates' "
         "probabilities (for simultaneous closing widened by how far parts slide)",
     )
-    family_samples: int = Field(
-        default=0, ge=0, le=100, description="Poses to sample along each family (0: none)"
-    )
-    disambiguation: Literal["sensing", "regrasp", "none"] = Field(
-        default="sensing",
+    family_samples: int = _bounded("family_samples", "Poses to sample along each family (0: none)")
+    disambiguation: Disambiguation = Field(
+        default=_DEFAULT.disambiguation,
         description="Advice for an ambiguous answer: sensing (contact sensors, closing a joint "
         "further), regrasp (also simulated re-grasps: tens of ms more) or none",
     )

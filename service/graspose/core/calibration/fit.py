@@ -328,7 +328,7 @@ def calibration_settings_from_dict(
 ) -> CalibrationSettings:
     """Validate the non-sample fields of a request dict (``samples`` is ignored here)."""
     if not isinstance(data, Mapping):
-        raise InvalidInputError("request", "must be an object", data)
+        raise InvalidInputError("body", "must be an object", data)
     _check_keys(data, _KNOWN_REQUEST_KEYS, "")
     method = _check_choice(data.get("method"), "method", METHODS, "lm")
     frame = _check_choice(data.get("frame"), "frame", FRAMES, "world")
@@ -423,7 +423,7 @@ def calibration_request_from_dict(data: Mapping[str, Any]) -> CalibrationRequest
         Naming the first offending field, e.g. ``samples[3].forces``.
     """
     if not isinstance(data, Mapping):
-        raise InvalidInputError("request", "must be an object", data)
+        raise InvalidInputError("body", "must be an object", data)
     samples = data.get("samples")
     if not isinstance(samples, Sequence) or isinstance(samples, (str, bytes)):
         raise InvalidInputError("samples", "must be a list of samples", samples)

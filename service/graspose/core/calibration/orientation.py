@@ -115,17 +115,18 @@ def orientation_request_from_dict(data: Mapping[str, Any]) -> OrientationRequest
         rank < 3 (the field is named).
     """
     if not isinstance(data, Mapping):
-        raise InvalidInputError("request", "must be an object", data)
+        raise InvalidInputError("body", "must be an object", data)
     unknown = sorted(str(k) for k in data if k not in _KNOWN_KEYS)
     if unknown:
         raise InvalidInputError(unknown[0], "is not a known field")
     for key in ("measured_normals", "model_normals"):
         if data.get(key) is None:
             raise InvalidInputError(key, "is required")
-    model = check_unit_vectors(data["model_normals"], "model_normals")
     measured = check_unit_vectors(data["measured_normals"], "measured_normals")
-    if model.shape[0] < 3:
-        raise InvalidInputError("model_normals", "needs normals of at least 3 faces", model.shape)
+    model = check_unit_vectors(data["model_normals"], "model_normals")
+    for key, normals in (("measured_normals", measured), ("model_normals", model)):
+        if normals.shape[0] < 3:
+            raise InvalidInputError(key, "needs normals of at least 3 faces", normals.shape)
     if measured.shape[0] != model.shape[0]:
         raise InvalidInputError(
             "measured_normals",
