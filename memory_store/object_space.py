@@ -21,7 +21,7 @@ from graspose.core.memory.precomputed import ObjectSpaceMemory
 from memory_store.redis_store import connection_kwargs, redact_url
 
 
-def memory_key(name: str) -> str:
+def object_space_key(name: str) -> str:
     return f"gp:objmem:{{{name}}}"
 
 
@@ -51,7 +51,7 @@ def save_to_redis(
 ) -> int:
     """Store ``memory`` under ``name``; returns the bytes written."""
     lines = memory.lines()
-    key = memory_key(name)
+    key = object_space_key(name)
     tmp = f"{key}:tmp:{uuid.uuid4().hex}"
     client = (options or RedisOptions()).client(url)
     try:
@@ -73,7 +73,7 @@ def load_from_redis(url: str, name: str, options: RedisOptions | None = None) ->
     """The memory stored under ``name`` (a missing or foreign value raises InvalidInputError)."""
     client = (options or RedisOptions()).client(url)
     try:
-        lines = client.lrange(memory_key(name), 0, -1)
+        lines = client.lrange(object_space_key(name), 0, -1)
     finally:
         client.close()
     return ObjectSpaceMemory.from_lines(list(lines), f"redis {name}")

@@ -137,22 +137,23 @@ def test_pose_request_conversion_round_trip() -> None:
         "options": {"joint_noise": 0.001, "mode": "memory", "max_candidates": 7,
                     "deadline_ms": 250.0, "max_nodes": 12345, "faces": "inner"},
     }  # fmt: skip
-    back = convert.pose_request_to_dict(client_convert.pose_request_message(body))
+    back = convert.pose_request_from_message(client_convert.pose_request_message(body))
     assert back == body
     by_id = {"hand_id": "h", "object_ids": ["a", "b"], "joint_angles": [[0.1]],
              "torque_flags": [[None]], "palm_contact": None}  # fmt: skip
-    assert convert.pose_request_to_dict(client_convert.pose_request_message(by_id)) == by_id
+    assert convert.pose_request_from_message(client_convert.pose_request_message(by_id)) == by_id
 
 
 def test_calibration_conversion_round_trip() -> None:
     request, _ = simulate_wrenches(3, 4, tip_masses=[0.01, 0.02, 0.03], raw=True, seed=8)
     request |= {"weight": 50.0, "method": "iterated", "loss": "linear", "max_iterations": 9}
-    back = convert.calibration_request_to_dict(client_convert.calibration_request_message(request))
+    message = client_convert.calibration_request_message(request)
+    back = convert.calibration_request_from_message(message)
     assert back == request
     result = calibrate_dict(simulate_wrenches(3, 6, seed=8)[0])  # weight given, no noise
     assert result["standard_errors"]["weight"] is None
     result["observability"]["information_ratio"] = None  # what an infinite ratio is written as
-    msg = convert.calibration_result_from_dict(result)
+    msg = convert.calibration_result_message(result)
     assert client_convert.calibration_result_dict(msg) == result
 
 

@@ -19,7 +19,7 @@ from graspose.core.memory.interpolation import (
     n_coefficients,
 )
 from graspose.core.memory.precomputed import (
-    MemoryEntry,
+    GridEntry,
     ObjectSpaceMemory,
     build_object_space_memory,
     workspace_grid,
@@ -59,9 +59,9 @@ def test_refuses_thin_configurations() -> None:
     assert "fewer than the 15 coefficients" in str(info.value)
 
 
-def _entry(i: int, q: tuple[float, float], pose: tuple[float, float, float]) -> MemoryEntry:
+def _entry(i: int, q: tuple[float, float], pose: tuple[float, float, float]) -> GridEntry:
     contact = Contact(kind="vertex_on_link", vertex=0, finger=0, link=0, face="inner")
-    return MemoryEntry(
+    return GridEntry(
         object_id="part",
         pose=Pose(*pose),
         joint_angles=((q[0], q[1]),),
@@ -96,7 +96,7 @@ def test_model_groups_fits_and_refuses_from_entries() -> None:
             )
         )
     thin = _entry(99, (0.5, 0.5), (0.0, 0.0, 0.0))
-    thin = MemoryEntry(**{**thin.__dict__, "contacts": ()})
+    thin = GridEntry(**{**thin.__dict__, "contacts": ()})
     model = build_interpolation([*entries, thin], hand=hand)
     assert len(model.fits) == 1 and len(model.refused) == 1
     assert model.refused[0][1:] == (1, 6)

@@ -44,7 +44,7 @@ from graspose.core.memory.interpolation import (
     n_coefficients,
 )
 from graspose.core.memory.precomputed import (
-    MemoryEntry,
+    GridEntry,
     ObjectSpaceMemory,
     PoseGrid,
     build_object_space_memory,
@@ -143,7 +143,7 @@ def links_hand(n_links: int, finger_length: float = 0.09, palm_width: float = 0.
 
 
 def bucket_families(
-    entries: Sequence[MemoryEntry], scale: float, sensing: bool, flags: bool = True
+    entries: Sequence[GridEntry], scale: float, sensing: bool, flags: bool = True
 ) -> tuple[list[int], dict[Any, set[Any]]]:
     """Per entry, the number of families in its bucket; and bucket -> families.
 
@@ -166,7 +166,7 @@ def bucket_families(
 
 
 def unambiguous_share(
-    entries: Sequence[MemoryEntry],
+    entries: Sequence[GridEntry],
     scale: float,
     threshold: int,
     sensing: bool = False,
@@ -178,7 +178,7 @@ def unambiguous_share(
 
 
 def population_histogram(
-    entries: Sequence[MemoryEntry], scale: float, sensing: bool, flags: bool = True
+    entries: Sequence[GridEntry], scale: float, sensing: bool, flags: bool = True
 ) -> dict[int, int]:
     """Bucket population (families) -> total entries in buckets of that population (fig 4.23)."""
     counts, _ = bucket_families(entries, scale, sensing, flags)

@@ -53,7 +53,7 @@ def flag_to_json(flag: int) -> bool | int | None:
     return _FLAG_IN.get(flag, flag)
 
 
-def hand_to_dict(hand: ppb.Hand) -> dict[str, Any]:
+def hand_from_message(hand: ppb.Hand) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if hand.HasField("palm"):
         palm = hand.palm
@@ -78,18 +78,18 @@ def hand_to_dict(hand: ppb.Hand) -> dict[str, Any]:
     return out
 
 
-def object_to_dict(obj: ppb.ObjectModel) -> dict[str, Any]:
+def object_from_message(obj: ppb.ObjectModel) -> dict[str, Any]:
     out: dict[str, Any] = {"vertices": [_point(v) for v in obj.vertices]}
     if obj.id:
         out["id"] = obj.id
     return out
 
 
-def _pose_to_dict(p: ppb.Pose) -> dict[str, float]:
+def _pose_from_message(p: ppb.Pose) -> dict[str, float]:
     return {"x": p.x, "y": p.y, "theta": p.theta}
 
 
-def prior_to_dict(prior: ppb.Prior) -> dict[str, Any]:
+def prior_from_message(prior: ppb.Prior) -> dict[str, Any]:
     """A ``Prior`` in the JSON shape; a covariance without 9 values stays flat (refused later)."""
     kind = prior.WhichOneof("kind")
     if kind == "gaussian":
@@ -98,36 +98,36 @@ def prior_to_dict(prior: ppb.Prior) -> dict[str, Any]:
         cov: Any = [values[0:3], values[3:6], values[6:9]] if len(values) == 9 else values
         out: dict[str, Any] = {"kind": "gaussian", "covariance": cov}
         if g.HasField("mean"):
-            out["mean"] = _pose_to_dict(g.mean)
+            out["mean"] = _pose_from_message(g.mean)
         return out
     if kind == "box":
         b = prior.box
         out = {"kind": "box"}
         if b.HasField("low"):
-            out["low"] = _pose_to_dict(b.low)
+            out["low"] = _pose_from_message(b.low)
         if b.HasField("high"):
-            out["high"] = _pose_to_dict(b.high)
+            out["high"] = _pose_from_message(b.high)
         return out
     return {"kind": "none"}  # an empty Prior message: refused, naming options.prior.kind
 
 
-def options_to_dict(options: ppb.Options) -> dict[str, Any]:
+def options_from_message(options: ppb.Options) -> dict[str, Any]:
     out = {name: getattr(options, name) for name in _OPTION_FIELDS if options.HasField(name)}
     if options.HasField("prior"):
-        out["prior"] = prior_to_dict(options.prior)
+        out["prior"] = prior_from_message(options.prior)
     return out
 
 
-def pose_request_to_dict(msg: ppb.PoseRequest) -> dict[str, Any]:
+def pose_request_from_message(msg: ppb.PoseRequest) -> dict[str, Any]:
     """A ``PoseRequest`` in the shape of the ``POST /v1/poses`` body."""
     out: dict[str, Any] = {}
     source = msg.WhichOneof("hand_source")
     if source == "hand":
-        out["hand"] = hand_to_dict(msg.hand)
+        out["hand"] = hand_from_message(msg.hand)
     elif source == "hand_id":
         out["hand_id"] = msg.hand_id
     if msg.objects:
-        out["objects"] = [object_to_dict(o) for o in msg.objects]
+        out["objects"] = [object_from_message(o) for o in msg.objects]
     if msg.object_ids:
         out["object_ids"] = list(msg.object_ids)
     out["joint_angles"] = [list(f.angles) for f in msg.joint_angles]
@@ -136,14 +136,14 @@ def pose_request_to_dict(msg: ppb.PoseRequest) -> dict[str, Any]:
         out["link_contacts"] = [[flag_to_json(x) for x in f.flags] for f in msg.link_contacts]
     out["palm_contact"] = flag_to_json(msg.palm_contact)
     if msg.HasField("options"):
-        out["options"] = options_to_dict(msg.options)
+        out["options"] = options_from_message(msg.options)
     return out
 
 
 # ---------------------------------------------------------------------- poses out
 
 
-def contact_to_message(data: Mapping[str, Any]) -> ppb.Contact:
+def contact_message(data: Mapping[str, Any]) -> ppb.Contact:
     msg = ppb.Contact(kind=data["kind"])
     for name in _CONTACT_FIELDS:
         value = data.get(name)
@@ -156,7 +156,7 @@ def _pose(p: Mapping[str, float]) -> ppb.Pose:
     return ppb.Pose(x=p["x"], y=p["y"], theta=p["theta"])
 
 
-def family_from_dict(f: Mapping[str, Any]) -> ppb.Family:
+def family_message(f: Mapping[str, Any]) -> ppb.Family:
     return ppb.Family(
         branches=[
             ppb.FamilyBranch(direction=b["direction"], length=b["length"], end=_pose(b["end"]))
@@ -166,7 +166,7 @@ def family_from_dict(f: Mapping[str, Any]) -> ppb.Family:
     )
 
 
-def advice_from_dict(a: Mapping[str, Any]) -> ppb.Advice:
+def advice_message(a: Mapping[str, Any]) -> ppb.Advice:
     return ppb.Advice(
         action=a["action"],
         params={k: float(v) for k, v in a["params"].items()},
@@ -179,16 +179,16 @@ def advice_from_dict(a: Mapping[str, Any]) -> ppb.Advice:
     )
 
 
-def candidate_from_dict(c: Mapping[str, Any]) -> ppb.Candidate:
+def candidate_message(c: Mapping[str, Any]) -> ppb.Candidate:
     msg = ppb.Candidate(
         object_id=c["object_id"],
         pose=_pose(c["pose"]),
         score=c["score"],
-        contacts=[contact_to_message(k) for k in c["contacts"]],
+        contacts=[contact_message(k) for k in c["contacts"]],
         constraints=c.get("constraints", 3),
     )
     if c.get("family") is not None:
-        msg.family.CopyFrom(family_from_dict(c["family"]))
+        msg.family.CopyFrom(family_message(c["family"]))
     if c.get("covariance") is not None:
         msg.covariance.extend(x for row in c["covariance"] for x in row)
         u = c["uncertainty"]
@@ -198,18 +198,18 @@ def candidate_from_dict(c: Mapping[str, Any]) -> ppb.Candidate:
     return msg
 
 
-def pose_response_from_dict(data: Mapping[str, Any]) -> ppb.PoseResponse:
+def pose_response_message(data: Mapping[str, Any]) -> ppb.PoseResponse:
     """The ``POST /v1/poses`` response dictionary (``result_to_dict``) as a message."""
     stats = data["stats"]
     return ppb.PoseResponse(
-        candidates=[candidate_from_dict(c) for c in data["candidates"]],
+        candidates=[candidate_message(c) for c in data["candidates"]],
         ambiguous=data["ambiguous"],
         source=data["source"],
         complete=data["complete"],
         stats=ppb.Stats(**{k: stats[k] for k in _STATS_FIELDS if k in stats}),
         warnings=list(data.get("warnings") or []),
         determinate=data.get("determinate", False),
-        disambiguation=[advice_from_dict(a) for a in data.get("disambiguation", [])],
+        disambiguation=[advice_message(a) for a in data.get("disambiguation", [])],
     )
 
 
@@ -228,7 +228,7 @@ def matrix_to_list(m: cpb.Matrix3) -> Any:
     return values
 
 
-def settings_to_dict(msg: cpb.CalibrationSettings) -> dict[str, Any]:
+def settings_from_message(msg: cpb.CalibrationSettings) -> dict[str, Any]:
     """Calibration settings in the request's JSON shape (absent fields: the defaults)."""
     out: dict[str, Any] = {}
     for name in ("weight", "method", "frame", "loss", "loss_scale", "max_iterations"):
@@ -239,7 +239,7 @@ def settings_to_dict(msg: cpb.CalibrationSettings) -> dict[str, Any]:
     return out
 
 
-def sample_to_dict(msg: cpb.Sample) -> dict[str, Any]:
+def sample_from_message(msg: cpb.Sample) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if msg.forces:
         out["forces"] = [_vec(v) for v in msg.forces]
@@ -252,14 +252,14 @@ def sample_to_dict(msg: cpb.Sample) -> dict[str, Any]:
     return out
 
 
-def calibration_request_to_dict(msg: cpb.CalibrationRequest) -> dict[str, Any]:
+def calibration_request_from_message(msg: cpb.CalibrationRequest) -> dict[str, Any]:
     """A ``CalibrationRequest`` in the shape of the ``POST /v1/calibrations`` body."""
-    out = settings_to_dict(msg.settings)
-    out["samples"] = [sample_to_dict(s) for s in msg.samples]
+    out = settings_from_message(msg.settings)
+    out["samples"] = [sample_from_message(s) for s in msg.samples]
     return out
 
 
-def orientation_request_to_dict(msg: cpb.OrientationRequest) -> dict[str, Any]:
+def orientation_request_from_message(msg: cpb.OrientationRequest) -> dict[str, Any]:
     return {
         "measured_normals": [_vec(v) for v in msg.measured_normals],
         "model_normals": [_vec(v) for v in msg.model_normals],
@@ -282,7 +282,7 @@ def _optional(msg: Any, name: str, value: float | None) -> None:
         setattr(msg, name, value)
 
 
-def calibration_result_from_dict(data: Mapping[str, Any]) -> cpb.CalibrationResult:
+def calibration_result_message(data: Mapping[str, Any]) -> cpb.CalibrationResult:
     """``CalibrationResult.to_dict()`` as a message (JSON null: absent, or NaN in a list)."""
     se = data["standard_errors"]
     obs = data["observability"]
@@ -318,7 +318,7 @@ def calibration_result_from_dict(data: Mapping[str, Any]) -> cpb.CalibrationResu
     return msg
 
 
-def orientation_result_from_dict(data: Mapping[str, Any]) -> cpb.OrientationResult:
+def orientation_result_message(data: Mapping[str, Any]) -> cpb.OrientationResult:
     return cpb.OrientationResult(
         quaternion=data["quaternion"],
         rotation_vector=data["rotation_vector"],

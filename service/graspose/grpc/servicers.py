@@ -176,17 +176,17 @@ class PoseServicer(ppb_grpc.PoseServiceServicer):
     ) -> ppb.PoseResponse:
         async def run() -> dict[str, Any]:
             cell = cell_of(self.service, context)
-            body = convert.pose_request_to_dict(decoded(request, "request"))
+            body = convert.pose_request_from_message(decoded(request, "request"))
             cap_deadline(body, context)
             _req, result = await self.service.poses(body, cell)
             return result_to_dict(result)
 
-        return convert.pose_response_from_dict(await guarded(context, run))
+        return convert.pose_response_message(await guarded(context, run))
 
 
 def _estimate_message(est: StreamEstimate) -> cpb.CalibrationEstimate:
     return cpb.CalibrationEstimate(
-        result=convert.calibration_result_from_dict(est.result),
+        result=convert.calibration_result_message(est.result),
         samples_seen=est.samples_seen,
         samples_in_window=est.samples_in_window,
         final=est.final,
@@ -202,22 +202,22 @@ class CalibrationServicer(cpb_grpc.CalibrationServiceServicer):
     ) -> cpb.CalibrationResult:
         async def run() -> dict[str, Any]:
             cell_of(self.service, context)
-            body = convert.calibration_request_to_dict(decoded(request, "request"))
+            body = convert.calibration_request_from_message(decoded(request, "request"))
             return await self.service.calibrate(body)
 
         data = await guarded(context, run)
-        return convert.calibration_result_from_dict(data)
+        return convert.calibration_result_message(data)
 
     async def FitOrientation(  # noqa: N802
         self, request: cpb.OrientationRequest, context: Context
     ) -> cpb.OrientationResult:
         async def run() -> dict[str, Any]:
             cell_of(self.service, context)
-            body = convert.orientation_request_to_dict(decoded(request, "request"))
+            body = convert.orientation_request_from_message(decoded(request, "request"))
             return await self.service.orient(body)
 
         data = await guarded(context, run)
-        return convert.orientation_result_from_dict(data)
+        return convert.orientation_result_message(data)
 
     async def StreamCalibration(  # noqa: N802
         self, request_iterator: AsyncIterator[cpb.CalibrationStreamRequest], context: Context
@@ -231,7 +231,7 @@ class CalibrationServicer(cpb_grpc.CalibrationServiceServicer):
             if first is None or first.WhichOneof("kind") != "config":
                 raise InvalidInputError("config", "the stream must start with a config message")
             config = first.config
-            settings = convert.settings_to_dict(config.settings)
+            settings = convert.settings_from_message(config.settings)
             async with self.service.calibration_stream(
                 settings, config.every, config.window
             ) as stream:
@@ -242,7 +242,7 @@ class CalibrationServicer(cpb_grpc.CalibrationServiceServicer):
                             f"samples[{stream.samples_seen}]",
                             "only the first message may be a config; send samples",
                         )
-                    est = await stream.add(convert.sample_to_dict(msg.sample))
+                    est = await stream.add(convert.sample_from_message(msg.sample))
                     if est is not None:
                         yield _estimate_message(est)
                 yield _estimate_message(await stream.finish())

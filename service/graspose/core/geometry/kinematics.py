@@ -119,21 +119,6 @@ def finger_link_corners(finger: Finger, q: FloatArray) -> FloatArray:
     return out
 
 
-def finger_link_corners_batch(finger: Finger, q: FloatArray) -> FloatArray:
-    """Corners (R, n, 4, 2) of one finger's links for R rows of joint angles ``q`` (R, n)."""
-    q = np.asarray(q, dtype=float)
-    lengths = np.array([link.length for link in finger.links])
-    widths = np.array([link.width for link in finger.links])
-    angles = finger.base_angle + finger.flex * np.cumsum(q, axis=-1)  # (R, n)
-    u = np.stack([np.cos(angles), np.sin(angles)], axis=-1)  # (R, n, 2)
-    steps = lengths[:, None] * u
-    p1 = np.asarray(finger.base, dtype=float) + np.cumsum(steps, axis=-2)
-    p0 = p1 - steps
-    n = finger.flex * np.stack([-u[..., 1], u[..., 0]], axis=-1)
-    back = widths[:, None] * n
-    return np.stack([p0, p1, p1 - back, p0 - back], axis=-2)
-
-
 @dataclass(frozen=True)
 class HandArrays:
     """A hand model's constant data as arrays, fingers padded to the longest (F, K).
@@ -310,7 +295,8 @@ def hand_geometry(
 
 
 def link_corners_rows(arrays: HandArrays, q: FloatArray) -> FloatArray:
-    """:func:`finger_link_corners_batch` for every finger at once (same arithmetic).
+    """Link corners of every finger at once for rows of joint angles (as
+    :func:`finger_link_corners`, one finger at one angle set).
 
     Parameters
     ----------

@@ -160,89 +160,6 @@ def first_touch(
     return np.asarray(np.where(best <= delta_max + _ANGLE_EPS, np.minimum(best, delta_max), np.inf))
 
 
-def first_touch_batch(
-    moving: FloatArray,
-    pivot: FloatArray,
-    sense: FloatArray,
-    polygon: FloatArray,
-    delta_max: FloatArray,
-    touch_eps: float = TOUCH_EPS,
-) -> FloatArray:
-    """:func:`first_touch` for J joints at once against P object placements.
-
-    Parameters
-    ----------
-    moving : ndarray, shape (J, K, 4, 2)
-        Bodies carried by each joint (pad by repeating a body).
-    pivot : ndarray, shape (J, 2)
-    sense : ndarray, shape (J,)
-    polygon : ndarray, shape (P, V, 2)
-    delta_max : ndarray, shape (J,)
-
-    Returns
-    -------
-    ndarray, shape (J, P)
-        First-touch angles in [0, delta_max], ``inf`` where the joint is free.
-    """
-    n_j = moving.shape[0]
-    pts = moving.reshape(n_j, -1, 2)  # (J, M, 2)
-    a = polygon
-    b = np.roll(polygon, -1, axis=-2)
-    m = polygon_edge_normals(polygon)  # (P, V, 2)
-    ab = b - a
-    ab2 = np.sum(ab * ab, axis=-1)  # (P, V)
-    sj = sense[:, None, None, None]
-    dmax = delta_max[:, None, None, None]
-    cx, cy = pivot[:, 0, None, None, None], pivot[:, 1, None, None, None]
-
-    # Type 1: body corners entering the object through an object edge, (J, P, M, V).
-    r = pts - pivot[:, None, :]
-    perp_r = np.stack([-r[..., 1], r[..., 0]], axis=-1)
-    K1 = (np.einsum("pvk,jk->jpv", m, pivot) - np.sum(m * a, axis=-1))[:, :, None, :]
-    A1 = np.einsum("pvk,jmk->jpmv", m, r)
-    B1 = sj * np.einsum("pvk,jmk->jpmv", m, perp_r)
-    d1 = _entering_roots(K1, A1, B1, touch_eps)
-    d1 = np.where(d1 <= dmax + _ANGLE_EPS, d1, np.inf)
-    ang = sj * np.where(np.isfinite(d1), d1, 0.0)
-    c1, s1 = np.cos(ang), np.sin(ang)
-    rx, ry = r[:, None, :, None, 0], r[:, None, :, None, 1]
-    px = cx + c1 * rx - s1 * ry
-    py = cy + s1 * rx + c1 * ry
-    t1 = (
-        (px - a[None, :, None, :, 0]) * ab[None, :, None, :, 0]
-        + (py - a[None, :, None, :, 1]) * ab[None, :, None, :, 1]
-    ) / ab2[None, :, None, :]
-    d1 = np.where((t1 >= -_SEG_EPS) & (t1 <= 1 + _SEG_EPS), d1, np.inf)
-    best = np.min(d1, axis=(-2, -1))
-
-    # Type 2: object vertices entering a body through one of its edges, (J, P, V, E).
-    ea = pts
-    eb = np.roll(moving, -1, axis=2).reshape(n_j, -1, 2)
-    em = body_edge_normals(moving).reshape(n_j, -1, 2)
-    eab = eb - ea
-    eab2 = np.sum(eab * eab, axis=-1)  # (J, E)
-    rq = polygon[None] - pivot[:, None, None, :]  # (J, P, V, 2)
-    perp_q = np.stack([-rq[..., 1], rq[..., 0]], axis=-1)
-    K2 = np.sum(em * (pivot[:, None, :] - ea), axis=-1)[:, None, None, :]  # (J, 1, 1, E)
-    A2 = np.einsum("jpvk,jek->jpve", rq, em)
-    B2 = -sj * np.einsum("jpvk,jek->jpve", perp_q, em)
-    d2 = _entering_roots(K2, A2, B2, touch_eps)
-    d2 = np.where(d2 <= dmax + _ANGLE_EPS, d2, np.inf)
-    ang2 = -sj * np.where(np.isfinite(d2), d2, 0.0)
-    c2, s2 = np.cos(ang2), np.sin(ang2)
-    qx_r, qy_r = rq[..., 0, None], rq[..., 1, None]
-    qx = cx + c2 * qx_r - s2 * qy_r
-    qy = cy + s2 * qx_r + c2 * qy_r
-    t2 = (
-        (qx - ea[:, None, None, :, 0]) * eab[:, None, None, :, 0]
-        + (qy - ea[:, None, None, :, 1]) * eab[:, None, None, :, 1]
-    ) / eab2[:, None, None, :]
-    d2 = np.where((t2 >= -_SEG_EPS) & (t2 <= 1 + _SEG_EPS), d2, np.inf)
-    best = np.minimum(best, np.min(d2, axis=(-2, -1)))
-    limit = delta_max[:, None]
-    return np.asarray(np.where(best <= limit + _ANGLE_EPS, np.minimum(best, limit), np.inf))
-
-
 @dataclass(frozen=True)
 class SweepRows:
     """The moving features of a set of joint sweeps, flattened to R rows.
@@ -378,9 +295,9 @@ def touches_before(
 ) -> BoolArray:
     """Whether any row's sweep touches each object placement below the row's limit, (P,).
 
-    The test of :func:`first_touch_batch` reduced to the question verification
-    asks (a first touch below ``limit``): the same entering roots and segment
-    test, with every coefficient from one matrix product.  Only (row, object
+    The test of :func:`first_touch` reduced to the question verification asks (a
+    first touch below ``limit``) for many placements: the same entering roots and
+    segment test, with every coefficient from one matrix product.  Only (row, object
     feature) pairs whose line the point's circle can reach go through the
     trigonometry.
     """

@@ -32,7 +32,6 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,7 +41,7 @@ from graspose.core.geometry.kinematics import hand_geometry
 from graspose.core.memory.precomputed import (
     APPROXIMATE,
     BucketKey,
-    MemoryEntry,
+    GridEntry,
     ObjectSpaceMemory,
     Triple,
     bucket_key,
@@ -170,7 +169,7 @@ class ConfigurationKey:
     contacts: tuple[Contact, ...]
 
     @classmethod
-    def of(cls, entry: MemoryEntry) -> ConfigurationKey:
+    def of(cls, entry: GridEntry) -> ConfigurationKey:
         ordered = tuple(sorted(set(entry.contacts), key=lambda c: repr(c.to_dict())))
         return cls(entry.object_id, entry.flags, ordered)
 
@@ -228,7 +227,7 @@ def _wrap(theta: FloatArray) -> FloatArray:
     return np.asarray((theta + math.pi) % (2 * math.pi) - math.pi, dtype=float)
 
 
-def group_by_configuration(entries: Sequence[MemoryEntry]) -> dict[ConfigurationKey, list[int]]:
+def group_by_configuration(entries: Sequence[GridEntry]) -> dict[ConfigurationKey, list[int]]:
     """Entry positions of every contact configuration, largest configuration first."""
     groups: dict[ConfigurationKey, list[int]] = {}
     for i, e in enumerate(entries):
@@ -242,7 +241,7 @@ def lower_limits(hand: Hand) -> FloatArray:
 
 
 def configuration_arrays(
-    entries: Sequence[MemoryEntry], key: ConfigurationKey, lower: FloatArray | None = None
+    entries: Sequence[GridEntry], key: ConfigurationKey, lower: FloatArray | None = None
 ) -> tuple[IntArray, FloatArray, FloatArray, float]:
     """Regressor joints (k,), flattened joint angles (N, J), poses (N, 3) unwrapped, theta_ref.
 
@@ -263,7 +262,7 @@ def configuration_arrays(
 
 
 def fit_configuration(
-    entries: Sequence[MemoryEntry], key: ConfigurationKey, lower: FloatArray | None = None
+    entries: Sequence[GridEntry], key: ConfigurationKey, lower: FloatArray | None = None
 ) -> ConfigurationFit:
     """Fit one configuration's polynomial (raises :class:`InsufficientSamplesError`)."""
     active, q, poses, theta_ref = configuration_arrays(entries, key, lower)
@@ -356,7 +355,7 @@ class InterpolationModel:
 
 
 def build_interpolation(
-    memory: ObjectSpaceMemory | Sequence[MemoryEntry],
+    memory: ObjectSpaceMemory | Sequence[GridEntry],
     hand: Hand | None = None,
     objects: Sequence[ObjectModel] = (),
     coarse_scale: float = COARSE_SCALE,
@@ -365,13 +364,13 @@ def build_interpolation(
 
     Parameters
     ----------
-    memory : ObjectSpaceMemory or sequence of MemoryEntry
+    memory : ObjectSpaceMemory or sequence of GridEntry
         Given bare entries, ``hand`` and ``objects`` must be given too.
     coarse_scale : float
         Bucket width (rad) of the coarse map.
     """
     if isinstance(memory, ObjectSpaceMemory):
-        entries: Sequence[MemoryEntry] = memory.entries
+        entries: Sequence[GridEntry] = memory.entries
         hand = memory.hand
         objects = memory.objects
     else:
@@ -501,11 +500,6 @@ def _same(a: Pose, b: Pose, eps: float, scale: float) -> bool:
     return _pose_distance(a, b.as_array(), scale) <= eps
 
 
-def answer_request(model: InterpolationModel, req: Any) -> SolveResult:
-    """``POST /v1/poses`` with ``options.mode = "interpolate"``: the application layer's hook."""
-    return interpolate_answer(model, req.hand, req.objects, req.reading, req.options)
-
-
 # --------------------------------------------------------------------------- accuracy
 
 
@@ -528,7 +522,7 @@ class HeldOut:
 
 
 def held_out(
-    entries: Sequence[MemoryEntry],
+    entries: Sequence[GridEntry],
     key: ConfigurationKey,
     n_fit: int,
     rng: np.random.Generator,
@@ -551,7 +545,7 @@ def held_out(
 
 
 def error_vs_samples(
-    entries: Sequence[MemoryEntry],
+    entries: Sequence[GridEntry],
     key: ConfigurationKey,
     rng: np.random.Generator,
     steps: int = 8,

@@ -185,7 +185,7 @@ def workspace_grid(
 
 
 @dataclass(frozen=True)
-class MemoryEntry:
+class GridEntry:
     """One simulated grasp: the hand shape and the pose that produced it.
 
     Attributes
@@ -247,7 +247,7 @@ class MemoryEntry:
         }
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> MemoryEntry:
+    def from_dict(cls, data: Mapping[str, Any]) -> GridEntry:
         try:
             t = data["t"]
             triple: Triple | None = None
@@ -280,7 +280,7 @@ def bucket_key(
 
 def simulate_entry(
     hand: Hand, obj: ObjectModel, pose: Pose, index: int, find_triple: bool = True
-) -> MemoryEntry | None:
+) -> GridEntry | None:
     """Simulate one grid pose; ``None`` when the open hand overlaps the part or nothing touches.
 
     With ``find_triple`` the contact triples of the grasp (at most :data:`MAX_TRIPLES_TRIED`)
@@ -305,7 +305,7 @@ def simulate_entry(
             if cand.triple is not None and pose_equivalent(obj, cand.pose, pose, eps):
                 triple = cand.triple
                 break
-    return MemoryEntry(
+    return GridEntry(
         object_id=obj.id,
         pose=pose,
         joint_angles=grasp.joint_angles,
@@ -358,7 +358,7 @@ class ObjectSpaceMemory:
         stable face of a 3-D part, e.g. ``{"face": 2}``).
     chunk_size : int
         Grid poses per build chunk (the unit of resumption).
-    entries : list of MemoryEntry
+    entries : list of GridEntry
     done_chunks : set of int
         Build chunks already simulated.
     build_seconds : float
@@ -371,7 +371,7 @@ class ObjectSpaceMemory:
     scales: tuple[float, ...] = DEFAULT_SCALES
     support: dict[str, Any] | None = None
     chunk_size: int = 256
-    entries: list[MemoryEntry] = field(default_factory=list)
+    entries: list[GridEntry] = field(default_factory=list)
     done_chunks: set[int] = field(default_factory=set)
     build_seconds: float = 0.0
     _index: list[dict[BucketKey, list[int]]] = field(default_factory=list, repr=False)
@@ -399,7 +399,7 @@ class ObjectSpaceMemory:
         total = len(self.grid) * len(self.objects)
         return max(1, math.ceil(total / self.chunk_size))
 
-    def add(self, entry: MemoryEntry) -> None:
+    def add(self, entry: GridEntry) -> None:
         """Store one entry under its bucket at every scale."""
         i = len(self.entries)
         self.entries.append(entry)
@@ -434,7 +434,7 @@ class ObjectSpaceMemory:
 
     def lookup(
         self, reading: GraspReading, object_ids: Iterable[str] | None = None
-    ) -> tuple[int, list[MemoryEntry]]:
+    ) -> tuple[int, list[GridEntry]]:
         """The entries of the finest scale whose bucket holds the hand shape.
 
         Null torque flags match either value; given link / palm contact flags must agree
@@ -448,7 +448,7 @@ class ObjectSpaceMemory:
 
     def lookup_levels(
         self, reading: GraspReading, object_ids: Iterable[str] | None = None
-    ) -> Iterator[tuple[int, list[MemoryEntry]]]:
+    ) -> Iterator[tuple[int, list[GridEntry]]]:
         """Per scale (finest first): the matching entries, closest first."""
         wanted = None if object_ids is None else set(object_ids)
         q = np.array([a for row in reading.joint_angles for a in row], dtype=float)
@@ -469,7 +469,7 @@ class ObjectSpaceMemory:
 
     def nearest(
         self, reading: GraspReading, object_ids: Iterable[str] | None = None, k: int = 64
-    ) -> list[MemoryEntry]:
+    ) -> list[GridEntry]:
         """The ``k`` entries closest to the hand shape in joint space, whatever their bucket.
 
         Only entries whose torque flags agree with the query's non-null flags (and whose
@@ -495,7 +495,7 @@ class ObjectSpaceMemory:
         d = np.sum((qs - q) ** 2, axis=1)
         d[~ok] = np.inf
         order = np.argsort(d, kind="stable")
-        out: list[MemoryEntry] = []
+        out: list[GridEntry] = []
         for i in order:
             if not np.isfinite(d[i]) or len(out) >= k:
                 break
@@ -555,7 +555,7 @@ def _flag_completions(flags: Sequence[Sequence[bool | None]]) -> list[tuple[bool
     return out
 
 
-def _sensing_agrees(entry: MemoryEntry, reading: GraspReading) -> bool:
+def _sensing_agrees(entry: GridEntry, reading: GraspReading) -> bool:
     if reading.palm_contact is not None and reading.palm_contact != entry.palm_contact:
         return False
     if reading.link_contacts is not None:
@@ -622,7 +622,7 @@ def _read_bytes(raw: bytes, path: str) -> tuple[ObjectSpaceMemory, int]:
             continue
         memory.done_chunks.add(chunk)
         for e in record["entries"]:
-            memory.add(MemoryEntry.from_dict(e))
+            memory.add(GridEntry.from_dict(e))
         good += len(line) + 1
     return memory, good
 
@@ -710,7 +710,7 @@ def build_object_space_memory(
 
     def accept(chunk: int, rows: list[dict[str, Any]]) -> None:
         for row in rows:
-            memory.add(MemoryEntry.from_dict(row))
+            memory.add(GridEntry.from_dict(row))
         memory.done_chunks.add(chunk)
         if sink is not None:
             sink.write(_dumps({"chunk": chunk, "entries": rows}) + "\n")
@@ -795,7 +795,7 @@ def precomputed_answer(
     tol = tolerances_for(hand, options.joint_noise)
     ctx = None
     ids = [o.id for o in wanted]
-    tries: list[tuple[str, list[MemoryEntry]]] = [
+    tries: list[tuple[str, list[GridEntry]]] = [
         (f"bucket width {memory.scales[level]} rad", entries)
         for level, entries in memory.lookup_levels(reading, ids)
     ]
@@ -860,14 +860,6 @@ def _unique(items: list[tuple[str, Triple]]) -> list[tuple[str, Triple]]:
             seen.add(item)
             out.append(item)
     return out
-
-
-def answer_request(memory: ObjectSpaceMemory, req: Any) -> SolveResult:
-    """``POST /v1/poses`` with ``options.mode = "precomputed"``: the application layer's hook.
-
-    ``req`` is a validated :class:`graspose.wire_json.PoseRequest`.
-    """
-    return precomputed_answer(memory, req.hand, req.objects, req.reading, req.options)
 
 
 def find_memory(memories: Iterable[ObjectSpaceMemory], hand: Hand) -> ObjectSpaceMemory | None:

@@ -462,7 +462,7 @@ def _search(
                 part = triples[lo : lo + _CHUNK_TRIPLES]
                 slack = orientation_slack(options.joint_noise)
                 if wide is None:
-                    poses, which = place_triples(hyps, part, search.vertices, tol, slack)
+                    poses, which = place_triples(hyps, part, tol, slack)
                 else:  # the same placements (bit for bit), and the near ones of a memory entry
                     roots = _RootPlacements(hyps, part, slack)
                     poses, which = roots.accepted(tol)
@@ -557,7 +557,6 @@ def _near_misses(
 def place_triples(
     hyps: Hypotheses,
     triples: IntArray,
-    vertices: FloatArray,
     tol: Tolerances,
     side_slack: float = math.inf,
 ) -> tuple[FloatArray, IntArray]:
@@ -567,7 +566,6 @@ def place_triples(
     all three rows, puts each contact on its segments (within tolerance) and
     keeps each contact's bodies on their open sides (within ``side_slack`` rad).
     """
-    del vertices
     if triples.shape[0] <= _FEW_TRIPLES:
         return _place_few(hyps, triples, tol, side_slack)
     return _place_batched(hyps, triples, tol, side_slack)
@@ -1229,7 +1227,7 @@ def resolve(
         if tri.shape[0] <= _FEW_TRIPLES:
             poses, which = _place_few(None, tri, tol, slack, few)
         else:
-            poses, which = place_triples(few.hypotheses(), tri, verts, tol, slack)
+            poses, which = place_triples(few.hypotheses(), tri, tol, slack)
         stats.generated_poses += poses.shape[0]
         search = _ObjectSearch(obj, verts, None, [], [], shape, few)
         found = _verify_and_rank(

@@ -47,7 +47,6 @@ from graspose.core.geometry.planar import (
     placed_polygons,
     point_segment_distance,
     point_segment_distance_1,
-    polygon_edge_normals,
     world_from_object,
 )
 from graspose.core.geometry.sweep import SweepRows, sweep_rows, touches_before
@@ -272,46 +271,6 @@ def _measured_mask(k: int, closing: ClosingStrategy) -> BoolArray:
     return np.concatenate([np.tri(k, k, -1, dtype=bool), stopped])
 
 
-def blocked_batch(
-    bodies: FloatArray, pivot: FloatArray, sense: FloatArray, polygons: FloatArray, tol: Tolerances
-) -> BoolArray:
-    """Whether turning each joint further drives a near contact into the object, (J, P).
-
-    Parameters
-    ----------
-    bodies : ndarray, shape (J, K, 4, 2)
-        Bodies carried by each joint, at the measured angle.
-    pivot : ndarray, shape (J, 2)
-    sense : ndarray, shape (J,)
-    polygons : ndarray, shape (P, V, 2)
-    """
-    n_j = bodies.shape[0]
-    pts = bodies.reshape(n_j, -1, 2)  # (J, M, 2)
-    a = polygons
-    b = np.roll(polygons, -1, axis=-2)
-    m = polygon_edge_normals(polygons)  # (P, V, 2)
-    # (i) body corners near object edges, moving into the object: (J, P, M, V)
-    dist = point_segment_distance(pts[:, None, :, None, :], a[None, :, None], b[None, :, None])
-    rel = pts - pivot[:, None, :]
-    vel = sense[:, None, None] * np.stack([-rel[..., 1], rel[..., 0]], axis=-1)  # (J, M, 2)
-    speed = np.linalg.norm(vel, axis=-1)[:, None, :, None]
-    into = -np.einsum("jmk,pvk->jpmv", vel, m) >= -tol.direction * speed
-    hit1 = np.any((dist <= tol.distance) & into & (speed > tol.resolution), axis=(2, 3))
-    # (ii) object vertices near body edges, the edge moving toward the vertex: (J, P, V, E)
-    ea = pts
-    eb = np.roll(bodies, -1, axis=2).reshape(n_j, -1, 2)
-    en = body_edge_normals(bodies).reshape(n_j, -1, 2)
-    dist2 = point_segment_distance(
-        polygons[None, :, :, None, :], ea[:, None, None], eb[:, None, None]
-    )
-    rq = polygons[None] - pivot[:, None, None, :]  # (J, P, V, 2)
-    vq = sense[:, None, None, None] * np.stack([-rq[..., 1], rq[..., 0]], axis=-1)
-    sq = np.linalg.norm(vq, axis=-1)[..., None]
-    toward = np.einsum("jpvk,jek->jpve", vq, en) >= -tol.direction * sq
-    hit2 = np.any((dist2 <= tol.distance) & toward & (sq > tol.resolution), axis=(2, 3))
-    return np.asarray(hit1 | hit2)
-
-
 @dataclass(frozen=True)
 class BlockRows:
     """The bodies of the joints that must be blocked, flattened to R rows.
@@ -440,10 +399,12 @@ def block_rows(
 def all_blocked(rows: BlockRows, placed: PlacedPolygons, tol: Tolerances) -> BoolArray:
     """Whether every joint of ``rows`` is blocked at each object placement, (P,).
 
-    :func:`blocked_batch` reduced over the joints.  A pair can only be near
-    when the point is near the segment's line; the line distances come from
-    matrix products, and the pairs within the tolerance of the line (the
-    contacts) get the exact tests of :func:`blocked_batch`.
+    A joint is blocked when turning it further drives a near contact into the
+    object: a body corner near an object edge moving into the object, or an object
+    vertex near a body edge that moves toward it.  A pair can only be near when
+    the point is near the segment's line; the line distances come from matrix
+    products, and the pairs within the tolerance of the line (the contacts) get the
+    exact tests.
     """
     n_p = placed.size
     n_v = placed.points.shape[1]
