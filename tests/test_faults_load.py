@@ -44,12 +44,17 @@ def test_no_errors_through_redis_restart_and_replica_kill() -> None:
     assert total["errors"] == 0, total["error_samples"]
     assert total["client_errors"] == 0, total["error_samples"]
     assert total["completed"] == total["requests"]
-    # the memory serves before the outage, much less during it, and again after it. (Not
-    # nothing during it: a re-grasp that joins a concurrent one's in-flight solve is answered
-    # from that solve, source "memory", without Redis; at 30 req/s of 30 placements re-sent
-    # with 1.2e-5 rad of noise that was 13-24 % of the outage's requests.)
-    assert phases["before"]["hit_rate"] > 0.5
-    assert phases["redis_down"]["hit_rate"] < 0.5 * phases["before"]["hit_rate"]
+    # The memory serves before the outage and again after it. During it the store really was
+    # down (a replica that lived through it counted failed store calls); the answers are still
+    # complete. Its hit rate is not compared: a re-grasp that joins a concurrent one's
+    # in-flight solve is answered from that solve, source "memory", without Redis, and how
+    # often solves overlap depends on the machine's load (13-24 % of the outage's requests
+    # on an idle machine, 70 % once with the other core busy).
+    # Before the outage at most about 55 % can hit: a quarter of the requests are designed
+    # misses and each of the 30 placements misses once in the phase's ~150 requests; measured
+    # 0.45-0.54 on this machine (overlapping identical solves answer as "solver").
+    assert phases["before"]["hit_rate"] > 0.3
+    assert max(s["store_errors"] for s in res["server_stats"]) > 0, res["server_stats"]
     later = [o for name in ("replica_down", "after") for o in [phases[name]] if o["completed"]]
     hits = sum(p["hit_rate"] * p["completed"] for p in later)
     assert hits / sum(p["completed"] for p in later) > 0.5
