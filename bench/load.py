@@ -2,7 +2,7 @@
 
 Starts one real redis-server and two ``graspose serve`` replicas on it (subprocesses, one
 solver worker each, each on its own free port; the pieces of
-:mod:`graspose.app.bench_service`) and drives an **open-loop** load at a fixed arrival rate:
+:mod:`graspose_bench.service`) and drives an **open-loop** load at a fixed arrival rate:
 request ``i`` is due at ``t0 + i / rate`` whether or not earlier ones have been answered, and
 its latency is measured from that due time (no coordinated omission).  The stream mixes memory
 hits (a pool of re-grasps of a few parts at nominal placements, each re-sent with fresh joint
@@ -41,8 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-
-from graspose.app.bench_service import (
+from graspose_bench.service import (
     HAND,
     Redis,
     Server,

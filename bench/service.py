@@ -1,11 +1,11 @@
 """Service benchmark: ``python bench/service.py [--quick] [--no-redis]``.
 
-See :mod:`graspose.app.bench_service` (also ``graspose bench service``).
+See :mod:`graspose_bench.service` (also ``graspose bench service``).
 """
 
 import sys
 
-from graspose.app.bench_service import main
+from graspose_bench.service import main
 
 if __name__ == "__main__":
     sys.exit(main())

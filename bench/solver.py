@@ -3,7 +3,7 @@
 import argparse
 from pathlib import Path
 
-from graspose.benchmarks.solver import run
+from graspose_bench.solver import run
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__)

@@ -15,9 +15,9 @@ import os
 import time
 
 import numpy as np
+from graspose_bench.solver import _scenarios
 
 import graspose
-from graspose.benchmarks.solver import _scenarios
 from graspose.core.model import GraspReading, SolveOptions
 from graspose.core.solver.search import solve
 

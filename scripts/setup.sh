@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Create .venv (Python 3.11+) and install graspose with its development tools and the
+# Create .venv (Python 3.11+) and install graspose with its development tools, the benchmarks and the
 # physics extra (MuJoCo, for the simultaneous-closing grasp simulator and its tests).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -8,7 +8,7 @@ if [ ! -x .venv/bin/python ]; then
   "$PYTHON" -m venv .venv
 fi
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -e '.[dev,physics]'
+.venv/bin/python -m pip install -q -e '.[dev,physics,bench]'
 if [ -f clients/python/pyproject.toml ]; then
   .venv/bin/python -m pip install -q -e clients/python
 fi

@@ -112,7 +112,7 @@ def test_model_groups_fits_and_refuses_from_entries() -> None:
 
 @pytest.fixture(scope="module")
 def memory() -> ObjectSpaceMemory:
-    from graspose.benchmarks.memory_experiments import PENTAGON, links_hand
+    from graspose_bench.memory_experiments import PENTAGON, links_hand
 
     hand = links_hand(2)
     return build_object_space_memory(hand, [PENTAGON], workspace_grid(hand, 0.0075, math.pi / 9))

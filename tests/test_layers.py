@@ -8,6 +8,7 @@ an import cycle fails here too.
 from __future__ import annotations
 
 import ast
+import subprocess
 import sys
 from pathlib import Path
 
@@ -65,3 +66,21 @@ def test_core_module_imports_only_layers_above_it(path: Path) -> None:
             assert target in ALLOWED[part], f"{part}/{path.name} may not import {name}"
         else:  # no web, gRPC or Redis client, no wire-format code
             assert top in THIRD_PARTY or top in sys.stdlib_module_names, f"{path.name}: {name}"
+
+
+def test_serving_needs_neither_the_benchmarks_nor_httpx() -> None:
+    # httpx moved to the bench extra: the app, the gRPC server and the CLI must import and
+    # build without it (and without graspose_bench), as in the Docker image.
+    code = (
+        "import sys\n"
+        "sys.modules['httpx'] = None\n"
+        "sys.modules['graspose_bench'] = None\n"
+        "from graspose.app.settings import Settings\n"
+        "from graspose.rest import create_app\n"
+        "import graspose.grpc.server, graspose.cli\n"
+        "create_app(Settings())\n"
+        "code = graspose.cli.main(['bench', 'solver', '--quick'])\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1, done.stderr
+    assert "pip install 'graspose[bench]'" in done.stderr, done.stderr

@@ -139,7 +139,7 @@ def test_parallel_build_matches_serial(memory: ObjectSpaceMemory) -> None:
 
 def test_precomputed_agrees_with_search_on_held_out_grasps(memory: ObjectSpaceMemory) -> None:
     """Held-out (off-grid) grasps: every answer verifies; count poses the memory misses."""
-    from graspose.benchmarks.memory_experiments import random_grasps
+    from graspose_bench.memory_experiments import random_grasps
 
     hand, obj = memory.hand, memory.objects[0]
     rng = np.random.default_rng(7)

@@ -8,6 +8,7 @@ contract's shape, exactly as the REST API would answer with the solver.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 from collections.abc import Iterator, Sequence
@@ -302,10 +303,19 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_bench_solver(args: argparse.Namespace) -> int:
-    from graspose.benchmarks.solver import run
+def bench_module(name: str) -> Any:
+    """``graspose_bench.<name>``, or exit saying which extra the benchmarks need."""
+    try:
+        return importlib.import_module(f"graspose_bench.{name}")
+    except ModuleNotFoundError as exc:
+        sys.exit(
+            f"graspose: the benchmarks need the bench extra: pip install 'graspose[bench]' "
+            f"({exc.name} is missing)"
+        )
 
-    run(quick=args.quick, out_dir=Path(args.out), seed=args.seed)
+
+def cmd_bench_solver(args: argparse.Namespace) -> int:
+    bench_module("solver").run(quick=args.quick, out_dir=Path(args.out), seed=args.seed)
     return 0
 
 

@@ -209,7 +209,14 @@ def cmd_query(args: argparse.Namespace) -> int:
 
 
 def cmd_experiments(args: argparse.Namespace) -> int:
-    from graspose.benchmarks.memory_experiments import ExperimentConfig, markdown, run
+    from graspose.cli import bench_module
+
+    experiments = bench_module("memory_experiments")
+    ExperimentConfig, markdown, run = (
+        experiments.ExperimentConfig,
+        experiments.markdown,
+        experiments.run,
+    )
 
     if args.quick:
         cfg = ExperimentConfig.quick(workers=args.workers or 1, seed=args.seed)

@@ -136,7 +136,9 @@ def run_serve(args: argparse.Namespace) -> int:
 
 
 def run_bench_service(args: argparse.Namespace) -> int:
-    from graspose.app.bench_service import main as bench_main
+    from graspose.cli import bench_module
+
+    bench_main = bench_module("service").main
 
     argv: list[str] = []
     if args.quick:
@@ -145,7 +147,7 @@ def run_bench_service(args: argparse.Namespace) -> int:
         argv += ["--out", args.out]
     if args.no_redis:
         argv.append("--no-redis")
-    return bench_main(argv)
+    return int(bench_main(argv))
 
 
 def _add_serve(subparsers: Any) -> None:

@@ -1,1 +1,0 @@
-"""Benchmarks that print figures and write them to files (never timed tests)."""
