@@ -1,4 +1,4 @@
-"""Latency of the memory-hit path, :func:`graspose.core.solver.search.resolve`.
+"""Latency of the memory-hit path, :func:`graspose.core.solver.resolve.resolve`.
 
 A 9-vertex object in a hand of 9 bodies (palm + 2 fingers x 4 links); each
 determinate scenario is solved once and its candidates' triples re-solved five
@@ -23,7 +23,8 @@ import numpy as np
 
 from graspose.core.model import GraspReading, SolveOptions
 from graspose.core.simulation.scenarios import random_scenario
-from graspose.core.solver.search import resolve, solve
+from graspose.core.solver.resolve import resolve
+from graspose.core.solver.search import solve
 
 
 def main() -> None:

@@ -29,7 +29,8 @@ from graspose.core.solver.likelihood import (
     rank_candidates,
     ranking_context,
 )
-from graspose.core.solver.search import request_state, resolve, solve
+from graspose.core.solver.resolve import resolve
+from graspose.core.solver.search import request_state, solve
 from graspose.wire_json import parse_pose_request
 from service_fixtures import Stack, rest_and_grpc
 from support import refsim

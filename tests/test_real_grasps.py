@@ -27,7 +27,8 @@ from graspose.core.geometry.kinematics import hand_geometry
 from graspose.core.model import SolveOptions, hand_from_dict, object_from_dict
 from graspose.core.simulation.scenarios import noisy_reading, random_scenario
 from graspose.core.solver.covariance import contact_jacobians, mahalanobis, pose_covariance
-from graspose.core.solver.search import request_state, resolve, solve
+from graspose.core.solver.resolve import resolve
+from graspose.core.solver.search import request_state, solve
 from graspose.core.solver.verify import verify_poses
 from graspose.physics.scenarios import random_physics_grasps
 from graspose.wire_json import parse_pose_request

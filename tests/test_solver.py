@@ -11,7 +11,8 @@ from core_gallery import NOTCHED, PENTAGON, SQUARE, TRIANGLE, gallery_object, tw
 from graspose.core.model import GraspReading, ObjectModel, Pose, SolveOptions
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.core.simulation.scenarios import pose_equivalent, random_scenario
-from graspose.core.solver.search import resolve, solve
+from graspose.core.solver.resolve import resolve
+from graspose.core.solver.search import solve
 
 HAND = two_link_hand()
 

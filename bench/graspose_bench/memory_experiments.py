@@ -65,7 +65,8 @@ from graspose.core.model import (
 )
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.core.simulation.scenarios import pose_equivalent
-from graspose.core.solver.search import resolve, solve
+from graspose.core.solver.resolve import resolve
+from graspose.core.solver.search import solve
 from graspose.core.solver.verify import make_context, tolerances_for, verify_poses
 
 FloatArray = NDArray[np.float64]

@@ -79,7 +79,7 @@ ResolveFn = Callable[..., SolveResult]
 
 
 def _solver_resolve() -> ResolveFn:
-    from graspose.core.solver.search import resolve
+    from graspose.core.solver.resolve import resolve
 
     return resolve
 

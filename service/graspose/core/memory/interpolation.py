@@ -22,7 +22,7 @@ configurations' polynomials, verifies each prediction against the query with
 :func:`~.verify.verify_poses`, and -- because a prediction is only as exact as the
 fit, and verification at the declared noise admits float error only -- snaps a prediction
 that does not verify onto the configuration's contacts: its stored contact triples are
-re-solved exactly with :func:`~.search.resolve` and the verified solution nearest
+re-solved exactly with :func:`~.resolve.resolve` and the verified solution nearest
 to the prediction is returned.  ``source`` is ``"interpolate"``.
 """
 
@@ -57,7 +57,8 @@ from graspose.core.model import (
     SolveResult,
     SolveStats,
 )
-from graspose.core.solver.search import describe_pose, rank_answer, resolve
+from graspose.core.solver.resolve import resolve
+from graspose.core.solver.search import describe_pose, rank_answer
 from graspose.core.solver.verify import make_context, tolerances_for, verify_poses
 
 FloatArray = NDArray[np.float64]

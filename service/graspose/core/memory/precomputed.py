@@ -8,7 +8,7 @@ plus the torque flags.
 
 Use: :func:`precomputed_answer` looks the query's hand shape up, orders the bucket's entries by
 their distance in joint space to the query, and re-solves the best entries' contact triples
-exactly for the query's joint angles with :func:`~.search.resolve` (so every answer
+exactly for the query's joint angles with :func:`~.resolve.resolve` (so every answer
 passes the same verification as a fresh solve).  Entries without a determinate triple (fewer
 than three independent contacts) are answered with their stored pose, verified directly.
 
@@ -59,7 +59,8 @@ from graspose.core.model import (
 )
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.core.simulation.scenarios import pose_equivalent
-from graspose.core.solver.search import describe_pose, rank_answer, resolve
+from graspose.core.solver.resolve import resolve
+from graspose.core.solver.search import describe_pose, rank_answer
 from graspose.core.solver.verify import make_context, tolerances_for, verify_poses
 
 FloatArray = NDArray[np.float64]
@@ -769,7 +770,7 @@ def precomputed_answer(
 
     Scales are tried finest first; at each, the distinct generating triples of the bucket's
     entries (closest hand shapes first, at most ``max_entries``) are re-solved by
-    :func:`~graspose.core.solver.search.resolve`; entries without a triple contribute their stored
+    :func:`~graspose.core.solver.resolve.resolve`; entries without a triple contribute their stored
     pose if it verifies against the query.  When no bucket yields a verified pose, the
     ``8 * max_entries`` entries nearest in joint space (any bucket, compatible flags) are
     tried the same way.  The first attempt that yields a verified pose answers.  ``source`` is
