@@ -12,7 +12,7 @@ schema-violating data is rejected (400 / 404 / 405 / 413 / 415 / 422), and
 :func:`problem_names_field` (this module, loaded by the CLI as a hooks module): a 4xx answer is
 ``application/problem+json`` and, for a body or parameter error, names the failing field.
 
-``tests/test_contract_fuzz.py`` runs the same checks in process with a few examples per
+``tests/interfaces/test_contract_fuzz.py`` runs the same checks in process with a few examples per
 operation; this is the long run.
 """
 

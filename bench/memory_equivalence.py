@@ -33,7 +33,7 @@ the exact answer lacks (``missing_truth`` when the lacking one is the true pose)
 the same object id and the part's placed vertices on the same point set within 1e-6 m, or
 under a declared noise within half the solver's distance tolerance (``pose_tolerance``), the
 truth within four times that (symmetric parts; ``same_points`` of
-``tests/test_real_grasps.py``).  Times are the client's
+``tests/core/test_real_grasps.py``).  Times are the client's
 wall time per request (``time.perf_counter`` around the ASGI call).
 
 The neighbour pose is the reference simulator's (sequential) truth; with ``closing:

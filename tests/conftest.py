@@ -10,7 +10,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from redis_server import RedisServer, redis_available
+from support.redis_server import RedisServer, redis_available
 
 
 def _require_redis() -> None:

@@ -1,6 +1,6 @@
 """The pure numeric core: nothing here imports web, gRPC, Redis or wire-format code.
 
-Layers, each importing only those above it (``tests/test_layers.py`` checks this):
+Layers, each importing only those above it (``tests/core/test_layers.py`` checks this):
 
 * :mod:`graspose.core.errors`, :mod:`graspose.core.model` -- the base: one root exception
   and the validated domain types (hands, objects, readings, options, candidates, answers);

@@ -1,7 +1,7 @@
 """Placements of hypothesis triples: the roots of each triple's determinant, their
 translations and the segment, orientation and open-side tests (DESIGN.md §4.2).
 
-Two implementations of one kernel live here, and ``tests/test_twins.py`` holds them to the
+Two implementations of one kernel live here, and ``tests/core/test_twins.py`` holds them to the
 same answers on random searches: :func:`place_batched` on arrays, for any number of
 triples, and :func:`place_few` on Python floats, bit for bit the same, for the few triples of
 a memory hit (numpy's per-call overhead dominates on tiny arrays).  :func:`place_triples`

@@ -1,0 +1,268 @@
+"""Answers a cell can act on: probabilities, the prior, determinacy, families and advice.
+
+The grasps come from the independent reference simulator (``tests/support/refsim.py``) and
+from the example cell's hand; ``bench/ranking.py`` measures the same on larger sets.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import math
+import sys
+from collections.abc import AsyncIterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from graspose_client.errors import GrasposeClientError
+
+from graspose.cli import solve_request
+from graspose.core.errors import InvalidInputError
+from graspose.core.model import BoxPrior, GaussianPrior, Pose, options_from_dict
+from graspose.core.solver.likelihood import (
+    SLIDE_COVARIANCE,
+    SLIDE_MEAN,
+    effective_prior,
+    rank_candidates,
+    ranking_context,
+)
+from graspose.core.solver.resolve import resolve
+from graspose.core.solver.search import request_state, solve
+from graspose.wire_json import parse_pose_request
+from support import refsim
+from support.neighbours import stands_for
+from support.service_fixtures import Stack, rest_and_grpc
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "bench"))
+sys.path.insert(0, str(ROOT / "clients" / "python" / "examples"))
+
+import ranking as bench  # noqa: E402
+
+PROBLEM = "application/problem+json"
+
+
+@pytest.fixture(scope="module")
+def cases() -> list[refsim.RefCase]:
+    return list(refsim.random_grasps(np.random.default_rng(2026), 40, ve_only=True))
+
+
+def _answer(body: dict[str, Any], **options: Any) -> dict[str, Any]:
+    b = copy.deepcopy(body)
+    b["options"] = {**b.get("options", {}), **options}
+    return solve_request(b)
+
+
+def test_scores_are_probabilities_best_first(cases: list[refsim.RefCase]) -> None:
+    for case in cases[:20]:
+        out = _answer(case.request)
+        scores = [c["score"] for c in out["candidates"]]
+        assert scores == sorted(scores, reverse=True)
+        assert all(0.0 <= p <= 1.0 for p in scores)
+        assert math.isclose(sum(scores), 1.0, abs_tol=1e-5), scores
+        assert out["determinate"] in (True, False)
+        assert all(c["constraints"] in (0, 1, 2, 3) for c in out["candidates"])
+
+
+def test_one_touch_listed_many_times_counts_once(cases: list[refsim.RefCase]) -> None:
+    """Listing a candidate's contacts twice changes no probability (the old score counted
+    contacts, so a vertex at a knuckle seen as nine contacts came first)."""
+    checked = 0
+    for case in cases:
+        req = parse_pose_request(case.request)
+        found = solve(req.hand, req.objects, req.reading, req.options)
+        if len(found.candidates) < 2:
+            continue
+        state = request_state(req.hand, req.reading, 0.0, "sequential")
+        rc = ranking_context(req.hand, req.reading, state.tol, state.geo, state.ctx, "sequential")
+        plain, _, _ = rank_candidates(rc, req.objects, found.candidates)
+        doubled = [
+            dataclasses.replace(c, contacts=c.contacts + c.contacts) if k == 1 else c
+            for k, c in enumerate(found.candidates)
+        ]
+        again, _, _ = rank_candidates(rc, req.objects, doubled)
+        assert [(c.pose, c.score) for c in plain] == [(c.pose, c.score) for c in again]
+        checked += 1
+    assert checked >= 5
+
+
+def test_a_memory_hit_ranks_as_a_fresh_solve(cases: list[refsim.RefCase]) -> None:
+    for case in cases[:15]:
+        req = parse_pose_request(case.request)
+        options = dataclasses.replace(req.options, mode="memory")
+        fresh = solve(req.hand, req.objects, req.reading, options)
+        assert fresh.basis is not None
+        hit = resolve(req.hand, req.objects, req.reading, options, fresh.basis.triples())
+        assert [(c.pose, c.score, c.constraints) for c in hit.candidates] == [
+            (c.pose, c.score, c.constraints) for c in fresh.candidates
+        ]
+        assert hit.determinate == fresh.determinate
+
+
+def test_top1_without_and_with_an_honest_prior(cases: list[refsim.RefCase]) -> None:
+    """Noise-free reference grasps: the first candidate is the truth in most grasps with no
+    prior (the contact-counting score managed 73 % of these 40, measured at 36b4caf), and in
+    at least 90 % with a prior of 1 cm / 15 deg whose mean is itself a draw around the truth."""
+    rng = np.random.default_rng(11)
+    top = top_prior = 0
+    for case in cases:
+        out = _answer(case.request)
+        top += stands_for(case.obj, out["candidates"][0], case.pose, 1e-6)
+        prior = bench.honest_prior(rng, case.pose)
+        out = _answer(case.request, prior=prior)
+        top_prior += stands_for(case.obj, out["candidates"][0], case.pose, 1e-6)
+    assert top / len(cases) >= 0.8, top
+    assert top_prior / len(cases) >= 0.9, top_prior
+
+
+def test_two_contact_grasps_are_not_determinate_and_their_family_holds_the_truth() -> None:
+    items = bench.two_contact_grasps(np.random.default_rng(2030), 8)
+    assert len(items) == 8
+    for body, obj, truth in items:
+        out = _answer(body, family_samples=100)
+        assert out["determinate"] is False
+        families = [c for c in out["candidates"] if c["family"]]
+        assert families and all(c["constraints"] < 3 for c in families)
+        assert any(bench.stands_for(obj, truth, c, False) for c in families), truth
+        for c in families:
+            for branch in c["family"]["branches"]:
+                assert branch["length"] > 0
+                assert math.isclose(float(np.linalg.norm(branch["direction"])), 1.0, rel_tol=1e-6)
+
+
+def test_a_determinate_grasp_says_so(cases: list[refsim.RefCase]) -> None:
+    determinate = [c for c in cases if not c.resting][:10]
+    said = sum(_answer(c.request)["determinate"] for c in determinate)
+    assert said >= 8  # floating parts held by three stopped contacts
+
+
+def test_the_best_advice_splits_the_candidates(cases: list[refsim.RefCase]) -> None:
+    """Ambiguous grasps: the advice ranked first, applied with the reference simulator,
+    leaves fewer candidates in most of them: with re-grasps the benchmark (bench/ranking.py)
+    measures the issue's 90 % target on 77 grasps, here >= 85 % of the few in 40. Sensing
+    alone cannot split a family whose poses differ in what they touch: 88 % of 42 in the
+    benchmark, below the target; here >= 60 %."""
+    for kind, share in (("sensing", 0.6), ("regrasp", 0.85)):
+        applied = []
+        for case in cases:
+            out = _answer(case.request, family_samples=20, disambiguation=kind)
+            if not out["ambiguous"]:
+                assert out["disambiguation"] == []
+                continue
+            result = bench.apply_advice(case, out)
+            if result is not None:
+                applied.append(result)
+        assert len(applied) >= 5, kind
+        fewer = sum(1 <= after < before for _, before, after in applied)
+        assert fewer >= share * len(applied), (kind, applied)
+
+
+def test_advice_can_be_turned_off(cases: list[refsim.RefCase]) -> None:
+    case = next(c for c in cases if _answer(c.request)["ambiguous"])
+    assert _answer(case.request)["disambiguation"]
+    assert _answer(case.request, disambiguation="none")["disambiguation"] == []
+
+
+def test_simultaneous_closing_widens_the_prior_by_the_measured_slide() -> None:
+    g = GaussianPrior(Pose(0.0, 0.05, 0.2), ((1e-4, 0, 0), (0, 1e-4, 0), (0, 0, 0.07)))
+    assert effective_prior(g, "sequential") is g
+    wide = effective_prior(g, "simultaneous")
+    assert isinstance(wide, GaussianPrior)
+    assert np.allclose(wide.mean.as_array(), g.mean.as_array() + SLIDE_MEAN)
+    assert np.allclose(np.array(wide.covariance), np.array(g.covariance) + SLIDE_COVARIANCE)
+    box = effective_prior(BoxPrior(Pose(-0.01, 0.04, -0.3), Pose(0.01, 0.06, 0.3)), "simultaneous")
+    assert isinstance(box, BoxPrior) and box.low.x < -0.01 and box.high.theta > 0.3
+
+
+GOOD_MEAN = {"x": 0.0, "y": 0.05, "theta": 0.2}
+GOOD_COV = [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 0.07]]
+BAD_PRIORS = [
+    ({"mean": GOOD_MEAN, "covariance": [[1e-4, 0, 0], [0, -1e-4, 0], [0, 0, 0.07]]}, "covariance"),
+    (
+        {"mean": GOOD_MEAN, "covariance": [[1e-4, 1e-5, 0], [0, 1e-4, 0], [0, 0, 0.07]]},
+        "covariance",
+    ),
+    ({"mean": GOOD_MEAN, "covariance": [[1e-4, 0], [0, 1e-4]]}, "covariance"),
+    ({"mean": {"x": 0.0, "y": 0.05}, "covariance": GOOD_COV}, "mean"),
+    ({"low": {"x": 0.01, "y": 0.0, "theta": 0.0}, "high": {"x": 0.0, "y": 0.1, "theta": 1.0}}, "x"),
+    ({"kind": "cauchy", "mean": GOOD_MEAN}, "prior"),
+]
+
+
+@pytest.mark.parametrize(("prior", "where"), BAD_PRIORS)
+def test_a_bad_prior_is_refused_naming_the_field(prior: dict[str, Any], where: str) -> None:
+    with pytest.raises(InvalidInputError) as err:
+        options_from_dict({"prior": prior})
+    assert err.value.field.startswith("options.prior") and where in err.value.field, err.value
+
+
+def test_a_prior_with_nan_is_refused() -> None:
+    with pytest.raises(InvalidInputError) as err:
+        options_from_dict({"prior": {"mean": {**GOOD_MEAN, "x": math.nan}, "covariance": GOOD_COV}})
+    assert err.value.field == "options.prior.mean.x"
+
+
+@pytest.fixture(scope="module")
+async def stack() -> AsyncIterator[Stack]:
+    async with rest_and_grpc() as both:
+        yield both
+
+
+@pytest.mark.anyio
+async def test_rest_and_grpc_carry_the_prior_and_refuse_a_bad_one(
+    stack: Stack, cases: list[refsim.RefCase]
+) -> None:
+    case = next(c for c in cases if _answer(c.request)["ambiguous"])
+    prior = {"mean": GOOD_MEAN, "covariance": GOOD_COV}
+    body = copy.deepcopy(case.request)
+    body["options"] = {**body["options"], "prior": prior, "family_samples": 3}
+    expected = solve_request(body)
+    r = await stack.rest.post("/v1/poses", json=body)
+    assert r.status_code == 200, r.text
+    rest = r.json()
+    via_grpc = await stack.grpc.poses(body)
+    for got in (rest, via_grpc):
+        assert [c["score"] for c in got["candidates"]] == [
+            c["score"] for c in expected["candidates"]
+        ]
+        assert got["determinate"] == expected["determinate"]
+        assert [a["action"] for a in got["disambiguation"]] == [
+            a["action"] for a in expected["disambiguation"]
+        ]
+    bad = copy.deepcopy(body)
+    bad["options"]["prior"] = {"mean": GOOD_MEAN, "covariance": [[1, 2, 3], [2, 1, 0], [3, 0, 1]]}
+    r = await stack.rest.post("/v1/poses", json=bad)
+    assert r.status_code == 422 and r.headers["content-type"].startswith(PROBLEM), r.text
+    assert r.json()["field"] == "options.prior.covariance"
+    with pytest.raises(GrasposeClientError) as err:
+        await stack.grpc.poses(bad)
+    assert err.value.code == "INVALID_ARGUMENT" and "options.prior.covariance" in str(err.value)
+    bad["options"]["prior"] = {"mean": {**GOOD_MEAN, "x": math.nan}, "covariance": GOOD_COV}
+    with pytest.raises(GrasposeClientError) as err:
+        await stack.grpc.poses(bad)
+    assert err.value.code == "INVALID_ARGUMENT" and "options.prior.mean.x" in str(err.value)
+
+
+def test_the_client_and_the_cli_say_when_not_to_act(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from graspose_client import act_on, summary
+
+    from graspose.cli import main as cli_main
+
+    body, _obj, _truth = bench.two_contact_grasps(np.random.default_rng(2030), 1)[0]
+    loose = solve_request(body)
+    assert act_on(loose) is None and "does NOT fix the pose" in summary(loose)
+    case = next(iter(refsim.random_grasps(np.random.default_rng(3), 1, ve_only=True)))
+    fixed = solve_request(case.request)
+    if fixed["determinate"] and fixed["candidates"][0]["score"] >= 0.9:
+        assert act_on(fixed) == fixed["candidates"][0]
+    assert act_on({**fixed, "determinate": True, "candidates": []}) is None
+    path = tmp_path / "req.json"
+    path.write_text(json.dumps(body))
+    assert cli_main(["solve", str(path), "--summary"]) == 0
+    out = capsys.readouterr().out
+    assert "does NOT fix the pose" in out and "family:" in out and "p=" in out
