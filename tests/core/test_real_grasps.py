@@ -150,7 +150,9 @@ def test_exact_reference_grasps_keep_the_true_pose(
 def test_a_fingertip_outer_corner_on_an_edge_is_found() -> None:
     """A reference grasp whose fingertip's outer corner rests on the part's edge, while the
     inner faces alone verify two other consistent poses: faces auto must still find the truth."""
-    data = json.loads((Path(__file__).parents[1] / "data" / "fingertip_outer_corner.json").read_text())
+    data = json.loads(
+        (Path(__file__).parents[1] / "data" / "fingertip_outer_corner.json").read_text()
+    )
     assert any(c["kind"] == "EV" and c["body_feature"] == 2 for c in data["contacts"])
     obj = data["request"]["objects"][0]
     truth = tuple(data["truth"])

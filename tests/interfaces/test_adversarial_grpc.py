@@ -5,8 +5,8 @@ REST app (a real solver pool, the embedded store), driven with raw stubs so noth
 client side validates first.  Messages are built from the same dictionaries as the REST
 gallery (``clients/python``'s converter); NaN and infinity travel as doubles, unknown enum
 numbers as ints.  Then: oversized messages, a 10^4-sample calibration stream (10^5 in
-``python tests/interfaces/test_adversarial_grpc.py --samples 100000``), cancellation, garbage samples, a
-silent client, and more streams than ``calibration_max_streams``.
+``python tests/interfaces/test_adversarial_grpc.py --samples 100000``), cancellation,
+garbage samples, a silent client, and more streams than ``calibration_max_streams``.
 """
 
 from __future__ import annotations
