@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -24,7 +23,8 @@ from graspose.core.model import (
     ObjectModel,
     Pose,
     PoseFamily,
-    SolveOptions,
+    PoseRequest,
+    SimulateRequest,
     SolveResult,
     check_pose,
     check_resource_id,
@@ -95,17 +95,6 @@ def json_error_reason(exc: ValueError) -> str:
     return exc.msg if isinstance(exc, json.JSONDecodeError) else str(exc)
 
 
-@dataclass(frozen=True)
-class PoseRequest:
-    """A validated ``POST /v1/poses`` request."""
-
-    hand: Hand
-    objects: tuple[ObjectModel, ...]
-    reading: GraspReading
-    options: SolveOptions
-    hand_id: str | None = None
-
-
 def parse_pose_request(
     data: Mapping[str, Any],
     resolve_hand: Callable[[str], Hand] | None = None,
@@ -169,15 +158,6 @@ def parse_pose_request(
         options=options,
         hand_id=hand_id if isinstance(hand_id, str) else None,
     )
-
-
-@dataclass(frozen=True)
-class SimulateRequest:
-    """A validated ``POST /v1/grasps:simulate`` request."""
-
-    hand: Hand
-    obj: ObjectModel
-    pose: Pose
 
 
 def parse_simulate_request(

@@ -19,6 +19,7 @@ import httpx
 import pytest
 from pydantic import SecretStr
 from redis.crc import key_slot
+from test_memory_store import CTX, ENTRY, NS, _round_trip, keys_for
 
 from graspose.app.access import SHARED
 from graspose.app.memory import memory_key
@@ -31,7 +32,6 @@ from memory_store.codec import entry_to_json
 from memory_store.keys import namespace_prefix
 from support.redis_cluster import RedisClusterServers
 from support.service_fixtures import HAND, SQUARE, pose_request
-from test_memory_store import CTX, ENTRY, NS, _round_trip, keys_for
 
 pytestmark = [
     pytest.mark.anyio,

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 from pydantic import SecretStr
+from test_memory_store import CTX, NS, _round_trip, keys_for
 
 from graspose.app.settings import Settings
 from graspose.app.stores import make_store
@@ -26,7 +27,6 @@ from support.ports import free_port
 from support.redis_cluster import resp
 from support.redis_server import redis_available
 from support.tls_certs import CertPaths, make_certs, openssl_available
-from test_memory_store import CTX, NS, _round_trip, keys_for
 
 pytestmark = [
     pytest.mark.anyio,

@@ -15,6 +15,7 @@ from graspose.core.model import (
     Hand,
     Interpretation,
     ObjectModel,
+    PoseRequest,
     SolveOptions,
     SolveResult,
     Triple,
@@ -22,7 +23,6 @@ from graspose.core.model import (
     hand_to_dict,
     object_to_dict,
 )
-from graspose.wire_json import PoseRequest
 from memory_store import (
     ENTRY_SCHEMA_VERSION,
     MemoryEntry,

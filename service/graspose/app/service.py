@@ -48,6 +48,7 @@ from graspose.core.memory.precomputed import find_memory, precomputed_answer
 from graspose.core.model import (
     Hand,
     ObjectModel,
+    PoseRequest,
     SolveResult,
     Triple,
     check_resource_id,
@@ -56,7 +57,6 @@ from graspose.core.model import (
 )
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.wire_json import (
-    PoseRequest,
     grasp_to_dict,
     parse_pose_request,
     parse_simulate_request,

@@ -322,6 +322,27 @@ class SolveOptions:
         }
 
 
+@dataclass(frozen=True)
+class PoseRequest:
+    """A validated pose request: the hand, the candidate objects, the reading and the options
+    (``hand_id`` when the hand came from the registry)."""
+
+    hand: Hand
+    objects: tuple[ObjectModel, ...]
+    reading: GraspReading
+    options: SolveOptions
+    hand_id: str | None = None
+
+
+@dataclass(frozen=True)
+class SimulateRequest:
+    """A validated simulation request: close ``hand`` on ``obj`` placed at ``pose``."""
+
+    hand: Hand
+    obj: ObjectModel
+    pose: Pose
+
+
 def options_for_hand(options: SolveOptions, hand: Hand) -> SolveOptions:
     """``options`` with its closing strategy made concrete for ``hand`` (so that memory
     keys, which hold the options, differ whenever the strategy in force differs)."""
