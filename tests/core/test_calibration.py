@@ -423,7 +423,7 @@ def _bad_tip_rotation(data: dict[str, Any]) -> None:
 
 
 INVALID = [
-    ("not a dict", lambda d: None, "request"),
+    ("not a dict", lambda d: None, "body"),
     ("samples missing", lambda d: d.pop("samples"), "samples"),
     ("samples empty", _set(["samples"], []), "samples"),
     ("samples a string", _set(["samples"], "abc"), "samples"),

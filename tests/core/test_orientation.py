@@ -98,7 +98,7 @@ def test_response_shape() -> None:
 @pytest.mark.parametrize(
     ("data", "field"),
     [
-        ([], "request"),
+        ([], "body"),
         ({"model_normals": BOX.tolist()}, "measured_normals"),
         ({"measured_normals": BOX.tolist()}, "model_normals"),
         (
