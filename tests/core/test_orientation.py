@@ -103,7 +103,7 @@ def test_response_shape() -> None:
         ({"measured_normals": BOX.tolist()}, "model_normals"),
         (
             {"measured_normals": BOX[:2].tolist(), "model_normals": BOX[:2].tolist()},
-            "model_normals",
+            "measured_normals",  # the first of the two, as the body lists them
         ),
         ({"measured_normals": BOX[:3].tolist(), "model_normals": BOX.tolist()}, "measured_normals"),
         (
