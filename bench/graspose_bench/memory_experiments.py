@@ -31,6 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.errors import GraspSimulationError
+from graspose.core.memory.answer import precomputed_answer
+from graspose.core.memory.grid import GridEntry, PoseGrid, workspace_grid
 from graspose.core.memory.interpolation import (
     InsufficientSamplesError,
     build_interpolation,
@@ -43,14 +45,7 @@ from graspose.core.memory.interpolation import (
     lower_limits,
     n_coefficients,
 )
-from graspose.core.memory.precomputed import (
-    GridEntry,
-    ObjectSpaceMemory,
-    PoseGrid,
-    build_object_space_memory,
-    precomputed_answer,
-    workspace_grid,
-)
+from graspose.core.memory.precomputed import ObjectSpaceMemory, build_object_space_memory
 from graspose.core.model import (
     Contact,
     Finger,

@@ -87,8 +87,9 @@ def solve_request(data: Any, memory_file: str | None = None) -> dict[str, Any]:
             raise InvalidInputError(
                 "options.mode", "needs an object-space memory: graspose solve --memory FILE", mode
             )
+        from graspose.core.memory.answer import precomputed_answer
         from graspose.core.memory.interpolation import build_interpolation, interpolate_answer
-        from graspose.core.memory.precomputed import ObjectSpaceMemory, precomputed_answer
+        from graspose.core.memory.precomputed import ObjectSpaceMemory
 
         memory = _load_memory(memory_file, ObjectSpaceMemory.load)
         args = (request.hand, request.objects, request.reading, request.options)

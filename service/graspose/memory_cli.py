@@ -25,12 +25,12 @@ from pathlib import Path
 from typing import Any
 
 from graspose.core.errors import InvalidInputError
+from graspose.core.memory.answer import precomputed_answer
+from graspose.core.memory.grid import workspace_grid
 from graspose.core.memory.precomputed import (
     DEFAULT_SCALES,
     ObjectSpaceMemory,
     build_object_space_memory,
-    precomputed_answer,
-    workspace_grid,
 )
 from graspose.core.model import hand_from_dict, object_from_dict
 

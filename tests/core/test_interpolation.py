@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from graspose.core.memory.grid import GridEntry, workspace_grid
 from graspose.core.memory.interpolation import (
     InsufficientSamplesError,
     build_interpolation,
@@ -18,12 +19,7 @@ from graspose.core.memory.interpolation import (
     interpolate_answer,
     n_coefficients,
 )
-from graspose.core.memory.precomputed import (
-    GridEntry,
-    ObjectSpaceMemory,
-    build_object_space_memory,
-    workspace_grid,
-)
+from graspose.core.memory.precomputed import ObjectSpaceMemory, build_object_space_memory
 from graspose.core.model import Contact, Pose, SolveOptions
 from graspose.core.simulation.scenarios import pose_equivalent
 from graspose.core.solver.verify import make_context, tolerances_for, verify_poses

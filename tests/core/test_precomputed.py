@@ -10,14 +10,9 @@ import numpy as np
 import pytest
 
 from graspose.core.errors import InvalidInputError
-from graspose.core.memory.precomputed import (
-    ObjectSpaceMemory,
-    PoseGrid,
-    bucket_key,
-    build_object_space_memory,
-    precomputed_answer,
-    workspace_grid,
-)
+from graspose.core.memory.answer import precomputed_answer
+from graspose.core.memory.grid import PoseGrid, bucket_key, workspace_grid
+from graspose.core.memory.precomputed import ObjectSpaceMemory, build_object_space_memory
 from graspose.core.model import (
     GraspReading,
     Hand,

@@ -15,8 +15,9 @@ import pytest
 from graspose.app.settings import Settings
 from graspose.cli import main
 from graspose.core.errors import InvalidInputError
+from graspose.core.memory.grid import workspace_grid
 from graspose.core.memory.interpolation import group_by_configuration
-from graspose.core.memory.precomputed import build_object_space_memory, workspace_grid
+from graspose.core.memory.precomputed import build_object_space_memory
 from graspose.core.model import Pose, hand_from_dict, hand_to_dict, object_from_dict
 from graspose.core.simulation.scenarios import pose_equivalent
 from graspose.rest import create_app

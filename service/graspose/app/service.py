@@ -39,12 +39,12 @@ from graspose.app.stores import redis_options
 from graspose.core.calibration.fit import CalibrationAccumulator, calibrate_dict
 from graspose.core.calibration.orientation import fit_orientation_dict
 from graspose.core.errors import GrasposeError, InvalidInputError, UnknownResourceError
+from graspose.core.memory.answer import find_memory, precomputed_answer
 from graspose.core.memory.interpolation import (
     InterpolationModel,
     build_interpolation,
     interpolate_answer,
 )
-from graspose.core.memory.precomputed import find_memory, precomputed_answer
 from graspose.core.model import (
     Hand,
     ObjectModel,

@@ -1,7 +1,9 @@
 """The object-space memories of Siegel 1991, chapter 4 (DESIGN.md §4.5).
 
-Owns: the precomputed tessellated memory, its file format and its build
-(:mod:`.precomputed`), and interpolation by a polynomial per contact configuration
-(:mod:`.interpolation`).  May import: every other core layer but calibration.  The on-demand
-hand-space memory of the service lives in :mod:`graspose.app.memory` and :mod:`memory_store`.
+Owns: the pose grid and its simulated entries (:mod:`.grid`), the precomputed tessellated
+memory with its file format and its build over a process pool (:mod:`.precomputed`),
+answers from it (:mod:`.answer`), and interpolation by a polynomial per contact
+configuration (:mod:`.interpolation`).  May import: every other core layer but calibration.
+The on-demand hand-space memory of the service lives in :mod:`graspose.app.memory` and
+:mod:`memory_store`.
 """

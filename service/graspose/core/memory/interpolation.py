@@ -38,14 +38,9 @@ from numpy.typing import NDArray
 
 from graspose.core.errors import GrasposeError, InvalidInputError
 from graspose.core.geometry.kinematics import hand_geometry
-from graspose.core.memory.precomputed import (
-    APPROXIMATE,
-    BucketKey,
-    GridEntry,
-    ObjectSpaceMemory,
-    Triple,
-    bucket_key,
-)
+from graspose.core.memory.answer import APPROXIMATE
+from graspose.core.memory.grid import BucketKey, GridEntry, bucket_key
+from graspose.core.memory.precomputed import ObjectSpaceMemory
 from graspose.core.model import (
     Candidate,
     Contact,
@@ -56,6 +51,7 @@ from graspose.core.model import (
     SolveOptions,
     SolveResult,
     SolveStats,
+    Triple,
 )
 from graspose.core.solver.resolve import resolve
 from graspose.core.solver.search import describe_pose, rank_answer
@@ -429,7 +425,7 @@ def interpolate_answer(
     nearest the prediction kept).  ``source`` is ``"interpolate"``.  ``complete`` is always
     false: the fits cover the configurations seen when the memory was built, not every
     interpretation of this reading (the warnings say so:
-    :data:`~graspose.core.memory.precomputed.APPROXIMATE`).
+    :data:`~graspose.core.memory.answer.APPROXIMATE`).
     """
     t0 = time.perf_counter()
     if model.hand != hand:
