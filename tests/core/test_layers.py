@@ -19,11 +19,12 @@ CORE = Path(__file__).resolve().parents[2] / "service" / "graspose" / "core"
 #: What each part of the core may import, besides the standard library, numpy and scipy.
 ALLOWED: dict[str, set[str]] = {
     "errors": set(),
+    "memo": set(),
     "model": {"errors"},
-    "geometry": {"errors", "model", "geometry"},
-    "simulation": {"errors", "model", "geometry", "simulation"},
-    "solver": {"errors", "model", "geometry", "simulation", "solver"},
-    "memory": {"errors", "model", "geometry", "simulation", "solver", "memory"},
+    "geometry": {"errors", "memo", "model", "geometry"},
+    "simulation": {"errors", "memo", "model", "geometry", "simulation"},
+    "solver": {"errors", "memo", "model", "geometry", "simulation", "solver"},
+    "memory": {"errors", "memo", "model", "geometry", "simulation", "solver", "memory"},
     "calibration": {"errors", "model", "calibration"},
 }
 THIRD_PARTY = {"numpy", "scipy"}

@@ -2,8 +2,9 @@
 
 Layers, each importing only those above it (``tests/core/test_layers.py`` checks this):
 
-* :mod:`graspose.core.errors`, :mod:`graspose.core.model` -- the base: one root exception
-  and the validated domain types (hands, objects, readings, options, candidates, answers);
+* :mod:`graspose.core.errors`, :mod:`graspose.core.model`, :mod:`graspose.core.memo` -- the
+  base: one root exception, the validated domain types (hands, objects, readings, options,
+  candidates, answers) and the one memo of values derived from them;
 * :mod:`graspose.core.geometry` -- planar geometry, forward kinematics, overlap and sweeps;
 * :mod:`graspose.core.simulation` -- the move-until-contact simulator and random scenarios;
 * :mod:`graspose.core.solver` -- hypotheses, pose from three, search, verification, the

@@ -14,13 +14,13 @@ outer side and the proximal cap, with outward normals ``n, u, -n, -u``
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
+from graspose.core.memo import IdentityMemo
 from graspose.core.model import Contact, Finger, Hand
 
 FloatArray = NDArray[np.float64]
@@ -168,30 +168,18 @@ class HandArrays:
         return int(self.lengths.shape[1])
 
 
-#: Hand arrays of recently seen hand objects, by identity (hands are immutable).
-_ARRAYS: dict[int, tuple[Hand, HandArrays]] = {}
-_ARRAYS_MAX = 32
-#: Guards the memo's eviction (lookups need no lock).
-_MEMO_LOCK = threading.Lock()
+#: Hand arrays of recently seen hand objects (hands are immutable).
+_ARRAYS: IdentityMemo[HandArrays] = IdentityMemo(32)
 
 
 def hand_arrays(hand: Hand) -> HandArrays:
-    """The constant arrays of ``hand``, memoised per hand object.
-
-    The memo is keyed on the object itself (identity, with a strong reference
-    so the id cannot be reused): a :class:`Hand` is frozen and built of tuples,
-    so the arrays of one object never change.
-    """
-    key = id(hand)
-    hit = _ARRAYS.get(key)
-    if hit is not None and hit[0] is hand:
-        return hit[1]
+    """The constant arrays of ``hand``, memoised per hand object (:class:`IdentityMemo`)."""
+    hit = _ARRAYS.get((hand,))
+    if hit is not None:
+        return hit
     arrays = _build_hand_arrays(hand)
     if frozen_hand(hand):
-        with _MEMO_LOCK:
-            if len(_ARRAYS) >= _ARRAYS_MAX:
-                _ARRAYS.pop(next(iter(_ARRAYS)))
-            _ARRAYS[key] = (hand, arrays)
+        _ARRAYS.put((hand,), None, arrays)
     return arrays
 
 

@@ -9,7 +9,6 @@ angles (the memory's hit path) through the same verification.
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -30,6 +29,7 @@ from graspose.core.geometry.planar import (
     polygon_arrays,
     world_from_object,
 )
+from graspose.core.memo import IdentityMemo
 from graspose.core.model import (
     AnswerBasis,
     Candidate,
@@ -177,10 +177,8 @@ class RequestState:
         return self._lists
 
 
-#: Recent request states by the identity of their (hand, reading) objects.
-_STATES: dict[tuple[int, int, float, str], RequestState] = {}
-_STATES_MAX = 8
-_STATES_LOCK = threading.Lock()
+#: Recent request states, by their (hand, reading) objects (:class:`IdentityMemo`).
+_STATES: IdentityMemo[RequestState] = IdentityMemo(8)
 
 
 def request_state(
@@ -188,15 +186,12 @@ def request_state(
 ) -> RequestState:
     """The :class:`RequestState` of a request, memoised per (hand, reading) object.
 
-    Hands and readings are frozen and built of tuples, so everything derived
-    from one pair of objects stays valid; the memo keeps a reference to both
-    (an id is never reused while its entry lives) and holds a few entries.  A
-    memory lookup re-solves the entries of several bucket scales for one
-    request, and a miss solves it: all share the state.
+    Hands and readings are frozen and built of tuples, so everything derived from one pair
+    of objects stays valid.  A memory lookup re-solves the entries of several bucket scales
+    for one request, and a miss solves it: all share the state.
     """
-    key = (id(hand), id(reading), joint_noise, closing)
-    hit = _STATES.get(key)
-    if hit is not None and hit.hand is hand and hit.reading is reading:
+    hit = _STATES.get((hand, reading), (joint_noise, closing))
+    if hit is not None:
         return hit
     tol = tolerances_for(hand, joint_noise)
     geo = hand_geometry(hand, reading.joint_angles)
@@ -210,10 +205,7 @@ def request_state(
         ctx=make_context(hand, reading, tol, geo, closing),
     )
     if frozen_hand(hand) and _immutable(reading):
-        with _STATES_LOCK:
-            if len(_STATES) >= _STATES_MAX:
-                _STATES.pop(next(iter(_STATES)))
-            _STATES[key] = state
+        _STATES.put((hand, reading), (joint_noise, closing), state)
     return state
 
 
@@ -225,22 +217,18 @@ def _immutable(reading: GraspReading) -> bool:
     return all(isinstance(r, tuple) and all(isinstance(x, tuple) for x in r) for r in rows)
 
 
-#: Polygon arrays of recently seen object models, by identity (objects are immutable).
-_SHAPES: dict[int, tuple[ObjectModel, PolygonArrays]] = {}
-_SHAPES_MAX = 64
+#: Polygon arrays of recently seen object models (objects are immutable).
+_SHAPES: IdentityMemo[PolygonArrays] = IdentityMemo(64)
 
 
 def object_shape(obj: ObjectModel) -> PolygonArrays:
     """The :class:`PolygonArrays` of an object model, memoised per object."""
-    hit = _SHAPES.get(id(obj))
-    if hit is not None and hit[0] is obj:
-        return hit[1]
+    hit = _SHAPES.get((obj,))
+    if hit is not None:
+        return hit
     shape = polygon_arrays(obj.vertex_array)
     if isinstance(obj.vertices, tuple) and all(isinstance(v, tuple) for v in obj.vertices):
-        with _STATES_LOCK:
-            if len(_SHAPES) >= _SHAPES_MAX:
-                _SHAPES.pop(next(iter(_SHAPES)))
-            _SHAPES[id(obj)] = (obj, shape)
+        _SHAPES.put((obj,), None, shape)
     return shape
 
 
