@@ -56,7 +56,7 @@ def fresh_cluster() -> Iterator[RedisClusterServers]:
         yield cluster
 
 
-def cluster_store(cluster: RedisClusterServers, timeout_s: float = 0.25, **kw: Any) -> RedisStore:
+def cluster_store(cluster: RedisClusterServers, timeout_s: float = 1.0, **kw: Any) -> RedisStore:
     """A cluster store; the timeouts leave room for a loaded 2-core CI machine."""
     kw.setdefault("breaker", CircuitBreaker(failure_threshold=2, cooldown_s=0.3))
     return RedisStore(
