@@ -113,17 +113,7 @@ def parse_pose_request(
         raise InvalidInputError("body", "must be a JSON object", type(data).__name__)
     reject_unknown(data, REQUEST_FIELDS, "", "is not a request field")
     hand_id = data.get("hand_id")
-    if data.get("hand") is not None:
-        if hand_id is not None:
-            raise InvalidInputError("hand_id", "give either hand or hand_id, not both")
-        hand = hand_from_dict(data["hand"], "hand")
-    elif hand_id is not None:
-        check_resource_id(hand_id, "hand_id")
-        if resolve_hand is None:
-            raise InvalidInputError("hand_id", "must name a registered hand", hand_id)
-        hand = resolve_hand(hand_id)
-    else:
-        raise InvalidInputError("hand", "is required (or hand_id)")
+    hand = _one_of(data, "hand", "hand_id", hand_from_dict, resolve_hand)
 
     objects: list[ObjectModel] = []
     raw_objects = data.get("objects")

@@ -91,14 +91,15 @@ def _document_schemas(app: FastAPI) -> None:
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
             schema = base()
-            components = schema.setdefault("components", {}).setdefault("schemas", {})
-            models: list[type[BaseModel]] = [ProblemSchema, *REQUEST_SCHEMAS]
+            components = schema.setdefault("components", {})
+            schemas = components.setdefault("schemas", {})
+            models: list[type[BaseModel]] = [ProblemSchema, *REQUEST_SCHEMAS.values()]
             for model in models:
                 doc = model.model_json_schema(ref_template="#/components/schemas/{model}")
-                components.update(doc.pop("$defs", {}))
-                components[model.__name__] = doc
-            app.openapi_schema = dict(schema, components={**schema["components"]})
-            app.openapi_schema["components"]["schemas"] = dict(sorted(components.items()))
+                schemas.update(doc.pop("$defs", {}))
+                schemas[model.__name__] = doc
+            components["schemas"] = dict(sorted(schemas.items()))
+            app.openapi_schema = schema
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]

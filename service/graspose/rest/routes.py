@@ -51,13 +51,13 @@ def _problems(*codes: int) -> dict[int | str, dict[str, Any]]:
 
 _BODY_ERRORS = _problems(400, 413, 415, 422)
 
-#: Every request body's schema, for the OpenAPI components (``rest.app``).
-REQUEST_SCHEMAS: list[type[BaseModel]] = []
+#: Every request body's schema by name, for the OpenAPI components (``rest.app``).
+REQUEST_SCHEMAS: dict[str, type[BaseModel]] = {}
 
 
 def _body(schema: type[BaseModel]) -> dict[str, Any]:
     """``openapi_extra`` documenting a route's JSON body by ``schema``."""
-    REQUEST_SCHEMAS.append(schema)
+    REQUEST_SCHEMAS[schema.__name__] = schema
     ref = {"$ref": f"#/components/schemas/{schema.__name__}"}
     return {"requestBody": {"content": {"application/json": {"schema": ref}}, "required": True}}
 
