@@ -1,4 +1,4 @@
-"""Median cold-solve time of 9-face / 9-vertex grasps for whichever graspose is importable.
+"""Cold-solve times of random grasps for whichever graspose is importable (an A/B of commits).
 
 An A/B of two commits on one core, minutes apart, tells a slower host from a slower solver::
 
@@ -6,35 +6,67 @@ An A/B of two commits on one core, minutes apart, tells a slower host from a slo
     PYTHONPATH=/tmp/old/service:/tmp/old python bench/solver_ab.py
     python bench/solver_ab.py                  # this checkout
 
-Prints the module's path and the p50 (ms) over 30 grasps solved twice, pinned to core 0.
+Prints one JSON line: the module's path and, per size (faces x vertices), the p50 and p90 (ms)
+over ``--grasps`` grasps solved ``--rounds`` times, pinned to core 0.  It runs on commits
+before and after the benchmarks left the service package (``graspose.benchmarks`` then,
+``graspose_bench`` now).  Under ``valgrind --tool=callgrind`` with ``--grasps 6 --rounds 1``
+(and once with ``--grasps 0``) it counts the instructions of the solves alone.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import os
 import time
+from typing import Any
 
 import numpy as np
-from graspose_bench.solver import _scenarios
 
 import graspose
 from graspose.core.model import GraspReading, SolveOptions
-from graspose.core.solver.search import solve
+
+try:  # since the benchmarks left the service package
+    from graspose_bench.solver import _scenarios
+except ImportError:  # older commits
+    from graspose.benchmarks.solver import _scenarios  # type: ignore[import-not-found,no-redef]
+try:
+    from graspose.core.solver.search import solve
+except ImportError:  # before core/ had subpackages
+    from graspose.core.solver import solve  # type: ignore[attr-defined,no-redef]
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--grasps", type=int, default=30)
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--sizes", default="5x5,9x9", help="faces x vertices, comma-separated")
+    args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {0})
-    rng = np.random.default_rng(2026)
-    scenarios = _scenarios(rng, 9, 9, 30)
-    times: list[float] = []
-    for _ in range(2):
-        for sc in scenarios:
-            reading = GraspReading(sc.grasp.joint_angles, sc.grasp.torque_flags)
-            t0 = time.perf_counter()
-            solve(sc.hand, [sc.obj], reading, SolveOptions())
-            times.append(time.perf_counter() - t0)
-    print(graspose.__file__, "p50 ms", round(1000 * float(np.median(times)), 2))
+    out: dict[str, Any] = {"module": graspose.__file__}
+    for size in args.sizes.split(","):
+        faces, vertices = (int(x) for x in size.split("x"))
+        scenarios = _scenarios(np.random.default_rng(2026), faces, vertices, max(args.grasps, 1))
+        first = scenarios[0]  # warm the first-call paths outside the figures
+        solve(first.hand, [first.obj], GraspReading(*_reading(first)), SolveOptions())
+        times: list[float] = []
+        for _ in range(args.rounds):
+            for sc in scenarios[: args.grasps]:
+                reading = GraspReading(*_reading(sc))
+                t0 = time.perf_counter()
+                solve(sc.hand, [sc.obj], reading, SolveOptions())
+                times.append(time.perf_counter() - t0)
+        out[size] = {
+            "p50_ms": round(1000 * float(np.median(times)), 2) if times else None,
+            "p90_ms": round(1000 * float(np.percentile(times, 90)), 2) if times else None,
+            "solves": len(times),
+        }
+    print(json.dumps(out))
+
+
+def _reading(sc: Any) -> tuple[Any, Any]:
+    return sc.grasp.joint_angles, sc.grasp.torque_flags
 
 
 if __name__ == "__main__":

@@ -131,6 +131,9 @@ GALLERY = [
     Bad("flex-a-float", "hand.fingers[0].flex", _set("hand.fingers[0].flex", 1.0), grpc=False),
     Bad("flag-a-number", "torque_flags[0][0]", _set("torque_flags[0][0]", 1), grpc=False),
     Bad("key-not-a-name", '[""]', lambda body: body.update({"": 1}), grpc=False),
+    # a null where a required list is due (found by the REST fuzz test: it was a 500)
+    Bad("flags-null", "torque_flags", _set("torque_flags", None), grpc=False),
+    Bad("angles-null", "joint_angles", _set("joint_angles", None), grpc=False),
 ]
 
 
@@ -232,3 +235,41 @@ def test_the_option_names_are_listed_once_in_the_service() -> None:
     # tests/interfaces/test_closing.py.
     assert len(listed) - len(in_service) <= 1, listed
     assert "family_samples" in OPTION_NAMES
+
+
+# ------------------------------------------------------- every value, everywhere
+
+ODD_VALUES: list[Any] = [None, 0, -1, 1.5, True, "", "x", [], [None], {}, {"a": 1}, 10**30]
+
+
+def _paths(node: Any, prefix: str = "") -> list[str]:
+    """Every dotted path of ``node``'s keys and list items (``hand.fingers[0].links[1]``)."""
+    out: list[str] = []
+    if isinstance(node, dict):
+        for k, v in node.items():
+            p = f"{prefix}.{k}" if prefix else k
+            out += [p, *_paths(v, p)]
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            p = f"{prefix}[{i}]"
+            out += [p, *_paths(v, p)]
+    return out
+
+
+@pytest.mark.anyio
+async def test_no_odd_value_anywhere_in_a_body_is_a_500(stack: Stack) -> None:
+    # The REST fuzz test once found `torque_flags: null` answered with a 500 (an assert in
+    # the parser). This sweeps every path of a valid body with every odd value instead.
+    good = copy.deepcopy(pose_request())
+    good["options"] = {"mode": "exact", "max_nodes": 20_000, "deadline_ms": 2000.0}
+    statuses: dict[int, int] = {}
+    for path in _paths(good):
+        for value in ODD_VALUES:
+            body = copy.deepcopy(good)
+            with_(path, value, body)
+            r = await stack.rest.post("/v1/poses", json=body)
+            statuses[r.status_code] = statuses.get(r.status_code, 0) + 1
+            assert r.status_code in (200, 422), (path, value, r.text[:300])
+            if r.status_code == 422:
+                assert r.json()["field"], (path, value, r.text[:300])
+    assert statuses.get(422, 0) > 100, statuses

@@ -791,10 +791,8 @@ def hand_from_dict(data: Mapping[str, Any], field_name: str = "hand") -> Hand:
     fingers = tuple(
         finger_from_dict(f, f"{field_name}.fingers[{i}]") for i, f in enumerate(fingers_raw)
     )
-    raw_closing = data.get("closing")
-    closing = (
-        "sequential" if raw_closing is None else check_closing(raw_closing, f"{field_name}.closing")
-    )
+    # absent: the paper's sequential closing; present, it must name a strategy (not null)
+    closing = check_closing(data.get("closing", "sequential"), f"{field_name}.closing")
     return Hand(palm=palm, fingers=fingers, closing=closing)
 
 
@@ -954,7 +952,8 @@ def reading_from_dict(
             qs.append(qf)
         angles.append(tuple(qs))
     flags = _flag_matrix(_get(data, "torque_flags", ""), "torque_flags", hand)
-    assert flags is not None
+    if flags is None:
+        raise InvalidInputError("torque_flags", "is required: one list of flags per finger")
     link_contacts = _flag_matrix(data.get("link_contacts"), "link_contacts", hand)
     palm_contact = _flag(data.get("palm_contact"), "palm_contact")
     return GraspReading(
