@@ -22,9 +22,10 @@ import pytest
 from graspose_client import GrasposeClientError
 
 from graspose.cli import main
+from graspose.core.calibration.wrench_sim import simulate_wrenches
 from graspose.core.model import OPTION_BOUNDS, OPTION_NAMES, RESOURCE_ID
 from support.bad_requests import with_
-from support.service_fixtures import SQUARE, Stack, pose_request, rest_and_grpc
+from support.service_fixtures import HAND, SQUARE, Stack, pose_request, rest_and_grpc
 
 ROOT = Path(__file__).resolve().parents[2]
 Body = dict[str, Any]
@@ -256,20 +257,59 @@ def _paths(node: Any, prefix: str = "") -> list[str]:
     return out
 
 
+def _pose_body() -> Body:
+    body = copy.deepcopy(pose_request())
+    body["options"] = {"mode": "exact", "max_nodes": 20_000, "deadline_ms": 2000.0}
+    return body
+
+
+def _calibration_body() -> Body:
+    request, _ = simulate_wrenches(3, 4, seed=1)
+    return copy.deepcopy(request)
+
+
+BODIES: list[tuple[str, str, Callable[[], Body]]] = [
+    ("POST", "/v1/poses", _pose_body),
+    (
+        "POST",
+        "/v1/grasps:simulate",
+        lambda: {
+            "hand": copy.deepcopy(HAND),
+            "object": copy.deepcopy(SQUARE),
+            "pose": {"x": 0.0, "y": 0.05, "theta": 0.3},
+        },
+    ),
+    ("PUT", "/v1/hands/sweep-hand", lambda: copy.deepcopy(HAND)),
+    ("PUT", "/v1/objects/sweep-object", lambda: {"vertices": copy.deepcopy(SQUARE["vertices"])}),
+    ("POST", "/v1/calibrations", _calibration_body),
+    (
+        "POST",
+        "/v1/orientations",
+        lambda: {
+            "measured_normals": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            "model_normals": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        },
+    ),
+]
+
+
 @pytest.mark.anyio
-async def test_no_odd_value_anywhere_in_a_body_is_a_500(stack: Stack) -> None:
+@pytest.mark.parametrize(("method", "url", "make"), BODIES, ids=[b[1] for b in BODIES])
+async def test_no_odd_value_anywhere_in_a_body_is_a_500(
+    stack: Stack, method: str, url: str, make: Callable[[], Body]
+) -> None:
     # The REST fuzz test once found `torque_flags: null` answered with a 500 (an assert in
     # the parser). This sweeps every path of a valid body with every odd value instead.
-    good = copy.deepcopy(pose_request())
-    good["options"] = {"mode": "exact", "max_nodes": 20_000, "deadline_ms": 2000.0}
+    good = make()
+    assert (await stack.rest.request(method, url, json=good)).status_code == 200
     statuses: dict[int, int] = {}
     for path in _paths(good):
         for value in ODD_VALUES:
             body = copy.deepcopy(good)
             with_(path, value, body)
-            r = await stack.rest.post("/v1/poses", json=body)
+            r = await stack.rest.request(method, url, json=body)
             statuses[r.status_code] = statuses.get(r.status_code, 0) + 1
             assert r.status_code in (200, 422), (path, value, r.text[:300])
             if r.status_code == 422:
                 assert r.json()["field"], (path, value, r.text[:300])
-    assert statuses.get(422, 0) > 100, statuses
+    assert statuses.get(422, 0) > 30, statuses
