@@ -9,13 +9,19 @@ An A/B of two commits on one core, minutes apart, tells a slower host from a slo
 Prints one JSON line: the module's path and, per size (faces x vertices), the p50 and p90 (ms)
 over ``--grasps`` grasps solved ``--rounds`` times, pinned to core 0.  It runs on commits
 before and after the benchmarks left the service package (``graspose.benchmarks`` then,
-``graspose_bench`` now).  Under ``valgrind --tool=callgrind`` with ``--grasps 6 --rounds 1``
-(and once with ``--grasps 0``) it counts the instructions of the solves alone.
+``graspose_bench`` now).
+
+Instructions instead of seconds (repeatable on a loaded machine): run it under
+``PYTHONHASHSEED=0 valgrind --tool=callgrind`` with ``--sizes 5x5 --rounds 1 --no-gc``, once
+with ``--grasps 6`` and once with ``--grasps 0``; the difference of the two totals is the six
+solves.  ``--no-gc`` keeps the cyclic collector out of the solves: when it runs depends on
+every object the process ever made, so it moves the counts of two commits by a few percent.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import time
@@ -41,6 +47,7 @@ def main() -> None:
     parser.add_argument("--grasps", type=int, default=30)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--sizes", default="5x5,9x9", help="faces x vertices, comma-separated")
+    parser.add_argument("--no-gc", action="store_true", help="no cyclic collection in the solves")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {0})
@@ -51,6 +58,9 @@ def main() -> None:
         first = scenarios[0]  # warm the first-call paths outside the figures
         solve(first.hand, [first.obj], GraspReading(*_reading(first)), SolveOptions())
         times: list[float] = []
+        if args.no_gc:
+            gc.collect()
+            gc.disable()
         for _ in range(args.rounds):
             for sc in scenarios[: args.grasps]:
                 reading = GraspReading(*_reading(sc))
