@@ -12,10 +12,11 @@ before and after the benchmarks left the service package (``graspose.benchmarks`
 ``graspose_bench`` now).
 
 Instructions instead of seconds (repeatable on a loaded machine): run it under
-``PYTHONHASHSEED=0 valgrind --tool=callgrind`` with ``--sizes 5x5 --rounds 1 --no-gc``, once
-with ``--grasps 6`` and once with ``--grasps 0``; the difference of the two totals is the six
-solves.  ``--no-gc`` keeps the cyclic collector out of the solves: when it runs depends on
-every object the process ever made, so it moves the counts of two commits by a few percent.
+``PYTHONHASHSEED=0 valgrind --tool=callgrind`` with ``--sizes 5x5 --rounds 1 --pool 6
+--no-gc``, once with ``--grasps 6`` and once with ``--grasps 0``.  Both draw the same six
+grasps, so the difference of the two totals is the six solves.  ``--no-gc`` keeps the cyclic
+collector out of the solves: when it runs depends on every object the process ever made, so
+it moves the counts of two commits by a few percent.
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ except ImportError:  # before core/ had subpackages
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--grasps", type=int, default=30)
+    parser.add_argument("--grasps", type=int, default=30, help="grasps solved (<= --pool)")
+    parser.add_argument("--pool", type=int, default=30, help="grasps drawn per size")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--sizes", default="5x5,9x9", help="faces x vertices, comma-separated")
     parser.add_argument("--no-gc", action="store_true", help="no cyclic collection in the solves")
@@ -54,7 +56,7 @@ def main() -> None:
     out: dict[str, Any] = {"module": graspose.__file__}
     for size in args.sizes.split(","):
         faces, vertices = (int(x) for x in size.split("x"))
-        scenarios = _scenarios(np.random.default_rng(2026), faces, vertices, max(args.grasps, 1))
+        scenarios = _scenarios(np.random.default_rng(2026), faces, vertices, max(args.pool, 1))
         first = scenarios[0]  # warm the first-call paths outside the figures
         solve(first.hand, [first.obj], GraspReading(*_reading(first)), SolveOptions())
         times: list[float] = []
