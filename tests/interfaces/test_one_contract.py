@@ -313,3 +313,7 @@ async def test_no_odd_value_anywhere_in_a_body_is_a_500(
             if r.status_code == 422:
                 assert r.json()["field"], (path, value, r.text[:300])
     assert statuses.get(422, 0) > 30, statuses
+    # and keys no body knows, at the top level: each named (an empty key once named none)
+    for key in ("", "a b", "colour"):
+        r = await stack.rest.request(method, url, json={**good, key: 1})
+        assert r.status_code == 422 and r.json()["field"], (key, r.text[:300])

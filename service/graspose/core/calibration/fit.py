@@ -52,6 +52,7 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from graspose.core.errors import InvalidInputError
+from graspose.core.model import reject_unknown
 
 FloatArray = NDArray[np.float64]
 
@@ -255,10 +256,9 @@ def _check_positive(value: Any, field_name: str) -> float:
 
 
 def _check_keys(data: Mapping[str, Any], known: frozenset[str], field_name: str) -> None:
-    unknown = sorted(str(k) for k in data if k not in known)
-    if unknown:
-        where = f"{field_name}.{unknown[0]}" if field_name else unknown[0]
-        raise InvalidInputError(where, f"is not a known field (known: {', '.join(sorted(known))})")
+    reject_unknown(
+        data, tuple(known), field_name, f"is not a known field (known: {', '.join(sorted(known))})"
+    )
 
 
 # --------------------------------------------------------------------------- request

@@ -25,6 +25,7 @@ from scipy.spatial.transform import Rotation
 
 from graspose.core.calibration.fit import check_array
 from graspose.core.errors import InvalidInputError
+from graspose.core.model import reject_unknown
 
 FloatArray = NDArray[np.float64]
 
@@ -116,9 +117,7 @@ def orientation_request_from_dict(data: Mapping[str, Any]) -> OrientationRequest
     """
     if not isinstance(data, Mapping):
         raise InvalidInputError("body", "must be an object", data)
-    unknown = sorted(str(k) for k in data if k not in _KNOWN_KEYS)
-    if unknown:
-        raise InvalidInputError(unknown[0], "is not a known field")
+    reject_unknown(data, tuple(_KNOWN_KEYS), "", "is not a known field")
     for key in ("measured_normals", "model_normals"):
         if data.get(key) is None:
             raise InvalidInputError(key, "is required")
