@@ -11,9 +11,9 @@ import dataclasses
 import logging
 import re
 import time
-from collections.abc import AsyncIterator, Callable, Mapping
+from collections.abc import AsyncIterator, Awaitable, Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from graspose.app.access import AccessPolicy, Cell
 from graspose.app.errors import (
@@ -76,6 +76,7 @@ log = logging.getLogger("graspose.service")
 _FINGERPRINT_RE = re.compile(r"^[0-9a-f]{64}$")
 
 ResolveFn = Callable[..., SolveResult]
+T = TypeVar("T")
 
 
 def _solver_resolve() -> ResolveFn:
@@ -215,14 +216,10 @@ class PoseService:
 
     async def parse_pose_request(self, data: Mapping[str, Any], cell: Cell) -> PoseRequest:
         """Validate a request in the contract's shape, fetching ``hand_id`` / ``object_ids``."""
-        hands: dict[str, Hand] = {}
-        objects: dict[str, ObjectModel] = {}
         # Ids are checked for their form before any lookup: a malformed id is invalid input,
         # never an unknown resource (the rest of the body is validated by parse_pose_request).
-        hand_id = data.get("hand_id")
-        if isinstance(hand_id, str) and data.get("hand") is None:
-            check_resource_id(hand_id, "hand_id")
-            hands[hand_id] = await self._fetch_hand(hand_id, "hand_id", cell)
+        hands = await self._registered(data, "hand", "hand_id", self._fetch_hand, cell)
+        objects: dict[str, ObjectModel] = {}
         ids = data.get("object_ids")
         if isinstance(ids, list):
             for i, oid in enumerate(ids):
@@ -230,6 +227,22 @@ class PoseService:
                     check_resource_id(oid, f"object_ids[{i}]")
                     objects[oid] = await self._fetch_object(oid, f"object_ids[{i}]", cell)
         return parse_pose_request(data, hands.__getitem__, objects.__getitem__)
+
+    async def _registered(
+        self,
+        data: Mapping[str, Any],
+        key: str,
+        id_key: str,
+        fetch: Callable[[str, str, Cell], Awaitable[T]],
+        cell: Cell,
+    ) -> dict[str, T]:
+        """The model registered under ``data[id_key]`` when ``data[key]`` gives none inline,
+        by id (the id's form checked first); empty otherwise (the parser then decides)."""
+        resource_id = data.get(id_key)
+        if not isinstance(resource_id, str) or data.get(key) is not None:
+            return {}
+        check_resource_id(resource_id, id_key)
+        return {resource_id: await fetch(resource_id, id_key, cell)}
 
     async def _fetch_hand(self, hand_id: str, field: str, cell: Cell) -> Hand:
         try:
@@ -460,14 +473,8 @@ class PoseService:
 
     async def simulate(self, data: Mapping[str, Any], cell: Cell) -> dict[str, Any]:
         """Close the hand on the object at ``pose`` (move-until-contact)."""
-        hands: dict[str, Hand] = {}
-        objects: dict[str, ObjectModel] = {}
-        if data.get("hand") is None and isinstance(data.get("hand_id"), str):
-            hand_id = check_resource_id(data["hand_id"], "hand_id")
-            hands[hand_id] = await self._fetch_hand(hand_id, "hand_id", cell)
-        if data.get("object") is None and isinstance(data.get("object_id"), str):
-            object_id = check_resource_id(data["object_id"], "object_id")
-            objects[object_id] = await self._fetch_object(object_id, "object_id", cell)
+        hands = await self._registered(data, "hand", "hand_id", self._fetch_hand, cell)
+        objects = await self._registered(data, "object", "object_id", self._fetch_object, cell)
         req = parse_simulate_request(data, hands.__getitem__, objects.__getitem__)
         grasp = await asyncio.to_thread(simulate_grasp, req.hand, req.obj, req.pose)
         return grasp_to_dict(grasp)
