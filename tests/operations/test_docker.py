@@ -10,13 +10,11 @@ import shutil
 import socket
 import subprocess
 import sys
-import time
-import urllib.request
 from pathlib import Path
 
 import yaml
 
-from support.ports import free_port
+from support.ports import free_port, wait_http
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -64,16 +62,8 @@ def test_image_entry_command_starts_a_ready_server() -> None:
     run_env = {**os.environ, **env, "GRASPOSE_PORT": str(rest), "GRASPOSE_HOST": "127.0.0.1"}
     proc = subprocess.Popen(args, env=run_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                with urllib.request.urlopen(f"http://127.0.0.1:{rest}/readyz", timeout=2) as r:
-                    assert r.status == 200
-                    break
-            except OSError:
-                assert proc.poll() is None, proc.stdout.read() if proc.stdout else ""
-                assert time.monotonic() < deadline, "server did not become ready"
-                time.sleep(0.2)
+        said = lambda: proc.stdout.read().decode() if proc.stdout else ""  # noqa: E731
+        wait_http(f"http://127.0.0.1:{rest}/readyz", 60.0, proc, said)
         with socket.create_connection(("127.0.0.1", grpc_port), timeout=2):
             pass
     finally:
