@@ -70,7 +70,9 @@ async def mtls_port(certs: CertPaths) -> AsyncIterator[int]:
 
 
 async def test_tls_client_trusting_the_ca_is_answered(tls_port: int, certs: CertPaths) -> None:
-    body = pose_request(SQUARE, POSES[0], options={"mode": "exact"})
+    # a search budget this test does not measure (the server's first solve on a loaded CI
+    # machine once took more than the default 1000 ms)
+    body = pose_request(SQUARE, POSES[0], options={"mode": "exact", "deadline_ms": 15_000.0})
     target = f"localhost:{tls_port}"
     async with AsyncGrpcClient(target, ca_file=str(certs.ca_cert), deadline_s=20.0) as client:
         answer = await client.poses(body)
