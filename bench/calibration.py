@@ -34,12 +34,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from graspose.core.calibration.fit import (
-    CalibrationResult,
-    calibrate,
-    calibration_request_from_dict,
-)
+from graspose.core.calibration.fit import CalibrationResult, calibrate
 from graspose.core.calibration.wrench_sim import random_tip_errors, simulate_wrenches
+from graspose.wire_json import calibration_request_from_dict
 
 FloatArray = NDArray[np.float64]
 

@@ -60,8 +60,9 @@ from report import finish, invocation, machine, mujoco_version, pc, source  # no
 
 from graspose.cli import solve_request  # noqa: E402
 from graspose.core.errors import GraspSimulationError  # noqa: E402
-from graspose.core.model import Pose, hand_from_dict, object_from_dict  # noqa: E402
+from graspose.core.model import Pose  # noqa: E402
 from graspose.core.simulation.grasp import simulate_grasp  # noqa: E402
+from graspose.wire_json import hand_from_dict, object_from_dict  # noqa: E402
 from support import refsim  # type: ignore[import-not-found]  # noqa: E402
 from support.neighbours import same_points  # type: ignore[import-not-found]  # noqa: E402
 from support.neighbours import stands_for as stands_exactly  # noqa: E402
@@ -402,8 +403,8 @@ def evaluate_advice(cases: list[Any], kind: str) -> dict[str, Any]:
 
 
 def physics_items(n: int, seed: int) -> list[Any]:
-    from graspose.core.model import hand_to_dict
     from graspose.physics.scenarios import random_physics_grasps
+    from graspose.wire_json import hand_to_dict
 
     rng = np.random.default_rng(seed)
     found = random_physics_grasps(rng, n)

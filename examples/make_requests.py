@@ -34,9 +34,10 @@ from graspose.core.errors import GraspSimulationError
 from graspose.core.geometry.kinematics import hand_geometry
 from graspose.core.geometry.overlap import bodies_overlap
 from graspose.core.geometry.planar import rotation_matrix
-from graspose.core.model import Hand, ObjectModel, Pose, hand_from_dict, object_from_dict
+from graspose.core.model import Hand, ObjectModel, Pose
 from graspose.core.simulation.grasp import SimulatedGrasp, simulate_grasp
 from graspose.render import contact_points, render_svg
+from graspose.wire_json import hand_from_dict, object_from_dict
 
 HERE = Path(__file__).resolve().parent
 HANDS = HERE / "hands"

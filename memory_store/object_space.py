@@ -18,6 +18,7 @@ import redis
 from redis.cluster import RedisCluster
 
 from graspose.core.memory.precomputed import ObjectSpaceMemory
+from memory_store.object_space_file import memory_from_lines, memory_lines, read_memory_file
 from memory_store.redis_store import connection_kwargs, redact_url
 
 
@@ -50,7 +51,7 @@ def save_to_redis(
     memory: ObjectSpaceMemory, url: str, name: str, options: RedisOptions | None = None
 ) -> int:
     """Store ``memory`` under ``name``; returns the bytes written."""
-    lines = memory.lines()
+    lines = memory_lines(memory)
     key = object_space_key(name)
     tmp = f"{key}:tmp:{uuid.uuid4().hex}"
     client = (options or RedisOptions()).client(url)
@@ -76,7 +77,7 @@ def load_from_redis(url: str, name: str, options: RedisOptions | None = None) ->
         lines = client.lrange(object_space_key(name), 0, -1)
     finally:
         client.close()
-    return ObjectSpaceMemory.from_lines(list(lines), f"redis {name}")
+    return memory_from_lines(list(lines), f"redis {name}")
 
 
 def load_memory(location: str, options: RedisOptions | None = None) -> ObjectSpaceMemory:
@@ -90,4 +91,4 @@ def load_memory(location: str, options: RedisOptions | None = None) -> ObjectSpa
                 "precomputed_memories", "a Redis memory needs URL#name", redact_url(location)
             )
         return load_from_redis(url, name, options)
-    return ObjectSpaceMemory.load(location)
+    return read_memory_file(location)

@@ -63,6 +63,8 @@ from graspose.core.simulation.scenarios import pose_equivalent
 from graspose.core.solver.resolve import resolve
 from graspose.core.solver.search import solve
 from graspose.core.solver.verify import make_context, tolerances_for, verify_poses
+from graspose.wire_json import contact_to_dict
+from memory_store.object_space_file import memory_size_bytes
 
 FloatArray = NDArray[np.float64]
 Triple = tuple[Contact, Contact, Contact]
@@ -227,7 +229,7 @@ class OnDemandMemory:
 
     def size_bytes(self) -> int:
         return sum(
-            len(json.dumps([o, [c.to_dict() for c in t]])) + 48
+            len(json.dumps([o, [contact_to_dict(c) for c in t]])) + 48
             for v in self.store.values()
             for o, t in v
         )
@@ -411,7 +413,7 @@ def run(cfg: ExperimentConfig, out_dir: Path, log: Log = lambda s: None) -> dict
         "poses": len(grid),
         "entries": len(mem.entries),
         "with_triple": sum(e.triple is not None for e in mem.entries),
-        "bytes": mem.size_bytes(),
+        "bytes": memory_size_bytes(mem),
         "seconds": mem.build_seconds,
         "workers": cfg.workers,
     }

@@ -31,8 +31,9 @@ from typing import Any
 import httpx
 
 from graspose.core.errors import GraspSimulationError
-from graspose.core.model import Pose, hand_from_dict, object_from_dict
+from graspose.core.model import Pose
 from graspose.core.simulation.grasp import simulate_grasp
+from graspose.wire_json import hand_from_dict, object_from_dict
 
 HAND: dict[str, Any] = {
     "palm": {"start": [-0.05, 0.0], "end": [0.05, 0.0], "width": 0.02},

@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from graspose.core.calibration.fit import FRAMES, LOSSES, METHODS, calibrate_dict
-from graspose.core.calibration.orientation import fit_orientation_dict
+from graspose.core.calibration.fit import FRAMES, LOSSES, METHODS
 from graspose.core.calibration.wrench_sim import random_tip_errors, simulate_wrenches
 from graspose.core.errors import InvalidInputError
+from graspose.wire_json import calibrate_dict, fit_orientation_dict, wrench_truth_to_dict
 
 
 def add_calib_commands(subparsers: argparse._SubParsersAction[Any]) -> None:
@@ -111,7 +111,7 @@ def _simulate(args: argparse.Namespace) -> int:
     else:
         args.out.write_text(text + "\n")
     if args.truth is not None:
-        args.truth.write_text(json.dumps(truth.to_dict(), indent=2) + "\n")
+        args.truth.write_text(json.dumps(wrench_truth_to_dict(truth), indent=2) + "\n")
     return 0
 
 

@@ -16,17 +16,21 @@ from pathlib import Path
 from typing import Any
 
 from graspose.core.errors import GrasposeError, GraspSimulationError, InvalidInputError
-from graspose.core.model import (
-    Pose,
-    check_finite,
-    hand_from_dict,
-    hand_to_dict,
-    object_from_dict,
-    object_to_dict,
-)
+from graspose.core.model import Pose, check_finite
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.core.solver.search import solve
-from graspose.wire_json import loads_strict, parse_pose_request, pose_to_dict, result_to_dict
+from graspose.wire_json import (
+    contact_to_dict,
+    hand_from_dict,
+    hand_to_dict,
+    loads_strict,
+    object_from_dict,
+    object_to_dict,
+    parse_pose_request,
+    pose_to_dict,
+    result_to_dict,
+)
+from memory_store.object_space_file import read_memory_file
 
 
 def _read_text(path: str) -> str:
@@ -89,9 +93,8 @@ def solve_request(data: Any, memory_file: str | None = None) -> dict[str, Any]:
             )
         from graspose.core.memory.answer import precomputed_answer
         from graspose.core.memory.interpolation import build_interpolation, interpolate_answer
-        from graspose.core.memory.precomputed import ObjectSpaceMemory
 
-        memory = _load_memory(memory_file, ObjectSpaceMemory.load)
+        memory = _load_memory(memory_file, read_memory_file)
         args = (request.hand, request.objects, request.reading, request.options)
         if mode == "precomputed":
             return result_to_dict(precomputed_answer(memory, *args))
@@ -211,7 +214,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                 {
                     "object_id": obj.id,
                     "pose": pose_to_dict(pose),
-                    "contacts": [c.to_dict() for c in grasp.contacts],
+                    "contacts": [contact_to_dict(c) for c in grasp.contacts],
                 },
                 indent=2,
             )

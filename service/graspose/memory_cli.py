@@ -29,10 +29,10 @@ from graspose.core.memory.answer import precomputed_answer
 from graspose.core.memory.grid import workspace_grid
 from graspose.core.memory.precomputed import (
     DEFAULT_SCALES,
-    ObjectSpaceMemory,
     build_object_space_memory,
 )
-from graspose.core.model import hand_from_dict, object_from_dict
+from graspose.wire_json import hand_from_dict, object_from_dict
+from memory_store.object_space_file import CheckpointFile, read_memory_file
 
 
 def add_memory_commands(subparsers: argparse._SubParsersAction[Any]) -> None:
@@ -138,16 +138,17 @@ def cmd_build(args: argparse.Namespace) -> int:
     if out.exists() and not args.resume:
         raise InvalidInputError("--out", f"{out} exists: pass --resume to continue it")
     t0 = time.perf_counter()
-    memory = build_object_space_memory(
-        hand,
-        objects,
-        grid,
-        scales=args.scales,
-        workers=args.workers,
-        progress=ProgressBar(),
-        checkpoint_path=out,
-        chunk_size=args.chunk_size,
-    )
+    with CheckpointFile(out) as checkpoint:
+        memory = build_object_space_memory(
+            hand,
+            objects,
+            grid,
+            scales=args.scales,
+            workers=args.workers,
+            progress=ProgressBar(),
+            chunk_size=args.chunk_size,
+            checkpoint=checkpoint,
+        )
     seconds = time.perf_counter() - t0
     summary = {
         "file": str(out),
@@ -198,7 +199,7 @@ def cmd_query(args: argparse.Namespace) -> int:
         raise InvalidInputError("options.mode", "memory query answers precomputed or interpolate")
     options["mode"] = mode
     req = parse_pose_request({**body, "options": options})
-    memory = ObjectSpaceMemory.load(args.memory)
+    memory = read_memory_file(args.memory)
     if mode == "precomputed":
         result = precomputed_answer(memory, req.hand, req.objects, req.reading, req.options)
     else:

@@ -16,14 +16,18 @@ from graspose.core.calibration.fit import (
     GAUGE_HAND,
     GAUGE_WORLD,
     GRAVITY,
-    CalibrationAccumulator,
     apply_gauge,
     calibrate,
-    calibrate_dict,
-    calibration_request_from_dict,
 )
 from graspose.core.calibration.wrench_sim import random_tip_errors, simulate_wrenches
 from graspose.core.errors import InvalidInputError
+from graspose.wire_json import (
+    accumulator_from_dict,
+    add_sample,
+    calibrate_dict,
+    calibration_request_from_dict,
+)
+from graspose.wire_json import calibration as calibration_json
 
 WEIGHT = 100.0
 
@@ -473,7 +477,7 @@ def test_every_validation_rule_names_its_field(name: str, mutate: Any, field: st
 
 
 def test_too_many_samples_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(cal, "MAX_SAMPLES", 5)
+    monkeypatch.setattr(calibration_json, "MAX_SAMPLES", 5)  # the body's limit is checked there
     with pytest.raises(InvalidInputError) as info:
         calibration_request_from_dict(_base())
     assert info.value.field == "samples"
@@ -497,9 +501,9 @@ def test_defaults_are_lm_world_linear() -> None:
 def test_accumulator_keeps_a_sliding_window() -> None:
     request, truth = simulate(0.3, seed=10, noise=0.02, n_samples=120, weight_known=False)
     samples = request.pop("samples")
-    acc = CalibrationAccumulator(request, window=40)
+    acc = accumulator_from_dict(request, window=40)
     for sample in samples:
-        acc.add(sample)
+        add_sample(acc, sample)
     assert acc.n_seen == 120 and acc.n_samples == 40
     assert acc._forces is not None and acc._forces.shape == (40, 3, 3)
     held = acc.request()
@@ -515,22 +519,22 @@ def test_accumulator_keeps_a_sliding_window() -> None:
 
 def test_accumulator_validates_and_names_the_stream_index() -> None:
     request, _ = simulate(0.3, seed=10, frame="hand", n_samples=5)
-    acc = CalibrationAccumulator(request)  # the template's samples are added first
+    acc = accumulator_from_dict(request)  # the template's samples are added first
     assert acc.n_samples == 5
     bad = copy.deepcopy(request["samples"][0])
     del bad["hand_rotation"]
     with pytest.raises(InvalidInputError) as info:
-        acc.add(bad)
+        add_sample(acc, bad)
     assert info.value.field == "samples[5].hand_rotation"
     short = copy.deepcopy(request["samples"][0])
     short["forces"] = short["forces"][:2]
     with pytest.raises(InvalidInputError) as info:
-        acc.add(short)
+        add_sample(acc, short)
     assert info.value.field == "samples[5].forces"
-    empty = CalibrationAccumulator({"frame": "hand"}, window=10)
+    empty = accumulator_from_dict({"frame": "hand"}, window=10)
     with pytest.raises(InvalidInputError) as info:
         empty.estimate()
     assert info.value.field == "samples"
     with pytest.raises(InvalidInputError) as info:
-        CalibrationAccumulator({}, window=0)
+        accumulator_from_dict({}, window=0)
     assert info.value.field == "window"

@@ -69,6 +69,23 @@ def test_core_module_imports_only_layers_above_it(path: Path) -> None:
             assert top in THIRD_PARTY or top in sys.stdlib_module_names, f"{path.name}: {name}"
 
 
+#: Names that mark conversion to or from a wire format (JSON, protobuf, the stored form).
+WIRE_NAMES = ("to_dict", "from_dict", "to_json", "from_json")
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(CORE)))
+def test_core_module_keeps_no_wire_code(path: Path) -> None:
+    # graspose.wire_json, graspose.grpc.convert and memory_store's codecs convert; the core
+    # takes and returns domain types only (issue 12: one conversion module per wire format).
+    tree = ast.parse(path.read_text(), filename=str(path))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            names = [a.name for a in node.names] + [getattr(node, "module", None) or ""]
+            assert not {"json", "pickle"} & {n.split(".")[0] for n in names}, path.name
+        if isinstance(node, ast.FunctionDef):
+            assert not node.name.endswith(WIRE_NAMES), f"{path.name}: def {node.name}"
+
+
 def test_serving_needs_neither_the_benchmarks_nor_httpx() -> None:
     # httpx moved to the bench extra: the app, the gRPC server and the CLI must import and
     # build without it (and without graspose_bench), as in the Docker image.

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from graspose.memory_cli import main
+from memory_store.object_space_file import read_memory_file
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -98,9 +99,7 @@ def test_build_resume_and_query_commands(
     again = json.loads(capsys.readouterr().out)
     assert again["entries"] == summary["entries"]
 
-    from graspose.core.memory.precomputed import ObjectSpaceMemory
-
-    mem = ObjectSpaceMemory.load(out)
+    mem = read_memory_file(out)
     e = next(x for x in mem.entries if x.triple is not None)
     body = {
         "hand": json.loads((ROOT / "examples/hands/two_finger_two_link.json").read_text()),

@@ -11,12 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from graspose.core.calibration.orientation import (
-    fit_orientation,
-    fit_orientation_dict,
-    orientation_request_from_dict,
-)
+from graspose.core.calibration.orientation import fit_orientation
 from graspose.core.errors import InvalidInputError
+from graspose.wire_json import fit_orientation_dict, orientation_request_from_dict
 
 BOX = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [-1, 0, 0]], dtype=float)
 

@@ -21,7 +21,7 @@ from graspose.core.errors import GraspSimulationError, InvalidInputError
 from graspose.core.geometry.kinematics import hand_geometry
 from graspose.core.geometry.overlap import bodies_overlap
 from graspose.core.geometry.planar import world_from_object
-from graspose.core.model import Hand, ObjectModel, Pose, hand_from_dict, object_from_dict
+from graspose.core.model import Hand, ObjectModel, Pose
 from graspose.physics.mujoco_grasp import (
     PhysicsGrasp,
     PhysicsSettings,
@@ -32,6 +32,7 @@ from graspose.physics.mujoco_grasp import (
     torque_table,
 )
 from graspose.physics.scenarios import random_physics_grasps
+from graspose.wire_json import hand_from_dict, object_from_dict
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 HALF = 0.03

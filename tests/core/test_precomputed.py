@@ -1,4 +1,4 @@
-"""The precomputed object-space memory: build, files, resume, lookup, answers."""
+"""The precomputed object-space memory: build, its stored form and resume, lookup, answers."""
 
 from __future__ import annotations
 
@@ -13,17 +13,17 @@ from graspose.core.errors import InvalidInputError
 from graspose.core.memory.answer import precomputed_answer
 from graspose.core.memory.grid import PoseGrid, bucket_key, workspace_grid
 from graspose.core.memory.precomputed import ObjectSpaceMemory, build_object_space_memory
-from graspose.core.model import (
-    GraspReading,
-    Hand,
-    ObjectModel,
-    SolveOptions,
-    hand_from_dict,
-    object_from_dict,
-)
+from graspose.core.model import GraspReading, Hand, ObjectModel, SolveOptions
 from graspose.core.simulation.scenarios import pose_equivalent
 from graspose.core.solver.search import solve
 from graspose.core.solver.verify import make_context, tolerances_for, verify_poses
+from graspose.wire_json import hand_from_dict, object_from_dict
+from memory_store.object_space_file import (
+    CheckpointFile,
+    entry_to_row,
+    read_memory_file,
+    write_memory_file,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -91,13 +91,14 @@ def test_lookup_orders_by_distance_and_respects_flags(memory: ObjectSpaceMemory)
 
 def test_save_load_round_trip_and_resume(tmp_path: Path, memory: ObjectSpaceMemory) -> None:
     path = tmp_path / "m.jsonl"
-    size = memory.save(path)
+    size = write_memory_file(memory, path)
     assert size == path.stat().st_size > 0
     header = json.loads(path.read_text().splitlines()[0])
     assert header["schema"] == "graspose.object-space-memory" and header["v"] == 1
     assert "support" in header and header["support"] is None
-    back = ObjectSpaceMemory.load(path)
-    assert [e.to_dict() for e in back.entries] == [e.to_dict() for e in memory.entries]
+    back = read_memory_file(path)
+    assert back.entries == memory.entries
+    assert [entry_to_row(e) for e in back.entries] == [entry_to_row(e) for e in memory.entries]
 
     # an interrupted build: keep 3 chunks and a torn line, then resume
     lines = path.read_text().splitlines(keepends=True)
@@ -105,21 +106,26 @@ def test_save_load_round_trip_and_resume(tmp_path: Path, memory: ObjectSpaceMemo
     partial.write_text("".join(lines[:4]) + lines[4][: len(lines[4]) // 2])
     seen: list[int] = []
     hand = memory.hand
-    resumed = build_object_space_memory(
-        hand,
-        list(memory.objects),
-        memory.grid,
-        chunk_size=memory.chunk_size,
-        checkpoint_path=partial,
-        progress=lambda done, total: seen.append(done),
-    )
+    with CheckpointFile(partial) as checkpoint:
+        resumed = build_object_space_memory(
+            hand,
+            list(memory.objects),
+            memory.grid,
+            chunk_size=memory.chunk_size,
+            progress=lambda done, total: seen.append(done),
+            checkpoint=checkpoint,
+        )
     assert seen[0] == 3 and seen[-1] == memory.n_chunks
     assert sorted(e.index for e in resumed.entries) == sorted(e.index for e in memory.entries)
-    assert len(ObjectSpaceMemory.load(partial).entries) == len(memory.entries)
+    assert len(read_memory_file(partial).entries) == len(memory.entries)
 
     with pytest.raises(InvalidInputError, match="another hand"):
         build_object_space_memory(
-            hand, list(memory.objects), memory.grid, scales=(0.5,), checkpoint_path=partial
+            hand,
+            list(memory.objects),
+            memory.grid,
+            scales=(0.5,),
+            checkpoint=CheckpointFile(partial),
         )
 
 
@@ -128,8 +134,8 @@ def test_parallel_build_matches_serial(memory: ObjectSpaceMemory) -> None:
     grid = PoseGrid((-0.01, 0.01), (0.03, 0.05), (-math.pi, math.pi), 0.01, math.pi / 3)
     serial = build_object_space_memory(hand, list(memory.objects), grid, chunk_size=16)
     parallel = build_object_space_memory(hand, list(memory.objects), grid, chunk_size=16, workers=2)
-    key = sorted((e.to_dict() for e in serial.entries), key=lambda d: d["i"])
-    assert key == sorted((e.to_dict() for e in parallel.entries), key=lambda d: d["i"])
+    key = sorted(serial.entries, key=lambda e: e.index)
+    assert key == sorted(parallel.entries, key=lambda e: e.index)
 
 
 def test_precomputed_agrees_with_search_on_held_out_grasps(memory: ObjectSpaceMemory) -> None:

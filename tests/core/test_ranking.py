@@ -21,7 +21,7 @@ from graspose_client.errors import GrasposeClientError
 
 from graspose.cli import solve_request
 from graspose.core.errors import InvalidInputError
-from graspose.core.model import BoxPrior, GaussianPrior, Pose, options_from_dict
+from graspose.core.model import BoxPrior, GaussianPrior, Pose
 from graspose.core.solver.likelihood import (
     SLIDE_COVARIANCE,
     SLIDE_MEAN,
@@ -31,7 +31,7 @@ from graspose.core.solver.likelihood import (
 )
 from graspose.core.solver.resolve import resolve
 from graspose.core.solver.search import request_state, solve
-from graspose.wire_json import parse_pose_request
+from graspose.wire_json import options_from_dict, parse_pose_request
 from support import refsim
 from support.neighbours import stands_for
 from support.service_fixtures import Stack, rest_and_grpc

@@ -24,14 +24,14 @@ import pytest
 
 from graspose.cli import solve_request
 from graspose.core.geometry.kinematics import hand_geometry
-from graspose.core.model import SolveOptions, hand_from_dict, object_from_dict
+from graspose.core.model import SolveOptions
 from graspose.core.simulation.scenarios import noisy_reading, random_scenario
 from graspose.core.solver.covariance import contact_jacobians, mahalanobis, pose_covariance
 from graspose.core.solver.resolve import resolve
 from graspose.core.solver.search import request_state, solve
 from graspose.core.solver.verify import verify_poses
 from graspose.physics.scenarios import random_physics_grasps
-from graspose.wire_json import parse_pose_request
+from graspose.wire_json import hand_from_dict, object_from_dict, parse_pose_request
 from support import refsim
 from support.neighbours import poses_of, stands_for
 

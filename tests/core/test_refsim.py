@@ -186,8 +186,9 @@ def test_refsim_shares_no_code_with_graspose() -> None:
 
 
 def test_agrees_with_graspose_simulator() -> None:
-    from graspose.core.model import Pose, hand_from_dict, object_from_dict
+    from graspose.core.model import Pose
     from graspose.core.simulation.grasp import simulate_grasp
+    from graspose.wire_json import hand_from_dict, object_from_dict
 
     cases = refsim.random_grasps(np.random.default_rng(77), 50)
     worst = 0.0

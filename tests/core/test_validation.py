@@ -9,13 +9,13 @@ from typing import Any
 import pytest
 
 from graspose.core.errors import GrasposeError, InvalidInputError
-from graspose.core.model import (
+from graspose.wire_json import (
     hand_from_dict,
     object_from_dict,
     options_from_dict,
+    parse_pose_request,
     reading_from_dict,
 )
-from graspose.wire_json import parse_pose_request
 from support.core_gallery import SQUARE, TWO_LINK_HAND, two_link_hand
 
 

@@ -9,9 +9,10 @@ import numpy as np
 
 from graspose.core.geometry.overlap import any_overlap
 from graspose.core.geometry.planar import world_from_object
-from graspose.core.model import GraspReading, Pose, hand_from_dict
+from graspose.core.model import GraspReading, Pose
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.core.solver.verify import make_context, tolerances_for, verify_poses
+from graspose.wire_json import hand_from_dict
 from support.core_gallery import PENTAGON, TWO_LINK_HAND, gallery_object, two_link_hand
 
 HAND = two_link_hand()

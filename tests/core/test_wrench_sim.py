@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from graspose.core.calibration.fit import GRAVITY, calibration_request_from_dict, skew
+from graspose.core.calibration.fit import GRAVITY, skew
 from graspose.core.calibration.wrench_sim import (
     random_orientations,
     random_tip_errors,
     simulate_wrenches,
 )
 from graspose.core.errors import InvalidInputError
+from graspose.wire_json import calibration_request_from_dict, wrench_truth_to_dict
 
 WEIGHT = 50.0
 
@@ -123,7 +124,12 @@ def test_request_shape_and_truth() -> None:
     assert len(request["samples"]) == 12 and len(request["samples"][0]["forces"]) == 4
     assert np.array_equal(truth.corrections, errors)
     assert truth.gauged_corrections[0, 2] == pytest.approx(0.0, abs=1e-12)
-    assert set(truth.to_dict()) >= {"corrections", "gauged_corrections", "weight", "contacts"}
+    assert set(wrench_truth_to_dict(truth)) >= {
+        "corrections",
+        "gauged_corrections",
+        "weight",
+        "contacts",
+    }
     no_hand, _ = simulate_wrenches(
         4, 12, WEIGHT, errors, 0.0, 0.0, "world", 3, hand_rotations=False
     )

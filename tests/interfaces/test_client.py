@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
-from graspose.core.calibration.fit import calibrate_dict
 from graspose.core.calibration.wrench_sim import simulate_wrenches
+from graspose.wire_json import calibrate_dict
 from support.ports import free_port
 from support.service_fixtures import HAND, POSES, SQUARE, WEDGE, pose_request
 

@@ -24,11 +24,11 @@ from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
 
 from graspose.app.service import PoseService
 from graspose.app.settings import Settings
-from graspose.core.calibration.fit import calibrate_dict
 from graspose.core.calibration.wrench_sim import simulate_wrenches
 from graspose.grpc import attach_to_app, convert, create_server
 from graspose.grpc.gen import calibration_pb2 as cpb
 from graspose.rest import create_app
+from graspose.wire_json import calibrate_dict
 from support.service_fixtures import HAND, POSES, SQUARE, WEDGE, pose_request
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -13,9 +13,10 @@ import pytest
 
 from graspose.core.geometry.kinematics import hand_geometry
 from graspose.core.geometry.planar import point_segment_distance, world_from_object
-from graspose.core.model import Contact, Hand, ObjectModel, Pose, hand_from_dict, object_from_dict
+from graspose.core.model import Contact, Hand, ObjectModel, Pose
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.render import RenderPanel, contact_points, render_grid_png, render_png, render_svg
+from graspose.wire_json import hand_from_dict, object_from_dict
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 SVG_NS = "{http://www.w3.org/2000/svg}"

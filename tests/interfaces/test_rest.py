@@ -15,10 +15,16 @@ import pytest
 
 from graspose.app.memory import hand_fingerprint
 from graspose.app.settings import Settings
-from graspose.core.model import GraspReading, Pose, hand_from_dict, object_from_dict
+from graspose.core.model import GraspReading, Pose
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.rest import create_app
-from graspose.wire_json import parse_pose_request, result_to_dict
+from graspose.wire_json import (
+    contact_to_dict,
+    hand_from_dict,
+    object_from_dict,
+    parse_pose_request,
+    result_to_dict,
+)
 from support.service_fixtures import HAND, POSES, SQUARE, WEDGE, pose_request
 
 pytestmark = pytest.mark.anyio
@@ -297,7 +303,7 @@ async def test_simulate(client: httpx.AsyncClient) -> None:
     out = r.json()
     assert out["joint_angles"] == [list(x) for x in g.joint_angles]
     assert out["torque_flags"] == [list(x) for x in g.torque_flags]
-    assert out["contacts"] == [c.to_dict() for c in g.contacts]
+    assert out["contacts"] == [contact_to_dict(c) for c in g.contacts]
     assert out["palm_contact"] == g.palm_contact
     assert isinstance(GraspReading(g.joint_angles, g.torque_flags), GraspReading)
     overlap = {**body, "pose": {"x": -0.05, "y": 0.01, "theta": 0.0}}

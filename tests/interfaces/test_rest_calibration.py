@@ -10,10 +10,9 @@ import numpy as np
 import pytest
 
 from graspose.app.settings import Settings
-from graspose.core.calibration.fit import calibrate_dict
-from graspose.core.calibration.orientation import fit_orientation_dict
 from graspose.core.calibration.wrench_sim import simulate_wrenches
 from graspose.rest import create_app
+from graspose.wire_json import calibrate_dict, fit_orientation_dict
 
 pytestmark = pytest.mark.anyio
 PROBLEM = "application/problem+json"

@@ -32,6 +32,7 @@ from graspose.core.simulation.scenarios import (
     random_scenario,
 )
 from graspose.core.solver.search import solve
+from graspose.wire_json import contact_to_dict
 
 SETTINGS = settings(
     max_examples=120,
@@ -62,7 +63,7 @@ def test_noise_free_truth_is_always_found(sc: Scenario) -> None:
     assert result.complete
     assert any(candidate_holds(sc.obj, c, sc.pose, 1e-6) for c in result.candidates), (
         sc.pose,
-        [c.to_dict() for c in sc.grasp.contacts],
+        [contact_to_dict(c) for c in sc.grasp.contacts],
     )
 
 

@@ -28,11 +28,10 @@ from graspose.core.model import (
     SolveResult,
     SolveStats,
     canonical_contacts,
-    object_from_dict,
 )
 from graspose.core.solver.search import solve
 from graspose.rest import create_app
-from graspose.wire_json import parse_pose_request
+from graspose.wire_json import object_from_dict, parse_pose_request
 from support import refsim
 from support.neighbours import body_for, check_hit, neighbour_grasps, pose_tolerance
 

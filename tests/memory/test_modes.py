@@ -18,10 +18,11 @@ from graspose.core.errors import InvalidInputError
 from graspose.core.memory.grid import workspace_grid
 from graspose.core.memory.interpolation import group_by_configuration
 from graspose.core.memory.precomputed import build_object_space_memory
-from graspose.core.model import Pose, hand_from_dict, hand_to_dict, object_from_dict
+from graspose.core.model import Pose
 from graspose.core.simulation.scenarios import pose_equivalent
 from graspose.rest import create_app
-from graspose.wire_json import reading_to_dict
+from graspose.wire_json import hand_from_dict, hand_to_dict, object_from_dict, reading_to_dict
+from memory_store.object_space_file import memory_lines, read_memory_file, write_memory_file
 
 pytestmark = pytest.mark.anyio
 ROOT = Path(__file__).resolve().parents[2]
@@ -35,7 +36,7 @@ def memory_file(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
         HAND, [OBJ], workspace_grid(HAND, 0.01, math.pi / 6), chunk_size=128
     )
     path = tmp_path_factory.mktemp("memory") / "pentagon.jsonl"
-    memory.save(path)
+    write_memory_file(memory, path)
     # an entry inside the most common contact configuration (well sampled for interpolation)
     groups = group_by_configuration(memory.entries)
     determinate = [[i for i in g if memory.entries[i].triple is not None] for g in groups.values()]
@@ -124,15 +125,14 @@ def test_cli_solve_with_a_memory_file(
 def test_object_space_memory_round_trips_through_redis(
     memory_file: tuple[Path, Any], redis_server: Any
 ) -> None:
-    from graspose.core.memory.precomputed import ObjectSpaceMemory
     from memory_store.object_space import load_memory, save_to_redis
 
     path, _entry = memory_file
-    memory = ObjectSpaceMemory.load(path)
+    memory = read_memory_file(path)
     url = f"redis://127.0.0.1:{redis_server.port}/0"
     assert save_to_redis(memory, url, "two-link-pentagon") > 0
     again = load_memory(f"{url}#two-link-pentagon")
-    assert again.lines() == memory.lines()
+    assert memory_lines(again) == memory_lines(memory)
     with pytest.raises(InvalidInputError):
         load_memory(f"{url}#absent")
 
@@ -140,12 +140,11 @@ def test_object_space_memory_round_trips_through_redis(
 async def test_service_loads_a_memory_from_redis(
     memory_file: tuple[Path, Any], redis_server: Any
 ) -> None:
-    from graspose.core.memory.precomputed import ObjectSpaceMemory
     from memory_store.object_space import save_to_redis
 
     path, entry = memory_file
     url = f"redis://127.0.0.1:{redis_server.port}/0"
-    save_to_redis(ObjectSpaceMemory.load(path), url, "shared")
+    save_to_redis(read_memory_file(path), url, "shared")
     app = create_app(Settings(precomputed_memories=(f"{url}#shared",)))
     async with app.router.lifespan_context(app):
         transport = httpx.ASGITransport(app=app)
@@ -162,7 +161,6 @@ async def test_service_loads_a_memory_from_a_secured_cluster(memory_file: tuple[
     """
     from redis.exceptions import RedisClusterException
 
-    from graspose.core.memory.precomputed import ObjectSpaceMemory
     from memory_store.object_space import RedisOptions, load_memory, save_to_redis
     from support.redis_cluster import RedisClusterServers
 
@@ -170,7 +168,7 @@ async def test_service_loads_a_memory_from_a_secured_cluster(memory_file: tuple[
     password = "cluster-secret-0123"
     with RedisClusterServers(password=password) as cluster:
         options = RedisOptions(cluster=True, password=password)
-        assert save_to_redis(ObjectSpaceMemory.load(path), cluster.url, "gripper", options) > 0
+        assert save_to_redis(read_memory_file(path), cluster.url, "gripper", options) > 0
         with pytest.raises(RedisClusterException, match="authenticated"):  # no password
             load_memory(f"{cluster.url}#gripper", RedisOptions(cluster=True))
         settings = Settings(

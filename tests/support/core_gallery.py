@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from graspose.core.model import Hand, ObjectModel, hand_from_dict, object_from_dict
+from graspose.core.model import Hand, ObjectModel
+from graspose.wire_json import hand_from_dict, object_from_dict
 
 TWO_LINK_HAND: dict[str, Any] = {
     "palm": {"start": [-0.05, 0.0], "end": [0.05, 0.0], "width": 0.01},

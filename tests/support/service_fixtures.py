@@ -13,10 +13,11 @@ import httpx
 from graspose_client import AsyncGrpcClient
 
 from graspose.app.settings import Settings
-from graspose.core.model import Pose, hand_from_dict, object_from_dict
+from graspose.core.model import Pose
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.grpc.server import attach_to_app
 from graspose.rest import create_app
+from graspose.wire_json import hand_from_dict, object_from_dict
 
 HAND: dict[str, Any] = {
     "palm": {"start": [-0.05, 0.0], "end": [0.05, 0.0], "width": 0.02},

@@ -11,7 +11,6 @@ import graspose
 from graspose.app.access import Cell
 from graspose.core.model import (
     AnswerBasis,
-    Contact,
     Hand,
     Interpretation,
     ObjectModel,
@@ -20,9 +19,8 @@ from graspose.core.model import (
     SolveResult,
     Triple,
     contact_key,
-    hand_to_dict,
-    object_to_dict,
 )
+from graspose.wire_json import contact_from_dict, contact_to_dict, hand_to_dict, object_to_dict
 from memory_store import (
     ENTRY_SCHEMA_VERSION,
     MemoryEntry,
@@ -94,7 +92,7 @@ def entry_from_result(key: MemoryKey, result: SolveResult) -> MemoryEntry | None
     verified = tuple(
         StoredConfiguration(
             i.object_id,
-            tuple(c.to_dict() for c in sorted(i.contacts, key=contact_key)),
+            tuple(contact_to_dict(c) for c in sorted(i.contacts, key=contact_key)),
             tuple(_triple_dict(t) for t in i.triples),
         )
         for i in basis.verified
@@ -110,11 +108,11 @@ def entry_from_result(key: MemoryKey, result: SolveResult) -> MemoryEntry | None
 
 
 def _triple_dict(t: Triple) -> ContactTriple:
-    return (t[0].to_dict(), t[1].to_dict(), t[2].to_dict())
+    return (contact_to_dict(t[0]), contact_to_dict(t[1]), contact_to_dict(t[2]))
 
 
 def _triple(t: ContactTriple) -> Triple:
-    return (Contact.from_dict(t[0]), Contact.from_dict(t[1]), Contact.from_dict(t[2]))
+    return (contact_from_dict(t[0]), contact_from_dict(t[1]), contact_from_dict(t[2]))
 
 
 def basis_of_entry(entry: MemoryEntry) -> AnswerBasis:
@@ -122,7 +120,7 @@ def basis_of_entry(entry: MemoryEntry) -> AnswerBasis:
     verified = tuple(
         Interpretation(
             v.object_id,
-            frozenset(Contact.from_dict(c) for c in v.contacts),
+            frozenset(contact_from_dict(c) for c in v.contacts),
             tuple(_triple(t) for t in v.triples),
         )
         for v in entry.verified

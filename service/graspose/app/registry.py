@@ -16,15 +16,8 @@ from graspose.app.access import Cell
 from graspose.app.errors import RegistryLimitError, ServiceUnavailableError
 from graspose.app.memory import hand_fingerprint
 from graspose.core.errors import InvalidInputError, UnknownResourceError
-from graspose.core.model import (
-    Hand,
-    ObjectModel,
-    check_resource_id,
-    hand_from_dict,
-    hand_to_dict,
-    object_from_dict,
-    object_to_dict,
-)
+from graspose.core.model import Hand, ObjectModel, check_resource_id
+from graspose.wire_json import hand_from_dict, hand_to_dict, object_from_dict, object_to_dict
 from memory_store import PoseMemory, RegistryFullError, StoreUnavailableError, fingerprint
 from memory_store.base import ResourceKind
 

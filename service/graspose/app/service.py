@@ -36,8 +36,6 @@ from graspose.app.pool import SolverPool
 from graspose.app.registry import Registry
 from graspose.app.settings import Settings
 from graspose.app.stores import redis_options
-from graspose.core.calibration.fit import CalibrationAccumulator, calibrate_dict
-from graspose.core.calibration.orientation import fit_orientation_dict
 from graspose.core.errors import GrasposeError, InvalidInputError, UnknownResourceError
 from graspose.core.memory.answer import find_memory, precomputed_answer
 from graspose.core.memory.interpolation import (
@@ -52,12 +50,17 @@ from graspose.core.model import (
     SolveResult,
     Triple,
     check_resource_id,
-    hand_to_dict,
-    object_to_dict,
 )
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.wire_json import (
+    accumulator_from_dict,
+    add_sample,
+    calibrate_dict,
+    calibration_result_to_dict,
+    fit_orientation_dict,
     grasp_to_dict,
+    hand_to_dict,
+    object_to_dict,
     parse_pose_request,
     parse_simulate_request,
 )
@@ -135,7 +138,7 @@ class CalibrationStream:
             raise InvalidInputError("config.settings.samples", "samples come as stream messages")
         self.every = every
         self.max_samples = max_samples
-        self._acc = CalibrationAccumulator(settings, window=window)
+        self._acc = accumulator_from_dict(settings, window=window)
         self._last: StreamEstimate | None = None
 
     @property
@@ -160,7 +163,7 @@ class CalibrationStream:
                 f"a calibration stream may send at most {self.max_samples} samples; "
                 "finish this one and open another",
             )
-        self._acc.add(sample)
+        add_sample(self._acc, sample)
         if self._acc.n_seen % self.every == 0:
             return await self._estimate(final=False)
         return None
@@ -173,7 +176,9 @@ class CalibrationStream:
 
     async def _estimate(self, final: bool) -> StreamEstimate:
         result = await asyncio.to_thread(self._acc.estimate)
-        est = StreamEstimate(result.to_dict(), self._acc.n_seen, self._acc.n_samples, final)
+        est = StreamEstimate(
+            calibration_result_to_dict(result), self._acc.n_seen, self._acc.n_samples, final
+        )
         self._last = est
         return est
 

@@ -1,4 +1,5 @@
-"""The pure numeric core: nothing here imports web, gRPC, Redis or wire-format code.
+"""The pure numeric core: nothing here imports or holds web, gRPC, Redis or wire-format code
+(the JSON contract is :mod:`graspose.wire_json`, the stored forms are :mod:`memory_store`).
 
 Layers, each importing only those above it (``tests/core/test_layers.py`` checks this):
 

@@ -1,9 +1,10 @@
 """Domain types for hands, objects, grasp readings and solver options.
 
-Every constructor here validates its input and raises :class:`InvalidInputError`
-naming the failing field.  Wire formats (REST, gRPC, CLI JSON) convert to and
-from these types through :func:`hand_from_dict` and friends, so the rules live
-in exactly one place.
+The rules and limits of the domain live here, once: the bounds (``MAX_FINGERS``,
+``OPTION_BOUNDS``, ``RESOURCE_ID``, ...) and the ``check_*`` validators, which coerce a
+value or raise :class:`InvalidInputError` naming the failing field.  No wire code: the JSON
+contract (:mod:`graspose.wire_json`) builds these types from request bodies with them, and
+the gRPC converter goes through the same parsers.
 
 Conventions (see ``docs/conventions.md``): SI units, radians, the palm frame
 (x right, y out of the palm toward the fingers, z out of the plane).
@@ -11,11 +12,10 @@ Conventions (see ``docs/conventions.md``): SI units, radians, the palm frame
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from typing import Any, Literal, get_args
@@ -369,45 +369,6 @@ class Contact:
     face: str | None = None
     end: str | None = None
 
-    def to_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"kind": self.kind}
-        for key in ("vertex", "finger", "link", "face", "end", "edge"):
-            value = getattr(self, key)
-            if value is not None:
-                out[key] = value
-        return out
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> Contact:
-        """The inverse of :meth:`to_dict` (a stored or wire contact), checking each type."""
-        if not isinstance(data, Mapping):
-            raise InvalidInputError("contact", "must be an object", data)
-        kind = data.get("kind")
-        if not isinstance(kind, str):
-            raise InvalidInputError("contact.kind", "must be a string", kind)
-
-        def _int(key: str) -> int | None:
-            value = data.get(key)
-            if value is None or (isinstance(value, int) and not isinstance(value, bool)):
-                return value
-            raise InvalidInputError(f"contact.{key}", "must be an integer", value)
-
-        def _str(key: str) -> str | None:
-            value = data.get(key)
-            if value is None or isinstance(value, str):
-                return value
-            raise InvalidInputError(f"contact.{key}", "must be a string", value)
-
-        return cls(
-            kind=kind,
-            vertex=_int("vertex"),
-            edge=_int("edge"),
-            finger=_int("finger"),
-            link=_int("link"),
-            face=_str("face"),
-            end=_str("end"),
-        )
-
 
 @dataclass(frozen=True)
 class FamilyBranch:
@@ -488,17 +449,6 @@ class SolveStats:
     full_tree_paths: float = 0.0
     solve_ms: float = 0.0
     hypotheses: int = 0
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "expanded_nodes": self.expanded_nodes,
-            "expanded_paths": self.expanded_paths,
-            "generated_poses": self.generated_poses,
-            "verified_poses": self.verified_poses,
-            "full_tree_paths": self.full_tree_paths,
-            "solve_ms": self.solve_ms,
-            "hypotheses": self.hypotheses,
-        }
 
 
 Triple = tuple[Contact, Contact, Contact]
@@ -668,171 +618,12 @@ def check_dimension(value: Any, field_name: str) -> float:
     return out
 
 
-def _check_list(
-    value: Any, field_name: str, min_len: int = 0, max_len: int | None = None
-) -> list[Any]:
-    if not isinstance(value, Sequence) or isinstance(value, (str, bytes)):
-        raise InvalidInputError(field_name, "must be a list", value)
-    items = list(value)
-    if len(items) < min_len:
-        raise InvalidInputError(field_name, f"needs at least {min_len} entries", len(items))
-    if max_len is not None and len(items) > max_len:
-        raise InvalidInputError(field_name, f"allows at most {max_len} entries", len(items))
-    return items
-
-
-def _get(data: Mapping[str, Any], key: str, field_name: str) -> Any:
-    """``data[key]``, or raise naming ``field_name.key`` (``key`` when ``field_name`` is "")."""
-    if not isinstance(data, Mapping):
-        raise InvalidInputError(field_name or "body", "must be an object", data)
-    if key not in data:
-        raise InvalidInputError(f"{field_name}.{key}" if field_name else key, "is required")
-    return data[key]
-
-
-#: The fields of each part of a hand and of an object model, as the wire spells them.
-HAND_FIELDS = ("palm", "fingers", "closing")
-PALM_FIELDS = ("start", "end", "width")
-FINGER_FIELDS = ("name", "base", "base_angle", "flex", "links", "joint_limits")
-LINK_FIELDS = ("length", "width")
-OBJECT_FIELDS = ("id", "vertices")
-_UNKNOWN_FIELD = "is not a known field"
-
-
-def _fields(data: Any, allowed: Sequence[str], field_name: str) -> Mapping[str, Any]:
-    """``data`` as a mapping holding no key but ``allowed``, or raise naming the field."""
-    if not isinstance(data, Mapping):
-        raise InvalidInputError(field_name, "must be an object", data)
-    reject_unknown(data, allowed, field_name, _UNKNOWN_FIELD)
-    return data
-
-
-def palm_from_dict(data: Mapping[str, Any], field_name: str = "hand.palm") -> Palm:
-    data = _fields(data, PALM_FIELDS, field_name)
-    start = check_point(_get(data, "start", field_name), f"{field_name}.start")
-    end = check_point(_get(data, "end", field_name), f"{field_name}.end")
-    if math.dist(start, end) < MIN_DIMENSION:
-        raise InvalidInputError(
-            f"{field_name}.end", f"palm face is shorter than {MIN_DIMENSION:g} m", end
-        )
-    width = check_dimension(_get(data, "width", field_name), f"{field_name}.width")
-    return Palm(start=start, end=end, width=width)
-
-
-def finger_from_dict(data: Mapping[str, Any], field_name: str) -> Finger:
-    data = _fields(data, FINGER_FIELDS, field_name)
-    name = data.get("name", "")
-    if not isinstance(name, str):
-        raise InvalidInputError(f"{field_name}.name", "must be a string", name)
-    if len(name) > MAX_NAME_LENGTH:
-        raise InvalidInputError(
-            f"{field_name}.name", f"allows at most {MAX_NAME_LENGTH} characters", len(name)
-        )
-    base = check_point(_get(data, "base", field_name), f"{field_name}.base")
-    base_angle = check_finite(_get(data, "base_angle", field_name), f"{field_name}.base_angle")
-    flex_raw = _get(data, "flex", field_name)
-    if isinstance(flex_raw, bool) or not isinstance(flex_raw, int) or flex_raw not in (1, -1):
-        raise InvalidInputError(f"{field_name}.flex", "must be +1 or -1", flex_raw)
-    links_raw = _check_list(
-        _get(data, "links", field_name), f"{field_name}.links", 1, MAX_LINKS_PER_FINGER
-    )
-    links = []
-    for i, link in enumerate(links_raw):
-        lf = f"{field_name}.links[{i}]"
-        link = _fields(link, LINK_FIELDS, lf)
-        links.append(
-            Link(
-                length=check_dimension(_get(link, "length", lf), f"{lf}.length"),
-                width=check_dimension(_get(link, "width", lf), f"{lf}.width"),
-            )
-        )
-    limits_raw = _check_list(_get(data, "joint_limits", field_name), f"{field_name}.joint_limits")
-    if len(limits_raw) != len(links):
-        raise InvalidInputError(
-            f"{field_name}.joint_limits",
-            f"needs one [lo, hi] per link ({len(links)})",
-            len(limits_raw),
-        )
-    limits = []
-    for i, pair in enumerate(limits_raw):
-        lo, hi = check_point(pair, f"{field_name}.joint_limits[{i}]")
-        if lo > hi:
-            raise InvalidInputError(f"{field_name}.joint_limits[{i}]", "lo > hi", [lo, hi])
-        if hi - lo > 2 * math.pi:
-            raise InvalidInputError(
-                f"{field_name}.joint_limits[{i}]", "range wider than a full turn", [lo, hi]
-            )
-        limits.append((lo, hi))
-    return Finger(
-        name=name,
-        base=base,
-        base_angle=base_angle,
-        flex=int(flex_raw),
-        links=tuple(links),
-        joint_limits=tuple(limits),
-    )
-
-
 def check_closing(value: Any, field_name: str) -> ClosingStrategy:
     """A closing strategy: ``sequential`` or ``simultaneous``."""
     for strategy in CLOSING_STRATEGIES:
         if value == strategy:
             return strategy
     raise InvalidInputError(field_name, "must be sequential or simultaneous", value)
-
-
-def hand_from_dict(data: Mapping[str, Any], field_name: str = "hand") -> Hand:
-    """Build and validate a :class:`Hand` from its wire dictionary."""
-    data = _fields(data, HAND_FIELDS, field_name)
-    palm = palm_from_dict(_get(data, "palm", field_name), f"{field_name}.palm")
-    fingers_raw = _check_list(
-        _get(data, "fingers", field_name), f"{field_name}.fingers", 1, MAX_FINGERS
-    )
-    fingers = tuple(
-        finger_from_dict(f, f"{field_name}.fingers[{i}]") for i, f in enumerate(fingers_raw)
-    )
-    # absent: the paper's sequential closing; present, it must name a strategy (not null)
-    closing = check_closing(data.get("closing", "sequential"), f"{field_name}.closing")
-    return Hand(palm=palm, fingers=fingers, closing=closing)
-
-
-def hand_to_dict(hand: Hand) -> dict[str, Any]:
-    return {
-        "palm": {
-            "start": list(hand.palm.start),
-            "end": list(hand.palm.end),
-            "width": hand.palm.width,
-        },
-        "fingers": [
-            {
-                "name": f.name,
-                "base": list(f.base),
-                "base_angle": f.base_angle,
-                "flex": f.flex,
-                "links": [{"length": lk.length, "width": lk.width} for lk in f.links],
-                "joint_limits": [list(lim) for lim in f.joint_limits],
-            }
-            for f in hand.fingers
-        ],
-        "closing": hand.closing,
-    }
-
-
-def object_from_dict(data: Mapping[str, Any], field_name: str = "objects[0]") -> ObjectModel:
-    """Build and validate an :class:`ObjectModel` (simple, counter-clockwise polygon)."""
-    data = _fields(data, OBJECT_FIELDS, field_name)
-    obj_id = data.get("id", "object")
-    check_resource_id(obj_id, f"{field_name}.id")
-    verts_raw = _check_list(
-        _get(data, "vertices", field_name), f"{field_name}.vertices", 3, MAX_OBJECT_VERTICES
-    )
-    verts = tuple(check_point(v, f"{field_name}.vertices[{i}]") for i, v in enumerate(verts_raw))
-    check_simple_ccw_polygon(np.asarray(verts, dtype=float), f"{field_name}.vertices")
-    return ObjectModel(id=obj_id, vertices=verts)
-
-
-def object_to_dict(obj: ObjectModel) -> dict[str, Any]:
-    return {"id": obj.id, "vertices": [list(v) for v in obj.vertices]}
 
 
 def check_simple_ccw_polygon(vertices: Any, field_name: str) -> FloatArray:
@@ -916,71 +707,6 @@ def _segments_touch(
     return touching
 
 
-def _flag(value: Any, field_name: str) -> TorqueFlag:
-    if value is None or isinstance(value, bool):
-        return value
-    raise InvalidInputError(field_name, "must be true, false or null", value)
-
-
-def reading_from_dict(
-    data: Mapping[str, Any], hand: Hand, joint_noise: float = 0.0
-) -> GraspReading:
-    """Validate joint angles and flags against ``hand`` (shapes, finiteness, limits)."""
-    angles_raw = _check_list(_get(data, "joint_angles", ""), "joint_angles")
-    if len(angles_raw) != len(hand.fingers):
-        raise InvalidInputError(
-            "joint_angles", f"needs one list per finger ({len(hand.fingers)})", len(angles_raw)
-        )
-    margin = LIMIT_SIGMAS * effective_noise(joint_noise)
-    angles: list[tuple[float, ...]] = []
-    for f, (finger, row) in enumerate(zip(hand.fingers, angles_raw, strict=True)):
-        items = _check_list(row, f"joint_angles[{f}]")
-        if len(items) != finger.n_joints:
-            raise InvalidInputError(
-                f"joint_angles[{f}]", f"needs one angle per joint ({finger.n_joints})", len(items)
-            )
-        qs = []
-        for j, q in enumerate(items):
-            qf = check_finite(q, f"joint_angles[{f}][{j}]")
-            lo, hi = finger.joint_limits[j]
-            if qf < lo - margin or qf > hi + margin:
-                raise InvalidInputError(
-                    f"joint_angles[{f}][{j}]",
-                    f"outside the joint limits [{lo}, {hi}] by more than the declared noise",
-                    qf,
-                )
-            qs.append(qf)
-        angles.append(tuple(qs))
-    flags = _flag_matrix(_get(data, "torque_flags", ""), "torque_flags", hand)
-    if flags is None:
-        raise InvalidInputError("torque_flags", "is required: one list of flags per finger")
-    link_contacts = _flag_matrix(data.get("link_contacts"), "link_contacts", hand)
-    palm_contact = _flag(data.get("palm_contact"), "palm_contact")
-    return GraspReading(
-        joint_angles=tuple(angles),
-        torque_flags=flags,
-        link_contacts=link_contacts,
-        palm_contact=palm_contact,
-    )
-
-
-def _flag_matrix(raw: Any, name: str, hand: Hand) -> tuple[tuple[TorqueFlag, ...], ...] | None:
-    if raw is None:
-        return None
-    rows = _check_list(raw, name)
-    if len(rows) != len(hand.fingers):
-        raise InvalidInputError(name, f"needs one list per finger ({len(hand.fingers)})", len(rows))
-    out = []
-    for f, (finger, row) in enumerate(zip(hand.fingers, rows, strict=True)):
-        items = _check_list(row, f"{name}[{f}]")
-        if len(items) != finger.n_joints:
-            raise InvalidInputError(
-                f"{name}[{f}]", f"needs one entry per joint ({finger.n_joints})", len(items)
-            )
-        out.append(tuple(_flag(x, f"{name}[{f}][{j}]") for j, x in enumerate(items)))
-    return tuple(out)
-
-
 #: The request options' names, as the wire spells them (REST, gRPC and the CLI).
 OPTION_NAMES = (
     "joint_noise",
@@ -1014,84 +740,6 @@ OPTION_CHOICES: dict[str, tuple[str, ...]] = {
 }
 
 
-def _bounded(data: Mapping[str, Any], name: str, default: float) -> Any:
-    lo, hi, unit = OPTION_BOUNDS[name]
-    value = data.get(name, default)
-    field_name = f"options.{name}"
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-            raise InvalidInputError(field_name, f"must be an integer in [{lo}, {hi}]", value)
-        return value
-    out = check_finite(value, field_name)
-    if not lo <= out <= hi:
-        raise InvalidInputError(field_name, f"must lie in [{lo:g}, {hi:g}] {unit}", value)
-    return out
-
-
-def _choice(data: Mapping[str, Any], name: str, default: str | None) -> Any:
-    value = data.get(name, default)
-    if value is None and default is None:
-        return None
-    choices = OPTION_CHOICES[name]
-    if not isinstance(value, str) or value not in choices:
-        said = ", ".join(choices[:-1]) + f" or {choices[-1]}"
-        raise InvalidInputError(f"options.{name}", f"must be {said}", value)
-    return value
-
-
-def options_from_dict(data: Mapping[str, Any] | None) -> SolveOptions:
-    """Validate solver options (absent fields take their defaults)."""
-    if data is None:
-        return SolveOptions()
-    if not isinstance(data, Mapping):
-        raise InvalidInputError("options", "must be an object", data)
-    reject_unknown(data, OPTION_NAMES, "options", "is not a known option")
-    d = SolveOptions()
-    raw_prior = data.get("prior")
-    return SolveOptions(
-        joint_noise=_bounded(data, "joint_noise", d.joint_noise),
-        mode=_choice(data, "mode", d.mode),
-        max_candidates=_bounded(data, "max_candidates", d.max_candidates),
-        deadline_ms=_bounded(data, "deadline_ms", d.deadline_ms),
-        max_nodes=_bounded(data, "max_nodes", d.max_nodes),
-        faces=_choice(data, "faces", d.faces),
-        closing=_choice(data, "closing", d.closing),
-        prior=None if raw_prior is None else prior_from_dict(raw_prior, "options.prior"),
-        family_samples=_bounded(data, "family_samples", d.family_samples),
-        disambiguation=_choice(data, "disambiguation", d.disambiguation),
-    )
-
-
-def reject_unknown(
-    data: Mapping[str, Any], allowed: Sequence[str], field_name: str, message: str
-) -> None:
-    """Raise naming ``field_name.key`` (``key`` at the top level, ``field_name=""``) for the
-    first (sorted) key of ``data`` not allowed."""
-    unknown = sorted(str(k) for k in set(data) - set(allowed))
-    if unknown:
-        raise InvalidInputError(member_path(field_name, unknown[0]), message)
-
-
-_PLAIN_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-
-
-def member_path(field_name: str, key: str) -> str:
-    """The dotted path of ``key`` inside ``field_name`` (``""``: the top level); a key that
-    is not a plain name is written as a JSON string in brackets (``hand[""]``)."""
-    if _PLAIN_KEY.fullmatch(key) is None:
-        return f"{field_name}[{json.dumps(key)}]"
-    return f"{field_name}.{key}" if field_name else key
-
-
-def check_pose(value: Any, field_name: str) -> Pose:
-    """Coerce ``{"x", "y", "theta"}`` to a :class:`Pose` or raise naming the bad field."""
-    if not isinstance(value, Mapping):
-        raise InvalidInputError(field_name, "must be an object {x, y, theta}", value)
-    reject_unknown(value, ("x", "y", "theta"), field_name, "is not a pose field")
-    x, y, theta = (check_finite(value.get(k), f"{field_name}.{k}") for k in ("x", "y", "theta"))
-    return Pose(x, y, theta)
-
-
 def check_covariance3(value: Any, field_name: str) -> tuple[tuple[float, float, float], ...]:
     """Coerce a 3 x 3 list of lists to a symmetric positive definite covariance, or raise."""
     if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 3:
@@ -1109,43 +757,3 @@ def check_covariance3(value: Any, field_name: str) -> tuple[tuple[float, float, 
     except np.linalg.LinAlgError:
         raise InvalidInputError(field_name, "must be positive definite", value) from None
     return tuple((float(a), float(b), float(c)) for a, b, c in rows)
-
-
-def prior_from_dict(data: Any, field_name: str = "prior") -> Prior:
-    """``{"mean": pose, "covariance": 3x3}`` (Gaussian) or ``{"low": pose, "high": pose}``
-    (uniform box); ``kind`` (``gaussian`` or ``box``) may say which."""
-    if not isinstance(data, Mapping):
-        raise InvalidInputError(field_name, "must be an object", data)
-    kind = data.get("kind", "box" if "low" in data or "high" in data else "gaussian")
-    if kind == "gaussian":
-        allowed = ("kind", "mean", "covariance")
-        reject_unknown(data, allowed, field_name, "is not a Gaussian prior field")
-        mean = check_pose(data.get("mean"), f"{field_name}.mean")
-        cov = check_covariance3(data.get("covariance"), f"{field_name}.covariance")
-        return GaussianPrior(mean, cov)
-    if kind == "box":
-        reject_unknown(data, ("kind", "low", "high"), field_name, "is not a box prior field")
-        low = check_pose(data.get("low"), f"{field_name}.low")
-        high = check_pose(data.get("high"), f"{field_name}.high")
-        for k in ("x", "y", "theta"):
-            if not getattr(low, k) < getattr(high, k):
-                raise InvalidInputError(f"{field_name}.high.{k}", "must exceed low", data)
-        if high.theta - low.theta > 2 * math.pi:
-            raise InvalidInputError(f"{field_name}.high.theta", "must lie within 2 pi of low")
-        return BoxPrior(low, high)
-    raise InvalidInputError(f"{field_name}.kind", "must be gaussian or box", kind)
-
-
-def prior_to_dict(prior: Prior) -> dict[str, Any]:
-    """The wire form of a prior (what :func:`prior_from_dict` reads)."""
-
-    def pose(p: Pose) -> dict[str, float]:
-        return {"x": p.x, "y": p.y, "theta": p.theta}
-
-    if isinstance(prior, GaussianPrior):
-        return {
-            "kind": "gaussian",
-            "mean": pose(prior.mean),
-            "covariance": [list(r) for r in prior.covariance],
-        }
-    return {"kind": "box", "low": pose(prior.low), "high": pose(prior.high)}

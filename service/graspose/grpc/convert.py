@@ -283,7 +283,7 @@ def _optional(msg: Any, name: str, value: float | None) -> None:
 
 
 def calibration_result_message(data: Mapping[str, Any]) -> cpb.CalibrationResult:
-    """``CalibrationResult.to_dict()`` as a message (JSON null: absent, or NaN in a list)."""
+    """``calibration_result_to_dict`` as a message (JSON null: absent, or NaN in a list)."""
     se = data["standard_errors"]
     obs = data["observability"]
     errors = cpb.StandardErrors(rotation_vector=_vecs(se["rotation_vector"]))

@@ -56,14 +56,8 @@ from graspose.core.errors import GrasposeError, GraspSimulationError, InvalidInp
 from graspose.core.geometry.kinematics import HandGeometry, body_contact, hand_geometry, open_angles
 from graspose.core.geometry.overlap import bodies_overlap
 from graspose.core.geometry.planar import point_segment_distance, world_from_object
-from graspose.core.model import (
-    Contact,
-    Hand,
-    ObjectModel,
-    Pose,
-    hand_to_dict,
-    object_to_dict,
-)
+from graspose.core.model import Contact, Hand, ObjectModel, Pose
+from graspose.wire_json import contact_to_dict, hand_to_dict, object_to_dict
 
 if TYPE_CHECKING:  # pragma: no cover
     from types import ModuleType
@@ -225,7 +219,7 @@ class PhysicsContact:
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"body": self.body}
         if self.contact is not None:
-            out.update(self.contact.to_dict())
+            out.update(contact_to_dict(self.contact))
         else:
             out["kind"] = "surface"
             if self.finger is not None:

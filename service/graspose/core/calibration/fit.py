@@ -52,7 +52,6 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from graspose.core.errors import InvalidInputError
-from graspose.core.model import reject_unknown
 
 FloatArray = NDArray[np.float64]
 
@@ -110,20 +109,6 @@ HAND_FRAME_CAVEAT = (
     "order; that one combination is fixed only by second-order effects, is poorly determined "
     "under noise, and its standard errors are not reliable"
 )
-
-_KNOWN_REQUEST_KEYS = frozenset(
-    {
-        "samples",
-        "weight",
-        "method",
-        "frame",
-        "loss",
-        "loss_scale",
-        "tip_masses",
-        "max_iterations",
-    }
-)
-_KNOWN_SAMPLE_KEYS = frozenset({"forces", "hand_rotation", "raw_forces", "tip_rotations"})
 
 
 # --------------------------------------------------------------------------- validation
@@ -230,7 +215,7 @@ def check_tip_masses(value: Any, field_name: str, n_tips: int | None = None) -> 
     return out
 
 
-def _check_choice(value: Any, field_name: str, choices: tuple[str, ...], default: str) -> str:
+def check_choice(value: Any, field_name: str, choices: tuple[str, ...], default: str) -> str:
     if value is None:
         return default
     if not isinstance(value, str) or value not in choices:
@@ -238,7 +223,7 @@ def _check_choice(value: Any, field_name: str, choices: tuple[str, ...], default
     return value
 
 
-def _check_positive_int(value: Any, field_name: str, upper: int) -> int:
+def check_positive_int(value: Any, field_name: str, upper: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise InvalidInputError(field_name, "must be an integer", value)
     if not 1 <= int(value) <= upper:
@@ -246,19 +231,13 @@ def _check_positive_int(value: Any, field_name: str, upper: int) -> int:
     return int(value)
 
 
-def _check_positive(value: Any, field_name: str) -> float:
+def check_positive_number(value: Any, field_name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise InvalidInputError(field_name, "must be a number", value)
     out = float(value)
     if not math.isfinite(out) or out <= 0.0:
         raise InvalidInputError(field_name, "must be a positive finite number", value)
     return out
-
-
-def _check_keys(data: Mapping[str, Any], known: frozenset[str], field_name: str) -> None:
-    reject_unknown(
-        data, tuple(known), field_name, f"is not a known field (known: {', '.join(sorted(known))})"
-    )
 
 
 # --------------------------------------------------------------------------- request
@@ -323,135 +302,7 @@ class CalibrationRequest:
         return int(self.forces.shape[1])
 
 
-def calibration_settings_from_dict(
-    data: Mapping[str, Any], n_tips: int | None = None
-) -> CalibrationSettings:
-    """Validate the non-sample fields of a request dict (``samples`` is ignored here)."""
-    if not isinstance(data, Mapping):
-        raise InvalidInputError("body", "must be an object", data)
-    _check_keys(data, _KNOWN_REQUEST_KEYS, "")
-    method = _check_choice(data.get("method"), "method", METHODS, "lm")
-    frame = _check_choice(data.get("frame"), "frame", FRAMES, "world")
-    loss = _check_choice(data.get("loss"), "loss", LOSSES, "linear")
-    if loss != "linear" and method != "lm":
-        raise InvalidInputError("loss", f"a robust loss needs method 'lm', not {method!r}", loss)
-    loss_scale = data.get("loss_scale")
-    max_iterations = data.get("max_iterations")
-    return CalibrationSettings(
-        weight=check_weight(data.get("weight"), "weight"),
-        method=cast(Method, method),
-        frame=cast(Frame, frame),
-        loss=cast(Loss, loss),
-        loss_scale=None if loss_scale is None else _check_positive(loss_scale, "loss_scale"),
-        tip_masses=check_tip_masses(data.get("tip_masses"), "tip_masses", n_tips),
-        max_iterations=(
-            DEFAULT_MAX_ITERATIONS
-            if max_iterations is None
-            else _check_positive_int(max_iterations, "max_iterations", MAX_ITERATIONS)
-        ),
-    )
-
-
-def sample_from_dict(
-    sample: Any, index: int, frame: str, n_tips: int | None = None
-) -> tuple[FloatArray, FloatArray | None]:
-    """Validate one sample dict.
-
-    Parameters
-    ----------
-    sample : dict
-        ``{"forces": (T, 3)}`` or ``{"raw_forces": (T, 3), "tip_rotations": (T, 3, 3)}``,
-        plus ``"hand_rotation": (3, 3)`` (required when ``frame == "hand"``).
-    index : int
-        Position of the sample, used in error fields (``samples[index].forces``).
-    frame : str
-        ``"world"`` or ``"hand"``.
-    n_tips : int, optional
-        Required tip count (that of the samples before it).
-
-    Returns
-    -------
-    forces : ndarray, shape (T, 3)
-        Nominal world-frame forces (N).
-    hand_rotation : ndarray, shape (3, 3), or None
-    """
-    where = f"samples[{index}]"
-    if not isinstance(sample, Mapping):
-        raise InvalidInputError(where, "must be an object", sample)
-    _check_keys(sample, _KNOWN_SAMPLE_KEYS, where)
-    has_forces = sample.get("forces") is not None
-    has_raw = sample.get("raw_forces") is not None
-    if has_forces == has_raw:
-        raise InvalidInputError(
-            f"{where}.forces", "give exactly one of forces or raw_forces (+ tip_rotations)"
-        )
-    if has_forces:
-        forces = _check_tip_count(sample["forces"], f"{where}.forces", n_tips)
-    else:
-        raw = _check_tip_count(sample["raw_forces"], f"{where}.raw_forces", n_tips)
-        if sample.get("tip_rotations") is None:
-            raise InvalidInputError(f"{where}.tip_rotations", "is required with raw_forces")
-        tip_rotations = check_rotation_matrices(
-            sample["tip_rotations"], f"{where}.tip_rotations", raw.shape[0]
-        )
-        forces = np.einsum("tab,tb->ta", tip_rotations, raw)
-    hand_rotation: FloatArray | None = None
-    if sample.get("hand_rotation") is not None:
-        hand_rotation = check_rotation_matrix(sample["hand_rotation"], f"{where}.hand_rotation")
-    elif frame == "hand":
-        raise InvalidInputError(f"{where}.hand_rotation", "is required when frame is 'hand'")
-    return forces, hand_rotation
-
-
-def _check_tip_count(value: Any, field_name: str, n_tips: int | None) -> FloatArray:
-    forces = check_forces(value, field_name)
-    if n_tips is not None and forces.shape[0] != n_tips:
-        raise InvalidInputError(
-            field_name,
-            f"has {forces.shape[0]} tips but the samples before it have {n_tips}",
-            value,
-        )
-    return forces
-
-
-def calibration_request_from_dict(data: Mapping[str, Any]) -> CalibrationRequest:
-    """Validate a calibration request dict (the JSON wire shape) into a request.
-
-    Raises
-    ------
-    InvalidInputError
-        Naming the first offending field, e.g. ``samples[3].forces``.
-    """
-    if not isinstance(data, Mapping):
-        raise InvalidInputError("body", "must be an object", data)
-    samples = data.get("samples")
-    if not isinstance(samples, Sequence) or isinstance(samples, (str, bytes)):
-        raise InvalidInputError("samples", "must be a list of samples", samples)
-    if len(samples) == 0:
-        raise InvalidInputError("samples", "needs at least one sample", 0)
-    if len(samples) > MAX_SAMPLES:
-        raise InvalidInputError("samples", f"allows at most {MAX_SAMPLES} samples", len(samples))
-    settings = calibration_settings_from_dict(data)
-    forces_list: list[FloatArray] = []
-    rotations: list[FloatArray | None] = []
-    n_tips: int | None = None
-    for k, sample in enumerate(samples):
-        forces, hand_rotation = sample_from_dict(sample, k, settings.frame, n_tips)
-        n_tips = forces.shape[0]
-        forces_list.append(forces)
-        rotations.append(hand_rotation)
-    assert n_tips is not None
-    if settings.tip_masses is not None and settings.tip_masses.shape[0] != n_tips:
-        raise InvalidInputError(
-            "tip_masses",
-            f"has {settings.tip_masses.shape[0]} entries but the samples have {n_tips} tips",
-            settings.tip_masses.tolist(),
-        )
-    hand_rotations = _stack_hand_rotations(rotations, settings.frame)
-    return CalibrationRequest(np.stack(forces_list), hand_rotations, settings)
-
-
-def _stack_hand_rotations(rotations: Sequence[FloatArray | None], frame: str) -> FloatArray | None:
+def stack_hand_rotations(rotations: Sequence[FloatArray | None], frame: str) -> FloatArray | None:
     """Stack the hand rotations: all samples must carry one, or (``world`` frame) none."""
     missing = [k for k, r in enumerate(rotations) if r is None]
     if len(missing) == len(rotations) and frame == "world":
@@ -556,53 +407,6 @@ class CalibrationResult:
                 np.einsum("...ab,...tb->...ta", H, np.einsum("tab,...tb->...ta", R, local))
             )
         return np.asarray(np.einsum("tab,...tb->...ta", R, v))
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON response shape (angles in rad, forces in N)."""
-        rot = self.rotations
-        quats = rot.as_quat(canonical=True)
-        eulers = rot.as_euler("ZYX")
-        return {
-            "corrections": [
-                {
-                    "quaternion": quats[i].tolist(),
-                    "rotation_vector": self.rotation_vectors[i].tolist(),
-                    "euler_zyx": eulers[i].tolist(),
-                }
-                for i in range(self.n_tips)
-            ],
-            "weight": _json_float(self.weight),
-            "residual_rms": _json_float(self.residual_rms),
-            "residuals": _json_floats(self.residuals),
-            "standard_errors": {
-                "rotation_vector": _json_floats(self.rotation_vector_std),
-                "weight": _json_float(self.weight_std),
-                "sigma": _json_float(self.sigma),
-            },
-            "converged": self.converged,
-            "iterations": self.iterations,
-            "gauge": self.gauge,
-            "method": self.method,
-            "frame": self.frame,
-            "loss": self.loss,
-            "n_samples": int(self.residuals.shape[0]),
-            "observability": {
-                "condition": _json_float(self.condition),
-                "weakest_direction": self.weakest_direction.tolist(),
-                "information_ratio": _json_float(self.information_ratio),
-            },
-            "warnings": list(self.warnings),
-        }
-
-
-def _json_float(value: float | None) -> float | None:
-    """``None`` for missing or non-finite numbers (JSON has no NaN)."""
-    return None if value is None or not math.isfinite(value) else float(value)
-
-
-def _json_floats(values: FloatArray) -> list[Any]:
-    """Nested lists with non-finite entries as ``None``."""
-    return [_json_floats(v) if np.ndim(v) else _json_float(float(v)) for v in values]
 
 
 # --------------------------------------------------------------------------- SO(3) helpers
@@ -1110,11 +914,6 @@ def _weakest_direction(
     return float(sv[-1] / sv[0]), flat.reshape(prob.n_tips, 3)
 
 
-def calibrate_dict(data: Mapping[str, Any]) -> dict[str, Any]:
-    """Validate a request dict, solve it and return the response dict."""
-    return calibrate(calibration_request_from_dict(data)).to_dict()
-
-
 # --------------------------------------------------------------------------- streaming
 
 
@@ -1128,19 +927,19 @@ class CalibrationAccumulator:
 
     Parameters
     ----------
-    request_template : dict or CalibrationRequest or CalibrationSettings
-        The settings (weight, method, frame, loss, tip_masses, ...).  Samples in a dict
-        template (or a request's samples) are added first.
+    request_template : CalibrationRequest or CalibrationSettings
+        The settings (weight, method, frame, loss, tip_masses, ...).  A request's samples
+        are added first.
     window : int, optional
         Number of most recent samples kept.
     """
 
     def __init__(
         self,
-        request_template: Mapping[str, Any] | CalibrationRequest | CalibrationSettings,
+        request_template: CalibrationRequest | CalibrationSettings,
         window: int | None = None,
     ) -> None:
-        size = MAX_SAMPLES if window is None else _check_positive_int(window, "window", MAX_SAMPLES)
+        size = MAX_SAMPLES if window is None else check_positive_int(window, "window", MAX_SAMPLES)
         self.window = size
         self._forces: FloatArray | None = None
         self._hand: FloatArray | None = None
@@ -1149,10 +948,9 @@ class CalibrationAccumulator:
         self._seen = 0
         self._previous: FloatArray | None = None
         self._has_hand = np.zeros(0, dtype=bool)
-        pending: list[Any] = []
         if isinstance(request_template, CalibrationSettings):
             self.settings = request_template
-        elif isinstance(request_template, CalibrationRequest):
+        else:
             self.settings = request_template.settings
             for k in range(request_template.n_samples):
                 hand = (
@@ -1161,13 +959,6 @@ class CalibrationAccumulator:
                     else request_template.hand_rotations[k]
                 )
                 self._store(request_template.forces[k], hand)
-        else:
-            self.settings = calibration_settings_from_dict(
-                {k: v for k, v in request_template.items() if k != "samples"}
-            )
-            pending = list(request_template.get("samples") or [])
-        for sample in pending:
-            self.add(sample)
 
     @property
     def n_samples(self) -> int:
@@ -1183,16 +974,32 @@ class CalibrationAccumulator:
     def n_tips(self) -> int | None:
         return None if self._forces is None else int(self._forces.shape[1])
 
-    def add(self, sample: Mapping[str, Any]) -> None:
-        """Validate one sample dict (see :func:`sample_from_dict`) and keep it."""
-        forces, hand = sample_from_dict(sample, self._seen, self.settings.frame, self.n_tips)
+    def add(self, forces: FloatArray, hand_rotation: FloatArray | None = None) -> None:
+        """Keep one validated sample (see :func:`check_forces`, :func:`check_rotation_matrix`).
+
+        Parameters
+        ----------
+        forces : ndarray, shape (T, 3)
+            Nominal world-frame forces (N); ``T`` must match the samples before it.
+        hand_rotation : ndarray, shape (3, 3), optional
+            The arm's hand-to-world rotation (required for ``frame="hand"``).
+        """
+        where = f"samples[{self._seen}]"
+        n_tips = self.n_tips
+        if n_tips is not None and forces.shape[0] != n_tips:
+            raise InvalidInputError(
+                f"{where}.forces",
+                f"has {forces.shape[0]} tips but the samples before it have {n_tips}",
+            )
+        if hand_rotation is None and self.settings.frame == "hand":
+            raise InvalidInputError(f"{where}.hand_rotation", "is required when frame is 'hand'")
         masses = self.settings.tip_masses
         if self._forces is None and masses is not None and masses.shape[0] != forces.shape[0]:
             raise InvalidInputError(
-                f"samples[{self._seen}].forces",
+                f"{where}.forces",
                 f"has {forces.shape[0]} tips but tip_masses has {masses.shape[0]}",
             )
-        self._store(forces, hand)
+        self._store(forces, hand_rotation)
 
     def _store(self, forces: FloatArray, hand: FloatArray | None) -> None:
         if self._forces is None:

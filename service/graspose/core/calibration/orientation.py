@@ -14,7 +14,6 @@ norm is the angle error, so the objective is smooth even where an angle is zero.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,7 +24,6 @@ from scipy.spatial.transform import Rotation
 
 from graspose.core.calibration.fit import check_array
 from graspose.core.errors import InvalidInputError
-from graspose.core.model import reject_unknown
 
 FloatArray = NDArray[np.float64]
 
@@ -33,7 +31,6 @@ FloatArray = NDArray[np.float64]
 MAX_FACES = 1000
 #: The model normals' smallest singular value relative to the largest must exceed this.
 INDEPENDENCE_TOL = 1e-6
-_KNOWN_KEYS = frozenset({"measured_normals", "model_normals"})
 
 
 @dataclass(frozen=True)
@@ -79,19 +76,6 @@ class OrientationResult:
         """The orientation as a ``scipy.spatial.transform.Rotation``."""
         return Rotation.from_rotvec(self.rotation_vector)
 
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON response shape (radians)."""
-        rot = self.rotation
-        return {
-            "quaternion": rot.as_quat(canonical=True).tolist(),
-            "rotation_vector": self.rotation_vector.tolist(),
-            "euler_zyx": rot.as_euler("ZYX").tolist(),
-            "residuals_rad": self.residuals_rad.tolist(),
-            "rms_rad": self.rms_rad,
-            "converged": self.converged,
-            "iterations": self.iterations,
-        }
-
 
 def check_unit_vectors(value: Any, field_name: str) -> FloatArray:
     """Coerce a list of non-zero 3-vectors and normalise them, shape ``(K, 3)``."""
@@ -104,42 +88,6 @@ def check_unit_vectors(value: Any, field_name: str) -> FloatArray:
         k = int(bad[0])
         raise InvalidInputError(f"{field_name}[{k}]", "must be a non-zero vector", out[k].tolist())
     return np.asarray(out / norms[:, None])
-
-
-def orientation_request_from_dict(data: Mapping[str, Any]) -> OrientationRequest:
-    """Validate ``{"measured_normals": (K, 3), "model_normals": (K, 3)}``.
-
-    Raises
-    ------
-    InvalidInputError
-        Fewer than 3 faces, mismatched counts, zero or non-finite vectors, or model normals of
-        rank < 3 (the field is named).
-    """
-    if not isinstance(data, Mapping):
-        raise InvalidInputError("body", "must be an object", data)
-    reject_unknown(data, tuple(_KNOWN_KEYS), "", "is not a known field")
-    for key in ("measured_normals", "model_normals"):
-        if data.get(key) is None:
-            raise InvalidInputError(key, "is required")
-    measured = check_unit_vectors(data["measured_normals"], "measured_normals")
-    model = check_unit_vectors(data["model_normals"], "model_normals")
-    for key, normals in (("measured_normals", measured), ("model_normals", model)):
-        if normals.shape[0] < 3:
-            raise InvalidInputError(key, "needs normals of at least 3 faces", normals.shape)
-    if measured.shape[0] != model.shape[0]:
-        raise InvalidInputError(
-            "measured_normals",
-            f"has {measured.shape[0]} normals but model_normals has {model.shape[0]}",
-            measured.shape,
-        )
-    sv = np.linalg.svd(model, compute_uv=False)
-    if sv[2] < INDEPENDENCE_TOL * sv[0]:
-        raise InvalidInputError(
-            "model_normals",
-            f"the model normals span fewer than 3 dimensions (singular values "
-            f"{np.array2string(sv, precision=3)}): pick faces whose normals are independent",
-        )
-    return OrientationRequest(measured, model)
 
 
 def _angles(measured: FloatArray, predicted: FloatArray) -> FloatArray:
@@ -192,8 +140,3 @@ def fit_orientation(request: OrientationRequest) -> OrientationResult:
         converged=bool(sol.status > 0),
         iterations=int(sol.nfev),
     )
-
-
-def fit_orientation_dict(data: Mapping[str, Any]) -> dict[str, Any]:
-    """Validate a request dict, fit it and return the response dict."""
-    return fit_orientation(orientation_request_from_dict(data)).to_dict()

@@ -76,17 +76,6 @@ class WrenchTruth:
     bias: FloatArray
     frame: str
 
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-friendly summary (no per-sample arrays)."""
-        return {
-            "corrections": self.corrections.tolist(),
-            "gauged_corrections": self.gauged_corrections.tolist(),
-            "weight": self.weight,
-            "contacts": self.contacts.tolist(),
-            "bias": self.bias.tolist(),
-            "frame": self.frame,
-        }
-
 
 def random_tip_errors(n_tips: int, magnitude: float, rng: np.random.Generator) -> FloatArray:
     """Rotation vectors of the given angle (rad) about uniformly random axes, shape (T, 3)."""

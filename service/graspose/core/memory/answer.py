@@ -30,7 +30,6 @@ from graspose.core.model import (
     SolveResult,
     SolveStats,
     Triple,
-    hand_to_dict,
 )
 from graspose.core.simulation.scenarios import pose_equivalent
 from graspose.core.solver.resolve import resolve
@@ -43,7 +42,7 @@ MAX_ENTRIES_RESOLVED = 48
 
 
 def _hand_matches(a: Hand, b: Hand) -> bool:
-    return hand_to_dict(a) == hand_to_dict(b)
+    return a == b
 
 
 #: The warning every object-space memory answer carries: its poses are verified, but the

@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -88,28 +87,6 @@ class PoseGrid:
     def __len__(self) -> int:
         xs, ys, ts = self.axes()
         return int(xs.size * ys.size * ts.size)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "x": list(self.x),
-            "y": list(self.y),
-            "theta": list(self.theta),
-            "step_xy": self.step_xy,
-            "step_theta": self.step_theta,
-        }
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> PoseGrid:
-        try:
-            return cls(
-                x=(float(data["x"][0]), float(data["x"][1])),
-                y=(float(data["y"][0]), float(data["y"][1])),
-                theta=(float(data["theta"][0]), float(data["theta"][1])),
-                step_xy=float(data["step_xy"]),
-                step_theta=float(data["step_theta"]),
-            )
-        except (KeyError, IndexError, TypeError, ValueError) as exc:
-            raise InvalidInputError("grid", f"malformed grid ({exc})") from None
 
 
 def workspace_grid(
@@ -190,42 +167,6 @@ class GridEntry:
             palm_contact=self.palm_contact if sensing else None,
         )
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "o": self.object_id,
-            "i": self.index,
-            "p": [self.pose.x, self.pose.y, self.pose.theta],
-            "q": [list(r) for r in self.joint_angles],
-            "f": [list(r) for r in self.torque_flags],
-            "l": [list(r) for r in self.link_contacts],
-            "pc": self.palm_contact,
-            "c": [c.to_dict() for c in self.contacts],
-            "t": None if self.triple is None else [c.to_dict() for c in self.triple],
-        }
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> GridEntry:
-        try:
-            t = data["t"]
-            triple: Triple | None = None
-            if t is not None:
-                a, b, c = (Contact.from_dict(x) for x in t)
-                triple = (a, b, c)
-            p = data["p"]
-            return cls(
-                object_id=str(data["o"]),
-                index=int(data["i"]),
-                pose=Pose(float(p[0]), float(p[1]), float(p[2])),
-                joint_angles=tuple(tuple(float(x) for x in r) for r in data["q"]),
-                torque_flags=tuple(tuple(bool(x) for x in r) for r in data["f"]),
-                link_contacts=tuple(tuple(bool(x) for x in r) for r in data["l"]),
-                palm_contact=bool(data["pc"]),
-                contacts=tuple(Contact.from_dict(c) for c in data["c"]),
-                triple=triple,
-            )
-        except (KeyError, IndexError, TypeError, ValueError) as exc:
-            raise InvalidInputError("memory.entry", f"malformed entry ({exc})") from None
-
 
 def bucket_key(
     joint_angles: Sequence[Sequence[float]], flags: Sequence[Sequence[bool]], scale: float
@@ -282,15 +223,15 @@ def simulate_chunk(
     chunk: int,
     chunk_size: int,
     find_triple: bool,
-) -> tuple[int, list[dict[str, Any]]]:
+) -> tuple[int, list[GridEntry]]:
     """Worker: simulate grid chunk ``chunk`` (module level so the spawn context can run it)."""
     poses = grid.poses()
     n = poses.shape[0]
-    out: list[dict[str, Any]] = []
+    out: list[GridEntry] = []
     for flat in range(chunk * chunk_size, min((chunk + 1) * chunk_size, n * len(objects))):
         obj = objects[flat // n]
         x, y, t = poses[flat % n]
         entry = simulate_entry(hand, obj, Pose(float(x), float(y), float(t)), flat, find_triple)
         if entry is not None:
-            out.append(entry.to_dict())
+            out.append(entry)
     return chunk, out

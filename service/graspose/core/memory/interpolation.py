@@ -52,6 +52,7 @@ from graspose.core.model import (
     SolveResult,
     SolveStats,
     Triple,
+    contact_key,
 )
 from graspose.core.solver.resolve import resolve
 from graspose.core.solver.search import describe_pose, rank_answer
@@ -167,7 +168,7 @@ class ConfigurationKey:
 
     @classmethod
     def of(cls, entry: GridEntry) -> ConfigurationKey:
-        ordered = tuple(sorted(set(entry.contacts), key=lambda c: repr(c.to_dict())))
+        ordered = tuple(sorted(set(entry.contacts), key=contact_key))
         return cls(entry.object_id, entry.flags, ordered)
 
     def describe(self) -> str:

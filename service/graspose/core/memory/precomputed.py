@@ -7,13 +7,13 @@ Entries are indexed by their joint angles quantised at several bucket widths (fi
 plus the torque flags.
 
 Use: :mod:`.answer` (``precomputed_answer``) looks the query's hand shape up here.  The grid
-and its entries are :mod:`.grid`; this module holds the memory, its file format and its build
-(a process pool over grid chunks, with a checkpoint file).
+and its entries are :mod:`.grid`; this module holds the memory, its lookup and its build (a
+process pool over grid chunks).
 
-Storage: versioned JSON lines (never pickle).  Line 1 is the header (schema, version, hand,
-objects, grid, scales, ``support``); every further line is one completed grid chunk.  A build
-with a checkpoint file appends each chunk as it completes and, restarted, skips the chunks the
-file already holds (a torn last line is cut off).
+Storage: the memory's stored form (versioned JSON lines, a checkpointed build) is
+:mod:`memory_store.object_space_file`; the core keeps no wire code.  A build given a
+``Checkpoint`` resumes from it (skipping the chunks it holds) and records each completed
+chunk there.
 
 The header's ``support`` field names the resting support the memory was built for: ``None``
 for a planar part in a planar hand.  For a 3-D part resting on a table the later extension
@@ -24,16 +24,13 @@ union over the faces' memories; nothing in the entry key depends on it.
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import multiprocessing
-import os
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,19 +43,9 @@ from graspose.core.memory.grid import (
     bucket_key,
     simulate_chunk,
 )
-from graspose.core.model import (
-    GraspReading,
-    Hand,
-    ObjectModel,
-    hand_from_dict,
-    hand_to_dict,
-    object_from_dict,
-    object_to_dict,
-)
+from graspose.core.model import GraspReading, Hand, ObjectModel
 
 FloatArray = NDArray[np.float64]
-SCHEMA = "graspose.object-space-memory"
-VERSION = 1
 #: Default bucket widths (rad), finest first (the on-demand memory's defaults).
 DEFAULT_SCALES = (0.002, 0.01, 0.05)
 #: Queries with more null flags than this are not expanded over flag completions.
@@ -138,24 +125,6 @@ class ObjectSpaceMemory:
         """The index at scale ``level``: bucket -> entry positions."""
         return self._index[level]
 
-    def header(self) -> dict[str, Any]:
-        return {
-            "schema": SCHEMA,
-            "v": VERSION,
-            "hand": hand_to_dict(self.hand),
-            "objects": [object_to_dict(o) for o in self.objects],
-            "grid": self.grid.to_dict(),
-            "scales": list(self.scales),
-            "support": self.support,
-            "chunk_size": self.chunk_size,
-        }
-
-    def size_bytes(self) -> int:
-        """Size of the memory as JSON lines (bytes)."""
-        return (
-            len(_dumps(self.header())) + 1 + sum(len(_dumps(e.to_dict())) + 1 for e in self.entries)
-        )
-
     # ------------------------------------------------------------------ lookup
 
     def lookup(
@@ -229,43 +198,6 @@ class ObjectSpaceMemory:
                 out.append(self.entries[int(i)])
         return out
 
-    # ------------------------------------------------------------------ files
-
-    def lines(self) -> list[str]:
-        """The memory as JSON lines: the header, then one line per grid chunk."""
-        by_chunk: dict[int, list[dict[str, Any]]] = {c: [] for c in self.done_chunks}
-        for e in self.entries:
-            by_chunk.setdefault(e.index // self.chunk_size, []).append(e.to_dict())
-        out = [_dumps(self.header())]
-        out.extend(_dumps({"chunk": c, "entries": by_chunk[c]}) for c in sorted(by_chunk))
-        return out
-
-    def save(self, path: str | os.PathLike[str]) -> int:
-        """Write the memory as JSON lines (header, then one line per chunk); returns bytes."""
-        tmp = Path(f"{os.fspath(path)}.tmp")
-        with tmp.open("w", encoding="utf-8") as fh:
-            for line in self.lines():
-                fh.write(line + "\n")
-        tmp.replace(path)
-        return Path(path).stat().st_size
-
-    @classmethod
-    def from_lines(cls, lines: Sequence[bytes | str], source: str = "memory") -> ObjectSpaceMemory:
-        """Read a memory from the JSON lines of :meth:`lines` (e.g. as kept in Redis)."""
-        raw = b"\n".join(x.encode() if isinstance(x, str) else x for x in lines) + b"\n"
-        memory, _good = _read_bytes(raw, source)
-        return memory
-
-    @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> ObjectSpaceMemory:
-        """Read a memory written by :meth:`save` or by a (possibly interrupted) build."""
-        memory, _good = _read_file(Path(path))
-        return memory
-
-
-def _dumps(value: Any) -> str:
-    return json.dumps(value, separators=(",", ":"), allow_nan=False)
-
 
 def _flag_completions(flags: Sequence[Sequence[bool | None]]) -> list[tuple[bool, ...]]:
     flat = [f for row in flags for f in row]
@@ -292,71 +224,23 @@ def _sensing_agrees(entry: GridEntry, reading: GraspReading) -> bool:
     return True
 
 
-def _memory_from_header(data: Any) -> ObjectSpaceMemory:
-    if not isinstance(data, dict) or data.get("schema") != SCHEMA:
-        raise InvalidInputError("memory", f"not a {SCHEMA} file")
-    if data.get("v") != VERSION:
-        raise InvalidInputError(
-            "memory.v", f"unsupported version (this build reads {VERSION})", data.get("v")
-        )
-    hand = hand_from_dict(data["hand"], "memory.hand")
-    objects = tuple(
-        object_from_dict(o, f"memory.objects[{i}]") for i, o in enumerate(data["objects"])
-    )
-    return ObjectSpaceMemory(
-        hand=hand,
-        objects=objects,
-        grid=PoseGrid.from_dict(data["grid"]),
-        scales=tuple(float(s) for s in data["scales"]),
-        support=data.get("support"),
-        chunk_size=int(data["chunk_size"]),
-    )
-
-
-def _read_file(path: Path) -> tuple[ObjectSpaceMemory, int]:
-    """The memory in ``path`` and the byte length of its complete lines."""
-    return _read_bytes(path.read_bytes(), str(path))
-
-
-def _read_bytes(raw: bytes, path: str) -> tuple[ObjectSpaceMemory, int]:
-    """The memory in JSON-lines ``raw`` (named ``path`` in errors) and its good byte length."""
-    lines = raw.split(b"\n")
-    if not lines or not lines[0].strip():
-        raise InvalidInputError("memory", f"{path} is empty")
-    try:
-        memory = _memory_from_header(json.loads(lines[0]))
-    except json.JSONDecodeError:
-        raise InvalidInputError("memory", f"{path}: header is not JSON") from None
-    good = len(lines[0]) + 1
-    body = lines[1:]
-    for k, line in enumerate(body):
-        if not line.strip():
-            good += len(line) + (1 if k < len(body) - 1 else 0)
-            continue
-        torn = k == len(body) - 1  # no newline after it: an interrupted write
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError:
-            if torn:
-                break
-            raise InvalidInputError("memory", f"{path}: line {k + 2} is not JSON") from None
-        if torn:
-            break
-        chunk = int(record["chunk"])
-        if chunk in memory.done_chunks:
-            good += len(line) + 1
-            continue
-        memory.done_chunks.add(chunk)
-        for e in record["entries"]:
-            memory.add(GridEntry.from_dict(e))
-        good += len(line) + 1
-    return memory, good
-
-
 # --------------------------------------------------------------------------- build
 
 
 ProgressFn = Callable[[int, int], None]
+
+
+class Checkpoint(Protocol):
+    """Where a build resumes from and records its progress (the core keeps no file format)."""
+
+    def resume(self, fresh: ObjectSpaceMemory) -> ObjectSpaceMemory:
+        """The memory to continue: ``fresh`` (empty) or one of the same header with some
+        chunks done; raise :class:`InvalidInputError` if the record is of another build."""
+        ...
+
+    def append(self, chunk: int, entries: list[GridEntry]) -> None:
+        """Record one completed chunk."""
+        ...
 
 
 def build_object_space_memory(
@@ -366,10 +250,10 @@ def build_object_space_memory(
     scales: Sequence[float] = DEFAULT_SCALES,
     workers: int = 1,
     progress: ProgressFn | None = None,
-    checkpoint_path: str | os.PathLike[str] | None = None,
     chunk_size: int = 256,
     find_triples: bool = True,
     support: dict[str, Any] | None = None,
+    checkpoint: Checkpoint | None = None,
 ) -> ObjectSpaceMemory:
     """Tessellate the object's pose space, simulate a grasp at every pose, index the shapes.
 
@@ -386,9 +270,6 @@ def build_object_space_memory(
         Processes (spawn context); 1 simulates in this process.
     progress : callable, optional
         Called as ``progress(done_chunks, total_chunks)`` after every chunk.
-    checkpoint_path : path, optional
-        JSON-lines file the build appends every completed chunk to; if it exists and was
-        started with the same header, its chunks are kept and skipped (resume).
     chunk_size : int
         Grid poses per chunk (the unit of work and of resumption).
     find_triples : bool
@@ -396,6 +277,9 @@ def build_object_space_memory(
         the ambiguity experiments do without).
     support : dict, optional
         The resting support (header field; ``None`` for a planar part).
+    checkpoint : Checkpoint, optional
+        Where the build resumes from and appends each completed chunk to (e.g. a file:
+        :class:`memory_store.object_space_file.CheckpointFile`).
 
     Returns
     -------
@@ -407,62 +291,34 @@ def build_object_space_memory(
     if workers < 1:
         raise InvalidInputError("workers", "must be at least 1", workers)
     t0 = time.perf_counter()
-    memory = ObjectSpaceMemory(
-        hand=hand,
-        objects=tuple(objects),
-        grid=grid,
-        scales=tuple(scales),
-        support=support,
-        chunk_size=chunk_size,
-    )
-    sink = None
-    if checkpoint_path is not None:
-        path = Path(checkpoint_path)
-        if path.exists() and path.stat().st_size > 0:
-            stored, good = _read_file(path)
-            if stored.header() != memory.header():
-                raise InvalidInputError(
-                    "checkpoint",
-                    f"{path} was started for another hand, object set, grid or scales",
-                )
-            memory = stored
-            with path.open("r+b") as fh:  # cut a torn last line before appending
-                fh.truncate(good)
-        else:
-            path.write_text(_dumps(memory.header()) + "\n", encoding="utf-8")
-        sink = path.open("a", encoding="utf-8")
+    memory = ObjectSpaceMemory(hand, tuple(objects), grid, tuple(scales), support, chunk_size)
+    if checkpoint is not None:
+        memory = checkpoint.resume(memory)
     todo = [c for c in range(memory.n_chunks) if c not in memory.done_chunks]
     total = memory.n_chunks
 
-    def accept(chunk: int, rows: list[dict[str, Any]]) -> None:
-        for row in rows:
-            memory.add(GridEntry.from_dict(row))
+    def accept(chunk: int, entries: list[GridEntry]) -> None:
+        for entry in entries:
+            memory.add(entry)
         memory.done_chunks.add(chunk)
-        if sink is not None:
-            sink.write(_dumps({"chunk": chunk, "entries": rows}) + "\n")
-            sink.flush()
+        if checkpoint is not None:
+            checkpoint.append(chunk, entries)
         if progress is not None:
             progress(len(memory.done_chunks), total)
 
-    try:
-        if progress is not None:
-            progress(len(memory.done_chunks), total)
-        if workers == 1 or len(todo) <= 1:
-            for c in todo:
-                accept(*simulate_chunk(hand, memory.objects, grid, c, chunk_size, find_triples))
-        else:
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                futures: list[Future[tuple[int, list[dict[str, Any]]]]] = [
-                    pool.submit(
-                        simulate_chunk, hand, memory.objects, grid, c, chunk_size, find_triples
-                    )
-                    for c in todo
-                ]
-                for fut in as_completed(futures):
-                    accept(*fut.result())
-    finally:
-        if sink is not None:
-            sink.close()
+    if progress is not None:
+        progress(len(memory.done_chunks), total)
+    if workers == 1 or len(todo) <= 1:
+        for c in todo:
+            accept(*simulate_chunk(hand, memory.objects, grid, c, chunk_size, find_triples))
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            futures: list[Future[tuple[int, list[GridEntry]]]] = [
+                pool.submit(simulate_chunk, hand, memory.objects, grid, c, chunk_size, find_triples)
+                for c in todo
+            ]
+            for fut in as_completed(futures):
+                accept(*fut.result())
     memory.build_seconds += time.perf_counter() - t0
     return memory

@@ -1,0 +1,137 @@
+"""Request bodies: ``POST /v1/poses`` and ``POST /v1/grasps:simulate``, from every interface."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+from graspose.core.errors import InvalidInputError
+from graspose.core.model import (
+    Hand,
+    ObjectModel,
+    PoseRequest,
+    SimulateRequest,
+    check_resource_id,
+    options_for_hand,
+)
+from graspose.wire_json.fields import reject_unknown
+from graspose.wire_json.models import (
+    check_pose,
+    hand_from_dict,
+    object_from_dict,
+    options_from_dict,
+    reading_from_dict,
+)
+
+#: Most object models one request may name (small-set recognition).
+MAX_OBJECTS = 16
+
+
+#: The fields of a ``POST /v1/poses`` body.
+REQUEST_FIELDS = (
+    "hand",
+    "hand_id",
+    "objects",
+    "object_ids",
+    "joint_angles",
+    "torque_flags",
+    "link_contacts",
+    "palm_contact",
+    "options",
+)
+
+
+#: The fields of a ``POST /v1/grasps:simulate`` body.
+SIMULATE_FIELDS = ("hand", "hand_id", "object", "object_id", "pose")
+
+
+def parse_pose_request(
+    data: Mapping[str, Any],
+    resolve_hand: Callable[[str], Hand] | None = None,
+    resolve_object: Callable[[str], ObjectModel] | None = None,
+) -> PoseRequest:
+    """Validate a request dictionary; ``hand_id`` / ``object_ids`` go through the resolvers.
+
+    Raises
+    ------
+    InvalidInputError
+        Naming the failing field.
+    UnknownResourceError
+        From a resolver, for an id that is not registered.
+    """
+    if not isinstance(data, Mapping):
+        raise InvalidInputError("body", "must be a JSON object", type(data).__name__)
+    reject_unknown(data, REQUEST_FIELDS, "", "is not a request field")
+    hand_id = data.get("hand_id")
+    hand = _one_of(data, "hand", "hand_id", hand_from_dict, resolve_hand)
+
+    objects: list[ObjectModel] = []
+    raw_objects = data.get("objects")
+    if raw_objects is not None:
+        if not isinstance(raw_objects, Sequence) or isinstance(raw_objects, (str, bytes)):
+            raise InvalidInputError("objects", "must be a list", raw_objects)
+        objects.extend(object_from_dict(o, f"objects[{i}]") for i, o in enumerate(raw_objects))
+    raw_ids = data.get("object_ids")
+    if raw_ids is not None:
+        if not isinstance(raw_ids, Sequence) or isinstance(raw_ids, (str, bytes)):
+            raise InvalidInputError("object_ids", "must be a list of ids", raw_ids)
+        for i, oid in enumerate(raw_ids):
+            check_resource_id(oid, f"object_ids[{i}]")
+            if resolve_object is None:
+                raise InvalidInputError(f"object_ids[{i}]", "must name a registered object", oid)
+            objects.append(resolve_object(oid))
+    if not objects:
+        raise InvalidInputError("objects", "at least one object model is required (or object_ids)")
+    if len(objects) > MAX_OBJECTS:
+        raise InvalidInputError("objects", f"at most {MAX_OBJECTS} object models", len(objects))
+    ids = [o.id for o in objects]
+    dup = next((i for i in ids if ids.count(i) > 1), None)
+    if dup is not None:
+        raise InvalidInputError("objects", "object ids must be unique", dup)
+
+    options = options_for_hand(options_from_dict(data.get("options")), hand)
+    reading = reading_from_dict(data, hand, options.joint_noise)
+    return PoseRequest(
+        hand=hand,
+        objects=tuple(objects),
+        reading=reading,
+        options=options,
+        hand_id=hand_id if isinstance(hand_id, str) else None,
+    )
+
+
+def parse_simulate_request(
+    data: Mapping[str, Any],
+    resolve_hand: Callable[[str], Hand] | None = None,
+    resolve_object: Callable[[str], ObjectModel] | None = None,
+) -> SimulateRequest:
+    """Validate a simulation request; ``hand_id`` / ``object_id`` go through the resolvers."""
+    if not isinstance(data, Mapping):
+        raise InvalidInputError("body", "must be a JSON object", type(data).__name__)
+    reject_unknown(data, SIMULATE_FIELDS, "", "is not a request field")
+    hand = _one_of(data, "hand", "hand_id", hand_from_dict, resolve_hand)
+    obj = _one_of(data, "object", "object_id", object_from_dict, resolve_object)
+    if data.get("pose") is None:
+        raise InvalidInputError("pose", "is required: {x, y, theta}")
+    return SimulateRequest(hand, obj, check_pose(data["pose"], "pose"))
+
+
+def _one_of(
+    data: Mapping[str, Any],
+    key: str,
+    id_key: str,
+    parse: Callable[[Any, str], Any],
+    resolve: Callable[[str], Any] | None,
+) -> Any:
+    """The model given inline under ``key`` or registered under the id at ``id_key``."""
+    resource_id = data.get(id_key)
+    if data.get(key) is not None:
+        if resource_id is not None:
+            raise InvalidInputError(id_key, f"give either {key} or {id_key}, not both")
+        return parse(data[key], key)
+    if resource_id is None:
+        raise InvalidInputError(key, f"is required (or {id_key})")
+    check_resource_id(resource_id, id_key)
+    if resolve is None:
+        raise InvalidInputError(id_key, f"must name a registered {key}", resource_id)
+    return resolve(resource_id)
