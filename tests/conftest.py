@@ -13,6 +13,21 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from support.redis_server import RedisServer, redis_available
 
 
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--full",
+        action="store_true",
+        help="run every evidence set at its full size (CI runs the headline sets in full and "
+        "the variants on a fixed half; see the README)",
+    )
+
+
+@pytest.fixture(scope="session")
+def full(request: pytest.FixtureRequest) -> bool:
+    """Whether ``--full`` was given: the variant sets run at their full size."""
+    return bool(request.config.getoption("--full"))
+
+
 def _require_redis() -> None:
     if not redis_available():
         pytest.skip("redis-server is not installed (apt-get install redis-server)")

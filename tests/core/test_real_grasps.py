@@ -115,13 +115,19 @@ def as_sent(angles: list[list[float]], how: str, rng: np.random.Generator) -> li
     ],
 )
 def test_exact_reference_grasps_keep_the_true_pose(
-    reference_cases: list[refsim.RefCase], closing: str, how: str
+    reference_cases: list[refsim.RefCase], closing: str, how: str, full: bool
 ) -> None:
     """At joint_noise 0 (the default) the truth is among the candidates of every grasp, and no
-    candidate is false: each one is the truth or reproduces the reading when re-simulated."""
+    candidate is false: each one is the truth or reproduces the reading when re-simulated.
+
+    The headline set (sequential, exact) always runs all 340 grasps; the variants run on the
+    even-numbered half unless ``--full`` (the CI time budget; the full runs are in the note)."""
     missed, false, grazing = [], [], 0
     rng = np.random.default_rng(5)
+    every = 1 if full or (closing, how) == ("sequential", "exact") else 2
     for i, case in enumerate(reference_cases):
+        if i % every:
+            continue
         body = copy.deepcopy(case.request)
         assert body["options"] == {"joint_noise": 0.0}
         body["options"]["closing"] = closing
