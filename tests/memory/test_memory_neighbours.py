@@ -153,11 +153,7 @@ async def post(client: httpx.AsyncClient, body: dict[str, Any]) -> dict[str, Any
 
 
 @pytest.mark.anyio
-async def test_neighbour_hits_agree_with_a_fresh_solve(
-    cases: list[refsim.RefCase], full: bool
-) -> None:
-    # 16 of the 32 grasps unless --full (the CI time budget): 192 neighbour pairs, not 384
-    cases = cases if full else cases[:16]
+async def test_neighbour_hits_agree_with_a_fresh_solve(cases: list[refsim.RefCase]) -> None:
     rng = np.random.default_rng(7)
     pairs = hits = fewer = fallbacks = 0
     app = create_app(Settings())
@@ -198,7 +194,7 @@ async def test_neighbour_hits_agree_with_a_fresh_solve(
                                 where,
                             )
     print(f"pairs {pairs}, hits {hits}, fewer {fewer}, fallbacks {fallbacks}")
-    assert pairs >= 9 * len(cases), pairs  # of 12 per grasp, some neighbours are unusable
+    assert pairs >= 300, pairs  # issue 17: at least 300 neighbour pairs in the suite
     assert hits >= 0.3 * pairs, (hits, pairs)
     assert fallbacks > 0  # entries that did not hold were solved, not served
     assert fewer <= MAX_FEWER_SHARE * hits, (fewer, hits)
