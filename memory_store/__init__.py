@@ -22,7 +22,14 @@ from memory_store.base import (
 )
 from memory_store.breaker import CircuitBreaker
 from memory_store.embedded import EmbeddedStore
-from memory_store.keys import canonical_json, fingerprint, lock_key, memory_keys, namespace_pattern
+from memory_store.keys import (
+    canonical_json,
+    exact_key,
+    fingerprint,
+    lock_key,
+    memory_keys,
+    namespace_pattern,
+)
 from memory_store.redis_store import RedisStore
 
 __all__ = [
@@ -39,6 +46,7 @@ __all__ = [
     "StoredConfiguration",
     "StoredTriple",
     "canonical_json",
+    "exact_key",
     "fingerprint",
     "lock_key",
     "memory_keys",

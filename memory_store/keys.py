@@ -5,6 +5,7 @@ namespace's keys in one slot, so an MGET over the scales and a namespace clear s
 single-slot)::
 
     gp:{<namespace>}:m:<scale>:<digest>      a memory entry (one per bucket scale)
+    gp:{<namespace>}:m:x:<digest>            the empty answer of one exact reading
     gp:{<namespace>}:lock:<scale>:<digest>   the single-flight lock of that entry
     gp:reg:<kind>:<id>                       a registered hand / object
 
@@ -14,7 +15,8 @@ The namespace is the hand's fingerprint, prefixed by the robot cell when API key
 
 ``digest`` is the sha256 of the canonical JSON of (context fingerprint, scale,
 flags, quantised joint angles); the context fingerprint covers the object set,
-the solver options and the solver version.
+the solver options and the solver version.  The exact key's digest takes the joint angles'
+exact bits (``float.hex``) instead of bucket indices.
 """
 
 from __future__ import annotations
@@ -73,6 +75,15 @@ def memory_keys(
         ).hexdigest()[:40]
         out.append(f"{prefix}m:{i}:{digest}")
     return out
+
+
+def exact_key(
+    namespace: str, context: str, flags: Any, joint_angles: Sequence[Sequence[float]]
+) -> str:
+    """The key of one exact reading (every bit of every joint angle), for empty answers."""
+    exact = [[float(q).hex() for q in row] for row in joint_angles]
+    digest = hashlib.sha256(canonical_json([context, "exact", flags, exact])).hexdigest()[:40]
+    return f"{namespace_prefix(namespace)}m:x:{digest}"
 
 
 def lock_key(key: str) -> str:

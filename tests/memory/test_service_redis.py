@@ -142,6 +142,20 @@ async def test_solved_by_one_is_a_hit_on_the_other(cluster: Any) -> None:
         assert 'graspose_memory_lookups_total{result="hit"}' in metrics
 
 
+async def test_an_empty_answer_found_by_one_is_a_hit_on_the_other(cluster: Any) -> None:
+    _redis, a, b = cluster
+    body = pose_request(WEDGE, (0.002, 0.052, -0.1))
+    body["torque_flags"] = [[not f for f in row] for row in body["torque_flags"]]
+    async with httpx.AsyncClient() as c:
+        before = await solver_calls(c, a, b)
+        first = await post(c, a, body)
+        second = await post(c, b, body)
+        assert first["candidates"] == second["candidates"] == []
+        assert (first["source"], second["source"]) == ("solver", "memory")
+        assert first["complete"] and second["complete"]
+        assert await solver_calls(c, a, b) == before + 1
+
+
 async def test_concurrent_identical_requests_across_replicas_solve_once(cluster: Any) -> None:
     _redis, a, b = cluster
     body = pose_request(WEDGE, (-0.002, 0.05, 0.15))

@@ -26,6 +26,7 @@ from memory_store import (
     MemoryEntry,
     StoredConfiguration,
     StoredTriple,
+    exact_key,
     fingerprint,
     memory_keys,
 )
@@ -35,11 +36,13 @@ from memory_store.codec import MAX_TRIPLES
 
 @dataclass(frozen=True)
 class MemoryKey:
-    """Where one request's answer lives: namespace (cell and hand), context, one key per scale."""
+    """Where one request's answer lives: namespace (cell and hand), context, one key per
+    scale, and the key of the exact reading (where a complete empty answer is kept)."""
 
     namespace: str
     context: str
     keys: tuple[str, ...]
+    exact: str
 
 
 @lru_cache(maxsize=1024)
@@ -72,7 +75,10 @@ def memory_key(req: PoseRequest, scales: Sequence[float], cell: Cell) -> MemoryK
     r = req.reading
     flags = [r.torque_flags, r.link_contacts, r.palm_contact]
     return MemoryKey(
-        namespace=ns, context=ctx, keys=tuple(memory_keys(ns, ctx, flags, r.joint_angles, scales))
+        namespace=ns,
+        context=ctx,
+        keys=tuple(memory_keys(ns, ctx, flags, r.joint_angles, scales)),
+        exact=exact_key(ns, ctx, flags, r.joint_angles),
     )
 
 
@@ -105,6 +111,21 @@ def entry_from_result(key: MemoryKey, result: SolveResult) -> MemoryEntry | None
         complete=True,
         created=time.time(),
     )
+
+
+def empty_entry(key: MemoryKey, result: SolveResult) -> MemoryEntry | None:
+    """The negative entry of a complete empty answer (stored under ``key.exact`` only), or
+    ``None``.  No pose explains this exact reading, and the search proved it; a neighbouring
+    reading may be explained, so no bucket key holds it."""
+    if not result.complete or result.candidates:
+        return None
+    return MemoryEntry(
+        context=key.context, verified=(), rejected=(), complete=True, created=time.time()
+    )
+
+
+def is_empty_entry(entry: MemoryEntry) -> bool:
+    return entry.complete and not entry.verified and not entry.rejected
 
 
 def _triple_dict(t: Triple) -> ContactTriple:

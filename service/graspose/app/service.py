@@ -26,9 +26,11 @@ from graspose.app.errors import (
 from graspose.app.memory import (
     MemoryKey,
     basis_of_entry,
+    empty_entry,
     entry_from_result,
     hand_fingerprint,
     holds,
+    is_empty_entry,
     memory_key,
 )
 from graspose.app.metrics import Metrics
@@ -309,7 +311,7 @@ class PoseService:
     async def _lookup(self, req: PoseRequest, key: MemoryKey, count: bool) -> SolveResult | None:
         t0 = time.perf_counter()
         try:
-            found = await self.store.get_entries(key.namespace, key.keys, key.context)
+            found = await self.store.get_entries(key.namespace, (key.exact, *key.keys), key.context)
         except StoreUnavailableError:
             if count:
                 self._count("error")
@@ -319,11 +321,14 @@ class PoseService:
             self._count("corrupt", found.corrupt)
             return None
         tried: set[float] = set()
-        for _level, entry in found.entries:
+        for level, entry in found.entries:
             if entry.created in tried:  # one solve's entry, stored under several scales
                 continue
             tried.add(entry.created)
-            result = self._resolve_stored(req, entry)
+            if level == 0:  # the exact reading's key holds only a proven empty answer
+                result = self._empty_answer(req) if is_empty_entry(entry) else None
+            else:
+                result = self._resolve_stored(req, entry)
             if result is not None:
                 if count:
                     self._count("hit")
@@ -332,6 +337,10 @@ class PoseService:
         if count:
             self._count("stale" if found.entries else "miss")
         return None
+
+    def _empty_answer(self, req: PoseRequest) -> SolveResult:
+        """The complete empty answer a search gave for this exact reading (and would again)."""
+        return self.resolve_entry(req, [])
 
     def _resolve_stored(self, req: PoseRequest, entry: MemoryEntry) -> SolveResult | None:
         """The stored answer re-solved for ``req``, or ``None`` when it may not answer it."""
@@ -428,10 +437,12 @@ class PoseService:
                 token = ""
         try:
             result = await self._run_solver(req)
-            entry = entry_from_result(key, result)
+            entry, keys = entry_from_result(key, result), key.keys
+            if entry is None:
+                entry, keys = empty_entry(key, result), (key.exact,)
             if entry is not None:
                 try:
-                    await self.store.put_entry(ns, key.keys, entry)
+                    await self.store.put_entry(ns, keys, entry)
                     self.counters.writes += 1
                     self.metrics.memory_writes.inc()
                 except StoreUnavailableError:
