@@ -183,7 +183,7 @@ def _closing(
                 q[f][j] += float(step)
                 geos.append(hand_geometry(hand, q))
             labels = [
-                ["blocked" if _blocked(poly, geos, f, j, tol) else "free" for poly in polys]
+                ["blocked" if b else "free" for b in _blocked(polys, geos, f, j, tol)]
                 for polys in polygons
             ]
             out.append(("close_joint_further", {"finger": f, "joint": j, "by": CLOSE_BY}, labels))
@@ -191,14 +191,16 @@ def _closing(
 
 
 def _blocked(
-    polygon: FloatArray, geos: list[HandGeometry], f: int, j: int, tol: Tolerances
-) -> bool:
-    """Whether finger ``f``'s links from ``j`` on hit the part at any of ``geos``."""
-    for g in geos:
-        bodies = g.finger_bodies[f][j:]
-        if np.any(bodies_overlap(polygon, g.corners[bodies], inset=tol.distance)):
-            return True
-    return False
+    polygons: list[FloatArray], geos: list[HandGeometry], f: int, j: int, tol: Tolerances
+) -> list[bool]:
+    """Whether finger ``f``'s links from ``j`` on hit each placed polygon (one object's
+    candidates, each of shape (V, 2)) at any of ``geos``: one overlap test over every
+    candidate, step and link at once."""
+    if not polygons:
+        return []
+    corners = np.concatenate([g.corners[g.finger_bodies[f][j:]] for g in geos])  # (S*L, 4, 2)
+    hits = bodies_overlap(np.stack(polygons), corners, inset=tol.distance)  # (N, S*L)
+    return [bool(b) for b in np.any(hits, axis=-1)]
 
 
 def _regrasps(
