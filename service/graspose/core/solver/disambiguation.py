@@ -26,7 +26,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.errors import GraspSimulationError
-from graspose.core.geometry.kinematics import HandGeometry, hand_geometry
+from graspose.core.geometry.kinematics import (
+    HandGeometry,
+    hand_arrays,
+    link_corners_rows,
+    padded_angles,
+)
 from graspose.core.geometry.overlap import bodies_overlap
 from graspose.core.geometry.planar import world_from_object
 from graspose.core.model import (
@@ -173,33 +178,31 @@ def _closing(
 ) -> list[tuple[str, dict[str, float], list[list[str]]]]:
     out: list[tuple[str, dict[str, float], list[list[str]]]] = []
     steps = np.linspace(0.0, CLOSE_BY, 9)[1:]
+    arrays = hand_arrays(hand)
+    q0 = padded_angles(arrays, reading.joint_angles)  # (F, K)
     for f, finger in enumerate(hand.fingers):
         for j in range(finger.n_joints):
             if reading.torque_flags[f][j] is True:
                 continue  # stopped on the part: blocked whatever the pose
-            geos = []
-            for step in steps:
-                q = [list(row) for row in reading.joint_angles]
-                q[f][j] += float(step)
-                geos.append(hand_geometry(hand, q))
+            q = np.repeat(q0[:, None, :], steps.size, axis=1)  # (F, S, K): one row per step
+            q[f, :, j] += steps
+            moved = link_corners_rows(arrays, q)[f, :, j : finger.n_joints]  # (S, L, 4, 2)
             labels = [
-                ["blocked" if b else "free" for b in _blocked(polys, geos, f, j, tol)]
+                ["blocked" if b else "free" for b in _blocked(polys, moved, tol)]
                 for polys in polygons
             ]
             out.append(("close_joint_further", {"finger": f, "joint": j, "by": CLOSE_BY}, labels))
     return out
 
 
-def _blocked(
-    polygons: list[FloatArray], geos: list[HandGeometry], f: int, j: int, tol: Tolerances
-) -> list[bool]:
-    """Whether finger ``f``'s links from ``j`` on hit each placed polygon (one object's
-    candidates, each of shape (V, 2)) at any of ``geos``: one overlap test over every
+def _blocked(polygons: list[FloatArray], moved: FloatArray, tol: Tolerances) -> list[bool]:
+    """Whether the moved links ``moved`` (S steps, L links, 4, 2) hit each placed polygon
+    (one object's candidates, each of shape (V, 2)) at any step: one overlap test over every
     candidate, step and link at once."""
     if not polygons:
         return []
-    corners = np.concatenate([g.corners[g.finger_bodies[f][j:]] for g in geos])  # (S*L, 4, 2)
-    hits = bodies_overlap(np.stack(polygons), corners, inset=tol.distance)  # (N, S*L)
+    corners = moved.reshape(-1, 4, 2)
+    hits = bodies_overlap(np.stack(polygons), corners, inset=tol.distance)  # (N, S * L)
     return [bool(b) for b in np.any(hits, axis=-1)]
 
 
