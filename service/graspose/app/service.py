@@ -303,10 +303,19 @@ class PoseService:
         return await asyncio.to_thread(interpolate_answer, model, *args)
 
     def resolve_entry(self, req: PoseRequest, entries: list[tuple[str, Triple]]) -> SolveResult:
-        """Re-solve stored triples for the request's joint angles (inline: microseconds)."""
+        """Re-solve stored triples for the request's joint angles, verify and rank them.
+
+        It costs milliseconds to hundreds of them (the ranking traces pose families), so
+        the service calls it off the event loop (:meth:`_resolve_off_loop`)."""
         result = self.resolve_fn(req.hand, req.objects, req.reading, req.options, entries)
         result.source = "memory"
         return result
+
+    async def _resolve_off_loop(
+        self, req: PoseRequest, entries: list[tuple[str, Triple]]
+    ) -> SolveResult:
+        """:meth:`resolve_entry` in a thread: health checks and other requests go on."""
+        return await asyncio.to_thread(self.resolve_entry, req, entries)
 
     async def _lookup(self, req: PoseRequest, key: MemoryKey, count: bool) -> SolveResult | None:
         t0 = time.perf_counter()
@@ -326,9 +335,9 @@ class PoseService:
                 continue
             tried.add(entry.created)
             if level == 0:  # the exact reading's key holds only a proven empty answer
-                result = self._empty_answer(req) if is_empty_entry(entry) else None
+                result = await self._empty_answer(req) if is_empty_entry(entry) else None
             else:
-                result = self._resolve_stored(req, entry)
+                result = await self._resolve_stored(req, entry)
             if result is not None:
                 if count:
                     self._count("hit")
@@ -338,15 +347,15 @@ class PoseService:
             self._count("stale" if found.entries else "miss")
         return None
 
-    def _empty_answer(self, req: PoseRequest) -> SolveResult:
+    async def _empty_answer(self, req: PoseRequest) -> SolveResult:
         """The complete empty answer a search gave for this exact reading (and would again)."""
-        return self.resolve_entry(req, [])
+        return await self._resolve_off_loop(req, [])
 
-    def _resolve_stored(self, req: PoseRequest, entry: MemoryEntry) -> SolveResult | None:
+    async def _resolve_stored(self, req: PoseRequest, entry: MemoryEntry) -> SolveResult | None:
         """The stored answer re-solved for ``req``, or ``None`` when it may not answer it."""
         try:
             stored = basis_of_entry(entry)
-            result = self.resolve_entry(req, stored.triples())
+            result = await self._resolve_off_loop(req, stored.triples())
         except Exception:  # a foreign entry must never fail the request
             log.warning("ignoring a stored entry that does not re-solve", exc_info=True)
             self._count("corrupt")
@@ -407,7 +416,7 @@ class PoseService:
         stored = outcome.result.basis
         if outcome.result.complete and stored is not None and outcome.result.candidates:
             try:
-                result = self.resolve_entry(req, stored.triples())
+                result = await self._resolve_off_loop(req, stored.triples())
             except Exception:
                 log.warning("re-solving an in-flight answer failed", exc_info=True)
             else:
