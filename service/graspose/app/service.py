@@ -55,6 +55,7 @@ from graspose.core.model import (
 )
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.wire_json import (
+    ParsedModels,
     accumulator_from_dict,
     add_sample,
     calibrate_dict,
@@ -201,6 +202,8 @@ class PoseService:
         self.pool = pool
         self.metrics = metrics
         self.registry = Registry(store, settings.registry_cache_size)
+        #: inline hands and parts validated once per distinct content (issue 13)
+        self.models = ParsedModels(settings.registry_cache_size)
         keys = settings.api_keys
         self.access = AccessPolicy.from_text(None if keys is None else keys.get_secret_value())
         self.counters = Counters()
@@ -233,7 +236,7 @@ class PoseService:
                 if isinstance(oid, str) and oid not in objects:
                     check_resource_id(oid, f"object_ids[{i}]")
                     objects[oid] = await self._fetch_object(oid, f"object_ids[{i}]", cell)
-        return parse_pose_request(data, hands.__getitem__, objects.__getitem__)
+        return parse_pose_request(data, hands.__getitem__, objects.__getitem__, self.models)
 
     async def _registered(
         self,
@@ -500,7 +503,7 @@ class PoseService:
         """Close the hand on the object at ``pose`` (move-until-contact)."""
         hands = await self._registered(data, "hand", "hand_id", self._fetch_hand, cell)
         objects = await self._registered(data, "object", "object_id", self._fetch_object, cell)
-        req = parse_simulate_request(data, hands.__getitem__, objects.__getitem__)
+        req = parse_simulate_request(data, hands.__getitem__, objects.__getitem__, self.models)
         grasp = await asyncio.to_thread(simulate_grasp, req.hand, req.obj, req.pose)
         return grasp_to_dict(grasp)
 

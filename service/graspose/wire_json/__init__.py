@@ -9,10 +9,12 @@ messages; REST's pydantic schemas only document the shape (``openapi.yaml``).  T
 - :mod:`.fields`: required and unknown members, lists, member paths;
 - :mod:`.models`: hands, objects, readings, options, priors, poses and contacts, both ways;
 - :mod:`.requests`: the pose and simulation request bodies;
+- :mod:`.cache`: hands and object models validated once per distinct content;
 - :mod:`.results`: solve results, candidates and simulated grasps;
 - :mod:`.calibration`: calibration and orientation bodies and results.
 """
 
+from graspose.wire_json.cache import ParsedModels
 from graspose.wire_json.calibration import (
     accumulator_from_dict,
     add_sample,
@@ -89,6 +91,7 @@ __all__ = [
     "SIMULATE_FIELDS",
     "UNKNOWN_FIELD",
     "NonFiniteNumberError",
+    "ParsedModels",
     "TooDeepError",
     "accumulator_from_dict",
     "add_sample",

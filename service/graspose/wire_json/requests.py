@@ -14,6 +14,7 @@ from graspose.core.model import (
     check_resource_id,
     options_for_hand,
 )
+from graspose.wire_json.cache import ParsedModels
 from graspose.wire_json.fields import reject_unknown
 from graspose.wire_json.models import (
     check_pose,
@@ -49,8 +50,12 @@ def parse_pose_request(
     data: Mapping[str, Any],
     resolve_hand: Callable[[str], Hand] | None = None,
     resolve_object: Callable[[str], ObjectModel] | None = None,
+    models: ParsedModels | None = None,
 ) -> PoseRequest:
     """Validate a request dictionary; ``hand_id`` / ``object_ids`` go through the resolvers.
+
+    With ``models``, an inline hand or object model already validated (the same wire form)
+    is taken from it, the very same object, instead of being validated again.
 
     Raises
     ------
@@ -63,14 +68,15 @@ def parse_pose_request(
         raise InvalidInputError("body", "must be a JSON object", type(data).__name__)
     reject_unknown(data, REQUEST_FIELDS, "", "is not a request field")
     hand_id = data.get("hand_id")
-    hand = _one_of(data, "hand", "hand_id", hand_from_dict, resolve_hand)
+    parse_hand, parse_object = _parsers(models)
+    hand = _one_of(data, "hand", "hand_id", parse_hand, resolve_hand)
 
     objects: list[ObjectModel] = []
     raw_objects = data.get("objects")
     if raw_objects is not None:
         if not isinstance(raw_objects, Sequence) or isinstance(raw_objects, (str, bytes)):
             raise InvalidInputError("objects", "must be a list", raw_objects)
-        objects.extend(object_from_dict(o, f"objects[{i}]") for i, o in enumerate(raw_objects))
+        objects.extend(parse_object(o, f"objects[{i}]") for i, o in enumerate(raw_objects))
     raw_ids = data.get("object_ids")
     if raw_ids is not None:
         if not isinstance(raw_ids, Sequence) or isinstance(raw_ids, (str, bytes)):
@@ -104,16 +110,26 @@ def parse_simulate_request(
     data: Mapping[str, Any],
     resolve_hand: Callable[[str], Hand] | None = None,
     resolve_object: Callable[[str], ObjectModel] | None = None,
+    models: ParsedModels | None = None,
 ) -> SimulateRequest:
     """Validate a simulation request; ``hand_id`` / ``object_id`` go through the resolvers."""
     if not isinstance(data, Mapping):
         raise InvalidInputError("body", "must be a JSON object", type(data).__name__)
     reject_unknown(data, SIMULATE_FIELDS, "", "is not a request field")
-    hand = _one_of(data, "hand", "hand_id", hand_from_dict, resolve_hand)
-    obj = _one_of(data, "object", "object_id", object_from_dict, resolve_object)
+    parse_hand, parse_object = _parsers(models)
+    hand = _one_of(data, "hand", "hand_id", parse_hand, resolve_hand)
+    obj = _one_of(data, "object", "object_id", parse_object, resolve_object)
     if data.get("pose") is None:
         raise InvalidInputError("pose", "is required: {x, y, theta}")
     return SimulateRequest(hand, obj, check_pose(data["pose"], "pose"))
+
+
+def _parsers(
+    models: ParsedModels | None,
+) -> tuple[Callable[[Any, str], Hand], Callable[[Any, str], ObjectModel]]:
+    if models is None:
+        return hand_from_dict, object_from_dict
+    return models.hand, models.object
 
 
 def _one_of(
