@@ -15,6 +15,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+import graspose
 from graspose.core.errors import GrasposeError, GraspSimulationError, InvalidInputError
 from graspose.core.model import Pose, check_finite
 from graspose.core.simulation.grasp import simulate_grasp
@@ -327,13 +328,23 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="graspose", description="Pose determination of a grasped object (after Siegel 1991)."
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser.add_argument(
+        "--version",
+        action="version",
+        version=f"graspose {graspose.__version__} (solver {graspose.SOLVER_VERSION})",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser(
         "solve", help="answer POST /v1/poses bodies from a file (JSON or JSON Lines)"
     )
     p.add_argument("file", help="request file, or - for standard input")
-    p.add_argument("--indent", type=int, default=0, help="pretty-print (breaks JSON Lines)")
+    p.add_argument(
+        "--indent",
+        type=int,
+        default=0,
+        help="indent the JSON by this many spaces (breaks JSON Lines)",
+    )
     p.add_argument("--memory", help="object-space memory file for mode precomputed/interpolate")
     p.add_argument(
         "--summary",
@@ -345,12 +356,19 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="simulate a grasp: hand + object + pose -> request body")
     p.add_argument("--hand", required=True, help="hand model JSON file")
     p.add_argument("--object", required=True, help="object model JSON file")
-    p.add_argument("--pose", required=True, nargs=3, type=float, metavar=("X", "Y", "THETA"))
+    p.add_argument(
+        "--pose",
+        required=True,
+        nargs=3,
+        type=float,
+        metavar=("X", "Y", "THETA"),
+        help="the object's true pose in the palm frame: x and y in metres, theta in radians",
+    )
     p.add_argument("--noise", type=float, default=0.0, help="joint noise sigma (rad) to add")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the added joint noise")
     p.add_argument("--contact-sensing", action="store_true", help="add link/palm contact flags")
     p.add_argument("--truth", help="also write the true pose and contacts to this file")
-    p.add_argument("--indent", type=int, default=2)
+    p.add_argument("--indent", type=int, default=2, help="indent the JSON by this many spaces")
     p.add_argument(
         "--engine",
         choices=("kinematic", "mujoco"),
@@ -377,7 +395,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="SVG file (default: standard output)")
     p.add_argument("--png", help="also write a PNG here")
     p.add_argument("--max", type=int, default=8, help="draw at most this many candidates")
-    p.add_argument("--title")
+    p.add_argument(
+        "--title",
+        help="the picture's title (default: the request file's name without its extension)",
+    )
     p.set_defaults(func=cmd_render)
 
     bench = sub.add_parser("bench", help="benchmarks (print figures and write them to files)")
@@ -401,6 +422,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command is None:  # a bare ``graspose``: what it can do, not an error
+        parser.print_help()
+        return 0
     try:
         code: int = args.func(args)
     except GrasposeError as exc:

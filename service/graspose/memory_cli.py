@@ -24,6 +24,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from tqdm import tqdm
+
 from graspose.core.errors import InvalidInputError
 from graspose.core.memory.answer import precomputed_answer
 from graspose.core.memory.grid import workspace_grid
@@ -40,7 +42,11 @@ def add_memory_commands(subparsers: argparse._SubParsersAction[Any]) -> None:
     memory = subparsers.add_parser("memory", help="the precomputed object-space pose memory")
     commands = memory.add_subparsers(dest="memory_command", required=True, metavar="COMMAND")
 
-    b = commands.add_parser("build", help="tessellate pose space, simulate grasps, store shapes")
+    b = commands.add_parser(
+        "build",
+        help="tessellate pose space, simulate grasps, store shapes",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     b.add_argument("--hand", required=True, help="hand model JSON file")
     b.add_argument("--object", required=True, action="append", help="object JSON (repeatable)")
     b.add_argument("--step-xy", type=float, default=0.005, help="grid step in x and y (m)")
@@ -105,19 +111,24 @@ def _load(path: str, what: str) -> Any:
 
 
 class ProgressBar:
-    """A one-line text progress bar on stderr: ``[#####-----] done/total chunks  elapsed``."""
+    """The build's progress on stderr (tqdm): chunks done of all, rate, elapsed and ETA.
 
-    def __init__(self, width: int = 30) -> None:
-        self.width = width
-        self.t0 = time.perf_counter()
+    A resumed build starts the bar at the chunks its checkpoint already holds.
+    """
+
+    def __init__(self) -> None:
+        self._bar: tqdm[Any] | None = None
 
     def __call__(self, done: int, total: int) -> None:
-        filled = int(self.width * done / max(total, 1))
-        bar = "#" * filled + "-" * (self.width - filled)
-        elapsed = time.perf_counter() - self.t0
-        end = "\n" if done >= total else ""
-        sys.stderr.write(f"\r[{bar}] {done}/{total} chunks  {elapsed:6.1f} s{end}")
-        sys.stderr.flush()
+        bar = self._bar
+        if bar is None:
+            bar = self._bar = tqdm(
+                total=total, initial=done, unit="chunk", file=sys.stderr, dynamic_ncols=True
+            )
+        else:
+            bar.update(done - bar.n)
+        if done >= total:
+            bar.close()
 
 
 def cmd_build(args: argparse.Namespace) -> int:

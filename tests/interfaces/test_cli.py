@@ -174,3 +174,50 @@ def test_serve_refuses_a_password_in_a_flag() -> None:
         with pytest.raises(SystemExit, match="GRASPOSE_REDIS_PASSWORD") as info:
             main(["serve", "--redis-url", url])
         assert "hunter2-secret" not in str(info.value)
+
+
+# ------------------------------------------------------------------ the first hour (issue 15)
+
+
+def test_version(capsys: pytest.CaptureFixture[str]) -> None:
+    import graspose
+
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    out = capsys.readouterr().out
+    assert graspose.__version__ in out and f"solver {graspose.SOLVER_VERSION}" in out
+
+
+def test_a_bare_graspose_prints_the_help(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: graspose") and "solve" in out and "simulate" in out
+
+
+def _help(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    with pytest.raises(SystemExit):
+        main([*args, "--help"])
+    return " ".join(capsys.readouterr().out.split())  # argparse wraps lines
+
+
+def test_help_gives_units_and_defaults(capsys: pytest.CaptureFixture[str]) -> None:
+    simulate = _help(["simulate"], capsys)
+    assert "x and y in metres, theta in radians" in simulate
+    assert "seed of the added joint noise" in simulate and "indent the JSON" in simulate
+    assert "the picture's title" in _help(["render"], capsys)
+    build = _help(["memory", "build"], capsys)
+    assert "(default: 0.005)" in build and "(default: 256)" in build
+
+
+def test_the_build_progress_has_an_eta(tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "m.jsonl"
+    args = [
+        "memory", "build",
+        "--hand", str(EXAMPLES / "hands/two_finger_two_link.json"),
+        "--object", str(EXAMPLES / "objects/square.json"),
+        "--step-xy", "0.02", "--step-theta", "90", "--chunk-size", "8", "--out", str(out),
+    ]  # fmt: skip
+    assert main(args) == 0
+    err = capfd.readouterr().err
+    assert "chunk" in err and "<" in err  # tqdm: "done/total [elapsed<remaining, rate]"
