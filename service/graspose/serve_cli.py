@@ -107,6 +107,9 @@ def run_serve(args: argparse.Namespace) -> int:
     logging.basicConfig(
         level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s %(message)s"
     )
+    warning = open_binding_warning(settings.host, settings.api_keys is not None)
+    if warning:
+        log.warning(warning)
     app = create_app(settings)
     server_class = _graceful_server_class()
     sidecar = None
@@ -135,6 +138,17 @@ def run_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def open_binding_warning(host: str, has_api_keys: bool) -> str | None:
+    """What to say when the service listens beyond this machine without API keys."""
+    if has_api_keys or host in ("127.0.0.1", "::1", "localhost"):
+        return None
+    return (
+        f"listening on {host} with no API keys: anyone who can reach this port can use the "
+        "service and its registry; set GRASPOSE_API_KEYS (docs/security.md), or bind to "
+        "127.0.0.1"
+    )
+
+
 def run_bench_service(args: argparse.Namespace) -> int:
     from graspose.cli import bench_module
 
@@ -159,7 +173,12 @@ def _add_serve(subparsers: Any) -> None:
             "Every flag is also a GRASPOSE_* environment variable."
         ),
     )
-    p.add_argument("--host", default=None, help="bind address (GRASPOSE_HOST, 127.0.0.1)")
+    p.add_argument(
+        "--host",
+        default=None,
+        help="bind address (GRASPOSE_HOST, default 127.0.0.1: this machine only; 0.0.0.0 "
+        "listens on every interface and warns when no API keys are set)",
+    )
     p.add_argument("--port", type=int, default=None, help="REST port (GRASPOSE_PORT, 8080)")
     p.add_argument(
         "--grpc-port",

@@ -88,9 +88,11 @@ class _Base:
                 body: JSON = {} if response.status_code == 204 else response.json()
                 return body, None, None
             return None, _error_of(response), _retry_after(response)
+        where = _target_of(exc)
         if isinstance(exc, httpx.TimeoutException):
-            return None, DeadlineExceededError(f"timed out: {exc!r}", code="timeout"), None
-        return None, GrasposeClientError(f"transport error: {exc!r}", code="UNAVAILABLE"), None
+            return None, DeadlineExceededError(f"timed out: {where}: {exc!r}", code="timeout"), None
+        err = GrasposeClientError(f"cannot reach {where}: {exc!r}", code="UNAVAILABLE")
+        return None, err, None
 
     def _should_retry(
         self, err: GrasposeClientError, attempt: int, deadline: Deadline, wait: float
@@ -98,6 +100,15 @@ class _Base:
         if attempt >= self.retry.attempts or not deadline.allows(wait):
             return False
         return err.retryable or (isinstance(err, DeadlineExceededError) and err.status is None)
+
+
+def _target_of(exc: Exception | None) -> str:
+    """The method and URL a transport error was for (httpx keeps the request on it)."""
+    try:
+        request = exc.request if isinstance(exc, httpx.RequestError) else None
+    except RuntimeError:  # an error raised before a request was built
+        request = None
+    return "the service" if request is None else f"{request.method} {request.url}"
 
 
 class RestClient(_Base):

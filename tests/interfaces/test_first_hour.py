@@ -1,0 +1,52 @@
+"""The first hour (issue 15, item 1): one port everywhere, loopback by default, a warning
+for an open binding without API keys, and client transport errors that name the URL."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+from graspose_client import GrasposeClientError, RestClient
+
+from graspose.app.settings import Settings
+from graspose.serve_cli import open_binding_warning
+from support.ports import free_port
+
+ROOT = Path(__file__).resolve().parents[2]
+DOCUMENTED = [
+    ROOT / "README.md",
+    ROOT / "docs" / "client.md",
+    ROOT / "docs" / "service.md",
+    ROOT / "clients" / "python" / "examples" / "cell_controller.py",
+]
+
+
+def test_one_rest_port_everywhere() -> None:
+    settings = Settings()
+    assert (settings.host, settings.port) == ("127.0.0.1", 8080)
+    for path in DOCUMENTED:
+        urls = re.findall(r"(?:localhost|127\.0\.0\.1|0\.0\.0\.0):(\d+)", path.read_text())
+        rest = {int(p) for p in urls} - {50051, 0}  # gRPC's port, and "any free port"
+        assert rest <= {settings.port}, (path.name, rest)
+    run = (ROOT / "scripts" / "run.sh").read_text()
+    assert "--host" not in run.split("exec", 1)[1] and "--port" not in run.split("exec", 1)[1]
+
+
+@pytest.mark.parametrize(
+    ("host", "keys", "warns"),
+    [("127.0.0.1", False, False), ("0.0.0.0", False, True), ("0.0.0.0", True, False),
+     ("::", False, True), ("localhost", False, False)],
+)  # fmt: skip
+def test_an_open_binding_without_api_keys_warns(host: str, keys: bool, warns: bool) -> None:
+    warning = open_binding_warning(host, keys)
+    assert (warning is not None) is warns
+    if warning:
+        assert host in warning and "GRASPOSE_API_KEYS" in warning
+
+
+def test_a_transport_error_names_the_url() -> None:
+    url = f"http://127.0.0.1:{free_port()}"  # nothing listens there
+    with RestClient(url, deadline_s=2.0) as client, pytest.raises(GrasposeClientError) as info:
+        client.poses({})
+    assert f"POST {url}/v1/poses" in str(info.value) and info.value.code == "UNAVAILABLE"
