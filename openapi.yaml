@@ -56,7 +56,7 @@
       "tags":
         - "poses"
       "summary": "Post Poses"
-      "description": "Every object pose consistent with the hand shape (DESIGN.md §3)."
+      "description": "Every object pose consistent with the hand shape (docs/service.md)."
       "operationId": "post_poses_v1_poses_post"
       "requestBody":
         "content":

@@ -1,4 +1,4 @@
-"""Recall on grasps closed by a physics engine (DESIGN.md §6: >= 97 % within 2 mm / 2 deg).
+"""Recall on grasps closed by a physics engine (target: >= 97 % within 2 mm / 2 deg).
 
 Run ``python bench/physics_recall.py [--n 200] [--seed 2026] [--out FILE] [--omit-closing]
 [--faces auto|inner|all]``

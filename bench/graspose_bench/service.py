@@ -362,7 +362,7 @@ def to_markdown(results: dict[str, Any]) -> str:
         )
     lines += [
         "",
-        "Targets (DESIGN.md §6): server hit p50 <= 0.5 ms; HTTP hit p99 <= 5 ms and >= 1,000 "
+        "Targets (issue 13): server hit p50 <= 0.5 ms; HTTP hit p99 <= 5 ms and >= 1,000 "
         "req/s on one worker.",
         "",
     ]

@@ -50,3 +50,13 @@ def test_a_transport_error_names_the_url() -> None:
     with RestClient(url, deadline_s=2.0) as client, pytest.raises(GrasposeClientError) as info:
         client.poses({})
     assert f"POST {url}/v1/poses" in str(info.value) and info.value.code == "UNAVAILABLE"
+
+
+def test_the_product_docs_stand_alone() -> None:
+    # the technical brief (DESIGN.md) is not in the repo: docs and docstrings cite the
+    # project's own pages instead (the tests may name it as the reference simulator's source)
+    places = [ROOT / "README.md", ROOT / "openapi.yaml", *sorted((ROOT / "docs").glob("*.md"))]
+    for folder in ("service", "clients", "proto", "memory_store", "bench/graspose_bench"):
+        places += [p for p in (ROOT / folder).rglob("*") if p.suffix in (".py", ".proto", ".md")]
+    citing = [str(p.relative_to(ROOT)) for p in places if "DESIGN" in p.read_text()]
+    assert not citing, citing

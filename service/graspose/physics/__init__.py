@@ -2,7 +2,7 @@
 
 Our own simulator (:mod:`graspose.core.simulation.grasp`) implements the paper's move-until-contact
 strategy: the object stays put and each joint stops at the first touch.  Hands that close all
-joints at once under a torque limit (``closing: "simultaneous"``, DESIGN.md §2) push the part
+joints at once under a torque limit (``closing: "simultaneous"``, docs/conventions.md) push the part
 around while they close; friction decides where it ends.  That cannot be checked by the
 kinematic simulator, so this package closes the hand in MuJoCo and reports the final joint
 angles, torque flags, the part's final pose and the contacts the engine found.

@@ -3,7 +3,7 @@
 The model (all in the palm frame, z out of the grasp plane, gravity off: the plane is
 horizontal and the part lies on a table):
 
-* the **palm** is a fixed box behind its contact face, ``width`` deep (DESIGN.md §2);
+* the **palm** is a fixed box behind its contact face, ``width`` deep (docs/conventions.md);
 * each **finger** is a chain of bodies with one hinge (axis ``flex * z``) at the proximal end
   of each link, so that link ``i`` points along ``base_angle + flex * (q_1 + ... + q_i)``; each
   link is a box on the outer side of its inner face, ``width`` deep; joint ranges are the
@@ -248,7 +248,7 @@ class PhysicsGrasp:
     torque_flags : tuple of tuple of bool
         ``True``: the joint stalled short of its upper limit; ``False``: at the limit.
     start_pose, final_pose : Pose
-        The part's pose before and after closing (palm frame, DESIGN.md §2).
+        The part's pose before and after closing (palm frame, docs/conventions.md).
     slide : float
         How far the part's origin moved (m).
     turn : float

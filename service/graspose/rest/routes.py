@@ -119,7 +119,7 @@ async def metrics(metrics: MetricsDep, service: ServiceDep) -> Response:
     openapi_extra=_body(PoseRequestSchema),
 )
 async def post_poses(body: JsonBody, service: ServiceDep, cell: CellDep) -> CompactJSONResponse:
-    """Every object pose consistent with the hand shape (DESIGN.md §3)."""
+    """Every object pose consistent with the hand shape (docs/service.md)."""
     _req, result = await service.poses(body, cell)
     return CompactJSONResponse(result_to_dict(result))
 

@@ -1,4 +1,4 @@
-"""Pydantic schemas of the REST API: they document the wire contract (DESIGN.md §3).
+"""Pydantic schemas of the REST API: they document the wire contract (docs/service.md).
 
 They are kept apart from the domain types and validate nothing: a route hands its JSON body
 to :mod:`graspose.wire_json` and the domain types, where every rule is checked once for

@@ -1,4 +1,4 @@
-"""Sensor-based refinement (DESIGN.md §4.6), apart from the pose solver.
+"""Sensor-based refinement (docs/calibration.md), apart from the pose solver.
 
 Owns: fingertip force-sensor frame self-calibration from the force-sum-equals-weight
 invariant, batch and streaming, over validated arrays (:mod:`.fit`; the request bodies are

@@ -1,4 +1,4 @@
-"""Planar geometry and the hand's bodies (DESIGN.md §2).
+"""Planar geometry and the hand's bodies (docs/conventions.md).
 
 Owns: point / segment / polygon helpers and poses (:mod:`.planar`), forward kinematics and
 the hand's rectangular bodies, faces and points (:mod:`.kinematics`), overlap of the part

@@ -1,4 +1,4 @@
-"""The object-space memories of Siegel 1991, chapter 4 (DESIGN.md §4.5).
+"""The object-space memories of Siegel 1991, chapter 4 (docs/memory.md).
 
 Owns: the pose grid and its simulated entries (:mod:`.grid`), the precomputed tessellated
 memory, its lookup and its build over a process pool (:mod:`.precomputed`; its stored form

@@ -1,4 +1,4 @@
-"""The precomputed tessellated object-space memory (Siegel 1991, chapter 4; DESIGN.md §4.5).
+"""The precomputed tessellated object-space memory (Siegel 1991, chapter 4; docs/memory.md).
 
 Build: sample object poses ``(x, y, theta)`` on a grid over the hand's workspace, close the
 hand on the object at every pose with :func:`~.grasp.simulate_grasp`, and store

@@ -1,4 +1,4 @@
-"""Constraint-based pose determination (DESIGN.md §4).
+"""Constraint-based pose determination (docs/solver.md).
 
 Owns: contact hypotheses and the interpretation tree's pruning (:mod:`.hypotheses`), the
 pose from three contacts (:mod:`.pose3`), the search and the memory hit's exact re-solve

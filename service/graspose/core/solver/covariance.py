@@ -1,4 +1,4 @@
-"""Pose uncertainty from the contact constraints (DESIGN.md §4.4).
+"""Pose uncertainty from the contact constraints (docs/solver.md).
 
 Each contact of a candidate is one scalar constraint ``g(pose, q) = 0``: the
 signed distance between a point and a line, one of them on the object and the

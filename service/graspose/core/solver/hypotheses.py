@@ -1,4 +1,4 @@
-"""Contact hypotheses and the interpretation-tree search over them (DESIGN.md §4.1, §4.3).
+"""Contact hypotheses and the interpretation-tree search over them (docs/solver.md).
 
 A hypothesis is one of
 

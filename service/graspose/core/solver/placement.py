@@ -1,5 +1,5 @@
 """Placements of hypothesis triples: the roots of each triple's determinant, their
-translations and the segment, orientation and open-side tests (DESIGN.md §4.2).
+translations and the segment, orientation and open-side tests (docs/solver.md).
 
 Two implementations of one kernel live here, and ``tests/core/test_twins.py`` holds them to the
 same answers on random searches: :func:`place_batched` on arrays, for any number of

@@ -1,4 +1,4 @@
-"""Poses from three contact hypotheses (DESIGN.md §4.2).
+"""Poses from three contact hypotheses (docs/solver.md).
 
 For a fixed rotation ``theta`` every hypothesis is linear in the translation
 ``t``.  A vertex-on-face hypothesis VE(v, face line ``n . p = d``) reads

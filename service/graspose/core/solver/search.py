@@ -1,4 +1,4 @@
-"""The constraint-based pose solver: search, generate, verify, rank (DESIGN.md §4).
+"""The constraint-based pose solver: search, generate, verify, rank (docs/solver.md).
 
 :func:`solve` runs the interpretation-tree search for every object model of
 the request (small-set recognition) and returns every verified pose, best

@@ -1,4 +1,4 @@
-"""Verification of generated poses (DESIGN.md §4.4), vectorised over candidate poses.
+"""Verification of generated poses (docs/solver.md), vectorised over candidate poses.
 
 A pose survives when
 
