@@ -5,9 +5,13 @@ from __future__ import annotations
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI
+from fastapi.openapi.docs import get_swagger_ui_html
+from fastapi.responses import HTMLResponse
+from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel
 
 import graspose
@@ -71,6 +75,8 @@ def create_app(settings: Settings | None = None, *, warm_pool: bool = True) -> F
         version=graspose.__version__,
         description=DESCRIPTION,
         lifespan=lifespan,
+        docs_url=None,  # served below from the package's own Swagger UI files (offline)
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.metrics = metrics
@@ -80,7 +86,27 @@ def create_app(settings: Settings | None = None, *, warm_pool: bool = True) -> F
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     _document_schemas(app)
+    _serve_docs_offline(app)
     return app
+
+
+#: Swagger UI's files, shipped in the package: a cell network has no internet for a CDN.
+SWAGGER_UI = Path(__file__).resolve().parent / "static" / "swagger-ui"
+
+
+def _serve_docs_offline(app: FastAPI) -> None:
+    """``/docs`` from :data:`SWAGGER_UI` (FastAPI's default page loads it from a CDN)."""
+    app.mount("/static/swagger-ui", StaticFiles(directory=SWAGGER_UI), name="swagger-ui")
+
+    @app.get("/docs", include_in_schema=False)
+    async def swagger_ui() -> HTMLResponse:
+        return get_swagger_ui_html(
+            openapi_url=app.openapi_url or "/openapi.json",
+            title="graspose - Swagger UI",
+            swagger_js_url="/static/swagger-ui/swagger-ui-bundle.js",
+            swagger_css_url="/static/swagger-ui/swagger-ui.css",
+            swagger_favicon_url="/static/swagger-ui/favicon-32x32.png",
+        )
 
 
 def _document_schemas(app: FastAPI) -> None:
