@@ -8,7 +8,9 @@ For an A/B of commits, as ``bench/solver_ab.py``::
 The body is ``examples/requests/two_finger_two_link__pentagon.json``.  A commit whose REST
 layer validated bodies with pydantic first (before the one-parser change) is timed doing
 what its route did: the schema, ``model_dump``, then the core parser; a later one runs the
-core parser alone.  Prints one JSON line: the median of 5 runs of 2,000 parses (µs each).
+core parser alone; where the service caches validated hands and parts (``ParsedModels``), it
+is timed with the cache too (``cached``).  Prints one JSON line: the median of 5 runs of 2,000
+parses (µs each).
 """
 
 from __future__ import annotations
@@ -36,7 +38,15 @@ def main() -> None:
             data = PoseRequestSchema.model_validate(data).model_dump(exclude_unset=True)
         wire.parse_pose_request(data)
 
-    print(json.dumps({"module": wire.__file__, "one_parser": one_parser, **_time(parse)}))
+    out: dict[str, Any] = {"module": wire.__file__, "one_parser": one_parser, **_time(parse)}
+    if hasattr(wire, "ParsedModels"):  # the service's cache of validated hands and parts
+        models = wire.ParsedModels()
+
+        def parse_cached() -> None:
+            wire.parse_pose_request(json.loads(raw), models=models)
+
+        out["cached"] = _time(parse_cached)
+    print(json.dumps(out))
 
 
 def _time(fn: Callable[[], None]) -> dict[str, Any]:
