@@ -6,13 +6,11 @@ import copy
 import json
 from pathlib import Path
 
-import httpx
 import pytest
 
-from graspose.app.settings import Settings
 from graspose.core.errors import InvalidInputError
-from graspose.rest import create_app
 from graspose.wire_json import ParsedModels, hand_from_dict, object_from_dict, parse_pose_request
+from support.service_fixtures import rest_in_process
 
 ROOT = Path(__file__).resolve().parents[2]
 BODY = json.loads((ROOT / "examples/requests/two_finger_two_link__pentagon.json").read_text())
@@ -81,11 +79,8 @@ def test_a_request_uses_the_models_it_was_given() -> None:
 
 @pytest.mark.anyio
 async def test_the_service_validates_a_repeated_hand_and_part_once() -> None:
-    app = create_app(Settings())
-    async with app.router.lifespan_context(app):
+    async with rest_in_process() as (app, client):
         service = app.state.service
-        transport = httpx.ASGITransport(app=app)
-        async with httpx.AsyncClient(transport=transport, base_url="http://t") as client:
-            answers = [(await client.post("/v1/poses", json=BODY)).json() for _ in range(3)]
+        answers = [(await client.post("/v1/poses", json=BODY)).json() for _ in range(3)]
         assert (service.models.misses, service.models.hits) == (2, 4)
         assert answers[0]["candidates"] == answers[2]["candidates"]

@@ -10,9 +10,7 @@ from typing import Any
 import httpx
 import pytest
 
-from graspose.app.settings import Settings
-from graspose.rest import create_app
-from support.service_fixtures import SQUARE, pose_request
+from support.service_fixtures import SQUARE, pose_request, rest_in_process
 
 pytestmark = pytest.mark.anyio
 
@@ -32,39 +30,33 @@ async def _answer(client: httpx.AsyncClient, body: dict[str, Any]) -> tuple[dict
 
 
 async def test_an_empty_answer_is_searched_once_per_exact_reading() -> None:
-    app = create_app(Settings())
-    async with app.router.lifespan_context(app):
-        transport = httpx.ASGITransport(app=app)
-        async with httpx.AsyncClient(transport=transport, base_url="http://t") as client:
-            body = unexplained()
-            first, calls = await _answer(client, body)
-            assert first["candidates"] == [] and first["complete"] and first["source"] == "solver"
-            again, calls_again = await _answer(client, body)
-            assert calls_again == calls  # no search
-            assert again["source"] == "memory"
-            for key in ("candidates", "complete", "determinate", "ambiguous", "disambiguation"):
-                assert again[key] == first[key], key
+    async with rest_in_process() as (_, client):
+        body = unexplained()
+        first, calls = await _answer(client, body)
+        assert first["candidates"] == [] and first["complete"] and first["source"] == "solver"
+        again, calls_again = await _answer(client, body)
+        assert calls_again == calls  # no search
+        assert again["source"] == "memory"
+        for key in ("candidates", "complete", "determinate", "ambiguous", "disambiguation"):
+            assert again[key] == first[key], key
 
-            # one ulp away is another reading: searched, not answered from the empty entry
-            nudged = copy.deepcopy(body)
-            q = nudged["joint_angles"][0][0]
-            nudged["joint_angles"][0][0] = math.nextafter(q, math.inf)
-            other, calls_other = await _answer(client, nudged)
-            assert calls_other == calls + 1 and other["source"] == "solver"
+        # one ulp away is another reading: searched, not answered from the empty entry
+        nudged = copy.deepcopy(body)
+        q = nudged["joint_angles"][0][0]
+        nudged["joint_angles"][0][0] = math.nextafter(q, math.inf)
+        other, calls_other = await _answer(client, nudged)
+        assert calls_other == calls + 1 and other["source"] == "solver"
 
-            # a solvable reading in the same buckets is unaffected by the empty entry
-            solvable = pose_request(SQUARE, (0.001, 0.051, 0.25))
-            found, _ = await _answer(client, solvable)
-            assert found["candidates"] and found["source"] == "solver"
+        # a solvable reading in the same buckets is unaffected by the empty entry
+        solvable = pose_request(SQUARE, (0.001, 0.051, 0.25))
+        found, _ = await _answer(client, solvable)
+        assert found["candidates"] and found["source"] == "solver"
 
 
 async def test_an_exact_mode_request_stores_nothing() -> None:
-    app = create_app(Settings())
-    async with app.router.lifespan_context(app):
-        transport = httpx.ASGITransport(app=app)
-        async with httpx.AsyncClient(transport=transport, base_url="http://t") as client:
-            body = unexplained()
-            body["options"] = {"mode": "exact"}
-            _, calls = await _answer(client, body)
-            _, calls_again = await _answer(client, body)
-            assert calls_again == calls + 1
+    async with rest_in_process() as (_, client):
+        body = unexplained()
+        body["options"] = {"mode": "exact"}
+        _, calls = await _answer(client, body)
+        _, calls_again = await _answer(client, body)
+        assert calls_again == calls + 1

@@ -80,6 +80,18 @@ class Stack:
 
 
 @contextlib.asynccontextmanager
+async def rest_in_process(
+    settings: Settings | None = None,
+) -> AsyncIterator[tuple[Any, httpx.AsyncClient]]:
+    """The app (default: embedded store), started, with a REST client over ASGI."""
+    app = create_app(settings or Settings())
+    async with app.router.lifespan_context(app):
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://t") as client:
+            yield app, client
+
+
+@contextlib.asynccontextmanager
 async def rest_and_grpc() -> AsyncIterator[Stack]:
     """The default app (embedded store), started, with a client for each interface."""
     settings = Settings(grpc_port=0)
