@@ -33,11 +33,11 @@ import numpy as np
 from graspose.core.errors import GraspSimulationError
 from graspose.core.geometry.kinematics import hand_geometry
 from graspose.core.geometry.overlap import bodies_overlap
-from graspose.core.geometry.planar import rotation_matrix
+from graspose.core.geometry.planar import world_from_object
 from graspose.core.model import Hand, ObjectModel, Pose
 from graspose.core.simulation.grasp import SimulatedGrasp, simulate_grasp
-from graspose.render import contact_points, render_svg
-from graspose.wire_json import hand_from_dict, object_from_dict
+from graspose.render import contact_marks, contact_points, render_svg
+from graspose.wire_json import contact_to_dict, hand_from_dict, object_from_dict
 
 HERE = Path(__file__).resolve().parent
 HANDS = HERE / "hands"
@@ -86,7 +86,7 @@ def placements(obj: ObjectModel, start: int) -> Iterator[Pose]:
     grid = list(itertools.product(GAPS_MM, OFFSETS_MM, THETAS))
     shift = (7 * start) % len(grid)
     for gap_mm, dx_mm, theta in grid[shift:] + grid[:shift]:
-        lowest = float(np.min((verts @ rotation_matrix(theta).T)[:, 1]))
+        lowest = float(np.min(world_from_object(verts, np.array([0.0, 0.0, theta]))[:, 1]))
         yield Pose(x=dx_mm / 1000.0, y=gap_mm / 1000.0 - lowest, theta=theta)
 
 
@@ -188,19 +188,20 @@ def make_request(
         "object_id": obj.id,
         "pose": {"x": pose.x, "y": pose.y, "theta": pose.theta},
         "hand": hand_name,
-        "contacts": [c.to_dict() for c in grasp.contacts],
+        "contacts": [contact_to_dict(c) for c in grasp.contacts],
         "link_contacts": [list(row) for row in grasp.link_contacts],
         "palm_contact": grasp.palm_contact,
     }
     write(REQUESTS / f"{name}.json", body)
     write(REQUESTS / f"{name}.truth.json", truth)
-    pts = contact_points(hand, grasp.joint_angles, obj, pose, grasp.contacts)
+    pts, kinds = contact_marks(hand, grasp.joint_angles, obj, pose, grasp.contacts)
     svg = render_svg(
         hand,
         grasp.joint_angles,
         [],
         true_pose=(obj, pose),
         contacts_points=pts,
+        contact_kinds=kinds,
         title=f"{hand_name} / {obj.id}  (x={pose.x * 1000:.1f} mm, y={pose.y * 1000:.1f} mm, "
         f"θ={pose.theta:.2f} rad)",
     )

@@ -256,7 +256,7 @@ def _simulate_mujoco(args: argparse.Namespace, hand: Any, obj: Any, pose: Pose) 
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from graspose.render import render_png, render_svg
+    from graspose.render import best_contacts, describe_answer, render_png, render_svg
 
     data = _load_json_file(args.file, "file")
     request = parse_pose_request(data)
@@ -279,13 +279,16 @@ def cmd_render(args: argparse.Namespace) -> int:
             by_id[t.get("object_id", request.objects[0].id)],
             Pose(tp["x"], tp["y"], tp["theta"]),
         )
-    title = args.title or Path(args.file).stem
+    title = args.title or describe_answer(response)
+    points, kinds = best_contacts(request.hand, request.reading.joint_angles, cands, response)
     svg = render_svg(
         request.hand,
         request.reading.joint_angles,
         cands,
         scores=scores,
         true_pose=truth,
+        contacts_points=points,
+        contact_kinds=kinds,
         title=title,
     )
     out = Path(args.out) if args.out else None
@@ -302,6 +305,8 @@ def cmd_render(args: argparse.Namespace) -> int:
             args.png,
             scores=scores,
             true_pose=truth,
+            contacts_points=points,
+            contact_kinds=kinds,
             title=title,
         )
         print(f"wrote {args.png}", file=sys.stderr)

@@ -15,8 +15,8 @@ same picture with matplotlib's Agg backend (imported lazily, no pyplot state).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 from xml.sax.saxutils import escape, quoteattr
@@ -101,6 +101,13 @@ class _Scene:
     truth: FloatArray | None
     contacts: FloatArray
     title: str | None
+    #: one kind per contact point ("vertex" or "edge"), or empty: all drawn alike
+    contact_kinds: list[str] = field(default_factory=list)
+    #: where each candidate's rank label sits (mm), placed so that no two collide
+    label_pos: list[tuple[float, float]] = field(default_factory=list)
+    #: the legend's rows: (swatch style, colour, text); top-left corner of the legend (mm)
+    legend: list[tuple[str, str, str]] = field(default_factory=list)
+    legend_pos: tuple[float, float] = (0.0, 0.0)
     # view box in palm-frame mm: x0, x1, y0, y1
     view: tuple[float, float, float, float] = (0.0, 1.0, 0.0, 1.0)
     unit: float = 1.0
@@ -160,6 +167,7 @@ def _build_scene(
     contacts_points: PointsLike | None,
     scores: Sequence[float] | None,
     title: str | None,
+    contact_kinds: Sequence[str] | None = None,
 ) -> _Scene:
     if scores is not None and len(scores) != len(candidates):
         raise ValueError(f"scores needs one entry per candidate ({len(candidates)})")
@@ -172,15 +180,15 @@ def _build_scene(
     labels: list[str] = []
     for i, (obj, pose) in enumerate(candidates):
         polys.append(np.asarray(world_from_object(obj.vertex_array, pose.as_array()) * mm))
-        label = f"#{i}"
-        if scores is not None:
-            label += f" {float(scores[i]):.3g}"
-        labels.append(label)
+        labels.append(f"#{i}")
     truth = None
     if true_pose is not None:
         obj, pose = true_pose
         truth = np.asarray(world_from_object(obj.vertex_array, pose.as_array()) * mm)
     contacts = _as_points(contacts_points) * mm
+    kinds = list(contact_kinds or [])
+    if kinds and len(kinds) != contacts.shape[0]:
+        raise ValueError(f"contact_kinds needs one entry per contact point ({contacts.shape[0]})")
 
     everything = [*bodies, *polys, np.zeros((1, 2)), joints, contacts]
     if truth is not None:
@@ -200,8 +208,12 @@ def _build_scene(
     pad = 6.0 * unit
     bar_space = 8.0 * unit
     title_space = 8.0 * unit if title else 0.0
-    view = (x0 - pad, x1 + pad, y0 - pad - bar_space, y1 + pad + title_space)
-    bar_len = _nice_length(0.25 * (view[1] - view[0]))
+    legend = _legend_rows(len(polys), scores, truth is not None, kinds)
+    legend_space = (LEGEND_WIDTH + 2.0) * unit if legend else 0.0
+    legend_rows_height = (len(legend) + 0.5) * LEGEND_ROW * unit
+    y0 = min(y0, y1 - legend_rows_height)  # room for every row beside the picture
+    view = (x0 - pad, x1 + pad + legend_space, y0 - pad - bar_space, y1 + pad + title_space)
+    bar_len = _nice_length(0.25 * (x1 - x0 + 2 * pad))
     scene = _Scene(
         bodies=bodies,
         joints=joints,
@@ -216,8 +228,56 @@ def _build_scene(
         bar_len=bar_len,
         bar_origin=(view[0] + pad, view[2] + 0.5 * pad + 0.5 * bar_space),
         title_pos=(0.5 * (view[0] + view[1]), view[3] - 0.5 * pad - 0.3 * title_space),
+        contact_kinds=kinds,
+        label_pos=_place_labels(polys, 3.6 * unit),
+        legend=legend,
+        legend_pos=(x1 + pad + 1.0 * unit, y1),
     )
     return scene
+
+
+#: The legend's width and row height, in scene units (1/100 of the picture's span).
+LEGEND_WIDTH = 36.0
+LEGEND_ROW = 4.2
+#: The contact kinds as the legend names them.
+CONTACT_KIND_NAMES = {"vertex": "contact, part vertex", "edge": "contact, part edge"}
+
+
+def _legend_rows(
+    n_candidates: int, scores: Sequence[float] | None, truth: bool, kinds: Sequence[str]
+) -> list[tuple[str, str, str]]:
+    """(style, colour, text) per legend row: each candidate by rank with its probability,
+    the true pose, each contact kind drawn."""
+    rows: list[tuple[str, str, str]] = []
+    for i in range(n_candidates):
+        text = f"#{i}" if scores is None else f"#{i}  p = {float(scores[i]):.2f}"
+        rows.append(("best" if i == 0 else "other", CAND0_COLOUR if i == 0 else CAND_COLOUR, text))
+    if truth:
+        rows.append(("truth", TRUTH_COLOUR, "true pose"))
+    for kind in dict.fromkeys(kinds):
+        rows.append((f"contact-{kind}", CONTACT_COLOUR, CONTACT_KIND_NAMES.get(kind, kind)))
+    return rows
+
+
+def _place_labels(polys: list[FloatArray], gap: float) -> list[tuple[float, float]]:
+    """A position per polygon's rank label, best first: its centroid, or the first point
+    between the centroid and one of its vertices that is ``gap`` from every label placed."""
+    placed: list[tuple[float, float]] = []
+    for poly in polys:
+        cx, cy = _polygon_centroid(poly)
+        options = [(cx, cy)]
+        for frac in (0.45, 0.7, 0.9):
+            options += [(cx + frac * (vx - cx), cy + frac * (vy - cy)) for vx, vy in poly]
+        best = max(
+            options,
+            key=lambda p: min((math.dist(p, q) for q in placed), default=math.inf),
+        )
+        for p in options:  # the first option far enough wins, in that order
+            if all(math.dist(p, q) >= gap for q in placed):
+                best = p
+                break
+        placed.append((float(best[0]), float(best[1])))
+    return placed
 
 
 def _title_size(scene: _Scene) -> float:
@@ -283,6 +343,64 @@ def contact_points(
     return np.asarray(np.stack(out), dtype=float)
 
 
+def contact_marks(
+    hand: Hand,
+    joint_angles: Sequence[Sequence[float]],
+    obj: ObjectModel,
+    pose: Pose,
+    contacts: Sequence[Contact],
+) -> tuple[FloatArray, list[str]]:
+    """:func:`contact_points` with each point's kind for the picture, aligned.
+
+    Returns
+    -------
+    points : ndarray, shape (K, 2)
+        Metres, palm frame; contacts that cannot be placed are skipped.
+    kinds : list of str
+        ``"vertex"`` for a part vertex on the hand, ``"edge"`` for a hand corner on an edge.
+    """
+    points: list[FloatArray] = []
+    kinds: list[str] = []
+    for c in contacts:
+        p = contact_points(hand, joint_angles, obj, pose, [c])
+        if p.shape[0]:
+            points.append(p[0])
+            kinds.append("vertex" if c.vertex is not None else "edge")
+    return (np.stack(points) if points else np.zeros((0, 2))), kinds
+
+
+def describe_answer(answer: Mapping[str, Any]) -> str:
+    """A picture's title for a ``POST /v1/poses`` answer: the parts, how many candidates,
+    and whether the grasp fixes the pose."""
+    cands = answer.get("candidates", [])
+    if not cands:
+        return "no pose explains this grasp"
+    parts = ", ".join(dict.fromkeys(str(c.get("object_id")) for c in cands))
+    title = f"{parts}: {len(cands)} candidate(s)"
+    if not answer.get("determinate"):
+        title += ", the grasp does not fix the pose"
+    elif len(cands) > 1:
+        title += ", ambiguous"
+    return title
+
+
+def best_contacts(
+    hand: Hand,
+    joint_angles: Sequence[Sequence[float]],
+    candidates: Sequence[tuple[ObjectModel, Pose]],
+    answer: Mapping[str, Any],
+) -> tuple[FloatArray, list[str]]:
+    """The first candidate's contacts (the answer's wire contacts) as points and kinds."""
+    listed = answer.get("candidates", [])
+    if not candidates or not listed:
+        return np.zeros((0, 2)), []
+    from graspose.wire_json import contact_from_dict
+
+    contacts = [contact_from_dict(c) for c in listed[0].get("contacts", [])]
+    obj, pose = candidates[0]
+    return contact_marks(hand, joint_angles, obj, pose, contacts)
+
+
 # --------------------------------------------------------------------------- SVG
 
 
@@ -323,6 +441,47 @@ def _svg_arrow(x0: float, y0: float, dx: float, dy: float, u: float, cls: str) -
         f'<path class="{cls}" d="M {_f(hx)} {_f(-hy)} L {_f(bx + px)} {_f(-(by + py))} '
         f'L {_f(bx - px)} {_f(-(by - py))} Z" fill="{AXIS_COLOUR}"/>',
     ]
+
+
+def _svg_contact(x: float, y: float, kind: str, u: float) -> str:
+    """A contact dot: filled for a part vertex on the hand, a ring for a hand corner on an edge."""
+    if kind == "edge":
+        return (
+            f'<circle class="contact contact-edge" cx="{_f(x)}" cy="{_f(-y)}" r="{_f(0.9 * u)}" '
+            f'fill="#ffffff" stroke="{CONTACT_COLOUR}" stroke-width="{_f(0.45 * u)}"/>'
+        )
+    return (
+        f'<circle class="contact contact-vertex" cx="{_f(x)}" cy="{_f(-y)}" r="{_f(0.9 * u)}" '
+        f'fill="{CONTACT_COLOUR}"/>'
+    )
+
+
+def _svg_legend(scene: _Scene) -> list[str]:
+    """The legend: a swatch and a line of text per row, beside the picture."""
+    if not scene.legend:
+        return []
+    u = scene.unit
+    lx, ly = scene.legend_pos
+    out = ['<g class="legend">']
+    for r, (style, colour, text) in enumerate(scene.legend):
+        y = ly - (r + 0.5) * LEGEND_ROW * u
+        sx0, sx1 = lx, lx + 5.0 * u
+        if style.startswith("contact-"):
+            out.append(_svg_contact(lx + 2.5 * u, y, style.removeprefix("contact-"), u))
+        else:
+            dash = f' stroke-dasharray="{_f(1.6 * u)},{_f(1.0 * u)}"' if style == "other" else ""
+            width = {"best": 0.6, "truth": 1.1}.get(style, 0.35) * u
+            out.append(
+                f'<line class="legend-swatch" x1="{_f(sx0)}" y1="{_f(-y)}" x2="{_f(sx1)}" '
+                f'y2="{_f(-y)}" stroke="{colour}" stroke-width="{_f(width)}"{dash}/>'
+            )
+        out.append(
+            _svg_text(
+                sx1 + 1.5 * u, y, text, 2.6 * u, dominant_baseline="middle", **{"class": "legend"}
+            )
+        )
+    out.append("</g>")
+    return out
 
 
 def _svg_from_scene(scene: _Scene, size_px: int) -> str:
@@ -383,13 +542,12 @@ def _svg_from_scene(scene: _Scene, size_px: int) -> str:
             f'<polygon class="candidate" data-index="{i}" points="{_svg_points(poly)}" '
             f'{style} stroke-linejoin="round"/>'
         )
-    for i, (poly, label) in enumerate(zip(scene.candidates, scene.labels, strict=True)):
-        cx, cy = _polygon_centroid(poly)
+    for i, ((cx, cy), label) in enumerate(zip(scene.label_pos, scene.labels, strict=True)):
         colour = CAND0_COLOUR if i == 0 else CAND_COLOUR
         out.append(
             _svg_text(
                 cx,
-                cy - (i * 3.2 * u if i else 0.0),
+                cy,
                 label,
                 2.8 * u,
                 text_anchor="middle",
@@ -399,23 +557,10 @@ def _svg_from_scene(scene: _Scene, size_px: int) -> str:
             )
         )
     out.append("</g>")
-    if scene.truth is not None:
-        top = scene.truth[int(np.argmax(scene.truth[:, 1]))]
-        out.append(
-            _svg_text(
-                float(top[0]),
-                float(top[1]) + 1.6 * u,
-                "true",
-                2.6 * u,
-                text_anchor="middle",
-                **{"class": "label truth-label"},
-            )
-        )
-    for x, y in scene.contacts:
-        out.append(
-            f'<circle class="contact" cx="{_f(float(x))}" cy="{_f(-float(y))}" '
-            f'r="{_f(0.9 * u)}" fill="{CONTACT_COLOUR}"/>'
-        )
+    for k, (x, y) in enumerate(scene.contacts):
+        kind = scene.contact_kinds[k] if scene.contact_kinds else "vertex"
+        out.append(_svg_contact(float(x), float(y), kind, u))
+    out.extend(_svg_legend(scene))
     # palm-frame axes at the origin
     L = scene.axis_len
     out.extend(_svg_arrow(0.0, 0.0, L, 0.0, u, "axis axis-x"))
@@ -452,6 +597,7 @@ def render_svg(
     *,
     true_pose: tuple[ObjectModel, Pose] | None = None,
     contacts_points: PointsLike | None = None,
+    contact_kinds: Sequence[str] | None = None,
     scores: Sequence[float] | None = None,
     title: str | None = None,
     size_px: int = 480,
@@ -471,9 +617,12 @@ def render_svg(
         The true pose, drawn in a distinct colour (orange) under the candidates.
     contacts_points : array-like (K, 2), optional
         Contact points in the palm frame (m), drawn as dots
-        (see :func:`contact_points`).
+        (see :func:`contact_marks`).
+    contact_kinds : sequence of str, optional
+        One per contact point: ``"vertex"`` (a part vertex on the hand: a filled dot) or
+        ``"edge"`` (a hand corner on a part edge: a ring); named in the legend.
     scores : sequence of float, optional
-        One score per candidate, shown next to its index.
+        One probability per candidate, shown in the legend with its rank and colour.
     title : str, optional
         Caption above the picture (escaped).
     size_px : int
@@ -495,7 +644,9 @@ def render_svg(
     """
     if size_px < 16:
         raise ValueError("size_px must be at least 16")
-    scene = _build_scene(hand, joint_angles, candidates, true_pose, contacts_points, scores, title)
+    scene = _build_scene(
+        hand, joint_angles, candidates, true_pose, contacts_points, scores, title, contact_kinds
+    )
     return _svg_from_scene(scene, size_px)
 
 
@@ -555,17 +706,6 @@ def _draw_axes(ax: Any, scene: _Scene, px_per_mm: float, dpi: float) -> None:
         ax.add_patch(
             MplPolygon(scene.truth, closed=True, facecolor=TRUTH_COLOUR, alpha=0.15, zorder=3)
         )
-        top = scene.truth[int(np.argmax(scene.truth[:, 1]))]
-        ax.text(
-            float(top[0]),
-            float(top[1]) + 1.6 * u,
-            "true",
-            ha="center",
-            va="baseline",
-            fontsize=pt(2.6 * u),
-            color=TEXT_COLOUR,
-            zorder=6,
-        )
     for i in reversed(range(len(scene.candidates))):
         poly = scene.candidates[i]
         if i == 0:
@@ -595,11 +735,10 @@ def _draw_axes(ax: Any, scene: _Scene, px_per_mm: float, dpi: float) -> None:
                     zorder=4,
                 )
             )
-    for i, (poly, label) in enumerate(zip(scene.candidates, scene.labels, strict=True)):
-        cx, cy = _polygon_centroid(poly)
+    for i, ((cx, cy), label) in enumerate(zip(scene.label_pos, scene.labels, strict=True)):
         ax.text(
             cx,
-            cy - (i * 3.2 * u if i else 0.0),
+            cy,
             label,
             ha="center",
             va="center",
@@ -607,8 +746,25 @@ def _draw_axes(ax: Any, scene: _Scene, px_per_mm: float, dpi: float) -> None:
             color=CAND0_COLOUR if i == 0 else CAND_COLOUR,
             zorder=6,
         )
-    for x, y in scene.contacts:
-        ax.add_patch(Circle((float(x), float(y)), 0.9 * u, facecolor=CONTACT_COLOUR, zorder=7))
+    for k, (x, y) in enumerate(scene.contacts):
+        kind = scene.contact_kinds[k] if scene.contact_kinds else "vertex"
+        _mpl_contact(ax, float(x), float(y), kind, u, pt)
+    lx, ly = scene.legend_pos
+    for r, (style, colour, text) in enumerate(scene.legend):
+        y = ly - (r + 0.5) * LEGEND_ROW * u
+        if style.startswith("contact-"):
+            _mpl_contact(ax, lx + 2.5 * u, y, style.removeprefix("contact-"), u, pt)
+        else:
+            width = {"best": 0.6, "truth": 1.1}.get(style, 0.35) * u
+            ax.plot(
+                [lx, lx + 5.0 * u],
+                [y, y],
+                color=colour,
+                linewidth=pt(width),
+                linestyle=(0, (4.5, 2.8)) if style == "other" else "-",
+                zorder=8,
+            )
+        ax.text(lx + 6.5 * u, y, text, va="center", fontsize=pt(2.6 * u), zorder=8)
     L = scene.axis_len
     for dx, dy in ((L, 0.0), (0.0, L)):
         ax.add_patch(
@@ -652,6 +808,25 @@ def _draw_axes(ax: Any, scene: _Scene, px_per_mm: float, dpi: float) -> None:
         )
 
 
+def _mpl_contact(ax: Any, x: float, y: float, kind: str, u: float, pt: Any) -> None:
+    """The PNG's contact dot (as :func:`_svg_contact`)."""
+    from matplotlib.patches import Circle
+
+    if kind == "edge":
+        ax.add_patch(
+            Circle(
+                (x, y),
+                0.9 * u,
+                facecolor="#ffffff",
+                edgecolor=CONTACT_COLOUR,
+                linewidth=pt(0.45 * u),
+                zorder=7,
+            )
+        )
+    else:
+        ax.add_patch(Circle((x, y), 0.9 * u, facecolor=CONTACT_COLOUR, zorder=7))
+
+
 def _save_figure(fig: Any, path: str | Path, dpi: float) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
@@ -669,6 +844,7 @@ def render_png(
     *,
     true_pose: tuple[ObjectModel, Pose] | None = None,
     contacts_points: PointsLike | None = None,
+    contact_kinds: Sequence[str] | None = None,
     scores: Sequence[float] | None = None,
     title: str | None = None,
     size_px: int = 480,
@@ -677,8 +853,8 @@ def render_png(
 
     Parameters
     ----------
-    hand, joint_angles, candidates, true_pose, contacts_points, scores, title, size_px
-        As for :func:`render_svg`.
+    hand, joint_angles, candidates, true_pose, contacts_points, contact_kinds, scores, title
+        As for :func:`render_svg`; ``size_px`` too.
     path : str or Path
         Where to write the PNG (parent folders are created).
 
@@ -691,7 +867,9 @@ def render_png(
 
     if size_px < 16:
         raise ValueError("size_px must be at least 16")
-    scene = _build_scene(hand, joint_angles, candidates, true_pose, contacts_points, scores, title)
+    scene = _build_scene(
+        hand, joint_angles, candidates, true_pose, contacts_points, scores, title, contact_kinds
+    )
     dpi = 100.0
     px_per_mm = size_px / max(scene.width, scene.height)
     fig = Figure(figsize=(scene.width * px_per_mm / dpi, scene.height * px_per_mm / dpi), dpi=dpi)

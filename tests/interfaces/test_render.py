@@ -103,7 +103,33 @@ def test_svg_parses_and_has_one_polygon_per_body_and_candidate(
     joints = [c for c in root.iter(f"{SVG_NS}circle") if "joint" in classes(c)]
     assert len(joints) == hand.n_joints
     texts = " ".join(t.text or "" for t in root.iter(f"{SVG_NS}text"))
-    assert "#0 0.9" in texts and "#1 0.4" in texts and "mm" in texts
+    assert "mm" in texts
+    # the legend: rank, probability and colour per candidate, and the truth
+    legend = [t.text for t in root.iter(f"{SVG_NS}text") if "legend" in classes(t)]
+    assert legend == ["#0  p = 0.90", "#1  p = 0.40", "true pose"]
+
+
+def test_labels_do_not_collide_and_contacts_show_their_kind(
+    grasp_scene: tuple[Hand, Any, ObjectModel, Pose],
+) -> None:
+    hand, q, obj, pose = grasp_scene
+    # five candidates a millimetre apart: their centroids (the old label places) coincide
+    cands = [(obj, Pose(pose.x + 0.001 * k, pose.y, pose.theta)) for k in range(5)]
+    points = np.array([[0.0, 0.05], [0.01, 0.05]])
+    svg = render_svg(hand, q, cands, contacts_points=points, contact_kinds=["vertex", "edge"])
+    root = parse_svg(svg)
+    labels = [t for t in root.iter(f"{SVG_NS}text") if "label" in classes(t)]
+    assert [t.text for t in labels] == [f"#{k}" for k in range(5)]
+    at = np.array([[float(t.get("x", "nan")), float(t.get("y", "nan"))] for t in labels])
+    gaps = np.linalg.norm(at[:, None] - at[None], axis=-1) + np.eye(5) * 1e9
+    assert gaps.min() > 2.0  # mm apart: each label readable (2.8-unit text, 3.6-unit gap)
+    dots = [c for c in root.iter(f"{SVG_NS}circle") if "contact" in classes(c)]
+    kinds = [c for c in dots if classes(c) & {"contact-vertex", "contact-edge"}]
+    assert len(kinds) == 4  # two in the picture, one swatch of each kind in the legend
+    legend = [t.text for t in root.iter(f"{SVG_NS}text") if "legend" in classes(t)]
+    assert "contact, part vertex" in legend and "contact, part edge" in legend
+    with pytest.raises(ValueError, match="contact_kinds"):
+        render_svg(hand, q, cands, contacts_points=points, contact_kinds=["vertex"])
 
 
 def test_svg_geometry_is_the_palm_frame_in_mm_with_y_flipped(

@@ -66,6 +66,7 @@ from graspose.wire_json import (
     object_to_dict,
     parse_pose_request,
     parse_simulate_request,
+    result_to_dict,
 )
 from memory_store import (
     CircuitBreaker,
@@ -535,19 +536,26 @@ class PoseService:
     async def render(self, data: Mapping[str, Any], cell: Cell) -> str:
         """An SVG picture of the hand and every candidate of the request's answer."""
         try:
-            from graspose.render import render_svg
+            from graspose.render import contact_marks, describe_answer, render_svg
         except ImportError as exc:
             raise NotAvailableError("the renderer is not available in this build") from exc
         req, result = await self.poses(data, cell)
         by_id = {o.id: o for o in req.objects}
-        shown = [(by_id[c.object_id], c.pose) for c in result.candidates if c.object_id in by_id]
-        title = f"{len(result.candidates)} candidate(s), source {result.source}"
+        listed = [c for c in result.candidates if c.object_id in by_id]
+        shown = [(by_id[c.object_id], c.pose) for c in listed]
+        points, kinds = (
+            contact_marks(req.hand, req.reading.joint_angles, *shown[0], listed[0].contacts)
+            if listed
+            else (None, None)
+        )
         return render_svg(
             req.hand,
             req.reading.joint_angles,
             shown,
-            scores=[c.score for c in result.candidates],
-            title=title,
+            scores=[c.score for c in listed],
+            contacts_points=points,
+            contact_kinds=kinds,
+            title=describe_answer(result_to_dict(result)),
         )
 
     # ------------------------------------------------------------ calibration
