@@ -362,8 +362,8 @@ def to_markdown(results: dict[str, Any]) -> str:
         )
     lines += [
         "",
-        "Targets (issue 13): server hit p50 <= 0.5 ms; HTTP hit p99 <= 5 ms and >= 1,000 "
-        "req/s on one worker.",
+        "Targets (issue 13): server hit p50 <= 0.1 ms; HTTP hit p50 <= 2x GET /healthz on the "
+        "same connection; >= 1,500 HTTP hits/s on one worker.",
         "",
     ]
     return "\n".join(lines)
