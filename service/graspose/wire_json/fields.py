@@ -18,6 +18,7 @@ from graspose.core.errors import InvalidInputError
 def check_list(
     value: Any, field_name: str, min_len: int = 0, max_len: int | None = None
 ) -> list[Any]:
+    """``value`` as a list of ``min_len`` to ``max_len`` entries, or raise naming the field."""
     if not isinstance(value, Sequence) or isinstance(value, (str, bytes)):
         raise InvalidInputError(field_name, "must be a list", value)
     items = list(value)

@@ -630,7 +630,8 @@ def calibrate(request: CalibrationRequest, *, initial: Any = None) -> Calibratio
     Parameters
     ----------
     request : CalibrationRequest
-        Validated samples and settings (see :func:`calibration_request_from_dict`).
+        Validated samples and settings (a JSON body gives one through
+        :func:`graspose.wire_json.calibration_request_from_dict`).
     initial : array_like, shape (T, 3), optional
         Starting corrections (rotation vectors) for ``lm`` and ``iterated``; identity if
         omitted.  The stream accumulator passes its previous estimate.

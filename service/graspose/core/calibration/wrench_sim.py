@@ -16,7 +16,7 @@ nominal)``, the error constant in the hand frame.  Either way ``tip_errors`` are
 bias are added to the tip-frame readings.
 
 The output is a calibration request dict (the wire shape of
-:func:`graspose.core.calibration.fit.calibration_request_from_dict`) and the truth behind it.
+:func:`graspose.wire_json.calibration_request_from_dict`) and the truth behind it.
 """
 
 from __future__ import annotations
