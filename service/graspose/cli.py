@@ -279,7 +279,8 @@ def cmd_render(args: argparse.Namespace) -> int:
             by_id[t.get("object_id", request.objects[0].id)],
             Pose(tp["x"], tp["y"], tp["theta"]),
         )
-    title = args.title or describe_answer(response)
+    listed = [str(c["object_id"]) for c in response.get("candidates", [])]
+    title = args.title or describe_answer(listed, bool(response.get("determinate")))
     points, kinds = best_contacts(request.hand, request.reading.joint_angles, cands, response)
     svg = render_svg(
         request.hand,

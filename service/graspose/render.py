@@ -268,14 +268,14 @@ def _place_labels(polys: list[FloatArray], gap: float) -> list[tuple[float, floa
         options = [(cx, cy)]
         for frac in (0.45, 0.7, 0.9):
             options += [(cx + frac * (vx - cx), cy + frac * (vy - cy)) for vx, vy in poly]
-        best = max(
-            options,
-            key=lambda p: min((math.dist(p, q) for q in placed), default=math.inf),
-        )
-        for p in options:  # the first option far enough wins, in that order
-            if all(math.dist(p, q) >= gap for q in placed):
-                best = p
-                break
+
+        def clearance(p: tuple[float, float]) -> float:
+            return min((math.dist(p, q) for q in placed), default=math.inf)
+
+        # the first option far enough, in order; when none is, the one farthest from the rest
+        best = next((p for p in options if clearance(p) >= gap), None)
+        if best is None:
+            best = max(options, key=clearance)
         placed.append((float(best[0]), float(best[1])))
     return placed
 
@@ -317,30 +317,8 @@ def contact_points(
     ndarray, shape (K, 2)
         One point per contact, metres; contacts it cannot place are skipped.
     """
-    from graspose.core.geometry.kinematics import CORNER_NAMES, PALM_CORNER_NAMES
-
-    geo = hand_geometry(hand, [list(map(float, row)) for row in joint_angles])
-    polygon = world_from_object(obj.vertex_array, pose.as_array())
-    out: list[FloatArray] = []
-    for c in contacts:
-        if c.vertex is not None and 0 <= c.vertex < polygon.shape[0]:
-            out.append(polygon[c.vertex])
-            continue
-        if c.end is None:
-            continue
-        if c.finger is None:
-            if c.end in PALM_CORNER_NAMES:
-                out.append(geo.corners[0, PALM_CORNER_NAMES.index(c.end)])
-            continue
-        if c.link is None or not 0 <= c.finger < len(geo.finger_bodies):
-            continue
-        bodies = geo.finger_bodies[c.finger]
-        if not 0 <= c.link < len(bodies) or c.end not in CORNER_NAMES:
-            continue
-        out.append(geo.corners[int(bodies[c.link]), CORNER_NAMES.index(c.end)])
-    if not out:
-        return np.zeros((0, 2))
-    return np.asarray(np.stack(out), dtype=float)
+    points, _kinds = contact_marks(hand, joint_angles, obj, pose, contacts)
+    return points
 
 
 def contact_marks(
@@ -359,27 +337,45 @@ def contact_marks(
     kinds : list of str
         ``"vertex"`` for a part vertex on the hand, ``"edge"`` for a hand corner on an edge.
     """
+    from graspose.core.geometry.kinematics import CORNER_NAMES, PALM_CORNER_NAMES
+
+    geo = hand_geometry(hand, [list(map(float, row)) for row in joint_angles])
+    polygon = world_from_object(obj.vertex_array, pose.as_array())
     points: list[FloatArray] = []
     kinds: list[str] = []
     for c in contacts:
-        p = contact_points(hand, joint_angles, obj, pose, [c])
-        if p.shape[0]:
-            points.append(p[0])
-            kinds.append("vertex" if c.vertex is not None else "edge")
-    return (np.stack(points) if points else np.zeros((0, 2))), kinds
+        if c.vertex is not None and 0 <= c.vertex < polygon.shape[0]:
+            points.append(polygon[c.vertex])
+            kinds.append("vertex")
+            continue
+        if c.end is None:
+            continue
+        if c.finger is None:
+            if c.end in PALM_CORNER_NAMES:
+                points.append(geo.corners[0, PALM_CORNER_NAMES.index(c.end)])
+                kinds.append("edge")
+            continue
+        if c.link is None or not 0 <= c.finger < len(geo.finger_bodies):
+            continue
+        bodies = geo.finger_bodies[c.finger]
+        if not 0 <= c.link < len(bodies) or c.end not in CORNER_NAMES:
+            continue
+        points.append(geo.corners[int(bodies[c.link]), CORNER_NAMES.index(c.end)])
+        kinds.append("edge")
+    if not points:
+        return np.zeros((0, 2)), []
+    return np.asarray(np.stack(points), dtype=float), kinds
 
 
-def describe_answer(answer: Mapping[str, Any]) -> str:
-    """A picture's title for a ``POST /v1/poses`` answer: the parts, how many candidates,
-    and whether the grasp fixes the pose."""
-    cands = answer.get("candidates", [])
-    if not cands:
+def describe_answer(object_ids: Sequence[str], determinate: bool) -> str:
+    """A picture's title for an answer whose candidates are of ``object_ids`` (best first):
+    the parts, how many candidates, and whether the grasp fixes the pose."""
+    if not object_ids:
         return "no pose explains this grasp"
-    parts = ", ".join(dict.fromkeys(str(c.get("object_id")) for c in cands))
-    title = f"{parts}: {len(cands)} candidate(s)"
-    if not answer.get("determinate"):
+    title = f"{', '.join(dict.fromkeys(object_ids))}: {len(object_ids)} candidate(s)"
+    if not determinate:
         title += ", the grasp does not fix the pose"
-    elif len(cands) > 1:
+    elif len(object_ids) > 1:
         title += ", ambiguous"
     return title
 

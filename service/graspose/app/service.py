@@ -66,7 +66,6 @@ from graspose.wire_json import (
     object_to_dict,
     parse_pose_request,
     parse_simulate_request,
-    result_to_dict,
 )
 from memory_store import (
     CircuitBreaker,
@@ -555,7 +554,7 @@ class PoseService:
             scores=[c.score for c in listed],
             contacts_points=points,
             contact_kinds=kinds,
-            title=describe_answer(result_to_dict(result)),
+            title=describe_answer([c.object_id for c in result.candidates], result.determinate),
         )
 
     # ------------------------------------------------------------ calibration
