@@ -1,23 +1,20 @@
 #!/usr/bin/env bash
 # Set up and run the whole test suite: lint, types, tests.
-# Installs redis-server with apt when it is missing and we are root (the tests
-# start their own redis-server processes on free ports).
+# Installs redis-server and chromium with apt (one update) when they are missing and we are
+# root (the tests start their own redis-server processes on free ports).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if ! command -v redis-server >/dev/null 2>&1; then
+# redis-server: the tests start their own. chromium: test_docs_offline renders /docs offline.
+missing=()
+command -v redis-server >/dev/null 2>&1 || missing+=(redis-server)
+command -v chromium >/dev/null 2>&1 || missing+=(chromium)
+if [ "${#missing[@]}" -gt 0 ]; then
   if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
     apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq redis-server >/dev/null
-  else
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null
+  elif ! command -v redis-server >/dev/null 2>&1; then
     echo "redis-server is missing: install it (apt-get install redis-server)" >&2
     exit 1
-  fi
-fi
-# Chromium renders /docs offline in tests/interfaces/test_docs_offline.py.
-if ! command -v chromium >/dev/null 2>&1; then
-  if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
-    apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
   else
     echo "chromium is missing (apt-get install chromium): the offline /docs test will skip" >&2
   fi
