@@ -261,9 +261,7 @@ def accumulator_from_dict(
     template: Mapping[str, Any], window: int | None = None
 ) -> CalibrationAccumulator:
     """A stream accumulator from a request-shaped dict: its settings, then its samples."""
-    if not isinstance(template, Mapping):
-        raise InvalidInputError("body", "must be an object", template)
-    settings = calibration_settings_from_dict({k: v for k, v in template.items() if k != "samples"})
+    settings = calibration_settings_from_dict(template)  # checks it is an object; skips samples
     acc = CalibrationAccumulator(settings, window=window)
     for sample in template.get("samples") or []:
         add_sample(acc, sample)
