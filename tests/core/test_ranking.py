@@ -96,10 +96,44 @@ def test_a_memory_hit_ranks_as_a_fresh_solve(cases: list[refsim.RefCase]) -> Non
         fresh = solve(req.hand, req.objects, req.reading, options)
         assert fresh.basis is not None
         hit = resolve(req.hand, req.objects, req.reading, options, fresh.basis.triples())
-        assert [(c.pose, c.score, c.constraints) for c in hit.candidates] == [
-            (c.pose, c.score, c.constraints) for c in fresh.candidates
-        ]
+        # the same poses and scores; a hit places few triples, through the plain-float
+        # placement, which agrees with the batched one to float rounding
+        assert len(hit.candidates) == len(fresh.candidates)
+        for h, f in zip(hit.candidates, fresh.candidates, strict=True):
+            assert np.allclose(h.pose.as_array(), f.pose.as_array(), rtol=0.0, atol=1e-12)
+            assert h.score == pytest.approx(f.score, abs=1e-9)
+            assert h.constraints == f.constraints
         assert hit.determinate == fresh.determinate
+
+
+def test_the_answer_does_not_depend_on_the_order_of_the_triples(
+    cases: list[refsim.RefCase],
+) -> None:
+    """Under noise, poses of one touch seen through several triples are grouped and refined:
+    a re-solve of the stored triples, in their order or reversed, answers what the search
+    answered (before the canonical order of the placements it did not, for 0.4 % of noisy
+    repeats, docs/memory.md)."""
+    rng = np.random.default_rng(4)
+    grouped = 0
+    for case in cases[:24]:
+        body = copy.deepcopy(case.request)
+        body["joint_angles"] = [
+            [float(a + rng.normal(0.0, 1e-3)) for a in row] for row in body["joint_angles"]
+        ]
+        body["options"] = {"joint_noise": 1e-3, "mode": "memory"}
+        req = parse_pose_request(body)
+        fresh = solve(req.hand, req.objects, req.reading, req.options)
+        if fresh.basis is None:
+            continue
+        triples = fresh.basis.triples()
+        grouped += sum(len(i.triples) > 1 for i in fresh.basis.verified)
+        for order in (triples, triples[::-1]):
+            hit = resolve(req.hand, req.objects, req.reading, req.options, order)
+            assert len(hit.candidates) == len(fresh.candidates)
+            for h, f in zip(hit.candidates, fresh.candidates, strict=True):
+                assert np.allclose(h.pose.as_array(), f.pose.as_array(), rtol=0.0, atol=1e-12)
+                assert h.score == pytest.approx(f.score, abs=1e-9)
+    assert grouped >= 10  # poses found through several triples: the case in question
 
 
 def test_top1_without_and_with_an_honest_prior(cases: list[refsim.RefCase]) -> None:

@@ -12,6 +12,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,6 +46,7 @@ from graspose.core.model import (
     SolveStats,
     Triple,
     basis_of,
+    contact_key,
 )
 from graspose.core.simulation.grasp import contact_factor, contacts_with_gaps
 from graspose.core.solver.covariance import contact_jacobians, pose_covariance
@@ -596,6 +598,12 @@ def verify_and_rank(
     ``factor``: :func:`~graspose.core.simulation.grasp.contact_factor` of ``geo``, if known;
     ``deadline``: placements still unverified then are dropped (:func:`verify_polygons`).
 
+    The placements that verify are put in a canonical order (by the contacts of their
+    triples, then the pose), and only the first in each cell of the tolerance grid is kept.
+    Neither this nor the groups then depend on the order the triples came in, or on
+    placements that failed: a memory hit, which re-solves only the stored answer's triples
+    and in another order, answers the same candidates as the search (``docs/memory.md``).
+
     Placements that put the object on the same points (within the tolerance)
     form one group: the same contacts seen through different triples, or the
     symmetric poses of a symmetric object.  A group's *support* is the union
@@ -605,9 +613,6 @@ def verify_and_rank(
     """
     scale = hand_arrays(ctx.hand).scale
     res_xy = max(tol.distance, 1e-7 * scale)
-    if poses.shape[0] > 1:
-        first = _unique_rows(poses, np.array([res_xy, res_xy, res_xy / scale]))
-        poses, triples = poses[first], triples[first]
     polygons = world_from_object(search.vertices, poses)  # (P, V, 2)
     placed = placed_polygons(polygons) if poses.shape[0] <= _SMALL else None
     if placed is not None:
@@ -615,7 +620,24 @@ def verify_and_rank(
     else:
         ok = verify_polygons(ctx, polygons, deadline)
     kept = ok.ravel().nonzero()[0]
-    if kept.size < ok.size:
+    describe = search.few.contact if search.few is not None else search.hyps.contact
+    if kept.size > 1:
+        memo: dict[int, tuple[Any, ...]] = {}
+
+        def key(h: int) -> tuple[Any, ...]:
+            k = memo.get(h)
+            if k is None:
+                k = memo[h] = contact_key(describe(h, geo))
+            return k
+
+        pose_rows = poses.tolist()
+        order = sorted(
+            kept.tolist(), key=lambda i: ([key(h) for h in triples[i].tolist()], pose_rows[i])
+        )
+        first = _unique_rows(poses[order], np.array([res_xy, res_xy, res_xy / scale]))
+        kept = np.asarray(order, dtype=np.int64)[first]
+        poses, triples, polygons = poses[kept], triples[kept], polygons[kept]
+    elif kept.size < ok.size:
         poses, triples, polygons = poses[ok], triples[ok], polygons[ok]
     n_v = search.vertices.shape[0]
     noisy = tol.distance > 1e-6 * scale
@@ -665,7 +687,6 @@ def verify_and_rank(
             spread[:, 2] = (spread[:, 2] + math.pi) % (2 * math.pi) - math.pi
         found.append((pose, score, contacts, triples[best_i], fitted, spread, triples[group]))
     found.sort(key=lambda f: -f[1])
-    describe = search.few.contact if search.few is not None else search.hyps.contact
     out = []
     for pose, score, contacts, triple, fitted, spread, members in found:
         # the covariance of the estimate: the contacts it was fitted to carry the noise
