@@ -194,7 +194,8 @@ async def test_deadline_exceeded_and_unavailable(stack: Stack) -> None:
         response_deserializer=lambda b: b,
     )
     with pytest.raises(grpc.aio.AioRpcError) as err:
-        await solve(client_convert.pose_request_message(body), timeout=0.001)
+        # a deadline no answer can meet (1 ms was met once: a fast host, a late timer)
+        await solve(client_convert.pose_request_message(body), timeout=1e-6)
     assert err.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
     # nothing listens on a port the server just gave back: UNAVAILABLE, after the retries
     probe = await asyncio.get_running_loop().create_server(asyncio.Protocol, "127.0.0.1", 0)

@@ -88,7 +88,7 @@ async def test_tls_client_trusting_the_ca_is_answered(tls_port: int, certs: Cert
 async def test_tls_refuses_plaintext_and_untrusted_clients(
     tls_port: int, other_ca: CertPaths
 ) -> None:
-    body = pose_request(SQUARE, POSES[0], options={"mode": "exact"})
+    body = pose_request(SQUARE, POSES[0], options={"mode": "exact", "deadline_ms": 15_000.0})
     target = f"localhost:{tls_port}"
     async with AsyncGrpcClient(target, deadline_s=3.0, retry=NO_RETRY) as plaintext:
         with pytest.raises(GrasposeClientError) as info:
@@ -104,7 +104,7 @@ async def test_tls_refuses_plaintext_and_untrusted_clients(
 async def test_mutual_tls_needs_a_client_certificate(
     mtls_port: int, certs: CertPaths, other_ca: CertPaths
 ) -> None:
-    body = pose_request(SQUARE, POSES[1], options={"mode": "exact"})
+    body = pose_request(SQUARE, POSES[1], options={"mode": "exact", "deadline_ms": 15_000.0})
     target = f"localhost:{mtls_port}"
     ca = str(certs.ca_cert)
     async with AsyncGrpcClient(target, ca_file=ca, deadline_s=3.0, retry=NO_RETRY) as anonymous:
