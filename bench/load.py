@@ -5,8 +5,9 @@ solver worker each, each on its own free port; the pieces of
 :mod:`graspose_bench.service`) and drives an **open-loop** load at a fixed arrival rate:
 request ``i`` is due at ``t0 + i / rate`` whether or not earlier ones have been answered, and
 its latency is measured from that due time (no coordinated omission).  The stream mixes memory
-hits (a pool of re-grasps of a few parts at nominal placements, each re-sent with fresh joint
-noise) and misses (fresh random grasps), ``options.mode: memory``, spread over both replicas.
+hits (a pool of re-grasps of a few parts at nominal placements, each reading re-sent as it
+was: the memory answers exact repeats, docs/memory.md) and misses (fresh random grasps),
+``options.mode: memory``, spread over both replicas.
 
 The client behaves like a real one: on a refused / dropped connection or a 503 it fails over
 to the other replica (``POST /v1/poses`` is idempotent), honouring ``Retry-After`` when both
@@ -42,7 +43,6 @@ from typing import Any
 
 import httpx
 from graspose_bench.service import (
-    HAND,
     Redis,
     Server,
     _pct,
@@ -52,11 +52,6 @@ from graspose_bench.service import (
 
 PHASES = ("before", "redis_down", "redis_back", "replica_down", "after")
 CONNECTIONS = 16  # per replica, see Client
-#: rad, the fresh joint noise of every re-sent grasp (declared in the request): about one step
-#: of a 19-bit encoder. A memory hit is served only when the stored contact configurations
-#: verify again (docs/memory.md): for 40 re-grasps of the example parts they did in 31 at this
-#: noise and in 19 at 5e-4 rad.
-NOISE = 1.2e-5
 
 
 @dataclass
@@ -88,26 +83,13 @@ class Outcome:
 # ------------------------------------------------------------------ workload
 
 
-def with_noise(body: dict[str, Any], rng: random.Random) -> dict[str, Any]:
-    """``body`` (a noise-free grasp) re-sent with fresh joint noise, clamped to the limits."""
-    limits = [f["joint_limits"] for f in HAND["fingers"]]
-    angles = [
-        [min(max(q + rng.gauss(0.0, NOISE), lim[j][0]), lim[j][1]) for j, q in enumerate(row)]
-        for row, lim in zip(body["joint_angles"], limits, strict=True)
-    ]
-    return {**body, "joint_angles": angles, "options": {**body["options"], "joint_noise": NOISE}}
-
-
 def workload(cfg: Config, n: int, seed: int) -> tuple[list[bytes], list[bool]]:
     """``n`` request bodies (JSON bytes) and whether each was meant as a miss."""
     rng = random.Random(seed)
     pool = realistic_stream(cfg.pool, seed=seed, noise=0.0)
     is_miss = [rng.random() < cfg.miss_share for _ in range(n)]
     fresh = iter(distinct_requests(sum(is_miss), seed=seed + 1))
-    bodies = [
-        json.dumps(next(fresh) if miss else with_noise(rng.choice(pool), rng)).encode()
-        for miss in is_miss
-    ]
+    bodies = [json.dumps(next(fresh) if miss else rng.choice(pool)).encode() for miss in is_miss]
     return bodies, is_miss
 
 

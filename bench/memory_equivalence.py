@@ -1,4 +1,4 @@
-"""Whether a memory hit for a re-grasp "a little off" answers what a fresh solve answers.
+"""Whether the memory answers a re-grasp "a little off", and its repeat, as a fresh solve does.
 
 Run ``python bench/memory_equivalence.py [--n 150] [--seed 2026] [--shifts 0.0001 0.0003
 0.001] [--noise 1e-6 0.001] [--neighbours 4] [--quick] [--rows] [--out FILE]``.  Writes
@@ -18,12 +18,11 @@ simulator in ``tests/support/refsim.py``), every declared noise, every closing s
    ``shift`` (m) in a random direction (away from the palm for a part resting on it) and a
    rotation uniform in ``[-shift / 0.066, shift / 0.066]`` rad (0.3 mm <-> 0.26 deg),
    re-simulated with ``refsim.simulate`` (a ``RefSimError`` drops it, counted).  Each is
-   sent with ``mode: memory``.  A miss solves and stores too, so later neighbours may hit
-   the grasp's entry or another neighbour's, as re-grasps in a cell would.  ``source``
-   tells a hit (``memory``) from a miss (``solver``), and the replica's ``stale`` counter
-   (``GET /v1/memory/stats``) tells a miss that found an entry which did not hold (the
-   fallback) from one that found none;
-4. every hit is compared with the same body in ``mode: exact`` (a fresh solve).
+   sent with ``mode: memory`` (``source`` tells a hit, ``memory``, from a miss, ``solver``:
+   a *neighbour hit* is an answer from another reading's entry, which the memory never
+   gives, docs/memory.md), then sent again, as a retry or another robot would (a *repeat*);
+4. every repeat that was a hit is compared with the same body in ``mode: exact`` (a fresh
+   solve).
 
 Under a declared noise above 1e-5 rad every reading sent (the grasp's and the neighbours')
 has Gaussian noise of that sigma added to each joint angle, as an encoder would give it.
@@ -172,10 +171,6 @@ class Trial:
         )
         return out
 
-    async def stale(self) -> int:
-        r = await self.client.get("/v1/memory/stats")
-        return int(r.json()["stale"])
-
     async def run(self, neighbours: int) -> list[dict[str, Any]]:
         case = self.case
         r = await self.client.delete(f"/v1/memory/hands/{self.hand_fp}")
@@ -207,14 +202,18 @@ class Trial:
 
     async def neighbour(self, npose: tuple[float, float, float], ng: Any) -> dict[str, Any]:
         angles = self.angles(ng.joint_angles)
-        stale0 = await self.stale()
-        mem, mem_ms, err = await post(self.client, self.body(angles, ng.torque_flags, "memory"))
-        if err is not None or mem is None:
+        body = self.body(angles, ng.torque_flags, "memory")
+        first, first_ms, err = await post(self.client, body)
+        if err is not None or first is None:
             return {"error": f"memory: {err}"}
+        mem, mem_ms, err = await post(self.client, body)
+        if err is not None or mem is None:
+            return {"error": f"memory (repeat): {err}"}
         hit = mem["source"] == "memory"
         row: dict[str, Any] = {
+            "neighbour_hit": first["source"] == "memory",
+            "first_ms": first_ms,
             "hit": hit,
-            "fallback": (await self.stale()) > stale0,
             "mem_ms": mem_ms,
             "mem_candidates": len(mem["candidates"]),
             "mem_complete": bool(mem["complete"]),
@@ -253,13 +252,7 @@ def summarise(rows: list[dict[str, Any]], **where: Any) -> dict[str, Any]:
     sel = [r for r in rows if all(r.get(k) == v for k, v in where.items())]
     ok = [r for r in sel if "hit" in r]
     hits = [r for r in ok if r["hit"]]
-    misses = [r for r in ok if not r["hit"]]
-    fallbacks = [r for r in misses if r["fallback"]]
     bad = [r for r in hits if r["mismatch"]]
-    # the first answered neighbour of each stored grasp: the memory holds that grasp alone
-    first: dict[tuple[Any, ...], dict[str, Any]] = {}
-    for r in ok:
-        first.setdefault((r["case"], r["noise"], r["closing"], r["shift"]), r)
     return {
         **where,
         "neighbours": len(sel),
@@ -268,11 +261,9 @@ def summarise(rows: list[dict[str, Any]], **where: Any) -> dict[str, Any]:
         "request_error_example": next((r["error"] for r in sel if "error" in r), None),
         "pairs": len(ok),
         "flags_same": sum(r["flags_same"] for r in ok),
+        "neighbour_hits": sum(r["neighbour_hit"] for r in ok),
         "hits": len(hits),
         "hit_rate": _share(len(hits), len(ok)),
-        "first_neighbours": len(first),
-        "hit_rate_first": _share(sum(r["hit"] for r in first.values()), len(first)),
-        "fallbacks": len(fallbacks),
         "hits_missing_truth": sum(r["missing_truth"] for r in hits),
         "hits_fewer_than_exact": sum(r["exact_has_more"] > 0 for r in hits),
         "hits_with_extra": sum(r["hit_has_extra"] > 0 for r in hits),
@@ -281,11 +272,9 @@ def summarise(rows: list[dict[str, Any]], **where: Any) -> dict[str, Any]:
         "exact_incomplete_on_hits": sum(not r["exact_complete"] for r in hits),
         "exact_recall_on_hits": _share(sum(r["truth_in_exact"] for r in hits), len(hits)),
         "hit_recall": _share(sum(r["truth_in_mem"] for r in hits), len(hits)),
-        "miss_recall": _share(sum(r["truth_in_mem"] for r in misses), len(misses)),
         "hit_ms_p50": pct([r["mem_ms"] for r in hits], 50),
         "hit_ms_p90": pct([r["mem_ms"] for r in hits], 90),
-        "plain_miss_ms_p50": pct([r["mem_ms"] for r in misses if not r["fallback"]], 50),
-        "fallback_miss_ms_p50": pct([r["mem_ms"] for r in fallbacks], 50),
+        "miss_ms_p50": pct([r["first_ms"] for r in ok if not r["neighbour_hit"]], 50),
         "exact_ms_p50_on_hits": pct([r["exact_ms"] for r in hits], 50),
         "mismatch_examples": [
             {
@@ -319,28 +308,25 @@ def print_summary(out: dict[str, Any]) -> None:
         f"each per (noise, closing, shift), wall {out['wall_s']:.0f} s"
     )
     head = (
-        f"{'shift':>7s} {'noise':>7s} {'closing':12s} {'pairs':>5s} {'hits':>5s} {'hit%':>6s} "
-        f"{'1st%':>6s} "
-        f"{'fallbk':>6s} {'noTruth':>7s} {'fewer':>5s} {'extra':>5s} {'bad':>4s} "
-        f"{'hit p50':>8s} {'miss p50':>8s} {'fb p50':>7s} {'exact p50':>9s}"
+        f"{'shift':>7s} {'noise':>7s} {'closing':12s} {'pairs':>5s} {'nbHit':>5s} "
+        f"{'hits':>5s} {'hit%':>6s} {'noTruth':>7s} {'fewer':>5s} {'extra':>5s} {'bad':>4s} "
+        f"{'miss p50':>8s} {'hit p50':>8s} {'exact p50':>9s}"
     )
     print(head)
     for s in out["summary"]:
         print(
             f"{1e3 * s['shift']:5.2f}mm {s.get('noise', 'all')!s:>7s} "
-            f"{s.get('closing', 'both'):12s} {s['pairs']:5d} {s['hits']:5d} "
-            f"{pc(s['hit_rate']):>6s} {pc(s['hit_rate_first']):>6s} {s['fallbacks']:6d} "
-            f"{s['hits_missing_truth']:7d} "
+            f"{s.get('closing', 'both'):12s} {s['pairs']:5d} {s['neighbour_hits']:5d} "
+            f"{s['hits']:5d} {pc(s['hit_rate']):>6s} {s['hits_missing_truth']:7d} "
             f"{s['hits_fewer_than_exact']:5d} {s['hits_with_extra']:5d} "
-            f"{s['hits_mismatching']:4d} {fmt(s['hit_ms_p50']):>6s}ms "
-            f"{fmt(s['plain_miss_ms_p50']):>6s}ms {fmt(s['fallback_miss_ms_p50']):>5s}ms "
-            f"{fmt(s['exact_ms_p50_on_hits']):>7s}ms"
+            f"{s['hits_mismatching']:4d} {fmt(s['miss_ms_p50']):>6s}ms "
+            f"{fmt(s['hit_ms_p50']):>6s}ms {fmt(s['exact_ms_p50_on_hits']):>7s}ms"
         )
     print(
-        "  1st%: hit rate of each stored grasp's first neighbour (the memory holds that grasp "
-        "alone); fallbk: misses that found an entry which did not hold (solved); noTruth: hits "
-        "lacking the truth the exact answer has; fewer: hits lacking an exact candidate; "
-        "extra: hits with a candidate exact lacks; bad: any of these"
+        "  nbHit: neighbours answered from another reading's entry (never expected); hits: "
+        "repeats of the neighbour's reading answered from memory; noTruth: hits lacking the "
+        "truth the exact answer has; fewer: hits lacking an exact candidate; extra: hits "
+        "with a candidate exact lacks; bad: any of these"
     )
     errors = sum(s["refsim_errors"] + s["request_errors"] for s in out["summary"])
     if errors:
@@ -393,13 +379,13 @@ def main() -> None:
             "neighbour": "true pose + translation of length shift in a random direction + "
             "rotation uniform in [-shift/0.066, shift/0.066] rad, re-simulated by refsim",
             "store": "hand memory cleared, then the grasp's own reading sent with mode memory; "
-            "every neighbour's miss stores too",
+            "each neighbour sent with mode memory, then again (the repeat)",
             "noise": f"declared noise above {NOISY:g} rad: Gaussian noise of that sigma added "
             "to every joint angle sent",
             "same": "same object id and placed vertex set within 1e-06 m, or under "
             "noise half the solver's distance tolerance; the truth within 4 times that",
-            "mismatch": "a hit lacking a candidate of the exact answer on the same reading, "
-            "or having one it lacks",
+            "mismatch": "a hit (neighbour or repeat) lacking a candidate of the exact answer on "
+            "the same reading, or having one it lacks",
             "times": "client wall time per POST /v1/poses through httpx.ASGITransport",
         },
         "target": "0 mismatching hits",

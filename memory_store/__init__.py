@@ -17,7 +17,6 @@ from memory_store.base import (
     PoseMemory,
     RegistryFullError,
     StoredConfiguration,
-    StoredTriple,
     StoreUnavailableError,
 )
 from memory_store.breaker import CircuitBreaker
@@ -27,7 +26,6 @@ from memory_store.keys import (
     exact_key,
     fingerprint,
     lock_key,
-    memory_keys,
     namespace_pattern,
 )
 from memory_store.redis_store import RedisStore
@@ -44,11 +42,9 @@ __all__ = [
     "RegistryFullError",
     "StoreUnavailableError",
     "StoredConfiguration",
-    "StoredTriple",
     "canonical_json",
     "exact_key",
     "fingerprint",
     "lock_key",
-    "memory_keys",
     "namespace_pattern",
 ]

@@ -9,8 +9,9 @@ from typing import Any, Literal, Protocol, runtime_checkable
 #: Identifies a pose-memory value; a value without it is foreign and ignored.
 ENTRY_SCHEMA = "graspose.pose-memory"
 #: Bumped whenever the value layout changes; values of other versions are ignored.
-#: v2 (solver 3): an entry holds every interpretation its solve placed, verified or not.
-ENTRY_SCHEMA_VERSION = 2
+#: v3: an entry is the answer of one exact reading (its verified configurations only); v2
+#: entries answered neighbouring readings and kept near misses.
+ENTRY_SCHEMA_VERSION = 3
 
 ResourceKind = Literal["hand", "object"]
 ContactDict = Mapping[str, str | int]
@@ -28,14 +29,6 @@ ContactTriple = tuple[ContactDict, ContactDict, ContactDict]
 
 
 @dataclass(frozen=True)
-class StoredTriple:
-    """One placed interpretation: the object and a contact triple that generated a pose."""
-
-    object_id: str
-    triple: ContactTriple
-
-
-@dataclass(frozen=True)
 class StoredConfiguration:
     """One verified pose of a stored answer: what touched, and every triple placing it."""
 
@@ -46,11 +39,10 @@ class StoredConfiguration:
 
 @dataclass(frozen=True)
 class MemoryEntry:
-    """A stored answer: every interpretation one complete solve placed.
+    """A stored answer of one exact reading: the configurations of its verified poses.
 
-    ``verified`` are the configurations of its poses; ``rejected`` the triples it
-    placed that failed verification.  A hit re-solves both for the query's reading
-    and is served only when the same configurations verify again.
+    ``verified`` is empty for a complete empty answer.  A hit re-solves every triple for
+    the reading and is served only when the same configurations verify again.
 
     ``context`` is the fingerprint of (hand, objects, options, solver version); a
     reader checks it against its own so that a key collision or a foreign writer
@@ -59,14 +51,14 @@ class MemoryEntry:
 
     context: str
     verified: tuple[StoredConfiguration, ...]
-    rejected: tuple[StoredTriple, ...] = ()
     complete: bool = True
     created: float = 0.0
 
 
 @dataclass
 class LookupResult:
-    """What a lookup found: valid entries by scale (finest first) and how many were corrupt."""
+    """What a lookup found: valid entries (by the index of their key) and how many were
+    corrupt."""
 
     entries: list[tuple[int, MemoryEntry]] = field(default_factory=list)
     corrupt: int = 0
@@ -83,11 +75,11 @@ class PoseMemory(Protocol):
     kind: str
 
     async def get_entries(self, namespace: str, keys: Sequence[str], context: str) -> LookupResult:
-        """Look ``keys`` up (finest scale first); invalid or foreign values are only counted."""
+        """Look ``keys`` up, in order; invalid or foreign values are only counted."""
         ...
 
     async def put_entry(self, namespace: str, keys: Sequence[str], entry: MemoryEntry) -> None:
-        """Store ``entry`` under every key (one per scale), each with the store's TTL."""
+        """Store ``entry`` under every key, each with the store's TTL."""
         ...
 
     async def acquire_lock(self, namespace: str, key: str, ttl_ms: int) -> str | None:

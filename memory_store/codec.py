@@ -18,7 +18,6 @@ from memory_store.base import (
     ContactTriple,
     MemoryEntry,
     StoredConfiguration,
-    StoredTriple,
 )
 
 #: Keys a stored contact may have, and their types.
@@ -58,10 +57,6 @@ def entry_to_json(entry: MemoryEntry) -> dict[str, Any]:
         }
         for v in entry.verified
     ]
-    by_object: dict[str, list[ContactTriple]] = {}
-    for t in entry.rejected:
-        by_object.setdefault(t.object_id, []).append(t.triple)
-    rejected = [{"object_id": o, "triples": rows(ts)} for o, ts in by_object.items()]
     return {
         "schema": ENTRY_SCHEMA,
         "v": ENTRY_SCHEMA_VERSION,
@@ -70,7 +65,6 @@ def entry_to_json(entry: MemoryEntry) -> dict[str, Any]:
         "created": entry.created,
         "contacts": contacts,
         "verified": verified,
-        "rejected": rejected,
     }
 
 
@@ -117,16 +111,11 @@ def entry_from_json(data: Any, context: str) -> MemoryEntry | None:
             _configuration(item, contacts, budget)
             for item in _list(data.get("verified"), MAX_TRIPLES)
         )
-        rejected: list[StoredTriple] = []
-        for item in _list(data.get("rejected"), MAX_TRIPLES):
-            object_id, triples = _object_triples(item, {"object_id", "triples"}, contacts, budget)
-            rejected.extend(StoredTriple(object_id, t) for t in triples)
     except _InvalidValueError:
         return None
     return MemoryEntry(
         context=context,
         verified=verified,
-        rejected=tuple(rejected),
         complete=complete,
         created=float(created),
     )

@@ -13,7 +13,7 @@ from memory_store.keys import lock_key, namespace_prefix
 
 
 class EmbeddedStore:
-    """An LRU of at most ``max_entries`` memory keys (each scale's key counts once), with TTL.
+    """An LRU of at most ``max_entries`` memory keys, with TTL.
 
     The registry lives beside it, unbounded by the LRU (at most ``max_resources``).
     """

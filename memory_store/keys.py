@@ -1,29 +1,25 @@
 """Fingerprints and the key layout of the pose memory.
 
 Layout (ready for Redis Cluster: the hash tag ``{<namespace>}`` puts all of one
-namespace's keys in one slot, so an MGET over the scales and a namespace clear stay
-single-slot)::
+namespace's keys in one slot, so a namespace clear stays single-slot)::
 
-    gp:{<namespace>}:m:<scale>:<digest>      a memory entry (one per bucket scale)
-    gp:{<namespace>}:m:x:<digest>            the empty answer of one exact reading
-    gp:{<namespace>}:lock:<scale>:<digest>   the single-flight lock of that entry
+    gp:{<namespace>}:m:x:<digest>            the answer of one exact reading
+    gp:{<namespace>}:lock:x:<digest>         the single-flight lock of that entry
     gp:reg:<kind>:<id>                       a registered hand / object
 
 The namespace is the hand's fingerprint, prefixed by the robot cell when API keys are on
 (``cellA.<hand_fp>``), and a registered id is then ``cellA/<id>``
 (``graspose.app.access.Cell``).
 
-``digest`` is the sha256 of the canonical JSON of (context fingerprint, scale,
-flags, quantised joint angles); the context fingerprint covers the object set,
-the solver options and the solver version.  The exact key's digest takes the joint angles'
-exact bits (``float.hex``) instead of bucket indices.
+``digest`` is the sha256 of the canonical JSON of (context fingerprint, flags, the joint
+angles' exact bits as ``float.hex``); the context fingerprint covers the object set, the
+solver options and the solver version.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -42,11 +38,6 @@ def fingerprint(value: Any) -> str:
     return hashlib.sha256(canonical_json(value)).hexdigest()
 
 
-def quantise(joint_angles: Sequence[Sequence[float]], scale: float) -> list[list[int]]:
-    """Bucket indices ``floor(q / scale)`` of every joint angle."""
-    return [[math.floor(q / scale) for q in row] for row in joint_angles]
-
-
 def namespace_prefix(namespace: str) -> str:
     return f"{KEY_PREFIX}:{{{namespace}}}:"
 
@@ -59,28 +50,10 @@ def namespace_pattern(namespace: str) -> str:
     return namespace_prefix(namespace) + "*"
 
 
-def memory_keys(
-    namespace: str,
-    context: str,
-    flags: Any,
-    joint_angles: Sequence[Sequence[float]],
-    scales: Sequence[float],
-) -> list[str]:
-    """One key per bucket scale, in the order of ``scales`` (give them finest first)."""
-    prefix = namespace_prefix(namespace)
-    out = []
-    for i, scale in enumerate(scales):
-        digest = hashlib.sha256(
-            canonical_json([context, repr(float(scale)), flags, quantise(joint_angles, scale)])
-        ).hexdigest()[:40]
-        out.append(f"{prefix}m:{i}:{digest}")
-    return out
-
-
 def exact_key(
     namespace: str, context: str, flags: Any, joint_angles: Sequence[Sequence[float]]
 ) -> str:
-    """The key of one exact reading (every bit of every joint angle), for empty answers."""
+    """The key of one exact reading (every bit of every joint angle and the flags)."""
     exact = [[float(q).hex() for q in row] for row in joint_angles]
     digest = hashlib.sha256(canonical_json([context, "exact", flags, exact])).hexdigest()[:40]
     return f"{namespace_prefix(namespace)}m:x:{digest}"

@@ -316,9 +316,9 @@ async def run_inprocess(redis_url: str | None, cfg: dict[str, Any]) -> dict[str,
                 total.append(time.perf_counter() - t0)
                 if res.source != "memory":
                     continue
-                key = memory_key(req, settings.memory_scales, SHARED)
+                key = memory_key(req, SHARED)
                 t1 = time.perf_counter()
-                found = await store.get_entries(key.namespace, key.keys, key.context)
+                found = await store.get_entries(key.namespace, (key.key,), key.context)
                 t2 = time.perf_counter()
                 service.resolve_entry(req, basis_of_entry(found.entries[0][1]).triples())
                 t3 = time.perf_counter()

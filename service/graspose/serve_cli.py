@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import os
 import signal
 import socket
 import sys
@@ -101,12 +102,15 @@ def run_serve(args: argparse.Namespace) -> int:
     """
     import uvicorn
 
+    from graspose.app.settings import unknown_environment
     from graspose.rest.app import create_app
 
     settings = _settings_from_args(args)
     logging.basicConfig(
         level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s %(message)s"
     )
+    for message in unknown_environment(os.environ):
+        log.warning(message)
     warning = open_binding_warning(settings.host, settings.api_keys is not None)
     if warning:
         log.warning(warning)

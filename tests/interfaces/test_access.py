@@ -262,10 +262,9 @@ async def test_a_cell_cannot_poison_another(stack: Stack) -> None:
     body = pose_request(SQUARE, POSES[2])
     truth = (await http.post("/v1/poses", json=body, headers=as_cell(KEY_A))).json()
     req = parse_pose_request(body)
-    scales = stack.service.settings.memory_scales
-    key_a, key_b = (memory_key(req, scales, Cell(c)) for c in ("cellA", "cellB"))
-    assert key_a.keys[0].startswith("gp:{cellA.") and not set(key_a.keys) & set(key_b.keys)
-    values_a = [stack.redis.command("GET", k) for k in key_a.keys]
+    key_a, key_b = (memory_key(req, Cell(c)) for c in ("cellA", "cellB"))
+    assert key_a.key.startswith("gp:{cellA.") and key_a.key != key_b.key
+    values_a = [stack.redis.command("GET", key_a.key)]
     assert all(v.startswith(b"$") and v != b"$-1\r\n" for v in values_a)  # stored
     r = await http.post("/v1/poses", json=body, headers=as_cell(KEY_B))
     assert r.status_code == 200 and r.json()["source"] == "solver"
@@ -278,9 +277,8 @@ async def test_a_cell_cannot_poison_another(stack: Stack) -> None:
         complete=True,
         created=1.0,
     )
-    for k in key_b.keys:
-        assert stack.redis.command("SET", k, encode_entry(forged).decode()) == b"+OK\r\n"
-    assert [stack.redis.command("GET", k) for k in key_a.keys] == values_a
+    assert stack.redis.command("SET", key_b.key, encode_entry(forged).decode()) == b"+OK\r\n"
+    assert [stack.redis.command("GET", key_a.key)] == values_a
     hit = (await http.post("/v1/poses", json=body, headers=as_cell(KEY_A))).json()
     assert hit["source"] == "memory" and same_poses(hit, truth)
 

@@ -118,18 +118,34 @@ def test_apps_have_their_own_metrics() -> None:
     assert a.state.metrics.registry is not b.state.metrics.registry
 
 
+def test_unknown_and_retired_variables_are_named() -> None:
+    from graspose.app.settings import unknown_environment
+
+    env = {
+        "GRASPOSE_REDIS_URL": "redis://x",
+        "GRASPOSE_API_KEY": "k",  # the clients'
+        "GRASPOSE_REDIS_ULR": "redis://typo",
+        "GRASPOSE_MEMORY_SCALES": "[0.01]",
+        "PATH": "/bin",
+    }
+    warnings = unknown_environment(env)
+    assert len(warnings) == 2
+    assert warnings[0].startswith("ignoring GRASPOSE_MEMORY_SCALES: the memory answers exact")
+    assert warnings[1].startswith("ignoring GRASPOSE_REDIS_ULR: no setting has this name")
+
+
 def test_settings_from_environment(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("GRASPOSE_MAX_BODY_BYTES", "1234")
     monkeypatch.setenv("GRASPOSE_REDIS_URL", "redis://127.0.0.1:1/0")
-    monkeypatch.setenv("GRASPOSE_MEMORY_SCALES", "[0.001, 0.02]")
+    monkeypatch.setenv("GRASPOSE_PRECOMPUTED_MEMORIES", '["a.jsonl", "b.jsonl"]')
     s = Settings()
-    assert (s.max_body_bytes, s.redis_url, s.memory_scales) == (
+    assert (s.max_body_bytes, s.redis_url, s.precomputed_memories) == (
         1234,
         "redis://127.0.0.1:1/0",
-        (0.001, 0.02),
+        ("a.jsonl", "b.jsonl"),
     )
     assert Settings(port=9).port == 9  # explicit values win
-    monkeypatch.setenv("GRASPOSE_MEMORY_SCALES", "[0.05, 0.01]")
+    monkeypatch.setenv("GRASPOSE_MEMORY_TTL_S", "-1")
     with pytest.raises(ValueError):
         Settings()
 
@@ -225,10 +241,10 @@ async def test_corrupt_entry_is_ignored_and_rewritten(client: httpx.AsyncClient)
 
     body = pose_request(WEDGE, (0.001, 0.05, 0.1))
     service = client.app.state.service  # type: ignore[attr-defined]
-    key = memory_key(parse_pose_request(body), service.settings.memory_scales, SHARED)
+    key = memory_key(parse_pose_request(body), SHARED)
     contact: dict[str, str | int] = {"kind": "vertex_on_palm", "vertex": 60000}
     bogus = StoredConfiguration("wedge", (contact,), ((contact, contact, contact),))
-    await service.store.put_entry(key.namespace, key.keys, MemoryEntry(key.context, (bogus,)))
+    await service.store.put_entry(key.namespace, (key.key,), MemoryEntry(key.context, (bogus,)))
     before = await stats(client)
     r = (await client.post("/v1/poses", json=body)).json()
     assert r["source"] == "solver"

@@ -1,10 +1,12 @@
-"""Memory hits for re-grasps a little off, against a fresh solve of the same reading.
+"""Memory hits, and re-grasps a little off, against a fresh solve of the same reading.
 
-A hit re-solves the stored answer's interpretations (every triple of every verified pose,
-and the near misses) for the new reading, and is served only when exactly the stored contact
-configurations verify again (``docs/memory.md``, "When a hit is served").  Here neighbouring
-re-grasps come from the independent reference simulator (:mod:`support.refsim`), each hit is
-compared with ``mode: exact`` on the same body, and the rule itself is tested on its own.
+An entry is the answer of one exact reading: a hit re-solves its triples (every triple of
+every verified pose) for that reading and is served only when exactly the stored contact
+configurations verify again (``docs/memory.md``, "The on-demand memory").  A re-grasp a
+little off is another reading: it is solved, never answered from a neighbour's entry.  Here
+the re-grasps come from the independent reference simulator (:mod:`support.refsim`); each is
+sent twice in ``mode: memory`` and the second answer, a hit, is compared with the first, a
+fresh solve.  The rule itself is tested on its own.
 
 ``bench/memory_equivalence.py`` runs the same comparison at full size, under noise too.
 """
@@ -38,9 +40,6 @@ from support.neighbours import body_for, check_hit, neighbour_grasps, pose_toler
 STRATEGIES = ("sequential", "simultaneous")
 SHIFTS = (0.0001, 0.0003)
 NOISE = 1e-6
-#: Of the hits, at most this share may lack a candidate of the fresh solve (measured: 0.6-3.7 %;
-#: the target of issue 17 is none, see docs/memory.md "What is not proven").
-MAX_FEWER_SHARE = 0.08
 
 
 @pytest.fixture(scope="module")
@@ -114,16 +113,15 @@ def test_symmetric_images_of_a_pose_are_one_configuration(
         assert same is (k % shift == 0)
 
 
-def test_an_empty_or_unexplained_re_solve_is_never_served() -> None:
+def test_an_empty_answer_is_served_only_for_an_empty_entry() -> None:
     stored = _basis(frozenset({A, B, C}))
     assert not holds(stored, _result(_basis(), 0))
     assert not holds(stored, _result(None))
+    assert holds(_basis(), _result(_basis(), 0))  # a proven empty answer, re-solved
+    assert not holds(_basis(), _result(_basis(frozenset({A, B, C}))))
 
 
-def test_memory_mode_answers_as_exact_and_keeps_the_near_misses(
-    cases: list[refsim.RefCase],
-) -> None:
-    near = 0
+def test_memory_mode_answers_as_exact_and_keeps_the_basis(cases: list[refsim.RefCase]) -> None:
     for case in cases[:12]:
         req = parse_pose_request(case.request)
         exact = solve(req.hand, req.objects, req.reading, req.options)
@@ -138,8 +136,6 @@ def test_memory_mode_answers_as_exact_and_keeps_the_near_misses(
         assert not configs - memory.basis.configurations()
         assert len(memory.basis.verified) >= len(memory.candidates)
         assert all(c.triple in c.members for c in memory.candidates)
-        near += len(memory.basis.rejected)
-    assert near > 0  # some grasps have placements that nearly verify
 
 
 # ------------------------------------------------------------------ neighbours, end to end
@@ -153,9 +149,12 @@ async def post(client: httpx.AsyncClient, body: dict[str, Any]) -> dict[str, Any
 
 
 @pytest.mark.anyio
-async def test_neighbour_hits_agree_with_a_fresh_solve(cases: list[refsim.RefCase]) -> None:
+async def test_re_grasps_a_little_off_answer_as_a_fresh_solve(cases: list[refsim.RefCase]) -> None:
+    """Issue 17: 300 and more neighbour pairs.  The neighbour's reading is solved (never
+    answered from the stored grasp's entry); sent again, it is a hit, and the hit's
+    candidates are that fresh solve's, the truth among them whenever the fresh solve has it."""
     rng = np.random.default_rng(7)
-    pairs = hits = fewer = fallbacks = 0
+    pairs = hits = 0
     app = create_app(Settings())
     async with app.router.lifespan_context(app):
         transport = httpx.ASGITransport(app=app)
@@ -170,31 +169,31 @@ async def test_neighbour_hits_agree_with_a_fresh_solve(cases: list[refsim.RefCas
                         await post(client, body_for(case.request, q0, f0, "memory", closing, NOISE))
                         for npose, ng in neighbour_grasps(rng, case, shift, 3):
                             pairs += 1
-                            q, f = ng.joint_angles, ng.torque_flags
-                            stale = (await client.get("/v1/memory/stats")).json()["stale"]
-                            mem = await post(
-                                client, body_for(case.request, q, f, "memory", closing, NOISE)
-                            )
-                            now = (await client.get("/v1/memory/stats")).json()["stale"]
-                            fallbacks += now > stale
-                            if mem["source"] != "memory":
-                                continue
-                            hits += 1
-                            exact = await post(
-                                client, body_for(case.request, q, f, "exact", closing, NOISE)
-                            )
-                            assert mem["complete"] and exact["complete"]
                             where = f"case {i}, {closing}, shift {shift}"
-                            fewer += check_hit(
+                            body = body_for(
+                                case.request,
+                                ng.joint_angles,
+                                ng.torque_flags,
+                                "memory",
+                                closing,
+                                NOISE,
+                            )
+                            first = await post(client, body)
+                            assert first["source"] == "solver", where
+                            again = await post(client, body)
+                            assert again["source"] == "memory", where
+                            hits += 1
+                            # ``first`` is the fresh solve (in mode memory, which answers as
+                            # exact does: test_memory_mode_answers_as_exact_and_keeps_the_basis)
+                            assert again["complete"] == first["complete"], where
+                            check_hit(
                                 case.obj,
-                                mem["candidates"],
-                                exact["candidates"],
+                                again["candidates"],
+                                first["candidates"],
                                 npose,
                                 tol,
                                 where,
                             )
-    print(f"pairs {pairs}, hits {hits}, fewer {fewer}, fallbacks {fallbacks}")
+    print(f"pairs {pairs}, hits {hits}")
     assert pairs >= 300, pairs  # issue 17: at least 300 neighbour pairs in the suite
-    assert hits >= 0.3 * pairs, (hits, pairs)
-    assert fallbacks > 0  # entries that did not hold were solved, not served
-    assert fewer <= MAX_FEWER_SHARE * hits, (fewer, hits)
+    assert hits == pairs

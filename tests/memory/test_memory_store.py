@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import time
 
 import pytest
@@ -15,41 +16,38 @@ from memory_store import (
     PoseMemory,
     RedisStore,
     StoredConfiguration,
-    StoredTriple,
     StoreUnavailableError,
+    exact_key,
     fingerprint,
     lock_key,
-    memory_keys,
 )
+from memory_store.base import ContactTriple
 from memory_store.codec import decode_entry, encode_entry, entry_to_json
-from memory_store.keys import canonical_json, quantise
+from memory_store.keys import canonical_json
 from support.redis_server import RedisServer
 
 pytestmark = pytest.mark.anyio
 
 CTX = "c" * 64
 NS = "a" * 64
-TRIPLE = StoredTriple(
-    "wedge",
-    (
-        {"kind": "vertex_on_link", "vertex": 2, "finger": 0, "link": 1, "face": "inner"},
-        {"kind": "link_point_on_edge", "finger": 1, "link": 1, "end": "distal", "edge": 3},
-        {"kind": "vertex_on_palm", "vertex": 0, "face": "inner"},
-    ),
+TRIPLE: ContactTriple = (
+    {"kind": "vertex_on_link", "vertex": 2, "finger": 0, "link": 1, "face": "inner"},
+    {"kind": "link_point_on_edge", "finger": 1, "link": 1, "end": "distal", "edge": 3},
+    {"kind": "vertex_on_palm", "vertex": 0, "face": "inner"},
 )
 ENTRY = MemoryEntry(
     context=CTX,
-    verified=(StoredConfiguration("wedge", TRIPLE.triple, (TRIPLE.triple,)),),
-    rejected=(StoredTriple("wedge", (TRIPLE.triple[1], TRIPLE.triple[0], TRIPLE.triple[2])),),
+    verified=(StoredConfiguration("wedge", TRIPLE, (TRIPLE, (TRIPLE[1], TRIPLE[0], TRIPLE[2]))),),
     complete=True,
     created=1.0,
 )
+FLAGS = [[[True, False]], None, None]
 
 
-def keys_for(
-    angles: list[list[float]], scales: tuple[float, ...] = (0.002, 0.01, 0.05)
-) -> list[str]:
-    return memory_keys(NS, CTX, [[[True, False]], None, None], angles, scales)
+def keys_for(angles: list[list[float]], n: int = 3) -> list[str]:
+    """``n`` distinct memory keys: the exact keys of ``angles`` and of readings 1, 2, ... rad
+    further on (a store's methods take any list of keys)."""
+    return [exact_key(NS, CTX, FLAGS, [[q + i for q in row] for row in angles]) for i in range(n)]
 
 
 # ------------------------------------------------------------------- keys / codec
@@ -62,16 +60,19 @@ def test_canonical_json_and_fingerprint_are_order_free() -> None:
         canonical_json({"x": float("nan")})
 
 
-def test_keys_share_a_hash_slot_and_differ_by_scale() -> None:
-    keys = keys_for([[0.3101, 0.52]])
-    assert len(keys) == 3 and len(set(keys)) == 3
-    assert all(k.startswith(f"gp:{{{NS}}}:m:") for k in keys)
-    assert lock_key(keys[0]).startswith(f"gp:{{{NS}}}:lock:")
-    # Same bucket at every scale: same keys; another bucket at the finest scale only.
-    assert keys_for([[0.3102, 0.5201]]) == keys
-    other = keys_for([[0.3125, 0.52]])
-    assert other[0] != keys[0] and other[1:] == keys[1:]
-    assert quantise([[-0.001, 0.0, 0.0119]], 0.01) == [[-1, 0, 1]]
+def test_a_key_is_one_exact_reading_in_its_namespace_slot() -> None:
+    angles = [[0.3101, 0.52]]
+    key = exact_key(NS, CTX, FLAGS, angles)
+    assert key.startswith(f"gp:{{{NS}}}:m:x:") and key == exact_key(NS, CTX, FLAGS, angles)
+    assert lock_key(key) == key.replace(":m:x:", ":lock:x:")  # the same hash slot
+    one_ulp = [[math.nextafter(0.3101, 1.0), 0.52]]
+    others = [
+        exact_key(NS, CTX, FLAGS, one_ulp),
+        exact_key(NS, CTX, [[[True, True]], None, None], angles),
+        exact_key(NS, "d" * 64, FLAGS, angles),
+        exact_key("b" * 64, CTX, FLAGS, angles),
+    ]
+    assert len({key, *others}) == 5
 
 
 def test_codec_round_trip_and_rejections() -> None:
@@ -96,8 +97,8 @@ def test_codec_round_trip_and_rejections() -> None:
         {**good, "verified": [{"object_id": "w", "contacts": [], "triples": [[0, 1, 2]]}]},
         {**good, "verified": [{"object_id": "w", "contacts": [0], "triples": []}]},
         {**good, "verified": [{"object_id": "", "contacts": [0], "triples": [[0, 1, 2]]}]},
-        {**good, "rejected": [{"object_id": "w", "triples": [[0, 1, 2]], "x": 1}]},
-        {**good, "rejected": [{"object_id": "w", "triples": [[0, 0, 0]] * 4001}]},
+        {**good, "verified": [{"object_id": "w", "contacts": [0], "triples": [[0, 1, 2]], "x": 1}]},
+        {**good, "verified": [{"object_id": "w", "contacts": [0], "triples": [[0, 0, 0]] * 4001}]},
     ]
     for bad in bad_values:
         blob = bad if isinstance(bad, bytes) else json.dumps(bad).encode()
@@ -160,7 +161,7 @@ async def _round_trip(store: PoseMemory) -> None:
 
     # namespace clear removes this hand's keys only
     other_ns = "b" * 64
-    other = memory_keys(other_ns, CTX, None, [[0.1]], (0.01,))
+    other = [exact_key(other_ns, CTX, None, [[0.1]])]
     await store.put_entry(other_ns, other, ENTRY)
     assert await store.clear_namespace(NS) == 3
     assert (await store.get_entries(NS, keys, CTX)).entries == []
@@ -177,13 +178,13 @@ async def test_embedded_round_trip() -> None:
 async def test_embedded_is_bounded_lru_with_ttl() -> None:
     now = [0.0]
     store = EmbeddedStore(max_entries=4, ttl_s=10.0, clock=lambda: now[0])
-    a, b, c = (keys_for([[q, 0.0]], (0.001,)) for q in (0.1, 0.2, 0.3))
+    a, b, c = (keys_for([[q, 0.0]], 1) for q in (0.1, 0.2, 0.3))
     for k in (a, b):
         await store.put_entry(NS, k, ENTRY)
     await store.get_entries(NS, a, CTX)  # a is now the most recent
     await store.put_entry(NS, c, ENTRY)
-    await store.put_entry(NS, keys_for([[0.4, 0.0]], (0.001,)), ENTRY)
-    await store.put_entry(NS, keys_for([[0.5, 0.0]], (0.001,)), ENTRY)
+    await store.put_entry(NS, keys_for([[0.4, 0.0]], 1), ENTRY)
+    await store.put_entry(NS, keys_for([[0.5, 0.0]], 1), ENTRY)
     assert (await store.get_entries(NS, b, CTX)).entries == []  # evicted (least recent)
     assert len((await store.get_entries(NS, a, CTX)).entries) == 1
     assert store.evictions == 1

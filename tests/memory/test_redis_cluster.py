@@ -27,7 +27,7 @@ from graspose.app.settings import Settings
 from graspose.app.stores import make_store
 from graspose.rest import create_app
 from graspose.wire_json import parse_pose_request
-from memory_store import CircuitBreaker, RedisStore, StoreUnavailableError, memory_keys
+from memory_store import CircuitBreaker, RedisStore, StoreUnavailableError, exact_key
 from memory_store.codec import entry_to_json
 from memory_store.keys import namespace_prefix
 from support.redis_cluster import RedisClusterServers
@@ -40,6 +40,11 @@ pytestmark = [
         reason="redis-server / redis-cli are not installed (apt-get install redis-server)",
     ),
 ]
+
+
+def keys_of(namespace: str, q: float, n: int) -> list[str]:
+    """``n`` distinct memory keys of one namespace (exact readings 1 rad apart)."""
+    return [exact_key(namespace, CTX, None, [[q + i]]) for i in range(n)]
 
 
 @pytest.fixture(scope="session")
@@ -122,7 +127,7 @@ async def test_cluster_locks_are_single_flight_across_clients(
     a, b = cluster_store(redis_cluster), cluster_store(redis_cluster)
     try:
         for ns in namespaces_on_every_master(redis_cluster, 1):
-            key = memory_keys(ns, CTX, None, [[0.3]], (0.01,))[0]
+            key = keys_of(ns, 0.3, 1)[0]
             tokens = await asyncio.gather(
                 *(s.acquire_lock(ns, key, 5000) for s in (a, b, a, b, a, b))
             )
@@ -145,8 +150,8 @@ async def test_cluster_clear_namespace_and_stats_span_masters(
         namespaces = namespaces_on_every_master(redis_cluster, 4)
         for ns in namespaces:
             await store.clear_namespace(ns)
-            await store.put_entry(ns, memory_keys(ns, CTX, None, [[0.2]], (0.01, 0.1)), ENTRY)
-            await store.acquire_lock(ns, memory_keys(ns, CTX, None, [[0.2]], (0.01,))[0], 10_000)
+            await store.put_entry(ns, keys_of(ns, 0.2, 2), ENTRY)
+            await store.acquire_lock(ns, keys_of(ns, 0.2, 1)[0], 10_000)
         stats = await store.stats()
         assert stats["cluster"] and stats["reachable"] and stats["primaries"] == 3
         per_node = {n["node"]: n["keys"] for n in stats["nodes"]}
@@ -159,10 +164,10 @@ async def test_cluster_clear_namespace_and_stats_span_masters(
             assert await store.clear_namespace(ns) == 3
         for ns in victims:
             assert await store.clear_namespace(ns) == 0
-            keys = memory_keys(ns, CTX, None, [[0.2]], (0.01, 0.1))
+            keys = keys_of(ns, 0.2, 2)
             assert (await store.get_entries(ns, keys, CTX)).entries == []
         for ns in kept:
-            keys = memory_keys(ns, CTX, None, [[0.2]], (0.01, 0.1))
+            keys = keys_of(ns, 0.2, 2)
             assert len((await store.get_entries(ns, keys, CTX)).entries) == 2
     finally:
         await store.close()
@@ -198,7 +203,7 @@ async def test_cluster_one_master_down_fails_fast_only_for_its_slots(
     store = cluster_store(fresh_cluster, timeout_s=0.1)
     try:
         namespaces = namespaces_on_every_master(fresh_cluster, 3)
-        keys = {ns: memory_keys(ns, CTX, None, [[0.4]], (0.01, 0.1)) for ns in namespaces}
+        keys = {ns: keys_of(ns, 0.4, 2) for ns in namespaces}
         for ns in namespaces:
             await store.put_entry(ns, keys[ns], ENTRY)
         dead = master_of(fresh_cluster, namespaces[0])
@@ -255,8 +260,8 @@ def variant_request(i: int, pose: tuple[float, float, float]) -> dict[str, Any]:
 
 
 def request_master(cluster: RedisClusterServers, body: dict[str, Any]) -> int:
-    key = memory_key(parse_pose_request(body), Settings().memory_scales, SHARED)
-    return cluster.node_of_slot(key_slot(key.keys[0].encode()))
+    key = memory_key(parse_pose_request(body), SHARED)
+    return cluster.node_of_slot(key_slot(key.key.encode()))
 
 
 @pytest.fixture()

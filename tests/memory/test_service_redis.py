@@ -21,7 +21,6 @@ import pytest
 
 from graspose.app.access import SHARED
 from graspose.app.memory import memory_key
-from graspose.app.settings import Settings
 from graspose.wire_json import parse_pose_request
 from support import refsim
 from support.neighbours import body_for, check_hit, neighbour_grasps, pose_tolerance
@@ -173,9 +172,9 @@ async def test_concurrent_identical_requests_across_replicas_solve_once(cluster:
 async def test_corrupt_entry_is_ignored_and_rewritten(cluster: Any) -> None:
     redis, a, b = cluster
     body = pose_request(SQUARE, (0.003, 0.049, -0.1))
-    key = memory_key(parse_pose_request(body), Settings().memory_scales, SHARED)
-    for k in key.keys:  # a foreign writer, a truncated value, a pickle: never trusted
-        redis.command("SET", k, '{"schema": "graspose.pose-memory", "v": 1, "ctx": "x"')
+    key = memory_key(parse_pose_request(body), SHARED)
+    # a foreign writer, a truncated value: never trusted
+    redis.command("SET", key.key, '{"schema": "graspose.pose-memory", "v": 1, "ctx": "x"')
     async with httpx.AsyncClient() as c:
         before = await stats(c, a)
         r = await post(c, a, body)
@@ -183,7 +182,7 @@ async def test_corrupt_entry_is_ignored_and_rewritten(cluster: Any) -> None:
         after = await stats(c, a)
         assert after["corrupt"] > before["corrupt"]
         assert after["solver_calls"] == before["solver_calls"] + 1
-        stored = redis.command("GET", key.keys[0])
+        stored = redis.command("GET", key.key)
         assert b'"schema":"graspose.pose-memory"' in stored and key.context.encode() in stored
         assert (await post(c, b, body))["source"] == "memory"
 
@@ -197,29 +196,31 @@ async def test_registry_is_shared(cluster: Any) -> None:
         assert got.status_code == 200 and got.json()["fingerprint"] == r.json()["fingerprint"]
 
 
-async def test_neighbour_hits_across_replicas_agree_with_a_fresh_solve(cluster: Any) -> None:
-    """Re-grasps a little off, stored through one replica and answered by the other."""
+async def test_a_reading_solved_by_one_replica_is_a_hit_on_the_other(cluster: Any) -> None:
+    """Re-grasps a little off: each reading is solved through replica a (never answered from
+    the stored grasp's entry), then answered from memory by replica b, as a fresh solve
+    answers it."""
     _redis, a, b = cluster
     cases = refsim.random_grasps(np.random.default_rng(20261220), 10)
     rng = np.random.default_rng(3)
     noise = 1e-6
-    pairs = hits = 0
+    pairs = 0
     async with httpx.AsyncClient(timeout=30.0) as c:
         for case in cases:
             tol = pose_tolerance(case.request, noise)
             for closing in ("sequential", "simultaneous"):
                 q0, f0 = case.grasp.joint_angles, case.grasp.torque_flags
                 await post(c, a, body_for(case.request, q0, f0, "memory", closing, noise))
-                for npose, ng in neighbour_grasps(rng, case, 0.0001, 4):
+                for npose, ng in neighbour_grasps(rng, case, 0.0001, 2):
                     pairs += 1
                     q, f = ng.joint_angles, ng.torque_flags
-                    mem = await post(c, b, body_for(case.request, q, f, "memory", closing, noise))
-                    if mem["source"] != "memory":
-                        continue
-                    hits += 1
+                    body = body_for(case.request, q, f, "memory", closing, noise)
+                    assert (await post(c, a, body))["source"] == "solver"
+                    hit = await post(c, b, body)
+                    assert hit["source"] == "memory"
                     exact = await post(c, b, body_for(case.request, q, f, "exact", closing, noise))
-                    check_hit(case.obj, mem["candidates"], exact["candidates"], npose, tol)
-    assert pairs >= 40 and hits >= 0.3 * pairs, (pairs, hits)
+                    check_hit(case.obj, hit["candidates"], exact["candidates"], npose, tol)
+    assert pairs >= 30, pairs
 
 
 async def test_redis_down_then_back(cluster: Any) -> None:

@@ -132,10 +132,10 @@ def check_hit(
     truth: Pose3,
     tol: float,
     where: str = "",
-) -> bool:
-    """Assert that a memory hit's candidates keep the truth whenever a fresh solve's do, and
-    hold nothing the fresh solve lacks; return whether the hit lacks one of the fresh ones."""
+) -> None:
+    """Assert that a memory hit's candidates are a fresh solve's: the truth whenever the
+    fresh solve has it, nothing the fresh solve lacks and nothing it lacks."""
     if has_pose(obj, fresh, truth, 4 * tol):
         assert has_pose(obj, hit, truth, 4 * tol), where
     assert lacking(obj, hit, fresh, tol) == 0, where  # nothing extra
-    return lacking(obj, fresh, hit, tol) > 0
+    assert lacking(obj, fresh, hit, tol) == 0, where  # nothing missing

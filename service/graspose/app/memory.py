@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -25,10 +24,8 @@ from memory_store import (
     ENTRY_SCHEMA_VERSION,
     MemoryEntry,
     StoredConfiguration,
-    StoredTriple,
     exact_key,
     fingerprint,
-    memory_keys,
 )
 from memory_store.base import ContactTriple
 from memory_store.codec import MAX_TRIPLES
@@ -36,13 +33,12 @@ from memory_store.codec import MAX_TRIPLES
 
 @dataclass(frozen=True)
 class MemoryKey:
-    """Where one request's answer lives: namespace (cell and hand), context, one key per
-    scale, and the key of the exact reading (where a complete empty answer is kept)."""
+    """Where one request's answer lives: the namespace (cell and hand), the context and the
+    key of the exact reading (every bit of its joint angles, and its flags)."""
 
     namespace: str
     context: str
-    keys: tuple[str, ...]
-    exact: str
+    key: str
 
 
 @lru_cache(maxsize=1024)
@@ -67,33 +63,27 @@ def context_fingerprint(
     )
 
 
-def memory_key(req: PoseRequest, scales: Sequence[float], cell: Cell) -> MemoryKey:
-    """The keys of ``req``'s answer in ``cell``'s namespace of the request's hand."""
+def memory_key(req: PoseRequest, cell: Cell) -> MemoryKey:
+    """The key of ``req``'s answer in ``cell``'s namespace of the request's hand."""
     hand_fp = hand_fingerprint(req.hand)
     ns = cell.namespace(hand_fp)
     ctx = context_fingerprint(hand_fp, req.objects, req.options)
     r = req.reading
     flags = [r.torque_flags, r.link_contacts, r.palm_contact]
-    return MemoryKey(
-        namespace=ns,
-        context=ctx,
-        keys=tuple(memory_keys(ns, ctx, flags, r.joint_angles, scales)),
-        exact=exact_key(ns, ctx, flags, r.joint_angles),
-    )
+    return MemoryKey(namespace=ns, context=ctx, key=exact_key(ns, ctx, flags, r.joint_angles))
 
 
 def entry_from_result(key: MemoryKey, result: SolveResult) -> MemoryEntry | None:
     """The entry to store for a fresh result, or ``None`` when it should not be stored.
 
-    Only complete results with at least one candidate and their :class:`AnswerBasis`
-    are stored (an empty answer for one reading says nothing about its neighbours),
-    and only when the basis is small enough that re-solving it stays cheaper than a
-    search (:data:`~memory_store.codec.MAX_TRIPLES` triples in all).
+    Only complete results are stored (a search cut by its budget proves nothing), with
+    their :class:`AnswerBasis`; an empty basis is the entry of an empty answer.  A basis
+    of more than :data:`~memory_store.codec.MAX_TRIPLES` triples is not stored.
     """
     basis = result.basis
-    if not result.complete or not result.candidates or basis is None:
+    if not result.complete or basis is None:
         return None
-    if sum(len(i.triples) for i in basis.verified) + len(basis.rejected) > MAX_TRIPLES:
+    if sum(len(i.triples) for i in basis.verified) > MAX_TRIPLES:
         return None
     verified = tuple(
         StoredConfiguration(
@@ -103,29 +93,12 @@ def entry_from_result(key: MemoryKey, result: SolveResult) -> MemoryEntry | None
         )
         for i in basis.verified
     )
-    rejected = tuple(StoredTriple(oid, _triple_dict(t)) for oid, t in basis.rejected)
-    return MemoryEntry(
-        context=key.context,
-        verified=verified,
-        rejected=rejected,
-        complete=True,
-        created=time.time(),
-    )
-
-
-def empty_entry(key: MemoryKey, result: SolveResult) -> MemoryEntry | None:
-    """The negative entry of a complete empty answer (stored under ``key.exact`` only), or
-    ``None``.  No pose explains this exact reading, and the search proved it; a neighbouring
-    reading may be explained, so no bucket key holds it."""
-    if not result.complete or result.candidates:
-        return None
-    return MemoryEntry(
-        context=key.context, verified=(), rejected=(), complete=True, created=time.time()
-    )
+    return MemoryEntry(context=key.context, verified=verified, complete=True, created=time.time())
 
 
 def is_empty_entry(entry: MemoryEntry) -> bool:
-    return entry.complete and not entry.verified and not entry.rejected
+    """Whether ``entry`` is a complete empty answer: no pose explains its reading."""
+    return entry.complete and not entry.verified
 
 
 def _triple_dict(t: Triple) -> ContactTriple:
@@ -146,19 +119,11 @@ def basis_of_entry(entry: MemoryEntry) -> AnswerBasis:
         )
         for v in entry.verified
     )
-    rejected = tuple((t.object_id, _triple(t.triple)) for t in entry.rejected)
-    return AnswerBasis(verified, rejected)
+    return AnswerBasis(verified)
 
 
 def holds(stored: AnswerBasis, result: SolveResult) -> bool:
-    """Whether a re-solve of ``stored`` for a new reading may answer it.
-
-    It may when exactly the stored configurations verify again: no stored pose lost
-    or changed a contact, and no placed-but-rejected interpretation became
-    consistent (``docs/memory.md``, "The on-demand memory: when a hit is served").
-    """
-    return (
-        result.basis is not None
-        and bool(result.candidates)
-        and result.basis.configurations() == stored.configurations()
-    )
+    """Whether a re-solve of ``stored`` for its own reading may answer it: exactly the stored
+    configurations verified again (``docs/memory.md``, "The on-demand memory").  The solver
+    is deterministic, so this fails only for an entry some other writer put there."""
+    return result.basis is not None and result.basis.configurations() == stored.configurations()

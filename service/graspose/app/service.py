@@ -26,11 +26,9 @@ from graspose.app.errors import (
 from graspose.app.memory import (
     MemoryKey,
     basis_of_entry,
-    empty_entry,
     entry_from_result,
     hand_fingerprint,
     holds,
-    is_empty_entry,
     memory_key,
 )
 from graspose.app.metrics import Metrics
@@ -209,7 +207,6 @@ class PoseService:
         self.counters = Counters()
         self._flights: dict[str, asyncio.Future[_Outcome]] = {}
         self._resolve_fn = resolve_fn
-        self._scales = tuple(settings.memory_scales)
         self.active_streams = 0
         options = redis_options(settings)
         self.precomputed = [load_memory(p, options) for p in settings.precomputed_memories]
@@ -284,7 +281,7 @@ class PoseService:
             return await self._object_space_answer(req)
         if mode == "exact" or not self.settings.memory_enabled:
             return await self._run_solver(req)
-        key = memory_key(req, self._scales, cell)
+        key = memory_key(req, cell)
         hit = await self._lookup(req, key, count=True)
         if hit is not None:
             return hit
@@ -323,36 +320,25 @@ class PoseService:
     async def _lookup(self, req: PoseRequest, key: MemoryKey, count: bool) -> SolveResult | None:
         t0 = time.perf_counter()
         try:
-            found = await self.store.get_entries(key.namespace, (key.exact, *key.keys), key.context)
+            found = await self.store.get_entries(key.namespace, (key.key,), key.context)
         except StoreUnavailableError:
             if count:
                 self._count("error")
             return None
         if found.corrupt:
-            # Never trusted: recompute, and the miss path rewrites every scale.
+            # Never trusted: recompute, and the miss path rewrites it.
             self._count("corrupt", found.corrupt)
             return None
-        tried: set[float] = set()
-        for level, entry in found.entries:
-            if entry.created in tried:  # one solve's entry, stored under several scales
-                continue
-            tried.add(entry.created)
-            if level == 0:  # the exact reading's key holds only a proven empty answer
-                result = await self._empty_answer(req) if is_empty_entry(entry) else None
-            else:
-                result = await self._resolve_stored(req, entry)
-            if result is not None:
-                if count:
-                    self._count("hit")
-                    self.metrics.memory_hit_seconds.observe(time.perf_counter() - t0)
-                return result
+        result = None
+        if found.entries:
+            result = await self._resolve_stored(req, found.entries[0][1])
         if count:
-            self._count("stale" if found.entries else "miss")
-        return None
-
-    async def _empty_answer(self, req: PoseRequest) -> SolveResult:
-        """The complete empty answer a search gave for this exact reading (and would again)."""
-        return await self._resolve_off_loop(req, [])
+            if result is not None:
+                self._count("hit")
+                self.metrics.memory_hit_seconds.observe(time.perf_counter() - t0)
+            else:
+                self._count("stale" if found.entries else "miss")
+        return result
 
     async def _resolve_stored(self, req: PoseRequest, entry: MemoryEntry) -> SolveResult | None:
         """The stored answer re-solved for ``req``, or ``None`` when it may not answer it."""
@@ -364,7 +350,7 @@ class PoseService:
             self._count("corrupt")
             return None
         if not entry.complete or not holds(stored, result):
-            return None  # the contact configuration changed: solve
+            return None  # not what this reading's solve stored: solve
         return result
 
     def _count(self, what: str, n: int = 1) -> None:
@@ -382,7 +368,7 @@ class PoseService:
         self.metrics.memory_lookups.labels(what).inc(n)
 
     async def _miss(self, req: PoseRequest, key: MemoryKey) -> SolveResult:
-        flight_key = key.keys[0]
+        flight_key = key.key
         running = self._flights.get(flight_key)
         if running is not None:
             self.counters.joined_local += 1
@@ -417,7 +403,7 @@ class PoseService:
                 stats=dataclasses.replace(outcome.result.stats),
             )
         stored = outcome.result.basis
-        if outcome.result.complete and stored is not None and outcome.result.candidates:
+        if outcome.result.complete and stored is not None:
             try:
                 result = await self._resolve_off_loop(req, stored.triples())
             except Exception:
@@ -429,7 +415,7 @@ class PoseService:
 
     async def _lead(self, req: PoseRequest, key: MemoryKey) -> SolveResult:
         """Solve once across replicas: take the key's lock, or wait for whoever holds it."""
-        ns, k0 = key.namespace, key.keys[0]
+        ns, k0 = key.namespace, key.key
         s = self.settings
         ttl_ms = int(req.options.deadline_ms + s.deadline_margin_ms + s.lock_wait_margin_ms)
         token: str | None
@@ -449,12 +435,10 @@ class PoseService:
                 token = ""
         try:
             result = await self._run_solver(req)
-            entry, keys = entry_from_result(key, result), key.keys
-            if entry is None:
-                entry, keys = empty_entry(key, result), (key.exact,)
+            entry = entry_from_result(key, result)
             if entry is not None:
                 try:
-                    await self.store.put_entry(ns, keys, entry)
+                    await self.store.put_entry(ns, (key.key,), entry)
                     self.counters.writes += 1
                     self.metrics.memory_writes.inc()
                 except StoreUnavailableError:
@@ -478,7 +462,7 @@ class PoseService:
             if result is not None:
                 return result
             try:
-                held = await self.store.lock_held(key.namespace, key.keys[0])
+                held = await self.store.lock_held(key.namespace, key.key)
             except StoreUnavailableError:
                 return None
             if not held:
@@ -603,7 +587,6 @@ class PoseService:
         return {
             "store": await self.store.stats(),
             "enabled": self.settings.memory_enabled,
-            "scales": list(self._scales),
             "hits": c.hits,
             "misses": c.misses,
             "stale": c.stale,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Annotated
 
 from pydantic import Field, SecretStr, field_validator, model_validator
@@ -38,11 +39,6 @@ class Settings(BaseSettings):
     memory_enabled: bool = True
     memory_max_entries: Annotated[int, Field(ge=1)] = 100_000
     memory_ttl_s: Annotated[float, Field(gt=0)] = 7 * 24 * 3600.0
-    #: Bucket widths (rad) of the quantised joint angles, finest first. A hit from any scale
-    #: is served only when it holds for the reading (docs/memory.md). Adding 0.2 raises the
-    #: hit rate of a 0.3 mm re-grasp but also the share of hits lacking a candidate of a
-    #: fresh solve (docs/memory.md, "Bucket scales"), so it is not the default.
-    memory_scales: tuple[float, ...] = (0.002, 0.01, 0.05)
     #: Object-space memories (``graspose memory build``) for ``mode: precomputed`` and
     #: ``mode: interpolate``: file paths or ``redis://host:port/db#name``; each serves the
     #: hand it was built for.
@@ -117,15 +113,6 @@ class Settings(BaseSettings):
     access_log: bool = False
     log_level: str = "info"
 
-    @field_validator("memory_scales")
-    @classmethod
-    def _scales(cls, v: tuple[float, ...]) -> tuple[float, ...]:
-        if not v or any(not (0 < s < 10) for s in v):
-            raise ValueError("memory_scales: give one or more bucket widths in (0, 10) rad")
-        if list(v) != sorted(v):
-            raise ValueError("memory_scales: give them finest first")
-        return v
-
     @field_validator("api_keys", "redis_password")
     @classmethod
     def _empty_secret_is_none(cls, v: SecretStr | None) -> SecretStr | None:
@@ -152,3 +139,29 @@ class Settings(BaseSettings):
         if (self.redis_tls_cert_file is None) != (self.redis_tls_key_file is None):
             raise ValueError("give both redis_tls_cert_file and redis_tls_key_file, or neither")
         return self
+
+
+#: ``GRASPOSE_*`` variables that are not settings of the service but are read by its
+#: clients (``graspose_client``), so they may be set where the service runs too.
+CLIENT_VARIABLES = frozenset({"GRASPOSE_API_KEY"})
+#: Settings that are gone, and what to do instead.
+RETIRED_VARIABLES = {
+    "GRASPOSE_MEMORY_SCALES": "the memory answers exact readings only now, so it has no "
+    "bucket scales (docs/memory.md, 'The on-demand memory'); unset it",
+}
+
+
+def unknown_environment(environ: Mapping[str, str]) -> list[str]:
+    """A warning for every ``GRASPOSE_*`` variable in ``environ`` that no setting reads.
+
+    pydantic-settings ignores them, so a typo (``GRASPOSE_REDIS_ULR``) or a retired setting
+    would silently leave the default in force.
+    """
+    known = {f"GRASPOSE_{name.upper()}" for name in Settings.model_fields} | CLIENT_VARIABLES
+    out = []
+    for name in sorted(environ):
+        if not name.startswith("GRASPOSE_") or name in known:
+            continue
+        why = RETIRED_VARIABLES.get(name, "no setting has this name (docs/service.md)")
+        out.append(f"ignoring {name}: {why}")
+    return out

@@ -469,41 +469,31 @@ class Interpretation:
 
 @dataclass(frozen=True)
 class AnswerBasis:
-    """What an answer rests on, so that a neighbouring reading can be told apart.
+    """What an answer rests on: every verified pose as a configuration and its triples.
 
-    A memory hit re-solves every triple here for the new reading and is served only
-    when exactly the same configurations verify there (``docs/memory.md``).
+    A memory entry keeps it for one exact reading; a hit re-solves these triples for that
+    reading and is served only when exactly these configurations verify again
+    (``docs/memory.md``).
 
     Attributes
     ----------
     verified : tuple of Interpretation
         One per verified pose, before the ``max_candidates`` cut.
-    rejected : tuple of (object_id, Triple)
-        Near misses: triples the search placed whose pose failed verification but passes
-        it at wider tolerances (:data:`graspose.core.solver.search.WATCH_NOISE`); a small change
-        of the reading can make them consistent.
     """
 
     verified: tuple[Interpretation, ...]
-    rejected: tuple[tuple[str, Triple], ...] = ()
 
     def configurations(self) -> Counter[tuple[str, frozenset[Contact]]]:
         """The multiset of (object id, contact set) of the verified poses."""
         return Counter((i.object_id, i.contacts) for i in self.verified)
 
     def triples(self) -> list[tuple[str, Triple]]:
-        """Every (object id, triple), verified ones first, each once."""
-        out = [(i.object_id, t) for i in self.verified for t in i.triples]
-        return list(dict.fromkeys(out + list(self.rejected)))
+        """Every (object id, triple), each once, in the order of the configurations."""
+        return list(dict.fromkeys((i.object_id, t) for i in self.verified for t in i.triples))
 
 
-def basis_of(
-    candidates: Sequence[Candidate],
-    near_misses: Sequence[tuple[str, Triple]],
-    objects: Sequence[ObjectModel],
-) -> AnswerBasis:
-    """The basis of ``candidates`` (every verified pose of ``objects``) and the search's
-    ``near_misses``."""
+def basis_of(candidates: Sequence[Candidate], objects: Sequence[ObjectModel]) -> AnswerBasis:
+    """The basis of ``candidates``, every verified pose of ``objects``."""
     by_id = {o.id: o for o in objects}
 
     def configuration(c: Candidate) -> frozenset[Contact]:
@@ -518,8 +508,7 @@ def basis_of(
         )
         for c in candidates
     )
-    used = {(i.object_id, t) for i in verified for t in i.triples}
-    return AnswerBasis(verified, tuple(dict.fromkeys(x for x in near_misses if x not in used)))
+    return AnswerBasis(verified)
 
 
 @dataclass(frozen=True)

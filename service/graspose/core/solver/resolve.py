@@ -212,7 +212,7 @@ def resolve(
         complete=True,
         stats=stats,
         source="memory",
-        basis=basis_of(candidates, (), objects),
+        basis=basis_of(candidates, objects),
     )
     rank_answer(result, hand, objects, reading, options)
     stats.solve_ms = (time.perf_counter() - t0) * 1000.0

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -32,7 +32,6 @@ from graspose.core.geometry.planar import (
 )
 from graspose.core.memo import IdentityMemo
 from graspose.core.model import (
-    AnswerBasis,
     Candidate,
     ClosingStrategy,
     Contact,
@@ -44,7 +43,6 @@ from graspose.core.model import (
     SolveOptions,
     SolveResult,
     SolveStats,
-    Triple,
     basis_of,
     contact_key,
 )
@@ -65,7 +63,6 @@ from graspose.core.solver.hypotheses import (
 )
 from graspose.core.solver.likelihood import rank_candidates, ranking_context
 from graspose.core.solver.placement import (
-    RootPlacements,
     place_triples,
 )
 from graspose.core.solver.verify import (
@@ -110,10 +107,6 @@ class ObjectSearch:
     triples: list[IntArray]
     shape: PolygonArrays | None = None
     few: FewTable | None = None
-    #: Placements only at the wider tolerances of a memory entry's near misses, and their
-    #: triples (:func:`_near_misses`).
-    near_poses: list[FloatArray] = field(default_factory=list)
-    near_triples: list[IntArray] = field(default_factory=list)
 
     @property
     def hyps(self) -> Hypotheses:
@@ -300,12 +293,6 @@ def solve(
         if not result.candidates and result.complete:
             wide = _search(hand, objects, reading, options, "all", deadline)
             wide.stats = _add_stats(result.stats, wide.stats)
-            if result.basis is not None and wide.basis is not None:
-                # a neighbouring reading's answer depends on the inner search's placements too
-                wide.basis = AnswerBasis(
-                    wide.basis.verified,
-                    tuple(dict.fromkeys(wide.basis.rejected + result.basis.rejected)),
-                )
             result = wide
     rank_answer(result, hand, objects, reading, options)
     result.stats.solve_ms = (time.perf_counter() - t0) * 1000.0
@@ -374,13 +361,6 @@ def _search(
     """One interpretation-tree search over the given hand faces."""
     state = request_state(hand, reading, options.joint_noise, options.closing_for(hand))
     tol, geo, ctx = state.tol, state.geo, state.ctx
-    # a memory entry keeps the near misses: placements consistent at wider tolerances
-    wide = None
-    if options.mode == "memory":
-        # (verified in the final configuration only, as for simultaneous closing: no
-        # early-touch sweeps, which would cost as much as the search's own verification)
-        noise = max(WATCH_NOISE, 3.0 * options.joint_noise)
-        wide = request_state(hand, reading, noise, "simultaneous")
     anchors = anchor_bodies(hand, geo, reading)
     stats = SolveStats()
     complete = True
@@ -435,14 +415,7 @@ def _search(
                     break
                 part = triples[lo : lo + _CHUNK_TRIPLES]
                 slack = orientation_slack(options.joint_noise)
-                if wide is None:
-                    poses, which = place_triples(hyps, part, tol, slack)
-                else:  # the same placements (bit for bit), and the near ones of a memory entry
-                    roots = RootPlacements(hyps, part, slack)
-                    poses, which = roots.accepted(tol)
-                    near, near_which = roots.accepted(wide.tol)
-                    search.near_poses.append(near)
-                    search.near_triples.append(part[near_which])
+                poses, which = place_triples(hyps, part, tol, slack)
                 search.poses.append(poses)
                 search.triples.append(part[which])
                 n_generated += poses.shape[0]
@@ -456,7 +429,6 @@ def _search(
             break
 
     candidates: list[Candidate] = []
-    watch: list[tuple[str, Triple]] = []  # near misses, for a memory entry
     # Verification may run a little past the search's deadline (the callers keep a margin for
     # it); past that, what is left unverified is dropped and the answer is incomplete.
     verify_until = deadline + VERIFY_GRACE * options.deadline_ms / 1000.0
@@ -469,63 +441,15 @@ def _search(
         found = verify_and_rank(search, poses, triples, ctx, geo, tol, deadline=verify_until)
         stats.verified_poses += len(found)
         candidates.extend(found)
-        if wide is not None:
-            watch.extend(_near_misses(search, poses, triples, found, state, wide))
     if time.perf_counter() > verify_until:
         complete = False
     return SolveResult(
         candidates=candidates,  # every verified pose: :func:`rank_answer` ranks and cuts
         complete=complete,
         stats=stats,
-        basis=basis_of(candidates, watch, objects) if complete and wide is not None else None,
+        # a memory entry (docs/memory.md): what a re-solve of this reading must find again
+        basis=basis_of(candidates, objects) if complete and options.mode == "memory" else None,
     )
-
-
-#: The joint noise (rad) whose tolerances decide which rejected placements a memory entry
-#: keeps as near misses (docs/memory.md): a contact up to 3e-3 rad times the hand's lever off.
-#: 3e-3 was measured too: about three times the near misses, and hits lacking a candidate
-#: of a fresh solve 1.2 % instead of 1.4 % (~700 hits each, within sampling noise).
-WATCH_NOISE = 1e-3
-
-
-def _near_misses(
-    search: ObjectSearch,
-    poses: FloatArray,
-    triples: IntArray,
-    found: Sequence[Candidate],
-    state: RequestState,
-    wide: RequestState,
-) -> list[tuple[str, Triple]]:
-    """The near misses of one object's search, as (object id, wire contact triple), each once.
-
-    They are the placements (P, 3) of hypothesis triples (P, 3) that failed verification,
-    and those only placed at the wider tolerances (``search.near_poses``), whose pose
-    passes the final-configuration checks at ``wide``'s tolerances (:data:`WATCH_NOISE`,
-    or three times the declared noise).
-    """
-    describe = search.few.contact if search.few is not None else search.hyps.contact
-    memo: dict[int, Contact] = {}
-
-    def contact(h: int) -> Contact:
-        c = memo.get(h)
-        if c is None:
-            c = memo[h] = describe(h, state.geo)
-        return c
-
-    if search.near_poses:
-        poses = np.concatenate([poses, *search.near_poses])
-        triples = np.concatenate([triples, *search.near_triples])
-    used = {t for c in found for t in c.members}
-    first: dict[tuple[int, int, int], int] = {}
-    for i, row in enumerate(_int_rows(triples)):
-        first.setdefault(row, i)
-    described = {row: (contact(row[0]), contact(row[1]), contact(row[2])) for row in first}
-    rejected = [(first[row], t) for row, t in described.items() if t not in used]
-    if not rejected:
-        return []
-    polygons = world_from_object(search.vertices, poses[[i for i, _ in rejected]])
-    near = verify_polygons(wide.ctx, polygons)
-    return [(search.obj.id, t) for (_, t), ok in zip(rejected, near.tolist(), strict=True) if ok]
 
 
 def _unique_rows(poses: FloatArray, resolution: FloatArray) -> IntArray:
