@@ -5,8 +5,9 @@ Run ``python bench/memory_equivalence.py [--n 150] [--seed 2026] [--shifts 0.000
 ``bench/results/memory_equivalence.json`` by default and prints a summary (issue 17: every
 hit must be as complete as a fresh solve).
 
-The app is built in process as the tests do (``create_app(Settings())``, embedded store, its
-lifespan run) and every body goes to ``POST /v1/poses`` through ``httpx.ASGITransport``.
+The app is built in process as the tests do (``create_app(Settings(memory_local_answers=0))``,
+embedded store, its lifespan run: every hit is the store's entry re-solved, not an answer the
+replica kept) and every body goes to ``POST /v1/poses`` through ``httpx.ASGITransport``.
 
 For every reference grasp (``refsim.random_grasps(rng(seed), n)``, the independent sequential
 simulator in ``tests/support/refsim.py``), every declared noise, every closing strategy
@@ -103,7 +104,7 @@ async def post(
 
 async def run(args: argparse.Namespace, cases: list[Any]) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
-    app = create_app(Settings())
+    app = create_app(Settings(memory_local_answers=0))
     rng = np.random.default_rng(args.seed + 1000)
     async with app.router.lifespan_context(app):
         transport = httpx.ASGITransport(app=app)

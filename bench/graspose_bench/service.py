@@ -4,9 +4,10 @@ Starts a real server (subprocess, one solver worker) and drives it over
 loopback HTTP with httpx (keep-alive): cold (solver) and warm (memory) latency,
 requests/s on hits with several connections, the hit rate of a realistic stream
 (a few parts re-grasped many times at slightly different placements, with joint
-noise), once with the embedded store and once with Redis (a redis-server the
-bench starts on a free port).  The server time of a hit (the app layer's lookup
-+ exact re-solve) is measured in process.
+noise: each a new reading, so a miss unless it repeats one exactly, docs/memory.md),
+once with the embedded store and once with Redis (a redis-server the bench starts
+on a free port).  The server time of a hit is measured in process: from the
+replica's own answers, and from the store's entry re-solved (another replica).
 """
 
 from __future__ import annotations
@@ -283,7 +284,9 @@ async def run_http(url: str, cfg: dict[str, Any]) -> dict[str, Any]:
 
 
 async def run_inprocess(redis_url: str | None, cfg: dict[str, Any]) -> dict[str, Any]:
-    """Server time of a hit: ``PoseService.solve_request`` on a stored answer (lookup + resolve)."""
+    """Server time of a hit, ``PoseService.solve_request`` on a stored answer: from the
+    replica's own answers (``hit_total``), and from the store's entry, looked up and re-solved,
+    as another replica would (``store_hit_total``; ``store_lookup`` and ``resolve`` apart)."""
     from graspose.app.access import SHARED
     from graspose.app.metrics import Metrics
     from graspose.app.pool import SolverPool
@@ -297,6 +300,10 @@ async def run_inprocess(redis_url: str | None, cfg: dict[str, Any]) -> dict[str,
     await pool.start()
     store = make_store(settings, metrics)
     service = PoseService(settings, store, pool, metrics)
+    # another replica on the same store: it has kept no answers of its own
+    other = PoseService(
+        settings.model_copy(update={"memory_local_answers": 0}), store, pool, metrics
+    )
     try:
         requests = [
             await service.parse_pose_request(b, SHARED)
@@ -305,6 +312,7 @@ async def run_inprocess(redis_url: str | None, cfg: dict[str, Any]) -> dict[str,
         for req in requests:
             await service.solve_request(req, SHARED)
         total: list[float] = []
+        store_total: list[float] = []
         lookup: list[float] = []
         resolve: list[float] = []
         from graspose.app.memory import basis_of_entry, memory_key
@@ -316,6 +324,9 @@ async def run_inprocess(redis_url: str | None, cfg: dict[str, Any]) -> dict[str,
                 total.append(time.perf_counter() - t0)
                 if res.source != "memory":
                     continue
+                t0 = time.perf_counter()
+                await other.solve_request(req, SHARED)
+                store_total.append(time.perf_counter() - t0)
                 key = memory_key(req, SHARED)
                 t1 = time.perf_counter()
                 found = await store.get_entries(key.namespace, (key.key,), key.context)
@@ -326,6 +337,7 @@ async def run_inprocess(redis_url: str | None, cfg: dict[str, Any]) -> dict[str,
                 resolve.append(t3 - t2)
         return {
             "hit_total": _summary_ms(total),
+            "store_hit_total": _summary_ms(store_total),
             "store_lookup": _summary_ms(lookup),
             "resolve": _summary_ms(resolve),
         }
@@ -348,8 +360,8 @@ def to_markdown(results: dict[str, Any]) -> str:
         "",
         "| store | cold (solver) p50/p99 ms | warm (memory) p50/p99 ms | hits req/s "
         "(conns) | hits p50/p99 ms under load | stream hit rate | server hit p50/p99 ms "
-        "(lookup, resolve p50) |",
-        "|---|---|---|---|---|---|---|",
+        "| another replica's hit p50/p99 ms (lookup, resolve p50) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results["stores"].items():
         h, ip = r["http"], r["inprocess"]
@@ -357,7 +369,8 @@ def to_markdown(results: dict[str, Any]) -> str:
             f"| {name} | {_fmt(h['cold_solver'])} | {_fmt(h['warm_memory'])} | "
             f"{h['hits_throughput']['req_per_s']:.0f} ({h['hits_throughput']['connections']}) | "
             f"{_fmt(h['hits_throughput'])} | {h['stream']['hit_rate'] * 100:.1f} % of "
-            f"{h['stream']['requests']} | {_fmt(ip['hit_total'])} "
+            f"{h['stream']['requests']} | {_fmt(ip['hit_total'])} | "
+            f"{_fmt(ip['store_hit_total'])} "
             f"({ip['store_lookup']['p50_ms']:.3f}, {ip['resolve']['p50_ms']:.3f}) |"
         )
     lines += [

@@ -9,13 +9,15 @@ from typing import Any
 
 import pytest
 
+from graspose.app.settings import Settings
 from support.service_fixtures import SQUARE, pose_request, rest_in_process
 
 pytestmark = pytest.mark.anyio
 
 
 async def test_health_is_answered_while_a_hit_re_solves() -> None:
-    async with rest_in_process() as (app, client):
+    # the hit is the store's entry re-solved (no answer kept in process)
+    async with rest_in_process(Settings(memory_local_answers=0)) as (app, client):
         service = app.state.service
         body = pose_request(SQUARE, (0.001, 0.051, 0.25))
         first = (await client.post("/v1/poses", json=body)).json()

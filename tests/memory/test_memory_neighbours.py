@@ -155,7 +155,8 @@ async def test_re_grasps_a_little_off_answer_as_a_fresh_solve(cases: list[refsim
     candidates are that fresh solve's, the truth among them whenever the fresh solve has it."""
     rng = np.random.default_rng(7)
     pairs = hits = 0
-    app = create_app(Settings())
+    # no answers kept in process: every repeat is the shared store's entry, re-solved
+    app = create_app(Settings(memory_local_answers=0))
     async with app.router.lifespan_context(app):
         transport = httpx.ASGITransport(app=app)
         async with httpx.AsyncClient(transport=transport, base_url="http://t") as client:

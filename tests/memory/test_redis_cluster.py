@@ -277,6 +277,7 @@ async def two_apps(
         breaker_failures=2,
         breaker_cooldown_s=0.3,
         ready_requires_store=True,  # /readyz reports the missing master
+        memory_local_answers=0,  # every memory answer comes through the cluster
     )
     async with AsyncExitStack() as stack:
         clients = []

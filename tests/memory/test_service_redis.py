@@ -42,6 +42,8 @@ SERVER_ENV = {
     "GRASPOSE_BREAKER_FAILURES": "2",
     "GRASPOSE_BREAKER_COOLDOWN_S": "0.3",
     "GRASPOSE_LOG_LEVEL": "warning",
+    # every memory answer comes through Redis (what these tests are about), none kept in process
+    "GRASPOSE_MEMORY_LOCAL_ANSWERS": "0",
 }
 
 

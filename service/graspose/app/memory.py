@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -127,3 +129,61 @@ def holds(stored: AnswerBasis, result: SolveResult) -> bool:
     configurations verified again (``docs/memory.md``, "The on-demand memory").  The solver
     is deterministic, so this fails only for an entry some other writer put there."""
     return result.basis is not None and result.basis.configurations() == stored.configurations()
+
+
+class LocalAnswers:
+    """This replica's recent complete answers, by exact reading and the request's options.
+
+    The solver is deterministic, so the answer to the same hand, objects, options and reading
+    is the same answer: kept in process it is served as it is, with no re-solve and no store
+    round trip.  The shared store's entry (re-solved by any replica) stays the answer of every
+    other replica.  A bounded LRU; a cleared namespace drops its answers here too.
+    """
+
+    def __init__(self, max_entries: int) -> None:
+        self.max_entries = max_entries
+        self._answers: OrderedDict[tuple[str, SolveOptions], tuple[str, SolveResult]] = (
+            OrderedDict()
+        )
+
+    def __len__(self) -> int:
+        return len(self._answers)
+
+    def get(self, key: MemoryKey, options: SolveOptions) -> SolveResult | None:
+        """A copy of the kept answer (``source`` ``memory``), or ``None``."""
+        found = self._answers.get((key.key, options))
+        if found is None:
+            return None
+        self._answers.move_to_end((key.key, options))
+        result = found[1]
+        return dataclasses.replace(
+            result,
+            candidates=list(result.candidates),
+            stats=dataclasses.replace(result.stats),
+            warnings=list(result.warnings),
+            disambiguation=list(result.disambiguation),
+            source="memory",
+        )
+
+    def put(self, key: MemoryKey, options: SolveOptions, result: SolveResult) -> None:
+        """Keep a complete answer (an incomplete one says only what a budget allowed)."""
+        if self.max_entries == 0 or not result.complete:
+            return
+        kept = dataclasses.replace(
+            result,
+            candidates=list(result.candidates),
+            stats=dataclasses.replace(result.stats),
+            warnings=list(result.warnings),
+            disambiguation=list(result.disambiguation),
+        )
+        self._answers[(key.key, options)] = (key.namespace, kept)
+        self._answers.move_to_end((key.key, options))
+        while len(self._answers) > self.max_entries:
+            self._answers.popitem(last=False)
+
+    def clear_namespace(self, namespace: str) -> int:
+        """Drop the answers of one namespace; how many."""
+        gone = [k for k, (ns, _) in self._answers.items() if ns == namespace]
+        for k in gone:
+            del self._answers[k]
+        return len(gone)

@@ -24,6 +24,7 @@ from graspose.app.errors import (
     UnknownReferenceError,
 )
 from graspose.app.memory import (
+    LocalAnswers,
     MemoryKey,
     basis_of_entry,
     entry_from_result,
@@ -102,6 +103,8 @@ class Counters:
     joined_local: int = 0
     joined_remote: int = 0
     writes: int = 0
+    #: hits answered from this replica's own recent answers (counted in ``hits`` too)
+    local_hits: int = 0
 
 
 @dataclass(frozen=True)
@@ -205,6 +208,7 @@ class PoseService:
         keys = settings.api_keys
         self.access = AccessPolicy.from_text(None if keys is None else keys.get_secret_value())
         self.counters = Counters()
+        self.local = LocalAnswers(settings.memory_local_answers)
         self._flights: dict[str, asyncio.Future[_Outcome]] = {}
         self._resolve_fn = resolve_fn
         self.active_streams = 0
@@ -282,10 +286,18 @@ class PoseService:
         if mode == "exact" or not self.settings.memory_enabled:
             return await self._run_solver(req)
         key = memory_key(req, cell)
-        hit = await self._lookup(req, key, count=True)
-        if hit is not None:
-            return hit
-        return await self._miss(req, key)
+        t0 = time.perf_counter()
+        kept = self.local.get(key, req.options)
+        if kept is not None:
+            self._count("hit")
+            self.counters.local_hits += 1
+            self.metrics.memory_hit_seconds.observe(time.perf_counter() - t0)
+            return kept
+        result = await self._lookup(req, key, count=True)
+        if result is None:
+            result = await self._miss(req, key)
+        self.local.put(key, req.options, result)
+        return result
 
     async def _object_space_answer(self, req: PoseRequest) -> SolveResult:
         memory = find_memory(self.precomputed, req.hand)
@@ -590,6 +602,8 @@ class PoseService:
             "hits": c.hits,
             "misses": c.misses,
             "stale": c.stale,
+            "local_hits": c.local_hits,
+            "local_answers": len(self.local),
             "corrupt": c.corrupt,
             "store_errors": c.store_errors,
             "hit_rate": (c.hits / lookups) if lookups else 0.0,
@@ -614,6 +628,7 @@ class PoseService:
                 raise UnknownReferenceError("hand", fingerprint_or_id, "hand")
             hand_fp = fingerprint_or_id
         namespace = cell.namespace(hand_fp)
+        self.local.clear_namespace(namespace)
         try:
             removed = await self.store.clear_namespace(namespace)
         except StoreUnavailableError as exc:

@@ -39,6 +39,9 @@ class Settings(BaseSettings):
     memory_enabled: bool = True
     memory_max_entries: Annotated[int, Field(ge=1)] = 100_000
     memory_ttl_s: Annotated[float, Field(gt=0)] = 7 * 24 * 3600.0
+    #: Answers this replica keeps in process, by exact reading and options, served without a
+    #: re-solve or a store round trip (docs/memory.md); 0: none.
+    memory_local_answers: Annotated[int, Field(ge=0, le=1_000_000)] = 512
     #: Object-space memories (``graspose memory build``) for ``mode: precomputed`` and
     #: ``mode: interpolate``: file paths or ``redis://host:port/db#name``; each serves the
     #: hand it was built for.
