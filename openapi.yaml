@@ -1460,7 +1460,8 @@
           "title": "Joint Noise"
           "type": "number"
         "mode":
-          "default": "exact"
+          "default": "memory"
+          "description": "memory: this exact reading's answer if one was given before (by any replica on the store), else searched and kept; exact: always searched, nothing kept; precomputed / interpolate: from a loaded object-space memory (approximate)"
           "enum":
             - "exact"
             - "memory"
@@ -1759,7 +1760,7 @@
             - "solver"
             - "memory"
           "title": "Source"
-          "description": "memory: re-solved exactly from stored contact triples"
+          "description": "memory: this exact reading's answer given before (kept by this replica, or re-solved from the store's entry)"
         "complete":
           "type": "boolean"
           "title": "Complete"

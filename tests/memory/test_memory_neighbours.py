@@ -124,7 +124,9 @@ def test_an_empty_answer_is_served_only_for_an_empty_entry() -> None:
 def test_memory_mode_answers_as_exact_and_keeps_the_basis(cases: list[refsim.RefCase]) -> None:
     for case in cases[:12]:
         req = parse_pose_request(case.request)
-        exact = solve(req.hand, req.objects, req.reading, req.options)
+        exact = solve(
+            req.hand, req.objects, req.reading, dataclasses.replace(req.options, mode="exact")
+        )
         memory = solve(
             req.hand, req.objects, req.reading, dataclasses.replace(req.options, mode="memory")
         )

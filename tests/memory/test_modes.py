@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import httpx
+import numpy as np
 import pytest
 
 from graspose.app.settings import Settings
@@ -23,6 +24,7 @@ from graspose.core.simulation.scenarios import pose_equivalent
 from graspose.rest import create_app
 from graspose.wire_json import hand_from_dict, hand_to_dict, object_from_dict, reading_to_dict
 from memory_store.object_space_file import memory_lines, read_memory_file, write_memory_file
+from support import refsim
 
 pytestmark = pytest.mark.anyio
 ROOT = Path(__file__).resolve().parents[2]
@@ -186,3 +188,36 @@ async def test_service_loads_a_memory_from_a_secured_cluster(memory_file: tuple[
     assert r.status_code == 200 and r.json()["source"] == "precomputed", r.text
     assert _found(r.json(), entry.pose)
     assert ready.status_code == 200
+
+
+async def test_the_default_mode_is_memory_and_answers_as_exact_over_a_stream() -> None:
+    """Issue 13: with no ``mode`` a request uses the memory; over a stream of grasps (each
+    sent twice, then in ``mode: exact``) every answer equals the exact one, the repeats from
+    memory."""
+
+    def same(a: dict[str, Any], b: dict[str, Any]) -> bool:
+        def strip(d: dict[str, Any]) -> dict[str, Any]:
+            return {
+                **{k: v for k, v in d.items() if k != "source"},
+                "stats": {k: v for k, v in d["stats"].items() if k != "solve_ms"},
+            }
+
+        return strip(a) == strip(b)
+
+    app = create_app(Settings(workers=1))
+    async with app.router.lifespan_context(app):
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://t") as client:
+            sources = []
+            for case in refsim.random_grasps(np.random.default_rng(31), 16):
+                body = {k: v for k, v in case.request.items() if k != "options"}
+                first = (await client.post("/v1/poses", json=body)).json()
+                again = (await client.post("/v1/poses", json=body)).json()
+                exact = (
+                    await client.post("/v1/poses", json={**body, "options": {"mode": "exact"}})
+                ).json()
+                sources.append((first["source"], again["source"], exact["source"]))
+                assert same(first, exact) and same(again, exact)
+            assert set(sources) == {("solver", "memory", "solver")}
+            stats = (await client.get("/v1/memory/stats")).json()
+            assert stats["hits"] == 16 and stats["misses"] == 16

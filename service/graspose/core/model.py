@@ -264,7 +264,9 @@ class SolveOptions:
         Declared standard deviation of the joint-angle noise (rad).  All
         tolerances derive from it.
     mode : str
-        ``exact`` (search), ``memory``, ``precomputed`` or ``interpolate``.
+        ``memory`` (the default: the answer of this exact reading if it was given before,
+        else the search's, kept), ``exact`` (always search, keep nothing), ``precomputed`` or
+        ``interpolate``.
     max_candidates : int
         At most this many candidates are returned (best first).
     deadline_ms : float
@@ -295,7 +297,7 @@ class SolveOptions:
     """
 
     joint_noise: float = 0.0
-    mode: SolveMode = "exact"
+    mode: SolveMode = "memory"
     max_candidates: int = 100
     deadline_ms: float = 1000.0
     max_nodes: int = 2_000_000

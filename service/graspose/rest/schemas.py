@@ -147,7 +147,12 @@ def _bounded(name: str, description: str = "") -> Any:
 
 class OptionsSchema(Strict):
     joint_noise: float = _bounded("joint_noise", "Declared sigma")
-    mode: SolveMode = _DEFAULT.mode
+    mode: SolveMode = Field(
+        default=_DEFAULT.mode,
+        description="memory: this exact reading's answer if one was given before (by any "
+        "replica on the store), else searched and kept; exact: always searched, nothing kept; "
+        "precomputed / interpolate: from a loaded object-space memory (approximate)",
+    )
     max_candidates: int = _bounded("max_candidates")
     deadline_ms: float = _bounded("deadline_ms", "Search budget")
     max_nodes: int = _bounded("max_nodes")
@@ -331,7 +336,8 @@ class PoseResponseSchema(BaseModel):
     candidates: list[CandidateSchema] = Field(description="Every consistent pose, best first")
     ambiguous: bool
     source: Literal["solver", "memory"] = Field(
-        description="memory: re-solved exactly from stored contact triples"
+        description="memory: this exact reading's answer given before (kept by this replica, "
+        "or re-solved from the store's entry)"
     )
     complete: bool = Field(description="false when a budget or the deadline cut the search")
     determinate: bool = Field(
