@@ -317,13 +317,15 @@ async def run_inprocess(redis_url: str | None, cfg: dict[str, Any]) -> dict[str,
         resolve: list[float] = []
         from graspose.app.memory import basis_of_entry, memory_key
 
+        # the replica's own answers, in a loop of their own (between re-solves the caches
+        # would be cold, which is not what a stream of repeats sees)
         for _ in range(cfg["inproc_rounds"]):
             for req in requests:
                 t0 = time.perf_counter()
-                res = await service.solve_request(req, SHARED)
+                await service.solve_request(req, SHARED)
                 total.append(time.perf_counter() - t0)
-                if res.source != "memory":
-                    continue
+        for _ in range(cfg["inproc_rounds"]):
+            for req in requests:
                 t0 = time.perf_counter()
                 await other.solve_request(req, SHARED)
                 store_total.append(time.perf_counter() - t0)

@@ -1,4 +1,7 @@
-"""Dependencies of the routes, as ``Annotated`` aliases so tests can override them."""
+"""Dependencies of the routes, as ``Annotated`` aliases so tests can override them.
+
+They are ``async def`` although they never wait: FastAPI runs a plain ``def`` dependency in
+its thread pool, a thread hop per dependency per request (about a tenth of a memory hit)."""
 
 from __future__ import annotations
 
@@ -22,27 +25,27 @@ api_key_header = APIKeyHeader(
 bearer_token = HTTPBearer(auto_error=False, scheme_name="Bearer", description=_KEYS_NOTE)
 
 
-def get_service(request: Request) -> PoseService:
+async def get_service(request: Request) -> PoseService:
     service: PoseService = request.app.state.service
     return service
 
 
-def get_store(request: Request) -> PoseMemory:
+async def get_store(request: Request) -> PoseMemory:
     store: PoseMemory = request.app.state.service.store
     return store
 
 
-def get_metrics(request: Request) -> Metrics:
+async def get_metrics(request: Request) -> Metrics:
     metrics: Metrics = request.app.state.metrics
     return metrics
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     settings: Settings = request.app.state.settings
     return settings
 
 
-def get_cell(
+async def get_cell(
     request: Request,
     api_key: Annotated[str | None, Security(api_key_header)],
     bearer: Annotated[HTTPAuthorizationCredentials | None, Security(bearer_token)],
