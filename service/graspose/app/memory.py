@@ -98,11 +98,6 @@ def entry_from_result(key: MemoryKey, result: SolveResult) -> MemoryEntry | None
     return MemoryEntry(context=key.context, verified=verified, complete=True, created=time.time())
 
 
-def is_empty_entry(entry: MemoryEntry) -> bool:
-    """Whether ``entry`` is a complete empty answer: no pose explains its reading."""
-    return entry.complete and not entry.verified
-
-
 def _triple_dict(t: Triple) -> ContactTriple:
     return (contact_to_dict(t[0]), contact_to_dict(t[1]), contact_to_dict(t[2]))
 
