@@ -7,6 +7,7 @@ import time
 from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import graspose
 from graspose.app.access import Cell
@@ -150,28 +151,13 @@ class LocalAnswers:
         if found is None:
             return None
         self._answers.move_to_end((key.key, options))
-        result = found[1]
-        return dataclasses.replace(
-            result,
-            candidates=list(result.candidates),
-            stats=dataclasses.replace(result.stats),
-            warnings=list(result.warnings),
-            disambiguation=list(result.disambiguation),
-            source="memory",
-        )
+        return _copy(found[1], source="memory")
 
     def put(self, key: MemoryKey, options: SolveOptions, result: SolveResult) -> None:
         """Keep a complete answer (an incomplete one says only what a budget allowed)."""
         if self.max_entries == 0 or not result.complete:
             return
-        kept = dataclasses.replace(
-            result,
-            candidates=list(result.candidates),
-            stats=dataclasses.replace(result.stats),
-            warnings=list(result.warnings),
-            disambiguation=list(result.disambiguation),
-        )
-        self._answers[(key.key, options)] = (key.namespace, kept)
+        self._answers[(key.key, options)] = (key.namespace, _copy(result))
         self._answers.move_to_end((key.key, options))
         while len(self._answers) > self.max_entries:
             self._answers.popitem(last=False)
@@ -182,3 +168,15 @@ class LocalAnswers:
         for k in gone:
             del self._answers[k]
         return len(gone)
+
+
+def _copy(result: SolveResult, **changes: Any) -> SolveResult:
+    """A copy of ``result`` whose lists and stats its receiver may change freely."""
+    return dataclasses.replace(
+        result,
+        candidates=list(result.candidates),
+        stats=dataclasses.replace(result.stats),
+        warnings=list(result.warnings),
+        disambiguation=list(result.disambiguation),
+        **changes,
+    )
