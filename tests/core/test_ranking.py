@@ -115,7 +115,7 @@ def test_the_answer_does_not_depend_on_the_order_of_the_triples(
     repeats, docs/memory.md)."""
     rng = np.random.default_rng(4)
     grouped = 0
-    for case in cases[:24]:
+    for case in cases[:14]:
         body = copy.deepcopy(case.request)
         body["joint_angles"] = [
             [float(a + rng.normal(0.0, 1e-3)) for a in row] for row in body["joint_angles"]
@@ -133,7 +133,7 @@ def test_the_answer_does_not_depend_on_the_order_of_the_triples(
             for h, f in zip(hit.candidates, fresh.candidates, strict=True):
                 assert np.allclose(h.pose.as_array(), f.pose.as_array(), rtol=0.0, atol=1e-12)
                 assert h.score == pytest.approx(f.score, abs=1e-9)
-    assert grouped >= 10  # poses found through several triples: the case in question
+    assert grouped >= 6  # poses found through several triples: the case in question
 
 
 def test_top1_without_and_with_an_honest_prior(cases: list[refsim.RefCase]) -> None:

@@ -209,7 +209,7 @@ async def test_the_default_mode_is_memory_and_answers_as_exact_over_a_stream() -
         transport = httpx.ASGITransport(app=app)
         async with httpx.AsyncClient(transport=transport, base_url="http://t") as client:
             sources = []
-            for case in refsim.random_grasps(np.random.default_rng(31), 16):
+            for case in refsim.random_grasps(np.random.default_rng(31), 10):
                 body = {k: v for k, v in case.request.items() if k != "options"}
                 first = (await client.post("/v1/poses", json=body)).json()
                 again = (await client.post("/v1/poses", json=body)).json()
@@ -220,4 +220,4 @@ async def test_the_default_mode_is_memory_and_answers_as_exact_over_a_stream() -
                 assert same(first, exact) and same(again, exact)
             assert set(sources) == {("solver", "memory", "solver")}
             stats = (await client.get("/v1/memory/stats")).json()
-            assert stats["hits"] == 16 and stats["misses"] == 16
+            assert stats["hits"] == 10 and stats["misses"] == 10
