@@ -496,8 +496,8 @@ def to_markdown(res: dict[str, Any]) -> str:
         "two `graspose serve` replicas (one uvicorn process and one solver worker each) and "
         "the load generator, all on these cores.  ",
         f"Load: open loop, {cfg['rate']:g} req/s for {cfg['duration_s']:g} s, "
-        f"{cfg['miss_share'] * 100:.0f} % fresh grasps (misses), the rest re-grasps of "
-        f"{cfg['pool']} placements with fresh noise; latency from the scheduled send time.  ",
+        f"{cfg['miss_share'] * 100:.0f} % fresh grasps (misses), the rest the readings of "
+        f"{cfg['pool']} re-grasps sent again as they were; latency from the scheduled send time.  ",
         "Faults (s from the start): "
         + ", ".join(f"{k} {v:.1f}" for k, v in res["events"].items())
         + ".",
