@@ -554,12 +554,10 @@ def verify_and_rank(
                 k = memo[h] = contact_key(describe(h, geo))
             return k
 
-        pose_rows = poses.tolist()
-        order = sorted(
-            kept.tolist(), key=lambda i: ([key(h) for h in triples[i].tolist()], pose_rows[i])
-        )
-        first = _unique_rows(poses[order], np.array([res_xy, res_xy, res_xy / scale]))
-        kept = np.asarray(order, dtype=np.int64)[first]
+        rows, kept_triples = poses[kept].tolist(), triples[kept].tolist()
+        order = sorted(range(kept.size), key=lambda j: ([key(h) for h in kept_triples[j]], rows[j]))
+        kept = kept[order]
+        kept = kept[_unique_rows(poses[kept], np.array([res_xy, res_xy, res_xy / scale]))]
         poses, triples, polygons = poses[kept], triples[kept], polygons[kept]
     elif kept.size < ok.size:
         poses, triples, polygons = poses[ok], triples[ok], polygons[ok]
