@@ -151,13 +151,13 @@ class LocalAnswers:
         if found is None:
             return None
         self._answers.move_to_end((key.key, options))
-        return _copy(found[1], source="memory")
+        return copy_result(found[1], source="memory")
 
     def put(self, key: MemoryKey, options: SolveOptions, result: SolveResult) -> None:
         """Keep a complete answer (an incomplete one says only what a budget allowed)."""
         if self.max_entries == 0 or not result.complete:
             return
-        self._answers[(key.key, options)] = (key.namespace, _copy(result))
+        self._answers[(key.key, options)] = (key.namespace, copy_result(result))
         self._answers.move_to_end((key.key, options))
         while len(self._answers) > self.max_entries:
             self._answers.popitem(last=False)
@@ -170,8 +170,9 @@ class LocalAnswers:
         return len(gone)
 
 
-def _copy(result: SolveResult, **changes: Any) -> SolveResult:
-    """A copy of ``result`` whose lists and stats its receiver may change freely."""
+def copy_result(result: SolveResult, **changes: Any) -> SolveResult:
+    """A copy of ``result`` whose lists and stats its receiver may change freely (one answer
+    handed to several requests: kept answers, a shared in-flight solve)."""
     return dataclasses.replace(
         result,
         candidates=list(result.candidates),

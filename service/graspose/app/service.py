@@ -27,6 +27,7 @@ from graspose.app.memory import (
     LocalAnswers,
     MemoryKey,
     basis_of_entry,
+    copy_result,
     entry_from_result,
     hand_fingerprint,
     holds,
@@ -406,14 +407,11 @@ class PoseService:
             if isinstance(outcome.error, GrasposeError):
                 raise outcome.error
             return await self._lead(req, key)
-        if outcome.request.reading == req.reading and outcome.request.options == req.options:
-            # the same question (a prior, the family samples or the advice asked for, which
-            # the key leaves out, would rank it differently: those re-solve below)
-            return dataclasses.replace(
-                outcome.result,
-                candidates=list(outcome.result.candidates),
-                stats=dataclasses.replace(outcome.result.stats),
-            )
+        if outcome.request.options == req.options:
+            # the same question: the key is the exact reading's (a prior, the family samples
+            # or the advice asked for, which the key leaves out, would rank it differently:
+            # those re-solve below)
+            return copy_result(outcome.result)
         stored = outcome.result.basis
         if outcome.result.complete and stored is not None:
             try:
