@@ -10,7 +10,6 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import grpc
 import httpx
@@ -21,7 +20,7 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 from graspose.core.calibration.wrench_sim import simulate_wrenches
 from graspose.wire_json import calibrate_dict
 from support.ports import free_port
-from support.service_fixtures import HAND, POSES, SQUARE, WEDGE, pose_request
+from support.service_fixtures import HAND, POSES, SQUARE, WEDGE, pose_request, without_timing
 
 ROOT = Path(__file__).resolve().parents[2]
 CLIENT = ROOT / "clients" / "python"
@@ -87,10 +86,6 @@ def live() -> Iterator[Live]:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
-
-
-def without_timing(d: dict[str, Any]) -> dict[str, Any]:
-    return {**d, "stats": {k: v for k, v in d["stats"].items() if k != "solve_ms"}}
 
 
 def test_rest_and_grpc_sync_clients(live: Live) -> None:

@@ -29,7 +29,7 @@ from graspose.grpc import attach_to_app, convert, create_server
 from graspose.grpc.gen import calibration_pb2 as cpb
 from graspose.rest import create_app
 from graspose.wire_json import calibrate_dict
-from support.service_fixtures import HAND, POSES, SQUARE, WEDGE, pose_request
+from support.service_fixtures import HAND, POSES, SQUARE, WEDGE, pose_request, without_timing
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "clients" / "python"))
@@ -64,10 +64,6 @@ async def stack() -> AsyncIterator[Stack]:
             client = AsyncGrpcClient(transport=channel, deadline_s=20.0)
             yield Stack(rest, client, channel, app.state.service, port)
         await channel.close()
-
-
-def without_timing(d: dict[str, Any]) -> dict[str, Any]:
-    return {**d, "stats": {k: v for k, v in d["stats"].items() if k != "solve_ms"}}
 
 
 def stream_messages(

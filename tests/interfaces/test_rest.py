@@ -25,7 +25,7 @@ from graspose.wire_json import (
     parse_pose_request,
     result_to_dict,
 )
-from support.service_fixtures import HAND, POSES, SQUARE, WEDGE, pose_request
+from support.service_fixtures import HAND, POSES, SQUARE, WEDGE, pose_request, without_timing
 
 pytestmark = pytest.mark.anyio
 ROOT = Path(__file__).resolve().parents[2]
@@ -48,12 +48,6 @@ def fresh_solve(body: dict[str, Any]) -> dict[str, Any]:
 
     req = parse_pose_request(body)
     return result_to_dict(solve(req.hand, req.objects, req.reading, req.options))
-
-
-def without_timing(d: dict[str, Any]) -> dict[str, Any]:
-    out = dict(d)
-    out["stats"] = {k: v for k, v in d["stats"].items() if k != "solve_ms"}
-    return out
 
 
 def poses_of(answer: dict[str, Any]) -> list[tuple[str, float, float, float]]:

@@ -11,15 +11,9 @@ import pytest
 
 from graspose.app.settings import Settings
 from memory_store import StoreUnavailableError
-from support.service_fixtures import POSES, SQUARE, pose_request, rest_in_process
+from support.service_fixtures import POSES, SQUARE, pose_request, rest_in_process, without_timing
 
 pytestmark = pytest.mark.anyio
-
-
-def no_timing(answer: dict[str, Any]) -> dict[str, Any]:
-    out = {k: v for k, v in answer.items() if k != "source"}
-    out["stats"] = {k: v for k, v in answer["stats"].items() if k != "solve_ms"}
-    return out
 
 
 async def post(client: httpx.AsyncClient, body: dict[str, Any]) -> dict[str, Any]:
@@ -55,7 +49,7 @@ async def test_a_repeat_is_the_kept_answer_without_the_store() -> None:
         service.store.get_entries = store_down  # Redis gone: the kept answer still serves
         again = await post(client, body)
         assert again["source"] == "memory"
-        assert no_timing(again) == no_timing(first)
+        assert without_timing(again, "source") == without_timing(first, "source")
         s = await stats(client)
         assert (s["local_hits"], s["local_answers"], s["solver_calls"]) == (1, 1, 1)
 

@@ -25,6 +25,7 @@ from graspose.rest import create_app
 from graspose.wire_json import hand_from_dict, hand_to_dict, object_from_dict, reading_to_dict
 from memory_store.object_space_file import memory_lines, read_memory_file, write_memory_file
 from support import refsim
+from support.service_fixtures import without_timing
 
 pytestmark = pytest.mark.anyio
 ROOT = Path(__file__).resolve().parents[2]
@@ -196,13 +197,7 @@ async def test_the_default_mode_is_memory_and_answers_as_exact_over_a_stream() -
     memory."""
 
     def same(a: dict[str, Any], b: dict[str, Any]) -> bool:
-        def strip(d: dict[str, Any]) -> dict[str, Any]:
-            return {
-                **{k: v for k, v in d.items() if k != "source"},
-                "stats": {k: v for k, v in d["stats"].items() if k != "solve_ms"},
-            }
-
-        return strip(a) == strip(b)
+        return without_timing(a, "source") == without_timing(b, "source")
 
     app = create_app(Settings(workers=1))
     async with app.router.lifespan_context(app):

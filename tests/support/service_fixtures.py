@@ -71,6 +71,14 @@ def pose_request(
     return body
 
 
+def without_timing(answer: dict[str, Any], *drop: str) -> dict[str, Any]:
+    """A pose answer without its solve time (and without the top-level members ``drop``, such
+    as ``source``), for comparing two answers to one question."""
+    out = {k: v for k, v in answer.items() if k not in drop}
+    out["stats"] = {k: v for k, v in answer["stats"].items() if k != "solve_ms"}
+    return out
+
+
 @dataclass
 class Stack:
     """One app in process: its REST side over ASGI and its gRPC side on a free port."""
