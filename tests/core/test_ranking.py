@@ -300,3 +300,54 @@ def test_the_client_and_the_cli_say_when_not_to_act(
     assert cli_main(["solve", str(path), "--summary"]) == 0
     out = capsys.readouterr().out
     assert "does NOT fix the pose" in out and "family:" in out and "p=" in out
+
+
+def _depth(corners: np.ndarray, part: np.ndarray) -> float:
+    """How deep (m) the placed part (V, 2) and the hand bodies (B, 4, 2) go into each other."""
+    import shapely
+
+    poly = shapely.Polygon(part)
+    depth = 0.0
+    for body in corners:
+        b = shapely.Polygon(body)
+        for inside, point in [(b, q) for q in part] + [(poly, q) for q in body]:
+            pt = shapely.Point(point)
+            if inside.contains(pt):
+                depth = max(depth, float(inside.exterior.distance(pt)))
+    return depth
+
+
+def test_a_family_ends_at_the_truth_and_its_samples_reproduce_the_reading() -> None:
+    """A noise-free reference grasp whose true pose ends a family of consistent poses: the
+    answer holds the truth as a branch end, and every pose sampled along a family keeps the
+    reading (the samples once lay on chords between traced points, off the curve: 6 of 8 were
+    refuted).  The solver's zero-noise verification accepts every sample, and the reference
+    simulator each one that the part does not press into the hand by more than the solver's
+    float floor (the reference allows 1e-9 m, the floor here is 4.4e-9 m)."""
+    from graspose.core.geometry.planar import world_from_object
+    from graspose.core.solver.verify import verify_poses
+
+    data = json.loads((ROOT / "tests" / "data" / "family_end_truth.json").read_text())
+    body, truth = data["request"], tuple(data["truth"])
+    obj = body["objects"][0]
+    out = _answer(body, family_samples=12)
+    assert any(stands_for(obj, c, truth, 1e-6) for c in out["candidates"])
+    request = parse_pose_request(body)
+    state = request_state(request.hand, request.reading, 0.0, "sequential")
+    vertices = request.objects[0].vertex_array
+    families = [c for c in out["candidates"] if c["family"]]
+    assert len(families) >= 3
+    refuted = 0
+    for c in families:
+        samples = np.array([(s["x"], s["y"], s["theta"]) for s in c["family"]["samples"]])
+        assert samples.shape == (12, 3)
+        assert verify_poses(state.ctx, vertices, samples).all()
+        for s in samples:
+            if refsim.consistent(
+                body["hand"], obj, tuple(s), body["joint_angles"], body["torque_flags"]
+            ):
+                continue
+            refuted += 1
+            depth = _depth(state.geo.corners, world_from_object(vertices, s))
+            assert depth <= state.tol.distance, (s, depth)
+    assert refuted <= 2

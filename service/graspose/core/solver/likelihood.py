@@ -350,6 +350,8 @@ class _Branch:
     direction: FloatArray  # (3,) in w
     needed: list[int]
     path: FloatArray  # (N, 3) in w, from the candidate to the bound
+    curve: _PairCurve  # the poses the branch follows
+    along: FloatArray  # (N,) the curve parameter of each point of ``path``
 
 
 @dataclass
@@ -467,9 +469,11 @@ def _analyse_object(
             )
             for ci, move in started
         ]
-        for (ci, move), path in zip(started, _trace_all(rc, verts, curves), strict=True):
+        traced = _trace_all(rc, verts, curves)
+        for (ci, move), curve, (path, along) in zip(started, curves, traced, strict=True):
             if _length(path) >= 3.0 * exact + 1e-6 * L:  # else: within tolerance
-                analyses[ci].branches.append(_Branch(move.direction, move.needed, path))
+                branch = _Branch(move.direction, move.needed, path, curve, along)
+                analyses[ci].branches.append(branch)
     # A branch that runs along another candidate's branch (the same curve seen from its
     # other end) is dropped; a family candidate left with no branch of its own and lying
     # on another's family is the same answer.
@@ -868,10 +872,8 @@ def _family_mass(rc: RankingContext, a: _Analysis) -> None:
     a.weights = wts_all / max(float(wts_all.sum()), 1e-300)
     samples: tuple[Pose, ...] = ()
     if rc.family_samples > 0:
-        samples = tuple(
-            Pose(*(float(x) for x in _native(w, L)))
-            for w in _spread([br.path for br in a.branches], rc.family_samples)
-        )
+        spread = _spread(a.branches, rc.family_samples, L)
+        samples = tuple(Pose(*(float(x) for x in p)) for p in spread)
     a.family = PoseFamily(
         branches=tuple(
             FamilyBranch(
@@ -885,25 +887,35 @@ def _family_mass(rc: RankingContext, a: _Analysis) -> None:
     )
 
 
-def _spread(paths: list[FloatArray], n: int) -> list[FloatArray]:
-    """``n`` points evenly spaced by arc length along ``paths`` (each (N, 3)) taken in turn."""
-    segs = [(p[i], p[i + 1]) for p in paths for i in range(p.shape[0] - 1)]
+def _spread(branches: list[_Branch], n: int, L: float) -> list[FloatArray]:
+    """``n`` poses (each (3,)) evenly spaced by arc length along ``branches`` taken in turn.
+
+    Each is a point of its branch's curve (the poses that keep its two contacts), not of the
+    polyline through the traced points: a chord between two of them leaves the curve, and
+    with it the reading, by more than the zero-noise tolerance.
+    """
+    segs = [(br, i) for br in branches for i in range(br.path.shape[0] - 1)]
     if not segs:
-        return [paths[0][0]] * n
-    lengths = np.array([float(np.linalg.norm(b - a)) for a, b in segs])
+        return [_native(branches[0].path[0], L)] * n
+    lengths = np.array([float(np.linalg.norm(br.path[i + 1] - br.path[i])) for br, i in segs])
     s = np.concatenate([[0.0], np.cumsum(lengths)])
     out = []
     for t in np.linspace(0.0, s[-1], n):
-        i = int(min(np.searchsorted(s, t, side="right") - 1, len(segs) - 1))
-        u = 0.0 if lengths[i] == 0 else (t - s[i]) / lengths[i]
-        a, b = segs[i]
-        out.append(a + u * (b - a))
+        k = int(min(np.searchsorted(s, t, side="right") - 1, len(segs) - 1))
+        u = 0.0 if lengths[k] == 0 else min((t - s[k]) / lengths[k], 1.0)
+        br, i = segs[k]
+        along = br.along[i] + u * (br.along[i + 1] - br.along[i])
+        pose = br.curve.poses(np.array([along]), L)
+        on_curve = pose is not None and bool(np.isfinite(pose).all())
+        out.append(pose[0] if on_curve and pose is not None else _native(br.path[i], L))
     return out
 
 
-def _trace_all(rc: RankingContext, verts: FloatArray, curves: list[_PairCurve]) -> list[FloatArray]:
+def _trace_all(
+    rc: RankingContext, verts: FloatArray, curves: list[_PairCurve]
+) -> list[tuple[FloatArray, FloatArray]]:
     """Follow each branch from its candidate while it verifies: its points (N, 3, w metric)
-    from the candidate to the bound.
+    from the candidate to the bound, and their curve parameters (N,).
 
     Each curve is sampled on a grid (finer near the candidate) and every curve's samples
     are verified in one batch; the interval where a curve first fails is resampled
@@ -954,9 +966,10 @@ def _trace_all(rc: RankingContext, verts: FloatArray, curves: list[_PairCurve]) 
             grids[i] = None if hi - lo <= 1e-7 * L else np.linspace(lo, hi, _REFINE_POINTS)
     out = []
     for curve, ks in zip(curves, kept, strict=True):
-        poses = curve.poses(np.array(ks), L)
+        along = np.array(ks)
+        poses = curve.poses(along, L)
         assert poses is not None
-        out.append(np.array([_w(p, L) for p in poses]))
+        out.append((np.array([_w(p, L) for p in poses]), along))
     return out
 
 
