@@ -11,7 +11,9 @@ A. **Reference simulator, noise-free** (``tests/support/refsim.py``, an independ
    ``refsim.random_grasps(rng(seed), n_ref)`` and a second set with ``require_ev=True``
    (``rng(seed + 1)``, ``n_ev``), each request as generated (``options.joint_noise: 0``).
    Recall: the truth among the candidates, i.e. a candidate places the part's vertices on
-   the same point set as the truth within 1e-6 m (symmetric parts); top-1: ``candidates[0]``
+   the same point set as the truth within 1e-6 m (symmetric parts), the candidate's pose or,
+   for a family, a branch's end (a verified pose at a family's end is merged into it;
+   ``recall_own_pose`` counts candidates' own poses only); top-1: ``candidates[0]``
    is the truth; candidates per grasp; share ambiguous (> 1 candidate); solve time.
    *False poses* (sequential only): every other candidate is re-simulated with
    ``refsim.consistent(..., tol_angle=1e-6)``; one that puts a part vertex within 1e-9 m of a
@@ -93,6 +95,14 @@ def same_vertex_set(obj: ObjectModel, truth: Pose, cand: dict[str, float], tol: 
     return bool(d.min(axis=1).max() <= tol and d.min(axis=0).max() <= tol)
 
 
+def stood_for(cand: dict[str, Any]) -> list[dict[str, float]]:
+    """The poses a candidate stands for: its own and, for a family, each branch's end (another
+    verified pose at a family's end is merged into the family, as ``tests/support/neighbours``
+    counts it)."""
+    family = cand.get("family") or {}
+    return [cand["pose"], *(b["end"] for b in family.get("branches", []))]
+
+
 def pivots(hand: dict[str, Any], angles: list[list[float]]) -> np.ndarray:
     """Every finger joint's pivot (the start of its link) at ``angles``, shape (J, 2)."""
     out: list[np.ndarray] = []
@@ -169,6 +179,9 @@ def basic_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "recall_pose_only": _share([r["found_pose_only"] for r in rows])
         if rows and "found_pose_only" in rows[0]
         else None,
+        "recall_own_pose": _share([r["found_own_pose"] for r in rows])
+        if rows and "found_own_pose" in rows[0]
+        else None,
         "top1": _share([r.get("rank") == 0 for r in rows]),
         "candidates_median": pct(counts, 50),
         "candidates_mean": float(np.mean(counts)) if counts else None,
@@ -233,9 +246,10 @@ def noisy_row(
 
     row = common_row(response, ms, error)
     cands = [] if response is None else response.get("candidates", [])
-    row["found"] = any(matches(obj, truth, c["pose"]) for c in cands)
+    hits = [any(matches(obj, truth, p) for p in stood_for(c)) for c in cands]
+    row["found"] = any(hits)
     row["found_pose_only"] = any(_pose_close(truth, c["pose"]) for c in cands)
-    row["rank"] = next((i for i, c in enumerate(cands) if matches(obj, truth, c["pose"])), None)
+    row["rank"] = hits.index(True) if any(hits) else None
     err = best_error(truth, cands)
     row["best_error"] = None if err is None else {"m": err[0], "rad": err[1]}
     dists = [d for d in (mahalanobis(truth, c) for c in cands) if d is not None]
@@ -282,8 +296,9 @@ def exact_rows(case: refsim.RefCase, closing: str) -> dict[str, Any]:
     response, ms, error = timed_solve(with_closing(case.request, closing))
     row = common_row(response, ms, error)
     cands = [] if response is None else response.get("candidates", [])
-    hits = [same_vertex_set(obj, truth, c["pose"], EXACT_TOL) for c in cands]
+    hits = [any(same_vertex_set(obj, truth, p, EXACT_TOL) for p in stood_for(c)) for c in cands]
     row["found"] = any(hits)
+    row["found_own_pose"] = any(same_vertex_set(obj, truth, c["pose"], EXACT_TOL) for c in cands)
     row["rank"] = hits.index(True) if any(hits) else None
     if closing == "sequential":
         piv = pivots(case.hand, case.grasp.joint_angles)
@@ -534,7 +549,8 @@ def print_summary(out: dict[str, Any]) -> None:
         )
         for closing, s in res["exact"].items():
             line = (
-                f"  noise-free {closing:12s} recall {pc(s['recall'])} top-1 {pc(s['top1'])} "
+                f"  noise-free {closing:12s} recall {pc(s['recall'])} (own pose "
+                f"{pc(s['recall_own_pose'])}) top-1 {pc(s['top1'])} "
                 f"cands med {fmt(s['candidates_median'])} mean {fmt(s['candidates_mean'])} "
                 f"p90 {fmt(s['candidates_p90'])} ambiguous {pc(s['ambiguous_share'])} "
                 f"solve p50 {fmt(s['solve_ms_p50'])} ms p99 {fmt(s['solve_ms_p99'])} ms "
