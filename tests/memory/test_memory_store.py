@@ -229,8 +229,8 @@ async def test_redis_corrupt_values_are_counted_not_returned(redis_server: Redis
 async def test_redis_down_fails_fast_and_recovers(fresh_redis: RedisServer) -> None:
     store = RedisStore(
         fresh_redis.url,
-        socket_timeout_s=0.05,
-        connect_timeout_s=0.05,
+        socket_timeout_s=0.25,  # a stopped server refuses at once; room for a slow host
+        connect_timeout_s=0.25,
         breaker=CircuitBreaker(failure_threshold=2, cooldown_s=0.3),
     )
     try:

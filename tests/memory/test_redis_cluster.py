@@ -272,8 +272,10 @@ async def two_apps(
         redis_url=fresh_cluster.url,
         redis_cluster=True,
         workers=1,
-        redis_socket_timeout_ms=50,
-        redis_connect_timeout_ms=50,
+        # a killed master refuses at once: the timeouts only bound a slow host's calls (at
+        # 50 ms a write on a 3x slow CI host timed out and the other app missed the entry)
+        redis_socket_timeout_ms=500,
+        redis_connect_timeout_ms=500,
         breaker_failures=2,
         breaker_cooldown_s=0.3,
         ready_requires_store=True,  # /readyz reports the missing master
