@@ -25,4 +25,11 @@ bash scripts/setup.sh
 .venv/bin/mypy
 .venv/bin/python scripts/gen_openapi.py --check
 .venv/bin/python scripts/gen_proto.py --check
-.venv/bin/python -m pytest -q "$@"
+if [ "$#" -gt 0 ]; then
+  exec .venv/bin/python -m pytest -q "$@"  # the tests asked for, in one process
+fi
+# The suite on two processes (a test file stays on one, so its module fixtures are built
+# once), then the schemathesis contract run, whose per-operation tests xdist would fold into one.
+FUZZ=tests/interfaces/test_contract_fuzz.py
+.venv/bin/python -m pytest -q -n 2 --dist loadfile --durations=15 --ignore="$FUZZ"
+.venv/bin/python -m pytest -q "$FUZZ"
