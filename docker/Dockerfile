@@ -6,8 +6,9 @@ WORKDIR /src
 COPY pyproject.toml README.md ./
 COPY service ./service
 COPY memory_store ./memory_store
+# graspose and its pose memory (memory_store/, a distribution of its own), with every dependency
 RUN python -m pip install --no-cache-dir --upgrade pip wheel \
- && python -m pip wheel --no-cache-dir --wheel-dir /wheels .
+ && python -m pip wheel --no-cache-dir --wheel-dir /wheels ./memory_store .
 
 FROM python:3.11-slim AS runtime
 RUN useradd --create-home --uid 10001 graspose

@@ -8,7 +8,9 @@ if [ ! -x .venv/bin/python ]; then
   "$PYTHON" -m venv .venv
 fi
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -e '.[dev,physics,bench]'
+# graspose (service/), its pose memory (memory_store/, a distribution of its own that graspose
+# depends on) and the benchmarks (bench/), in one resolve
+.venv/bin/python -m pip install -q -e ./memory_store -e '.[dev,physics]' -e ./bench
 if [ -f clients/python/pyproject.toml ]; then
   .venv/bin/python -m pip install -q -e clients/python
 fi

@@ -1,7 +1,7 @@
 """The benchmarks behind ``graspose bench`` and ``graspose experiments``, apart from the service.
 
-Installed with the ``bench`` extra (``pip install 'graspose[bench]'``: ``httpx`` drives the
-HTTP benchmarks); the service imports nothing from here.
+Its own distribution, ``graspose-bench`` (``bench/pyproject.toml``; ``pip install -e bench``,
+which brings ``httpx`` for the HTTP benchmarks); the service imports nothing from here.
 
 * :mod:`.solver` -- the paper's tables 3.1-3.8, timing and recall, and the naive baseline;
 * :mod:`.service` -- a live ``graspose serve`` (embedded store and redis-server) under hits,

@@ -320,8 +320,8 @@ def bench_module(name: str) -> Any:
         return importlib.import_module(f"graspose_bench.{name}")
     except ModuleNotFoundError as exc:
         sys.exit(
-            f"graspose: the benchmarks need the bench extra: pip install 'graspose[bench]' "
-            f"({exc.name} is missing)"
+            f"graspose: the benchmarks are the graspose-bench distribution, in the repository's "
+            f"bench/ folder: pip install -e bench ({exc.name} is missing)"
         )
 
 

@@ -87,8 +87,9 @@ def test_core_module_keeps_no_wire_code(path: Path) -> None:
 
 
 def test_serving_needs_neither_the_benchmarks_nor_httpx() -> None:
-    # httpx moved to the bench extra: the app, the gRPC server and the CLI must import and
-    # build without it (and without graspose_bench), as in the Docker image.
+    # httpx comes with the benchmarks (bench/, graspose-bench): the app, the gRPC server and
+    # the CLI must import and build without it (and without graspose_bench), as in the
+    # Docker image.
     code = (
         "import sys\n"
         "sys.modules['httpx'] = None\n"
@@ -101,4 +102,4 @@ def test_serving_needs_neither_the_benchmarks_nor_httpx() -> None:
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.returncode == 1, done.stderr
-    assert "pip install 'graspose[bench]'" in done.stderr, done.stderr
+    assert "pip install -e bench" in done.stderr, done.stderr

@@ -60,3 +60,31 @@ def test_the_product_docs_stand_alone() -> None:
         places += [p for p in (ROOT / folder).rglob("*") if p.suffix in (".py", ".proto", ".md")]
     citing = [str(p.relative_to(ROOT)) for p in places if "DESIGN" in p.read_text()]
     assert not citing, citing
+
+
+DISTRIBUTIONS = {  # pyproject folder -> (import root, its packages)
+    ".": ("service", {"graspose"}),
+    "memory_store": (".", {"memory_store"}),
+    "bench": (".", {"graspose_bench"}),
+    "clients/python": (".", {"graspose_client"}),
+}
+
+
+@pytest.mark.parametrize("folder", sorted(DISTRIBUTIONS))
+def test_each_distribution_has_one_import_root(folder: str) -> None:
+    """Issue 15, item 7: setuptools warns on an editable install ("Please be careful with
+    folders in your working directory with the same name as your package") unless a
+    distribution's packages all sit in one folder mapped as ``package-dir = {"" = ...}``.
+    Each of the repository's four distributions is laid out that way, and a package imported
+    from the repository's root is the installed one, not a folder of the same name there."""
+    import importlib
+    import tomllib
+
+    root, packages = DISTRIBUTIONS[folder]
+    config = tomllib.loads((ROOT / folder / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert config["package-dir"] == {"": root}
+    assert config["packages"]["find"]["where"] == [root]
+    for name in packages:
+        assert config["packages"]["find"]["include"] == [f"{name}*"]
+        where = Path(importlib.import_module(name).__file__ or "").parent
+        assert where == (ROOT / folder / root / name).resolve(), where
