@@ -29,7 +29,8 @@ if [ "$#" -gt 0 ]; then
   exec .venv/bin/python -m pytest -q "$@"  # the tests asked for, in one process
 fi
 # The suite on two processes (a test file stays on one, so its module fixtures are built
-# once), then the schemathesis contract run, whose per-operation tests xdist would fold into one.
-FUZZ=tests/interfaces/test_contract_fuzz.py
-.venv/bin/python -m pytest -q -n 2 --dist loadfile --durations=15 --ignore="$FUZZ"
-.venv/bin/python -m pytest -q "$FUZZ"
+# once), then the tests marked serial, alone: those that bound wall-clock times or use short
+# timeouts (another process solving next to them would make them flaky), and the
+# schemathesis contract run, whose per-operation tests xdist would fold into one.
+.venv/bin/python -m pytest -q -n 2 --dist loadfile --durations=15 -m "not serial"
+.venv/bin/python -m pytest -q --durations=10 -m serial

@@ -41,7 +41,7 @@ sys.path.insert(0, str(ROOT / "clients" / "python"))
 
 from graspose_client import convert as cc  # noqa: E402
 
-pytestmark = pytest.mark.anyio
+pytestmark = [pytest.mark.anyio, pytest.mark.serial]  # wall-clock bounds: run alone
 MAX_MESSAGE = 1 << 20
 MAX_STREAMS = 3
 SOLVE = "/graspose.v1.PoseService/SolvePoses"

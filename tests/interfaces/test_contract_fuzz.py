@@ -32,6 +32,8 @@ sys.path.insert(0, str(ROOT / "bench"))
 from fuzz import BUILTIN_CHECKS, CONFIG_TOML, problem_names_field  # noqa: E402
 
 MAX_EXAMPLES = 25
+# xdist folds schemathesis's per-operation tests into one: this module runs in the serial part
+pytestmark = pytest.mark.serial
 CHECKS = [getattr(st_checks, name) for name in BUILTIN_CHECKS] + [problem_names_field]
 
 schema = schemathesis.openapi.from_path(

@@ -26,7 +26,7 @@ from memory_store.codec import decode_entry, encode_entry, entry_to_json
 from memory_store.keys import canonical_json
 from support.redis_server import RedisServer
 
-pytestmark = pytest.mark.anyio
+pytestmark = [pytest.mark.anyio, pytest.mark.serial]  # wall-clock bounds: run alone
 
 CTX = "c" * 64
 NS = "a" * 64

@@ -35,6 +35,7 @@ from support.service_fixtures import HAND, SQUARE, pose_request
 
 pytestmark = [
     pytest.mark.anyio,
+    pytest.mark.serial,  # short timeouts and wall-clock bounds: run alone
     pytest.mark.skipif(
         shutil.which("redis-server") is None or shutil.which("redis-cli") is None,
         reason="redis-server / redis-cli are not installed (apt-get install redis-server)",
@@ -219,7 +220,11 @@ async def test_cluster_one_master_down_fails_fast_only_for_its_slots(
                 else:
                     assert len((await store.get_entries(ns, keys[ns], CTX)).entries) == 2
                 assert time.perf_counter() - t0 < 0.5
-        # Its breaker is open: no network at all for its slots; the others stay closed.
+        # Its breaker is open: no network at all for its slots; the others stay closed.  (Fail
+        # it again first: on a slow host the rounds above can outlast the 0.3 s cool-down.)
+        for _ in range(2):
+            with pytest.raises(StoreUnavailableError):
+                await store.get_entries(down[0], keys[down[0]], CTX)
         t0 = time.perf_counter()
         with pytest.raises(StoreUnavailableError, match="circuit open"):
             await store.get_entries(down[0], keys[down[0]], CTX)

@@ -30,6 +30,7 @@ from support.tls_certs import CertPaths, make_certs, openssl_available
 
 pytestmark = [
     pytest.mark.anyio,
+    pytest.mark.serial,  # short timeouts and wall-clock bounds: run alone
     pytest.mark.skipif(not redis_available(), reason="redis-server is not installed"),
 ]
 PASSWORD = "pw-Zx81-never-logged"

@@ -30,6 +30,7 @@ from support.service_fixtures import HAND, SQUARE, WEDGE, pose_request
 
 pytestmark = [
     pytest.mark.anyio,
+    pytest.mark.serial,  # short timeouts and wall-clock bounds: run alone
     pytest.mark.skipif(not redis_available(), reason="redis-server is not installed"),
 ]
 ROOT = Path(__file__).resolve().parents[2]
@@ -37,8 +38,10 @@ ROOT = Path(__file__).resolve().parents[2]
 # running two replicas, their solver workers and the tests does not time out a live one
 # (at 50 ms a lock call timed out under load and a replica solved without the lock).
 SERVER_ENV = {
-    "GRASPOSE_REDIS_SOCKET_TIMEOUT_MS": "250",
-    "GRASPOSE_REDIS_CONNECT_TIMEOUT_MS": "250",
+    # a stopped Redis refuses at once; the timeouts only bound a loaded host's calls (at 250 ms
+    # two of a burst of 12 concurrent requests' Redis calls timed out on a host at load 3.8)
+    "GRASPOSE_REDIS_SOCKET_TIMEOUT_MS": "1000",
+    "GRASPOSE_REDIS_CONNECT_TIMEOUT_MS": "1000",
     "GRASPOSE_BREAKER_FAILURES": "2",
     "GRASPOSE_BREAKER_COOLDOWN_S": "0.3",
     "GRASPOSE_LOG_LEVEL": "warning",

@@ -17,7 +17,10 @@ import pytest
 from support.redis_server import redis_available
 
 ROOT = Path(__file__).resolve().parents[2]
-pytestmark = pytest.mark.skipif(not redis_available(), reason="redis-server is not installed")
+pytestmark = [
+    pytest.mark.skipif(not redis_available(), reason="redis-server is not installed"),
+    pytest.mark.serial,  # a load test with latency bounds: run alone
+]
 
 
 def load_bench() -> ModuleType:

@@ -18,7 +18,7 @@ from graspose.core.model import GraspReading, Hand, ObjectModel, SolveOptions
 from graspose.wire_json import parse_pose_request
 
 ROOT = Path(__file__).resolve().parents[2]
-pytestmark = pytest.mark.anyio
+pytestmark = [pytest.mark.anyio, pytest.mark.serial]  # wall-clock bounds: run alone
 
 
 def _alive(pid: int) -> bool:

@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT / "clients" / "python"))
 
 from graspose_client import AsyncGrpcClient, GrasposeClientError  # noqa: E402
 
-pytestmark = pytest.mark.anyio
+pytestmark = [pytest.mark.anyio, pytest.mark.serial]  # wall-clock bounds: run alone
 EXAMPLES = ROOT / "examples"
 
 
