@@ -87,6 +87,54 @@ def test_noise_is_relative_to_the_reading() -> None:
     assert abs(np.mean(relative)) < 0.01
 
 
+@pytest.mark.parametrize("squeeze", [0.0, 3.0, 8.0])
+def test_weight_scale_noise_is_that_share_of_the_weight(squeeze: float) -> None:
+    # the paper's scale: RMS length noise * W per tip reading, whatever the tip forces are
+    args = (3, 400, WEIGHT, None, 0.0, 0.0, "world", 4)
+    clean, truth = simulate_wrenches(*args, squeeze=squeeze, noise_scale="weight")
+    noisy, _ = simulate_wrenches(
+        3, 400, WEIGHT, None, 0.1, 0.0, "world", 4, squeeze=squeeze, noise_scale="weight"
+    )
+    delta = nominal_forces(noisy) - nominal_forces(clean)  # (S, T, 3), N
+    rms = float(np.sqrt(np.mean(np.sum(delta**2, axis=2))))
+    assert rms == pytest.approx(0.1 * WEIGHT, rel=0.05)
+    assert float(np.std(delta)) == pytest.approx(0.1 * WEIGHT / np.sqrt(3.0), rel=0.05)
+    assert abs(float(np.mean(delta))) < 0.01 * WEIGHT
+    # not relative to the reading: the noise does not grow with the tip force
+    tip_force = np.linalg.norm(truth.forces, axis=2)
+    slope = np.corrcoef(tip_force.ravel(), np.linalg.norm(delta, axis=2).ravel())[0, 1]
+    assert abs(slope) < 0.1
+    if squeeze > 0.0:  # the tip-force scale would be several times larger
+        assert rms < 0.5 * 0.1 * float(np.sqrt(np.mean(tip_force**2)))
+
+
+def test_tip_force_scale_is_the_default_and_scales_with_the_squeeze() -> None:
+    default, _ = simulate_wrenches(3, 20, WEIGHT, None, 0.1, 0.1, "world", 5)
+    explicit, _ = simulate_wrenches(
+        3, 20, WEIGHT, None, 0.1, 0.1, "world", 5, noise_scale="tip_force"
+    )
+    assert default == explicit
+    sizes = []
+    for squeeze in (1.0, 4.0):
+        args = (3, 200, WEIGHT, None)
+        clean, _ = simulate_wrenches(*args, 0.0, 0.0, "world", 6, squeeze=squeeze)
+        noisy, _ = simulate_wrenches(*args, 0.1, 0.0, "world", 6, squeeze=squeeze)
+        sizes.append(
+            np.sqrt(np.mean(np.sum((nominal_forces(noisy) - nominal_forces(clean)) ** 2, axis=2)))
+        )
+    assert sizes[1] > 2.5 * sizes[0]  # relative to the tip force, squeeze included
+
+
+def test_weight_scale_bias_is_that_share_of_the_weight() -> None:
+    _, truth = simulate_wrenches(3, 10, WEIGHT, None, 0.0, 0.15, "world", 6, noise_scale="weight")
+    assert np.allclose(np.linalg.norm(truth.bias, axis=1), 0.15 * WEIGHT)
+    offsets = np.array([[1.0, 0.0, 0.0], [0.0, -2.0, 0.0], [0.0, 0.0, 3.0]])
+    _, given = simulate_wrenches(
+        3, 10, WEIGHT, None, 0.0, offsets, "world", 6, noise_scale="weight"
+    )
+    assert np.array_equal(given.bias, offsets)  # explicit offsets stay in N
+
+
 def test_bias_is_a_constant_offset_in_the_tip_frame() -> None:
     offsets = np.array([[1.0, 0.0, 0.0], [0.0, -2.0, 0.0], [0.0, 0.0, 3.0]])
     clean, _ = simulate_wrenches(3, 10, WEIGHT, None, 0.0, 0.0, "world", 6, raw=True)
@@ -149,6 +197,10 @@ def test_request_shape_and_truth() -> None:
         ({"bias": -0.1}, "bias"),
         ({"bias": [[0.0, 0.0]]}, "bias"),
         ({"tip_errors": [[0.0, 0.0, 0.0]]}, "tip_errors"),
+        ({"noise_scale": "signal"}, "noise_scale"),
+        ({"noise_scale": "WEIGHT"}, "noise_scale"),
+        ({"noise_scale": None}, "noise_scale"),
+        ({"noise_scale": ["weight"]}, "noise_scale"),
     ],
 )
 def test_simulator_rejects_bad_arguments(kwargs: dict, field: str) -> None:

@@ -15,6 +15,18 @@ nominal)``, the error constant in the hand frame.  Either way ``tip_errors`` are
 *corrections* (nominal to true) that calibration should recover.  Noise and a constant per-tip
 bias are added to the tip-frame readings.
 
+Two scales for the noise and bias percentages (``noise_scale``):
+
+``"tip_force"`` (the default)
+    A fraction of the tip's own reading, squeeze included.  With the default squeeze of 3 the
+    mean tip force is about 3 times the weight, so "10 %" is about 30 N per tip on a 100 N
+    object.
+``"weight"``
+    A fraction of the object's weight W, the scale of Siegel (1991): his simulated noise is a
+    "percent of the signal" (§5.6.4), the signal being "the total external force applied to the
+    object due to gravity" and the squeeze being what the method must overcome (§5.1.2).  "10 %"
+    is 10 N per tip on a 100 N object, whatever the squeeze.
+
 The output is a calibration request dict (the wire shape of
 :func:`graspose.wire_json.calibration_request_from_dict`) and the truth behind it.
 """
@@ -23,7 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +52,10 @@ from graspose.core.calibration.fit import (
 from graspose.core.errors import InvalidInputError
 
 FloatArray = NDArray[np.float64]
+
+NoiseScale = Literal["tip_force", "weight"]
+#: What ``noise`` and a float ``bias`` are fractions of (see the module docstring).
+NOISE_SCALES: tuple[str, ...] = ("tip_force", "weight")
 
 
 @dataclass(frozen=True)
@@ -149,6 +165,7 @@ def simulate_wrenches(
     method: str = "lm",
     loss: str = "linear",
     hand_rotations: bool = True,
+    noise_scale: NoiseScale = "tip_force",
 ) -> tuple[dict[str, Any], WrenchTruth]:
     """Simulate calibration samples.
 
@@ -163,12 +180,13 @@ def simulate_wrenches(
     tip_errors : array_like, shape (T, 3), optional
         Corrections (nominal to true) as rotation vectors (rad); zero if omitted.
     noise : float
-        Isotropic Gaussian reading noise whose RMS length is ``noise`` times the magnitude of
-        that tip's noise-free reading (0.1 = "10 percent"; each component's standard deviation
-        is ``noise / sqrt(3)`` times the magnitude).
+        Isotropic Gaussian reading noise, independent per tip and sample, whose RMS length is
+        ``noise`` times the reference that ``noise_scale`` names (0.1 = "10 percent"; each
+        component's standard deviation is ``noise / sqrt(3)`` times the reference).
     bias : float or array_like, shape (T, 3)
-        Constant per-tip offset in the tip frame: a float is a magnitude relative to the mean
-        tip force (random direction per tip), an array gives the offsets in N.
+        Constant per-tip offset in the tip frame: a float is a magnitude relative to the
+        reference that ``noise_scale`` names (random direction per tip), an array gives the
+        offsets in N.
     frame : {"world", "hand"}
         Error model (see the module docstring).
     seed : int or None
@@ -191,6 +209,12 @@ def simulate_wrenches(
     hand_rotations : bool
         Also write each sample's ``hand_rotation`` in the ``world`` model (it is always
         written for ``hand``); the world-frame solver uses it only to check observability.
+    noise_scale : {"tip_force", "weight"}
+        The reference of ``noise`` and of a float ``bias``.  ``"tip_force"``: the noise of a
+        reading is relative to the magnitude of that tip's noise-free reading, shape (S, T), and
+        the bias to the mean of those magnitudes (squeeze included).  ``"weight"``: both are
+        relative to the object weight W (N), the paper's scale (Siegel 1991 §5.6.4 and
+        §5.1.2): noise RMS ``noise * W`` per tip reading, bias magnitude ``bias * W`` per tip.
 
     Returns
     -------
@@ -208,6 +232,10 @@ def simulate_wrenches(
         raise InvalidInputError("weight", "must be a positive finite number (N)", weight)
     if not (math.isfinite(noise) and noise >= 0.0):
         raise InvalidInputError("noise", "must be a non-negative fraction", noise)
+    if not isinstance(noise_scale, str) or noise_scale not in NOISE_SCALES:
+        raise InvalidInputError(
+            "noise_scale", f"must be one of {', '.join(NOISE_SCALES)}", noise_scale
+        )
     T, S = int(n_tips), int(n_samples)
     rng = np.random.default_rng(seed)
     errors = (
@@ -250,18 +278,24 @@ def simulate_wrenches(
         loads[..., 2] -= GRAVITY * masses[None, :]
     clean = np.einsum("stba,stb->sta", true_tip, loads)  # tip-frame readings (S, T, 3)
 
-    magnitude = np.linalg.norm(clean, axis=2, keepdims=True)
+    # the reference of the percentages: each reading's magnitude (S, T, 1), or the weight
+    if noise_scale == "weight":
+        reference: FloatArray | float = float(weight)
+        bias_reference = float(weight)
+    else:
+        reference = np.linalg.norm(clean, axis=2, keepdims=True)
+        bias_reference = float(np.mean(reference))
     if isinstance(bias, (int, float)) and not isinstance(bias, bool):
         if not (math.isfinite(bias) and bias >= 0.0):
             raise InvalidInputError("bias", "must be a non-negative fraction or (T, 3)", bias)
         directions = rng.normal(size=(T, 3))
         directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-        offsets = float(bias) * float(np.mean(magnitude)) * directions
+        offsets = float(bias) * bias_reference * directions
     else:
         offsets = check_array(bias, "bias", (T, 3))
-    # isotropic noise whose RMS length is `noise` times the reading's magnitude
+    # isotropic noise whose RMS length is `noise` times the reference
     readings = (
-        clean + offsets[None] + (noise / math.sqrt(3.0)) * magnitude * rng.normal(size=clean.shape)
+        clean + offsets[None] + (noise / math.sqrt(3.0)) * reference * rng.normal(size=clean.shape)
     )
 
     samples: list[dict[str, Any]] = []
