@@ -13,6 +13,13 @@ are continuous variants of one pose (the paper merges such families too), so a b
 population is its number of distinct configurations.  An entry is unambiguous at threshold
 ``t`` when its bucket holds at most ``t`` families.
 
+The paper assumes every memory entry is a grasp in static equilibrium (its §4.3); a simulated
+move-until-contact grasp need not be one (one contact, one finger short of the part, a part
+free to slide).  Figures 4.21-4.23 are therefore computed twice, side by side: over every
+entry (``all``) and over the *equilibrium* entries only (:func:`equilibrium_entries`: at
+least three contacts whose constraints are independent, rank 3, and every finger touching).
+``ExperimentConfig.equilibrium_only`` (``--paper-assumptions``) keeps only the second.
+
 Run ``graspose experiments memory --out DIR [--quick]`` (see :mod:`graspose.memory_cli`).
 """
 
@@ -31,9 +38,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspose.core.errors import GraspSimulationError
+from graspose.core.geometry.kinematics import hand_geometry
 from graspose.core.memory.answer import precomputed_answer
 from graspose.core.memory.grid import GridEntry, PoseGrid, workspace_grid
 from graspose.core.memory.interpolation import (
+    ConfigurationKey,
     InsufficientSamplesError,
     build_interpolation,
     configuration_arrays,
@@ -60,6 +69,7 @@ from graspose.core.model import (
 )
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.core.simulation.scenarios import pose_equivalent
+from graspose.core.solver.covariance import contact_jacobians
 from graspose.core.solver.resolve import resolve
 from graspose.core.solver.search import solve
 from graspose.core.solver.verify import make_context, tolerances_for, verify_poses
@@ -69,6 +79,21 @@ from memory_store.object_space_file import memory_size_bytes
 FloatArray = NDArray[np.float64]
 Triple = tuple[Contact, Contact, Contact]
 Log = Callable[[str], None]
+
+#: The values the thesis's text states for figure 4.21 (§4.5.2; the bar chart has no printed
+#: numbers): (links per finger, most families in a bucket still "unique") -> percent of the
+#: memory's entries.  "even in the worst case, with a two link hand, 68 percent"; "Adding three
+#: links ... 84 percent of the entries unique"; "If up to three entries in a bucket are
+#: considered unique, 94 percent ... for a four linked finger".  Figures 4.22 and 4.23 are
+#: described in words only.
+PAPER_FIG4_21: dict[tuple[int, int], float] = {(2, 1): 68.0, (3, 1): 84.0, (4, 3): 94.0}
+
+#: The ambiguity experiments' two memories: every entry, and the equilibrium entries only.
+VARIANTS = ("all", "equilibrium")
+VARIANT_TITLES = {
+    "all": "all entries",
+    "equilibrium": "equilibrium only (>= 3 independent contacts, every finger touching)",
+}
 
 #: The fixed part of the haptic-information experiments (the examples' pentagon).
 PENTAGON = ObjectModel(
@@ -92,9 +117,19 @@ class ExperimentConfig:
     held_out: int
     workers: int
     seed: int
+    #: Figures 4.21-4.23 over the equilibrium entries only (the paper's §4.3 assumption);
+    #: ``False`` computes them over every entry *and* over the equilibrium ones, side by side.
+    equilibrium_only: bool = False
+
+    @property
+    def variants(self) -> tuple[str, ...]:
+        """The entry sets the ambiguity figures are computed over (see :data:`VARIANTS`)."""
+        return ("equilibrium",) if self.equilibrium_only else VARIANTS
 
     @classmethod
-    def quick(cls, workers: int = 1, seed: int = 2026) -> ExperimentConfig:
+    def quick(
+        cls, workers: int = 1, seed: int = 2026, equilibrium_only: bool = False
+    ) -> ExperimentConfig:
         return cls(
             0.01,
             math.pi / 6,
@@ -107,10 +142,13 @@ class ExperimentConfig:
             12,
             workers,
             seed,
+            equilibrium_only,
         )
 
     @classmethod
-    def full(cls, workers: int = 2, seed: int = 2026) -> ExperimentConfig:
+    def full(
+        cls, workers: int = 2, seed: int = 2026, equilibrium_only: bool = False
+    ) -> ExperimentConfig:
         return cls(
             0.005,
             math.pi / 18,
@@ -123,6 +161,7 @@ class ExperimentConfig:
             100,
             workers,
             seed,
+            equilibrium_only,
         )
 
 
@@ -140,24 +179,85 @@ def links_hand(n_links: int, finger_length: float = 0.09, palm_width: float = 0.
 # --------------------------------------------------------------------------- ambiguity
 
 
+def contact_rank(hand: Hand, obj: ObjectModel, entry: GridEntry) -> int:
+    """The number of independent contact constraints of a simulated grasp (0 to 3).
+
+    The rank of the contacts' pose Jacobian at the entry's pose and joint angles
+    (:func:`graspose.core.solver.covariance.contact_jacobians`: a touch seen from two hand
+    features counted once, the rotation column scaled to metres).
+    """
+    geo = hand_geometry(hand, entry.joint_angles)
+    pose = entry.pose.as_array()
+    return contact_jacobians(hand, geo, obj.vertex_array, pose, entry.contacts).rank
+
+
+def fingers_touching(entry: GridEntry) -> frozenset[int]:
+    """The fingers with at least one contact (a link of theirs touches the part)."""
+    return frozenset(c.finger for c in entry.contacts if c.finger is not None)
+
+
+def equilibrium_entries(
+    hand: Hand, objects: Sequence[ObjectModel], entries: Sequence[GridEntry]
+) -> tuple[list[GridEntry], dict[str, int]]:
+    """The entries that are determinate grasps with every finger touching, and a census.
+
+    The paper's memory holds grasps in static equilibrium (§4.3).  A simulated grasp is kept
+    when its contacts fix the part (at least three contacts, :func:`contact_rank` 3) and every
+    finger presses on it.  This is the kinematic half of equilibrium; friction and forces are not
+    modelled.  The census counts the entries, those with one contact, with fewer than
+    three, with a finger not touching, with three or more dependent contacts (rank < 3) and
+    those kept.  One entry can fall under several counts.
+    """
+    by_id = {o.id: o for o in objects}
+    every = frozenset(range(len(hand.fingers)))
+    kept: list[GridEntry] = []
+    census = {
+        "entries": len(entries),
+        "one_contact": 0,
+        "under_3_contacts": 0,
+        "finger_not_touching": 0,
+        "dependent_contacts": 0,
+        "kept": 0,
+    }
+    for e in entries:
+        n = len(set(e.contacts))
+        census["one_contact"] += n == 1
+        census["under_3_contacts"] += n < 3
+        all_fingers = fingers_touching(e) == every
+        census["finger_not_touching"] += not all_fingers
+        if n < 3:
+            continue
+        if contact_rank(hand, by_id[e.object_id], e) < 3:
+            census["dependent_contacts"] += 1
+            continue
+        if all_fingers:
+            kept.append(e)
+    census["kept"] = len(kept)
+    return kept, census
+
+
 def bucket_families(
-    entries: Sequence[GridEntry], scale: float, sensing: bool, flags: bool = True
+    entries: Sequence[GridEntry],
+    scale: float,
+    sensing: bool,
+    flags: bool = True,
+    per_entry: bool = False,
 ) -> tuple[list[int], dict[Any, set[Any]]]:
     """Per entry, the number of families in its bucket; and bucket -> families.
 
     The bucket holds the quantised joint angles, the torque flags (unless ``flags`` is false:
     the paper's hand shape, joint angles alone) and, with ``sensing``, the binary link / palm
-    contact flags.
+    contact flags.  ``per_entry`` counts entries (poses) instead of families.
     """
     buckets: dict[Any, set[Any]] = {}
     keys = []
-    for e in entries:
+    for i, e in enumerate(entries):
         key: Any = (
-            tuple(math.floor(a / scale) for a in e.q),
+            tuple(math.floor(a / scale) for row in e.joint_angles for a in row),
             e.flags if flags else None,
             (e.link_contacts, e.palm_contact) if sensing else None,
         )
-        family = (e.object_id, frozenset(e.contacts))
+        family: Any = i if per_entry else (e.object_id, frozenset(e.contacts))
         buckets.setdefault(key, set()).add(family)
         keys.append(key)
     return [len(buckets[k]) for k in keys], buckets
@@ -169,10 +269,75 @@ def unambiguous_share(
     threshold: int,
     sensing: bool = False,
     flags: bool = True,
+    per_entry: bool = False,
 ) -> float:
-    """Percent of entries whose bucket holds at most ``threshold`` families."""
-    counts, _ = bucket_families(entries, scale, sensing, flags)
+    """Percent of entries whose bucket holds at most ``threshold`` families (or entries)."""
+    counts, _ = bucket_families(entries, scale, sensing, flags, per_entry)
     return 100.0 * float(np.mean(np.array(counts) <= threshold)) if counts else 0.0
+
+
+def sensing_blind_buckets(
+    entries: Sequence[GridEntry], scale: float, examples: int = 3
+) -> dict[str, Any]:
+    """The ambiguous buckets that binary link-contact sensing cannot split.
+
+    Buckets are keyed on the joint angles and torque flags at ``scale``; a bucket is ambiguous
+    when it holds more than one family.  It is *blind* to sensing when all its entries show one
+    and the same link / palm contact pattern: the families then touch the same links and differ
+    only in which vertex or edge of the part meets them.  Returns the counts (buckets and
+    entries) and the blind buckets with the most families as examples.
+    """
+    buckets: dict[Any, dict[Any, list[GridEntry]]] = {}
+    for e in sorted(entries, key=lambda e: e.index):  # examples independent of build order
+        key = (tuple(math.floor(a / scale) for row in e.joint_angles for a in row), e.flags)
+        family = (e.object_id, frozenset(e.contacts))
+        buckets.setdefault(key, {}).setdefault(family, []).append(e)
+    out: dict[str, Any] = {
+        "scale": scale,
+        "ambiguous_buckets": 0,
+        "ambiguous_entries": 0,
+        "blind_buckets": 0,
+        "blind_entries": 0,
+        "examples": [],
+    }
+    blind: list[dict[Any, list[GridEntry]]] = []
+    for fams in buckets.values():
+        if len(fams) < 2:
+            continue
+        n_entries = sum(len(v) for v in fams.values())
+        out["ambiguous_buckets"] += 1
+        out["ambiguous_entries"] += n_entries
+        patterns = {(e.link_contacts, e.palm_contact) for v in fams.values() for e in v}
+        if len(patterns) == 1:
+            out["blind_buckets"] += 1
+            out["blind_entries"] += n_entries
+            blind.append(fams)
+    blind.sort(key=len, reverse=True)  # stable: the first seen among equals
+    for fams in blind[:examples]:
+        first = next(iter(fams.values()))[0]
+        out["examples"].append(
+            {
+                "touching": _touching(first),
+                "families": [
+                    {
+                        "contacts": ConfigurationKey.of(v[0]).describe(),
+                        "entries": len(v),
+                        "pose": [round(float(x), 4) for x in v[0].pose.as_array()],
+                    }
+                    for v in fams.values()
+                ],
+            }
+        )
+    return out
+
+
+def _touching(e: GridEntry) -> str:
+    """The entry's link-contact pattern, e.g. ``f0 l0 l1, f1 l1``."""
+    parts = []
+    for f, row in enumerate(e.link_contacts):
+        links = " ".join(f"l{i}" for i, touched in enumerate(row) if touched)
+        parts.append(f"f{f} {links or '-'}")
+    return ", ".join(parts) + (", palm" if e.palm_contact else "")
 
 
 def population_histogram(
@@ -184,6 +349,85 @@ def population_histogram(
     for c in counts:
         out[c] = out.get(c, 0) + 1
     return dict(sorted(out.items()))
+
+
+#: Fig. 4.23's hand-shape keys: joint angles; + torque flags; + binary link / palm contacts.
+SENSING_KEYS: dict[str, dict[str, bool]] = {
+    "angles": {"sensing": False, "flags": False},
+    "angles+flags": {"sensing": False, "flags": True},
+    "angles+flags+link contacts": {"sensing": True, "flags": True},
+}
+THRESHOLDS = (1, 2, 3, 4)
+
+
+def _shares(counts: NDArray[np.int64], thresholds: Sequence[int]) -> list[float]:
+    """Percent of entries whose bucket population is at most each threshold."""
+    return [100.0 * float(np.mean(counts <= t)) if counts.size else 0.0 for t in thresholds]
+
+
+def ambiguity_figures(
+    entries_by_links: dict[int, list[GridEntry]], cfg: ExperimentConfig
+) -> dict[str, Any]:
+    """Figures 4.21-4.23 over one entry set per hand (links per finger -> entries).
+
+    Every share is :func:`unambiguous_share` and every histogram :func:`population_histogram`;
+    each bucketing is computed once and read at every threshold.
+    """
+    sc = cfg.ambiguity_scale
+    ths = list(THRESHOLDS)
+    scales = sorted({*cfg.scales, sc})
+
+    def counts(e: list[GridEntry], scale: float, **kw: bool) -> NDArray[np.int64]:
+        return np.array(bucket_families(e, scale, **kw)[0], dtype=np.int64)
+
+    fig4_21: dict[str, Any] = {
+        "scale": sc,
+        "thresholds": ths,
+        "share": {},  # the paper's hand shape: joint angles alone
+        "share_flags": {},  # graspose's key: joint angles and torque flags
+        "share_entries": {},  # the paper's count for this figure: entries, not families
+        "share_by_scale": {str(s): {} for s in scales},  # joint angles alone, families
+        "entries": {},
+    }
+    fig4_22: dict[str, Any] = {
+        "scales": list(cfg.scales),
+        "share_unique": {},
+        "share_unique_flags": {},
+    }
+    hands: dict[str, Any] = {}
+    blind: dict[str, Any] = {}
+    for n, e in entries_by_links.items():
+        key = str(n)
+        angles = {s: counts(e, s, sensing=False, flags=False) for s in scales}
+        flagged = {s: counts(e, s, sensing=False, flags=True) for s in scales}
+        for s in scales:
+            fig4_21["share_by_scale"][str(s)][key] = _shares(angles[s], ths)
+        fig4_21["share"][key] = _shares(angles[sc], ths)
+        fig4_21["share_flags"][key] = _shares(flagged[sc], ths)
+        per_entry = counts(e, sc, sensing=False, flags=False, per_entry=True)
+        fig4_21["share_entries"][key] = _shares(per_entry, ths)
+        fig4_21["entries"][key] = len(e)
+        fig4_22["share_unique"][key] = [_shares(angles[s], [1])[0] for s in cfg.scales]
+        fig4_22["share_unique_flags"][key] = [_shares(flagged[s], [1])[0] for s in cfg.scales]
+        by_key = {
+            "angles": angles[sc],
+            "angles+flags": flagged[sc],
+            "angles+flags+link contacts": counts(e, sc, sensing=True, flags=True),
+        }
+        assert set(by_key) == set(SENSING_KEYS)
+        hands[f"{n} links"] = {}
+        for name, c in by_key.items():
+            values, sizes = np.unique(c, return_counts=True)
+            h = {int(v): int(k) for v, k in zip(values, sizes, strict=True)}
+            hands[f"{n} links"][name] = {
+                "histogram": h,
+                "unique": _shares(c, [1])[0],
+                "largest": max(h, default=0),
+                "entries_over_2": sum(v for k, v in h.items() if k > 2),
+            }
+        blind[f"{n} links"] = sensing_blind_buckets(e, sc)
+    fig4_23 = {"scale": sc, "hands": hands, "blind": blind}
+    return {"fig4_21": fig4_21, "fig4_22": fig4_22, "fig4_23": fig4_23}
 
 
 # --------------------------------------------------------------------------- on-demand memory
@@ -316,6 +560,28 @@ def stream_growth(
 # --------------------------------------------------------------------------- runner
 
 
+def _in_grid_order(mem: ObjectSpaceMemory) -> ObjectSpaceMemory:
+    """``mem`` with its entries in grid order.
+
+    A parallel build adds chunks as they finish, so the order of its entries, and everything
+    that depends on that order, would change from run to run.
+    """
+    ordered = sorted(mem.entries, key=lambda e: e.index)
+    if [e.index for e in ordered] == [e.index for e in mem.entries]:
+        return mem
+    return ObjectSpaceMemory(
+        hand=mem.hand,
+        objects=mem.objects,
+        grid=mem.grid,
+        scales=mem.scales,
+        support=mem.support,
+        chunk_size=mem.chunk_size,
+        entries=ordered,
+        done_chunks=set(mem.done_chunks),
+        build_seconds=mem.build_seconds,
+    )
+
+
 def _progress_log(log: Log, label: str) -> Callable[[int, int], None]:
     def show(done: int, total: int) -> None:
         if done == total:
@@ -352,55 +618,26 @@ def run(cfg: ExperimentConfig, out_dir: Path, log: Log = lambda s: None) -> dict
             find_triples=False,
             progress=_progress_log(log, f"{n}-link memory"),
         )
-        memories[n] = mem
+        memories[n] = mem = _in_grid_order(mem)
         log(f"{n} links: {len(grid)} poses, {len(mem.entries)} entries, {mem.build_seconds:.1f} s")
-    thresholds = [1, 2, 3, 4]
-    sc = cfg.ambiguity_scale
-    res["fig4_21"] = {
-        "scale": sc,
-        "thresholds": thresholds,
-        # the paper's hand shape: joint angles alone
-        "share": {
-            str(n): [unambiguous_share(m.entries, sc, t, flags=False) for t in thresholds]
-            for n, m in memories.items()
-        },
-        # graspose's key: joint angles and torque flags
-        "share_flags": {
-            str(n): [unambiguous_share(m.entries, sc, t) for t in thresholds]
-            for n, m in memories.items()
-        },
+    res["memories"] = {
+        "grid_poses": len(workspace_grid(links_hand(cfg.links[0]), cfg.step_xy, cfg.step_theta)),
         "entries": {str(n): len(m.entries) for n, m in memories.items()},
         "build_s": {str(n): m.build_seconds for n, m in memories.items()},
     }
-    res["fig4_22"] = {
-        "scales": list(cfg.scales),
-        "share_unique": {
-            str(n): [unambiguous_share(m.entries, s, 1, flags=False) for s in cfg.scales]
-            for n, m in memories.items()
-        },
-        "share_unique_flags": {
-            str(n): [unambiguous_share(m.entries, s, 1) for s in cfg.scales]
-            for n, m in memories.items()
-        },
+    sets: dict[str, dict[int, list[GridEntry]]] = {
+        "all": {n: m.entries for n, m in memories.items()}
     }
-    variants = {
-        "angles": {"sensing": False, "flags": False},
-        "angles+flags": {"sensing": False, "flags": True},
-        "angles+flags+link contacts": {"sensing": True, "flags": True},
-    }
-    res["fig4_23"] = {
-        "scale": sc,
-        "hands": {
-            f"{n} links": {
-                name: {
-                    "histogram": population_histogram(memories[n].entries, sc, **kw),
-                    "unique": unambiguous_share(memories[n].entries, sc, 1, **kw),
-                }
-                for name, kw in variants.items()
-            }
-            for n in cfg.links[:2]
-        },
-    }
+    sets["equilibrium"] = {}
+    census = {}
+    for n, m in memories.items():
+        sets["equilibrium"][n], census[str(n)] = equilibrium_entries(m.hand, m.objects, m.entries)
+        log(f"{n} links: {census[str(n)]['kept']} equilibrium entries")
+    res["equilibrium_filter"] = census
+    res["variants"] = list(cfg.variants)
+    figures = {v: ambiguity_figures(sets[v], cfg) for v in cfg.variants}
+    for name in ("fig4_21", "fig4_22", "fig4_23"):
+        res[name] = {v: figures[v][name] for v in cfg.variants}
 
     # ---- interpolation (two-link hand, memory with triples)
     hand = links_hand(2)
@@ -408,6 +645,7 @@ def run(cfg: ExperimentConfig, out_dir: Path, log: Log = lambda s: None) -> dict
     mem = build_object_space_memory(
         hand, [PENTAGON], grid, workers=cfg.workers, progress=_progress_log(log, "2-link memory")
     )
+    mem = _in_grid_order(mem)
     log(f"interpolation memory: {len(mem.entries)} entries, {mem.build_seconds:.1f} s")
     res["build"] = {
         "poses": len(grid),
@@ -571,43 +809,7 @@ def markdown(res: dict[str, Any]) -> str:
     lines = ["# Memory experiments (Siegel 1991, chapter 4)", ""]
     m = res["machine"]
     lines += [f"Machine: {m['cpus']} cores, Python {m['python']}; run {res['seconds']:.0f} s.", ""]
-    f21 = res["fig4_21"]
-    lines += [
-        f"## Unambiguous entries vs links per finger (fig. 4.21; bucket {f21['scale']} rad)",
-        "",
-        "Key: joint angles alone (the paper's hand shape) / joint angles + torque flags.",
-        "",
-        "| links | entries | " + " | ".join(f"<= {t} families" for t in f21["thresholds"]) + " |",
-        "|---|---|" + "---|" * len(f21["thresholds"]),
-    ]
-    for n, share in f21["share"].items():
-        both = zip(share, f21["share_flags"][n], strict=True)
-        cells = " | ".join(f"{a:.1f} / {b:.1f} %" for a, b in both)
-        lines.append(f"| {n} | {f21['entries'][n]} | {cells} |")
-    f22 = res["fig4_22"]
-    lines += [
-        "",
-        "## Unique entries vs bucket width (fig. 4.22; angles alone / angles + flags)",
-        "",
-        "| links | " + " | ".join(f"{s} rad" for s in f22["scales"]) + " |",
-        "|---|" + "---|" * len(f22["scales"]),
-    ]
-    for n, share in f22["share_unique"].items():
-        both = zip(share, f22["share_unique_flags"][n], strict=True)
-        lines.append(f"| {n} | " + " | ".join(f"{a:.1f} / {b:.1f} %" for a, b in both) + " |")
-    f23 = res["fig4_23"]
-    lines += [
-        "",
-        f"## Link-contact sensing (fig. 4.23; bucket {f23['scale']} rad)",
-        "",
-        "| hand | key | unique entries | entries by bucket population (families: entries) |",
-        "|---|---|---|---|",
-    ]
-    for hand_name, variants in f23["hands"].items():
-        for key_name, v in variants.items():
-            lines.append(
-                f"| {hand_name} | {key_name} | {v['unique']:.1f} % | {_hist(v['histogram'])} |"
-            )
+    lines += _chapter4_markdown(res)
     b = res["build"]
     lines += [
         "",
@@ -705,6 +907,204 @@ def markdown(res: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _pct(x: float) -> str:
+    return f"{x:.1f} %"
+
+
+def _chapter4_markdown(res: dict[str, Any]) -> list[str]:
+    """Figures 4.21-4.23: next to the paper, the filter's census, then each variant's tables."""
+    variants: list[str] = list(res["variants"])
+    f21, f22, f23 = res["fig4_21"], res["fig4_22"], res["fig4_23"]
+    first = f21[variants[0]]
+    sc, links = first["scale"], list(first["share"])
+    ths = list(first["thresholds"])
+    short = [VARIANT_TITLES[v].split(" (")[0] for v in variants]
+    head = " | ".join(short)
+    lines = [
+        f"## Next to the paper (figs. 4.21-4.23; bucket {sc} rad, key: joint angles)",
+        "",
+        "Paper: the values its text states (§4.5.2); figures 4.22 and 4.23 are described in "
+        "words only.  Ours: percent of entries whose bucket holds at most t families; in "
+        "parentheses, counting entries (poses) instead of families, as the paper's text does "
+        "for fig. 4.21.  *Equilibrium only*: at least three contacts of rank 3, every finger "
+        "touching (the paper's §4.3 assumption).",
+        "",
+        f"| figure | row | paper (text) | {head} |",
+        "|---|---|---|" + "---|" * len(variants),
+    ]
+
+    def row(fig: str, what: str, paper: str, cells: list[str]) -> None:
+        lines.append(f"| {fig} | {what} | {paper} | " + " | ".join(cells) + " |")
+
+    for n in links:
+        for t in ths:
+            paper = PAPER_FIG4_21.get((int(n), t))
+            if paper is None and t != 1:
+                continue
+            i = ths.index(t)
+            row(
+                "4.21",
+                f"{n} links, " + ("unique (<= 1)" if t == 1 else f"<= {t} per bucket"),
+                f"{paper:.0f} %" if paper is not None else "not stated",
+                [
+                    f"{_pct(f21[v]['share'][n][i])} ({_pct(f21[v]['share_entries'][n][i])})"
+                    for v in variants
+                ],
+            )
+    widths = " / ".join(f"{s:g}" for s in f22[variants[0]]["scales"])
+    for n in links:
+        row(
+            "4.22",
+            f"{n} links, unique at {widths} rad",
+            "falls as buckets grow; more links lift it (no values)",
+            [" / ".join(f"{x:.1f}" for x in f22[v]["share_unique"][n]) for v in variants],
+        )
+    base, sensed = "angles+flags", "angles+flags+link contacts"
+    for hand in list(f23[variants[0]]["hands"])[:2]:
+        k0 = [f23[v]["hands"][hand][base] for v in variants]
+        k1 = [f23[v]["hands"][hand][sensed] for v in variants]
+        bl = [f23[v]["blind"][hand] for v in variants]
+        row(
+            "4.23",
+            f"{hand}, unique: angles + flags -> + link contacts",
+            "not stated",
+            [f"{_pct(a['unique'])} -> {_pct(b['unique'])}" for a, b in zip(k0, k1, strict=True)],
+        )
+        row(
+            "4.23",
+            f"{hand}, largest bucket (families) -> with sensing",
+            "with sensing: one or two poses",
+            [f"{a['largest']} -> {b['largest']}" for a, b in zip(k0, k1, strict=True)],
+        )
+        row(
+            "4.23",
+            f"{hand}, entries in buckets of > 2 families -> with sensing",
+            "drops off significantly",
+            [
+                f"{a['entries_over_2']} -> {b['entries_over_2']}"
+                for a, b in zip(k0, k1, strict=True)
+            ],
+        )
+        row(
+            "4.23",
+            f"{hand}, ambiguous buckets sensing cannot split (their entries)",
+            "-",
+            [
+                f"{b['blind_buckets']} of {b['ambiguous_buckets']} "
+                f"({b['blind_entries']} of {b['ambiguous_entries']})"
+                for b in bl
+            ],
+        )
+
+    scales = list(first["share_by_scale"])
+    lines += [
+        "",
+        "The paper's three stated bars against the bucket width (its relative bucket size is "
+        f"not given; families counted; {' / '.join(short)}):",
+        "",
+        "| bar | paper | " + " | ".join(f"{s} rad" for s in scales) + " |",
+        "|---|---|" + "---|" * len(scales),
+    ]
+    for (n_links, t), paper in PAPER_FIG4_21.items():
+        if str(n_links) not in links:
+            continue
+        i = ths.index(t)
+        cells = [
+            " / ".join(f"{f21[v]['share_by_scale'][s][str(n_links)][i]:.1f}" for v in variants)
+            for s in scales
+        ]
+        lines.append(f"| {n_links} links, <= {t} | {paper:.0f} % | " + " | ".join(cells) + " |")
+
+    census = res["equilibrium_filter"]
+    lines += [
+        "",
+        "## The equilibrium filter (§4.3: the grasped object is in static equilibrium)",
+        "",
+        "An entry is kept when at least three contacts fix the part (contact Jacobian of rank "
+        "3) and every finger touches it.  One entry can fall under several columns.",
+        "",
+        "| links | entries | one contact | < 3 contacts | a finger not touching "
+        "| >= 3 dependent contacts | kept |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for n, c in census.items():
+        lines.append(
+            f"| {n} | {c['entries']} | {c['one_contact']} | {c['under_3_contacts']} "
+            f"| {c['finger_not_touching']} | {c['dependent_contacts']} | {c['kept']} |"
+        )
+
+    for v in variants:
+        a, b, c = f21[v], f22[v], f23[v]
+        title = VARIANT_TITLES[v]
+        lines += [
+            "",
+            f"## {title[0].upper()}{title[1:]}",
+            "",
+            f"### Unambiguous entries vs links per finger (fig. 4.21; bucket {a['scale']} rad)",
+            "",
+            "Key: joint angles alone (the paper's hand shape) / joint angles + torque flags.",
+            "",
+            "| links | entries | " + " | ".join(f"<= {t} families" for t in a["thresholds"]) + " |",
+            "|---|---|" + "---|" * len(a["thresholds"]),
+        ]
+        for n, share in a["share"].items():
+            both = zip(share, a["share_flags"][n], strict=True)
+            row_cells = " | ".join(f"{x:.1f} / {y:.1f} %" for x, y in both)
+            lines.append(f"| {n} | {a['entries'][n]} | {row_cells} |")
+        lines += [
+            "",
+            "### Unique entries vs bucket width (fig. 4.22; angles alone / angles + flags)",
+            "",
+            "| links | " + " | ".join(f"{s} rad" for s in b["scales"]) + " |",
+            "|---|" + "---|" * len(b["scales"]),
+        ]
+        for n, share in b["share_unique"].items():
+            both = zip(share, b["share_unique_flags"][n], strict=True)
+            lines.append(f"| {n} | " + " | ".join(f"{x:.1f} / {y:.1f} %" for x, y in both) + " |")
+        lines += [
+            "",
+            f"### Link-contact sensing (fig. 4.23; bucket {c['scale']} rad)",
+            "",
+            "| hand | key | unique entries | entries by bucket population (families: entries) |",
+            "|---|---|---|---|",
+        ]
+        for hand_name, keys in c["hands"].items():
+            for key_name, k in keys.items():
+                lines.append(
+                    f"| {hand_name} | {key_name} | {k['unique']:.1f} % | {_hist(k['histogram'])} |"
+                )
+        lines += [
+            "",
+            "Ambiguous buckets (> 1 family; key: angles + flags) whose entries all show one "
+            "link-contact pattern, so binary link sensing cannot split them:",
+            "",
+            "| hand | ambiguous buckets | their entries | blind to sensing | their entries |",
+            "|---|---|---|---|---|",
+        ]
+        for hand_name, bl in c["blind"].items():
+            lines.append(
+                f"| {hand_name} | {bl['ambiguous_buckets']} | {bl['ambiguous_entries']} "
+                f"| {bl['blind_buckets']} | {bl['blind_entries']} |"
+            )
+        shown = [(h, bl) for h, bl in c["blind"].items() if bl["examples"]][:2]
+        if shown:
+            lines += [
+                "",
+                "The blind buckets with the most families (each family: its contacts, "
+                "entries, first pose as x, y in mm and θ in degrees):",
+                "",
+            ]
+        for hand_name, bl in shown:
+            for ex in bl["examples"][:2]:
+                fams = "; ".join(
+                    f"`{f['contacts']}` x{f['entries']} at ({f['pose'][0] * 1e3:.0f}, "
+                    f"{f['pose'][1] * 1e3:.0f} mm, {math.degrees(f['pose'][2]):.0f}°)"
+                    for f in ex["families"]
+                )
+                lines.append(f"- {hand_name}, touching {ex['touching']}: {fams}")
+    return lines
+
+
 def _hist(h: dict[Any, int]) -> str:
     return ", ".join(f"{k}: {v}" for k, v in h.items())
 
@@ -715,61 +1115,76 @@ def _plots(res: dict[str, Any], out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    f21 = res["fig4_21"]
-    fig, ax = plt.subplots(figsize=(6, 4))
-    n_links = list(f21["share"])
-    width = 0.8 / len(n_links)
-    for i, n in enumerate(n_links):
-        xs = np.arange(len(f21["thresholds"])) + i * width
-        ax.bar(xs, f21["share"][n], width, label=f"{n} links")
-    ax.set_xticks(np.arange(len(f21["thresholds"])) + 0.4 - width / 2)
-    ax.set_xticklabels([f"<= {t}" for t in f21["thresholds"]])
-    ax.set_xlabel("families per bucket considered unambiguous")
-    ax.set_ylabel("unambiguous entries (%)")
-    ax.set_title(f"Links per finger vs ambiguity (bucket {f21['scale']} rad)")
-    ax.legend()
+    variants: list[str] = list(res["variants"])
+
+    def panels() -> tuple[Any, list[Any]]:
+        fig, axes = plt.subplots(1, len(variants), figsize=(6 * len(variants), 4), squeeze=False)
+        return fig, list(axes[0])
+
+    fig, axes = panels()
+    for ax, v in zip(axes, variants, strict=True):
+        f21 = res["fig4_21"][v]
+        n_links = list(f21["share"])
+        width = 0.8 / len(n_links)
+        for i, n in enumerate(n_links):
+            xs = np.arange(len(f21["thresholds"])) + i * width
+            ax.bar(xs, f21["share"][n], width, label=f"{n} links")
+        for (n, t), paper in PAPER_FIG4_21.items():
+            if str(n) in n_links and t in f21["thresholds"]:
+                x = f21["thresholds"].index(t) + n_links.index(str(n)) * width
+                ax.plot([x], [paper], "k*", markersize=9)
+        ax.set_xticks(np.arange(len(f21["thresholds"])) + 0.4 - width / 2)
+        ax.set_xticklabels([f"<= {t}" for t in f21["thresholds"]])
+        ax.set_xlabel("families per bucket considered unambiguous")
+        ax.set_ylabel("unambiguous entries (%)")
+        ax.set_ylim(0, 105)
+        ax.set_title(f"{VARIANT_TITLES[v].split(' (')[0]} (bucket {f21['scale']} rad; * paper)")
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "fig4_21_links.png", dpi=100)
     plt.close(fig)
 
-    f22 = res["fig4_22"]
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for n, share in f22["share_unique"].items():
-        line = ax.plot(f22["scales"], share, marker="o", label=f"{n} links, angles")[0]
-        ax.plot(
-            f22["scales"],
-            f22["share_unique_flags"][n],
-            "--",
-            marker="x",
-            color=line.get_color(),
-            label=f"{n} links, angles + flags",
-        )
-    ax.set_xscale("log")
-    ax.set_xlabel("bucket width (rad)")
-    ax.set_ylabel("unique entries (%)")
-    ax.set_title("Bucket width vs ambiguity")
-    ax.legend(fontsize=7)
+    fig, axes = panels()
+    for ax, v in zip(axes, variants, strict=True):
+        f22 = res["fig4_22"][v]
+        for n, share in f22["share_unique"].items():
+            line = ax.plot(f22["scales"], share, marker="o", label=f"{n} links, angles")[0]
+            ax.plot(
+                f22["scales"],
+                f22["share_unique_flags"][n],
+                "--",
+                marker="x",
+                color=line.get_color(),
+                label=f"{n} links, angles + flags",
+            )
+        ax.set_xscale("log")
+        ax.set_xlabel("bucket width (rad)")
+        ax.set_ylabel("unique entries (%)")
+        ax.set_ylim(0, 105)
+        ax.set_title(f"Bucket width vs ambiguity, {VARIANT_TITLES[v].split(' (')[0]}")
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "fig4_22_bucket.png", dpi=100)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, axes = panels()
     styles = {"angles": "-", "angles+flags": "--", "angles+flags+link contacts": ":"}
-    for hand_name, variants in res["fig4_23"]["hands"].items():
-        for key_name, v in variants.items():
-            h = v["histogram"]
-            ax.plot(
-                [int(x) for x in h],
-                list(h.values()),
-                styles.get(key_name, "-"),
-                marker="o",
-                label=f"{hand_name}, {key_name}",
-            )
-    ax.set_xlabel("families in the bucket")
-    ax.set_ylabel("entries in such buckets")
-    ax.set_yscale("log")
-    ax.set_title("Link-contact sensing vs ambiguity")
-    ax.legend(fontsize=7)
+    for ax, v in zip(axes, variants, strict=True):
+        for hand_name, keys in list(res["fig4_23"][v]["hands"].items())[:2]:
+            for key_name, k in keys.items():
+                h = k["histogram"]
+                ax.plot(
+                    [int(x) for x in h],
+                    list(h.values()),
+                    styles.get(key_name, "-"),
+                    marker="o",
+                    label=f"{hand_name}, {key_name}",
+                )
+        ax.set_xlabel("families in the bucket")
+        ax.set_ylabel("entries in such buckets")
+        ax.set_yscale("log")
+        ax.set_title(f"Link-contact sensing, {VARIANT_TITLES[v].split(' (')[0]}")
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "fig4_23_sensing.png", dpi=100)
     plt.close(fig)

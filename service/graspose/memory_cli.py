@@ -10,8 +10,9 @@ handler as ``func`` (``args.func(args) -> int``, the process exit code).
 - ``memory query FILE --memory MEM``: answer a ``POST /v1/poses`` body from a built memory
   (``options.mode`` ``precomputed``, the default here, or ``interpolate``) and print the
   response JSON.
-- ``experiments memory --out DIR [--quick]``: the paper's chapter-4 experiments, tables and
-  PNG plots.
+- ``experiments memory --out DIR [--quick] [--paper-assumptions]``: the paper's chapter-4
+  experiments, tables and PNG plots; figures 4.21-4.23 over every entry and over the equilibrium
+  grasps only, side by side (only the latter with ``--paper-assumptions``).
 """
 
 from __future__ import annotations
@@ -37,8 +38,12 @@ from graspose.wire_json import hand_from_dict, object_from_dict
 from memory_store.object_space_file import CheckpointFile, read_memory_file
 
 
-def add_memory_commands(subparsers: argparse._SubParsersAction[Any]) -> None:
-    """Add the ``memory`` (``build``, ``query``) and ``experiments`` (``memory``) groups."""
+def add_memory_commands(subparsers: argparse._SubParsersAction[Any]) -> Any:
+    """Add the ``memory`` (``build``, ``query``) and ``experiments`` (``memory``) groups.
+
+    Returns the ``experiments`` group's sub-commands (its ``argparse._SubParsersAction``), so
+    that other command groups can add their experiments to it.
+    """
     memory = subparsers.add_parser("memory", help="the precomputed object-space pose memory")
     commands = memory.add_subparsers(dest="memory_command", required=True, metavar="COMMAND")
 
@@ -98,7 +103,14 @@ def add_memory_commands(subparsers: argparse._SubParsersAction[Any]) -> None:
     e.add_argument("--quick", action="store_true", help="small grid (CI, < 60 s)")
     e.add_argument("--workers", type=int, default=None, help="worker processes")
     e.add_argument("--seed", type=int, default=2026)
+    e.add_argument(
+        "--paper-assumptions",
+        action="store_true",
+        help="figures 4.21-4.23 over equilibrium grasps only (>= 3 independent contacts, every "
+        "finger touching; the paper's section 4.3); default: with and without, side by side",
+    )
     e.set_defaults(func=cmd_experiments)
+    return exp_sub
 
 
 def _load(path: str, what: str) -> Any:
@@ -230,10 +242,15 @@ def cmd_experiments(args: argparse.Namespace) -> int:
         experiments.run,
     )
 
+    only = bool(args.paper_assumptions)
     if args.quick:
-        cfg = ExperimentConfig.quick(workers=args.workers or 1, seed=args.seed)
+        cfg = ExperimentConfig.quick(
+            workers=args.workers or 1, seed=args.seed, equilibrium_only=only
+        )
     else:
-        cfg = ExperimentConfig.full(workers=args.workers or 2, seed=args.seed)
+        cfg = ExperimentConfig.full(
+            workers=args.workers or 2, seed=args.seed, equilibrium_only=only
+        )
     res = run(cfg, Path(args.out), log=lambda s: print(s, file=sys.stderr))
     print(markdown(res))
     return 0
