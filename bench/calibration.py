@@ -184,7 +184,12 @@ def magnitude_study(trials: int, methods: Sequence[str]) -> dict[str, Any]:
 
 
 def bias_study(trials: int) -> dict[str, Any]:
-    """Figures 5.14-5.15: success rate against error magnitude with sensor bias."""
+    """Figures 5.14-5.15: success rate against error magnitude with sensor bias.
+
+    Noise 10 and 20 % as the thesis text has them (line 1964); the figures' captions say 20 and
+    30 % (lines 1977, 1982).  Tip-force scale: ``graspose experiments calibration`` runs all
+    three levels on the paper's weight scale.
+    """
     rows = []
     for noise in (0.1, 0.2):
         for bias in (0.0, 0.05, 0.10, 0.15):

@@ -1,7 +1,8 @@
 """``graspose calib ...``: simulate, solve and benchmark fingertip calibration.
 
-Wire it into the main parser with :func:`add_calib_commands`; every leaf command stores its
-handler as ``func`` (``args.func(args) -> int``, the process exit code).
+Wire it into the main parser with :func:`add_calib_commands` (and ``experiments
+calibration`` with :func:`add_calib_experiments`); every leaf command stores its handler as
+``func`` (``args.func(args) -> int``, the process exit code).
 
 - ``calib simulate``: write a simulated calibration request body (JSON) to stdout or ``--out``.
 - ``calib solve FILE|-``: read a request (calibration, or orientation when it holds
@@ -10,6 +11,9 @@ handler as ``func`` (``args.func(args) -> int``, the process exit code).
 Invalid input raises :class:`~graspose.core.errors.InvalidInputError` (naming the field), which
 the main ``graspose`` command turns into its problem document on stderr and exit code 2.
 - ``calib bench``: run ``bench/calibration.py`` (``--quick``, ``--out DIR``).
+- ``experiments calibration [--out DIR] [--quick] [--seed S]``: the paper's tables 5.4-5.5 and
+  figures 5.13-5.16 with the noise as a share of the object's weight, next to the paper's
+  numbers (``graspose_bench.calibration_experiments``; writes ``calibration_paper.*``).
 """
 
 from __future__ import annotations
@@ -24,7 +28,11 @@ from typing import Any
 import numpy as np
 
 from graspose.core.calibration.fit import FRAMES, LOSSES, METHODS
-from graspose.core.calibration.wrench_sim import random_tip_errors, simulate_wrenches
+from graspose.core.calibration.wrench_sim import (
+    NOISE_SCALES,
+    random_tip_errors,
+    simulate_wrenches,
+)
 from graspose.core.errors import InvalidInputError
 from graspose.wire_json import calibrate_dict, fit_orientation_dict, wrench_truth_to_dict
 
@@ -49,8 +57,17 @@ def add_calib_commands(subparsers: argparse._SubParsersAction[Any]) -> None:
     sim.add_argument(
         "--errors", type=str, default=None, help="tip errors as JSON rotation vectors [[x,y,z],...]"
     )
-    sim.add_argument("--noise", type=float, default=0.0, help="noise, fraction of force (0)")
-    sim.add_argument("--bias", type=float, default=0.0, help="bias, fraction of tip force (0)")
+    sim.add_argument(
+        "--noise", type=float, default=0.0, help="noise, fraction of --noise-scale (0)"
+    )
+    sim.add_argument("--bias", type=float, default=0.0, help="bias, fraction of --noise-scale (0)")
+    sim.add_argument(
+        "--noise-scale",
+        choices=NOISE_SCALES,
+        default="tip_force",
+        help="what --noise and --bias are fractions of: each tip's force (squeeze included) or "
+        "the object's weight, the paper's scale (tip_force)",
+    )
     sim.add_argument("--frame", choices=FRAMES, default="world")
     sim.add_argument("--method", choices=METHODS, default="lm")
     sim.add_argument("--loss", choices=LOSSES, default="linear")
@@ -104,6 +121,7 @@ def _simulate(args: argparse.Namespace) -> int:
         raw=args.raw,
         method=args.method,
         loss=args.loss,
+        noise_scale=args.noise_scale,
     )
     text = json.dumps(request)
     if args.out is None:
@@ -160,3 +178,31 @@ def _find_bench_script() -> Path | None:
         Path(__file__).resolve().parents[2] / "bench" / "calibration.py",
     ]
     return next((c for c in candidates if c.is_file()), None)
+
+
+def add_calib_experiments(experiments: argparse._SubParsersAction[Any]) -> None:
+    """Add ``calibration`` to the ``experiments`` group's sub-commands (``experiments``)."""
+    e = experiments.add_parser(
+        "calibration",
+        help="chapter 5: tables 5.4-5.5 and figures 5.13-5.16 on the paper's noise scale",
+    )
+    e.add_argument("--out", type=Path, default=Path("bench/results"), help="results folder")
+    e.add_argument("--quick", action="store_true", help="tiny grids (CI, a few seconds)")
+    e.add_argument("--seed", type=int, default=0, help="base seed (0)")
+    e.set_defaults(func=_experiments)
+
+
+def _experiments(args: argparse.Namespace) -> int:
+    from graspose.cli import bench_module
+
+    experiments = bench_module("calibration_experiments")
+    config = experiments.ExperimentConfig
+    cfg = config.quick_run(seed=args.seed) if args.quick else config.full(seed=args.seed)
+    res = experiments.run(cfg, args.out, log=lambda s: print(s, file=sys.stderr))
+    print(
+        f"wrote {args.out}/calibration_paper.json, calibration_paper.md and "
+        f"{len(res['figures'])} figures in {res['meta']['seconds']:.0f} s",
+        file=sys.stderr,
+    )
+    print(experiments.markdown(res))
+    return 0

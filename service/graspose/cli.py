@@ -415,13 +415,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=2026)
     p.set_defaults(func=cmd_bench_solver)
 
-    from graspose.calib_cli import add_calib_commands
+    from graspose.calib_cli import add_calib_commands, add_calib_experiments
     from graspose.memory_cli import add_memory_commands
     from graspose.serve_cli import add_service_commands
 
     add_service_commands(sub, bench_sub)
     add_calib_commands(sub)
-    add_memory_commands(sub)
+    experiments = add_memory_commands(sub)
+    add_calib_experiments(experiments)
     return parser
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -538,3 +539,81 @@ def test_accumulator_validates_and_names_the_stream_index() -> None:
     with pytest.raises(InvalidInputError) as info:
         accumulator_from_dict({}, window=0)
     assert info.value.field == "window"
+
+
+# --------------------------------------------------------------------------- the paper's scale
+
+THESIS = Path("/work/shared/seed/siegel-1991-pose-determination-of-a-grasped-object.txt")
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], str]:
+    from graspose.cli import main
+
+    out = tmp_path_factory.mktemp("calpaper")
+    assert main(["experiments", "calibration", "--quick", "--out", str(out), "--seed", "3"]) == 0
+    res = json.loads((out / "calibration_paper.json").read_text())
+    return out, res, (out / "calibration_paper.md").read_text()
+
+
+def test_experiments_calibration_writes_the_paper_columns(
+    paper_run: tuple[Path, dict[str, Any], str],
+) -> None:
+    out, res, md = paper_run
+    for name in res["figures"]:
+        assert (out / name).stat().st_size > 1000, name
+    assert len(res["figures"]) == 4
+    levels = [0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5]
+    for key, scale in (("tables", "weight"), ("tables_tip_force", "tip_force")):
+        table = res[key]
+        assert table["noise_scale"] == scale and table["levels"] == pytest.approx(levels)
+        assert len(table["single"]["angles"]) == 11 and len(table["single"]["angles"][0]) == 8
+        assert len(table["single"]["weight"]) == 11 and len(table["rows"]) == 11
+    assert res["tables"]["actual"] == pytest.approx([-0.1, -0.2, -0.1, 0.1, 0.2, -0.2, 0.3, -0.2])
+    # noise-free: the applied angles and the weight come back exactly
+    assert res["tables"]["single"]["max_angle_deviation"][0] < 1e-9
+    assert res["tables"]["single"]["weight"][0] == pytest.approx(WEIGHT, abs=1e-6)
+    assert {r["noise"] for r in res["fig_5_13"]} == {0.0, 0.1, 0.2, 0.3, 0.4, 0.5}
+    cells = {(r["noise"], r["bias"]) for r in res["fig_5_14_15"]}
+    assert cells == {(n, b) for n in (0.1, 0.2, 0.3) for b in (0.0, 0.05, 0.1, 0.15)}
+    assert all(0.0 <= r["pct_0.1"] <= r["pct_0.2"] <= 100.0 for r in res["fig_5_13"])
+    assert len(res["fig_5_16"]["rows"]) >= 2
+    # the markdown puts the paper's numbers next to ours and names the disagreements
+    assert "| a1 | -0.1 | -0.10 / " in md
+    assert "| optimized, paper | 100.0 | 100.0 | 99.8 | 99.9 | 99.3 | 98.4 |" in md
+    assert "| average, paper | 100.0 | 99.8 | 99.1 | 98.8 | 98.0 | 97.0 |" in md
+    assert "(caption, line 1958)" in md
+    assert "its caption says 'with 20 percent noise and bias' (line 1977)" in md
+    assert "its caption says 30 percent (line 1982)" in md
+    assert "graspose experiments calibration --quick --seed 3" in md
+
+
+def test_quoted_paper_numbers_match_the_thesis_text() -> None:
+    from graspose_bench.calibration_experiments import PAPER
+
+    if not THESIS.is_file():
+        pytest.skip("the thesis text is not on this machine")
+    lines = THESIS.read_text(encoding="utf-8").splitlines()
+    row = lambda n: [float(v) for v in lines[n - 1].split("\t")[1:]]  # noqa: E731
+    t54, t55 = PAPER["table_5_4"], PAPER["table_5_5"]
+    assert [int(v) for v in lines[1916 - 1].split("\t")[1:]] == t54["levels_pct"]
+    assert [int(v) for v in lines[1929 - 1].split("\t")[1:]] == t55["levels_pct"]
+    for k in range(8):
+        first, *rest = lines[1917 + k - 1].split("\t")
+        assert float(first) == t54["actual"][k]
+        assert [float(v) for v in rest] == t54["recovered"][k]
+    assert row(1930) == t55["optimized"] and row(1931) == t55["average"]
+    assert (
+        "10 and 20 percent was added. Figure 5.14 plots the results of the experiment "
+        in (lines[1964 - 1])
+    )
+    assert (
+        "with 10 percent noise, while Figure 5.15 plots the results with 20 percent"
+        in (lines[1964 - 1])
+    )
+    assert lines[1977 - 1].startswith("Figure 5.14: Percent convergence with 20 percent noise")
+    assert lines[1982 - 1].startswith("Figure 5.15: Percent convergence with 30 percent noise")
+    assert "625 trials" in lines[1948 - 1] and "10 to 50 percent of the signal" in lines[1948 - 1]
+    assert "The object weight was 100N" in lines[1944 - 1]
+    assert "The *signal* being extracted" in lines[1564 - 1]
+    assert "under 1×10^{-2} radians" in lines[1968 - 1]
