@@ -54,8 +54,11 @@ def _scenarios(rng: np.random.Generator, faces: int, vertices: int, n: int) -> l
     tries = 0
     while len(out) < n and tries < 50 * n:
         tries += 1
-        k = len(out)
-        sc = random_scenario(rng, 2, links, vertices, convex=bool(k % 2), on_palm=(k % 5 == 0))
+        # every fifth try on the palm (a three-face hand grasps determinately only there: a
+        # count of kept grasps here left every later try off the palm, and the row with one)
+        sc = random_scenario(
+            rng, 2, links, vertices, convex=bool(tries % 2), on_palm=(tries % 5 == 0)
+        )
         if sc.determinate:
             out.append(sc)
     return out
@@ -99,7 +102,11 @@ def bench_size(
         ver.append(st.verified_poses)
         cands.append(len(res.candidates))
         incomplete += not res.complete
-        found += any(pose_equivalent(sc.obj, c.pose, sc.pose, 1e-6) for c in res.candidates)
+        found += any(  # a candidate's pose, or a family's end (docs/solver.md, families)
+            pose_equivalent(sc.obj, p, sc.pose, 1e-6)
+            for c in res.candidates
+            for p in (c.pose, *(b.end for b in (c.family.branches if c.family else ())))
+        )
     noisy_times, noisy_found, well, well_found = [], 0, 0, 0
     for sc in scs:
         reading = noisy_reading(rng, sc, sigma)

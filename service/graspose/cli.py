@@ -325,6 +325,15 @@ def bench_module(name: str) -> Any:
         )
 
 
+def cmd_experiments_solver(args: argparse.Namespace) -> int:
+    """``graspose experiments solver``: the paper's chapter-3 cases, side by side."""
+    experiments = bench_module("paper_solver")
+    result = experiments.run(quick=args.quick, out_dir=Path(args.out), seed=args.seed)
+    print(experiments.markdown(result))
+    print(f"wrote {Path(args.out) / 'paper_solver.json'} and paper_solver.md")
+    return 0
+
+
 def cmd_bench_solver(args: argparse.Namespace) -> int:
     bench_module("solver").run(quick=args.quick, out_dir=Path(args.out), seed=args.seed)
     return 0
@@ -423,6 +432,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_calib_commands(sub)
     experiments = add_memory_commands(sub)
     add_calib_experiments(experiments)
+    p = experiments.add_parser(
+        "solver", help="chapter 3: simulations 1-8 (tables 3.1-3.8), the Utah-MIT trials"
+    )
+    p.add_argument("--out", default="bench/results", help="results folder (default: %(default)s)")
+    p.add_argument("--quick", action="store_true", help="3 grasps a case (a smoke run)")
+    p.add_argument("--seed", type=int, default=2026, help="random seed (default: %(default)s)")
+    p.set_defaults(func=cmd_experiments_solver)
     return parser
 
 
