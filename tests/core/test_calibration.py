@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -543,7 +544,17 @@ def test_accumulator_validates_and_names_the_stream_index() -> None:
 
 # --------------------------------------------------------------------------- the paper's scale
 
-THESIS = Path("/work/shared/seed/siegel-1991-pose-determination-of-a-grasped-object.txt")
+#: The thesis text, when this checkout sits next to it (GRASPOSE_THESIS_TEXT names another
+#: place); the test that checks the quoted numbers against it skips without it.
+THESIS = Path(
+    os.environ.get(
+        "GRASPOSE_THESIS_TEXT",
+        Path(__file__).resolve().parents[3]
+        / "shared"
+        / "seed"
+        / "siegel-1991-pose-determination-of-a-grasped-object.txt",
+    )
+)
 
 
 @pytest.fixture(scope="module")
