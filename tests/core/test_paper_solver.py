@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+import os
 from pathlib import Path
 
 import numpy as np
+import pytest
 from graspose_bench import paper_solver as ps
 
 from graspose.cli import main
@@ -61,3 +64,49 @@ def test_the_quick_run_writes_the_papers_rows(tmp_path: Path) -> None:
         assert f"{case.name} (table {case.table})" in md
         assert f"{case.paper.expanded_nodes:,}" in md
     assert "84,844" in md and "137,871" in md  # tables 3.7 and 3.8, each its own
+
+
+THESIS = Path(
+    os.environ.get(
+        "GRASPOSE_THESIS_TEXT",
+        Path(__file__).resolve().parents[3]
+        / "shared"
+        / "seed"
+        / "siegel-1991-pose-determination-of-a-grasped-object.txt",
+    )
+)
+FIELDS = {
+    "vertices": "vertices",
+    "finger segments": "segments",
+    "expanded nodes": "expanded_nodes",
+    "expanded paths": "expanded_paths",
+    "placement paths": "placement_paths",
+    "full tree paths": "full_tree_paths",
+    "generated poses": "generated_poses",
+    "verified poses": "verified_poses",
+}
+
+
+def test_the_quoted_tables_are_the_thesis_text() -> None:
+    """Tables 3.1-3.8 as the thesis text prints them (each row a name, a tab, a number; table
+    3.5's verified count is missing from the text) and the Utah-MIT trials' counts."""
+    if not THESIS.is_file():
+        pytest.skip("the thesis text is not on this machine")
+    text = THESIS.read_text(encoding="utf-8")
+    tables: dict[str, dict[str, int]] = {}
+    row: dict[str, int] = {}
+    for line in text.splitlines():
+        name, _, value = line.partition("\t")
+        if name in FIELDS and value.replace(",", "").strip().isdigit():
+            row[FIELDS[name]] = int(value.replace(",", ""))
+        elif line.startswith("Table 3.") and ": Simulation" in line:
+            tables.setdefault(line.split(":")[0].removeprefix("Table "), row)
+            row = {}
+    for case in ps.CASES:
+        quoted = {k: v for k, v in dataclasses.asdict(case.paper).items() if v is not None}
+        assert tables[case.table] == quoted, case.table
+    assert "a total of 17 possible placements" in text
+    assert "the verifier accepted two poses that were not correct" in text
+    # trial 2: three verified (the truth and two symmetric poses), "Six ... additional poses"
+    # rejected: 9 generated
+    assert "Six" in text and "additional poses were also found" in text
