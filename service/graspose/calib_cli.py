@@ -68,10 +68,22 @@ def add_calib_commands(subparsers: argparse._SubParsersAction[Any]) -> None:
         help="what --noise and --bias are fractions of: each tip's force (squeeze included) or "
         "the object's weight, the paper's scale (tip_force)",
     )
-    sim.add_argument("--frame", choices=FRAMES, default="world")
-    sim.add_argument("--method", choices=METHODS, default="lm")
-    sim.add_argument("--loss", choices=LOSSES, default="linear")
-    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument(
+        "--frame",
+        choices=FRAMES,
+        default="world",
+        help="error model of the tips (default: %(default)s)",
+    )
+    sim.add_argument(
+        "--method",
+        choices=METHODS,
+        default="lm",
+        help="the request's solve method (default: %(default)s)",
+    )
+    sim.add_argument(
+        "--loss", choices=LOSSES, default="linear", help="the request's loss (default: %(default)s)"
+    )
+    sim.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
     sim.add_argument(
         "--unknown-weight", action="store_true", help='write "weight": null (estimate it)'
     )

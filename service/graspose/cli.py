@@ -421,7 +421,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = bench_sub.add_parser("solver", help="the paper's tables 3.1-3.8, timing and recall")
     p.add_argument("--quick", action="store_true", help="small counts (CI smoke run)")
     p.add_argument("--out", default="bench/results", help="results folder")
-    p.add_argument("--seed", type=int, default=2026)
+    p.add_argument("--seed", type=int, default=2026, help="random seed (default: %(default)s)")
     p.set_defaults(func=cmd_bench_solver)
 
     from graspose.calib_cli import add_calib_commands, add_calib_experiments

@@ -93,7 +93,9 @@ def add_memory_commands(subparsers: argparse._SubParsersAction[Any]) -> Any:
         default=None,
         help="override options.mode (default: the body's, else precomputed)",
     )
-    q.add_argument("--indent", type=int, default=0)
+    q.add_argument(
+        "--indent", type=int, default=0, help="indent the JSON by this many spaces (0: one line)"
+    )
     q.set_defaults(func=cmd_query)
 
     exp = subparsers.add_parser("experiments", help="the paper's experiments")
@@ -102,7 +104,7 @@ def add_memory_commands(subparsers: argparse._SubParsersAction[Any]) -> Any:
     e.add_argument("--out", default="bench/results/memory", help="results folder")
     e.add_argument("--quick", action="store_true", help="small grid (CI, < 60 s)")
     e.add_argument("--workers", type=int, default=None, help="worker processes")
-    e.add_argument("--seed", type=int, default=2026)
+    e.add_argument("--seed", type=int, default=2026, help="random seed (default: %(default)s)")
     e.add_argument(
         "--paper-assumptions",
         action="store_true",

@@ -88,3 +88,23 @@ def test_each_distribution_has_one_import_root(folder: str) -> None:
         assert config["packages"]["find"]["include"] == [f"{name}*"]
         where = Path(importlib.import_module(name).__file__ or "").parent
         assert where == (ROOT / folder / root / name).resolve(), where
+
+
+def test_every_cli_option_says_what_it_does() -> None:
+    """Issue 15, item 4: every option of every ``graspose`` command has a help text."""
+    import argparse
+
+    from graspose.cli import build_parser
+
+    silent: list[str] = []
+
+    def walk(parser: argparse.ArgumentParser, path: str) -> None:
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    walk(sub, f"{path} {name}")
+            elif action.help is None and action.dest != "help":
+                silent.append(f"{path} {'/'.join(action.option_strings) or action.dest}")
+
+    walk(build_parser(), "graspose")
+    assert not silent, silent
