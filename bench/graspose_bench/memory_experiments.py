@@ -560,28 +560,6 @@ def stream_growth(
 # --------------------------------------------------------------------------- runner
 
 
-def _in_grid_order(mem: ObjectSpaceMemory) -> ObjectSpaceMemory:
-    """``mem`` with its entries in grid order.
-
-    A parallel build adds chunks as they finish, so the order of its entries, and everything
-    that depends on that order, would change from run to run.
-    """
-    ordered = sorted(mem.entries, key=lambda e: e.index)
-    if [e.index for e in ordered] == [e.index for e in mem.entries]:
-        return mem
-    return ObjectSpaceMemory(
-        hand=mem.hand,
-        objects=mem.objects,
-        grid=mem.grid,
-        scales=mem.scales,
-        support=mem.support,
-        chunk_size=mem.chunk_size,
-        entries=ordered,
-        done_chunks=set(mem.done_chunks),
-        build_seconds=mem.build_seconds,
-    )
-
-
 def _progress_log(log: Log, label: str) -> Callable[[int, int], None]:
     def show(done: int, total: int) -> None:
         if done == total:
@@ -618,7 +596,7 @@ def run(cfg: ExperimentConfig, out_dir: Path, log: Log = lambda s: None) -> dict
             find_triples=False,
             progress=_progress_log(log, f"{n}-link memory"),
         )
-        memories[n] = mem = _in_grid_order(mem)
+        memories[n] = mem  # in grid order (build_object_space_memory)
         log(f"{n} links: {len(grid)} poses, {len(mem.entries)} entries, {mem.build_seconds:.1f} s")
     res["memories"] = {
         "grid_poses": len(workspace_grid(links_hand(cfg.links[0]), cfg.step_xy, cfg.step_theta)),
@@ -645,7 +623,6 @@ def run(cfg: ExperimentConfig, out_dir: Path, log: Log = lambda s: None) -> dict
     mem = build_object_space_memory(
         hand, [PENTAGON], grid, workers=cfg.workers, progress=_progress_log(log, "2-link memory")
     )
-    mem = _in_grid_order(mem)
     log(f"interpolation memory: {len(mem.entries)} entries, {mem.build_seconds:.1f} s")
     res["build"] = {
         "poses": len(grid),

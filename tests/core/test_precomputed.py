@@ -134,8 +134,11 @@ def test_parallel_build_matches_serial(memory: ObjectSpaceMemory) -> None:
     grid = PoseGrid((-0.01, 0.01), (0.03, 0.05), (-math.pi, math.pi), 0.01, math.pi / 3)
     serial = build_object_space_memory(hand, list(memory.objects), grid, chunk_size=16)
     parallel = build_object_space_memory(hand, list(memory.objects), grid, chunk_size=16, workers=2)
-    key = sorted(serial.entries, key=lambda e: e.index)
-    assert key == sorted(parallel.entries, key=lambda e: e.index)
+    # the same entries in the same (grid) order, whatever order the chunks finished in
+    assert serial.entries == parallel.entries
+    assert [e.index for e in serial.entries] == sorted(e.index for e in serial.entries)
+    for level in range(len(serial.scales)):
+        assert serial.buckets(level) == parallel.buckets(level)
 
 
 def test_precomputed_agrees_with_search_on_held_out_grasps(memory: ObjectSpaceMemory) -> None:

@@ -107,6 +107,28 @@ class ObjectSpaceMemory:
 
     # ------------------------------------------------------------------ contents
 
+    def in_grid_order(self) -> ObjectSpaceMemory:
+        """This memory with its entries in grid order (itself when they already are).
+
+        A parallel build, and a resumed one, add chunks as they finish; in grid order the
+        memory, and everything that depends on the order of its entries, is the same whatever
+        the workers did.
+        """
+        indices = [e.index for e in self.entries]
+        if all(a < b for a, b in itertools.pairwise(indices)):
+            return self
+        return ObjectSpaceMemory(
+            hand=self.hand,
+            objects=self.objects,
+            grid=self.grid,
+            scales=self.scales,
+            support=self.support,
+            chunk_size=self.chunk_size,
+            entries=sorted(self.entries, key=lambda e: e.index),
+            done_chunks=set(self.done_chunks),
+            build_seconds=self.build_seconds,
+        )
+
     @property
     def n_chunks(self) -> int:
         total = len(self.grid) * len(self.objects)
@@ -321,4 +343,4 @@ def build_object_space_memory(
             for fut in as_completed(futures):
                 accept(*fut.result())
     memory.build_seconds += time.perf_counter() - t0
-    return memory
+    return memory.in_grid_order()
