@@ -52,7 +52,7 @@ import numpy as np
 from graspose.core.errors import GraspSimulationError
 from graspose.core.geometry.kinematics import hand_geometry
 from graspose.core.geometry.planar import world_from_object
-from graspose.core.model import Candidate, GraspReading, Hand, ObjectModel, Pose, SolveOptions
+from graspose.core.model import GraspReading, Hand, ObjectModel, Pose, SolveOptions
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.core.simulation.scenarios import (
     conditioning,
@@ -63,6 +63,7 @@ from graspose.core.simulation.scenarios import (
     random_scenario,
 )
 from graspose.core.solver.search import solve
+from graspose_bench.solver import stood_for
 
 #: Joint noise (rad) added to and declared with the MuJoCo grasps of the Utah-MIT trials.
 PHYSICS_NOISE = 0.003
@@ -237,12 +238,6 @@ def paper_tree(segments: np.ndarray, vertices: np.ndarray, cap: int = TREE_CAP) 
 
 
 # ----------------------------------------------------------------------------- one case
-
-
-def stood_for(candidate: Candidate) -> list[Pose]:
-    """A candidate's pose and, for a family, its branches' ends (the poses it stands for)."""
-    family = candidate.family
-    return [candidate.pose, *(b.end for b in family.branches)] if family else [candidate.pose]
 
 
 def _grasps(rng: np.random.Generator, case: PaperCase, n: int) -> list[Any]:

@@ -3,8 +3,8 @@
 Hands of 3, 5, 7 and 9 faces (palm + two fingers of 1-4 links) and objects of
 4, 5, 8 and 9 vertices.  For each size: p50/p99 cold solve time on one core,
 expanded nodes against the full tree, generated and verified poses, and recall
-(noise-free: the true pose among the candidates; noisy: a candidate within
-2 mm / 2 deg).  A naive baseline (dense (x, y, theta) sampling checked by the
+(noise-free: the true pose among the candidates or their families' ends; noisy: one of
+those within 2 mm / 2 deg).  A naive baseline (dense (x, y, theta) sampling checked by the
 same verifier) is timed at equal recall on a few grasps.
 
 Run ``graspose bench solver`` (or ``python bench/solver.py``); ``--quick`` for
@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from graspose.core.model import GraspReading, Hand, ObjectModel, Pose, SolveOptions
+from graspose.core.model import Candidate, GraspReading, Hand, ObjectModel, Pose, SolveOptions
 from graspose.core.simulation.scenarios import (
     Scenario,
     noisy_reading,
@@ -46,6 +46,12 @@ def _pin_one_core() -> str:
         return "pinned to one core"
     except (AttributeError, OSError):
         return "not pinned"
+
+
+def stood_for(candidate: Candidate) -> list[Pose]:
+    """A candidate's pose and, for a family, its branches' ends (the poses it stands for)."""
+    family = candidate.family
+    return [candidate.pose, *(b.end for b in family.branches)] if family else [candidate.pose]
 
 
 def _scenarios(rng: np.random.Generator, faces: int, vertices: int, n: int) -> list[Scenario]:
@@ -103,9 +109,7 @@ def bench_size(
         cands.append(len(res.candidates))
         incomplete += not res.complete
         found += any(  # a candidate's pose, or a family's end (docs/solver.md, families)
-            pose_equivalent(sc.obj, p, sc.pose, 1e-6)
-            for c in res.candidates
-            for p in (c.pose, *(b.end for b in (c.family.branches if c.family else ())))
+            pose_equivalent(sc.obj, p, sc.pose, 1e-6) for c in res.candidates for p in stood_for(c)
         )
     noisy_times, noisy_found, well, well_found = [], 0, 0, 0
     for sc in scs:
@@ -113,9 +117,9 @@ def bench_size(
         t0 = time.perf_counter()
         res = solve(sc.hand, [sc.obj], reading, SolveOptions(joint_noise=sigma))
         noisy_times.append((time.perf_counter() - t0) * 1000.0)
-        good = any(
+        good = any(  # a candidate's pose or a family's end, as for the exact recall
             d <= 0.002 and a <= math.radians(2)
-            for d, a in (pose_error(c.pose, sc.pose) for c in res.candidates)
+            for d, a in (pose_error(p, sc.pose) for c in res.candidates for p in stood_for(c))
         )
         noisy_found += good
         if sc.conditioning >= WELL_CONDITIONED:
