@@ -302,21 +302,6 @@ def test_the_client_and_the_cli_say_when_not_to_act(
     assert "does NOT fix the pose" in out and "family:" in out and "p=" in out
 
 
-def _depth(corners: np.ndarray, part: np.ndarray) -> float:
-    """How deep (m) the placed part (V, 2) and the hand bodies (B, 4, 2) go into each other."""
-    import shapely
-
-    poly = shapely.Polygon(part)
-    depth = 0.0
-    for body in corners:
-        b = shapely.Polygon(body)
-        for inside, point in [(b, q) for q in part] + [(poly, q) for q in body]:
-            pt = shapely.Point(point)
-            if inside.contains(pt):
-                depth = max(depth, float(inside.exterior.distance(pt)))
-    return depth
-
-
 def test_a_family_ends_at_the_truth_and_its_samples_reproduce_the_reading() -> None:
     """A noise-free reference grasp whose true pose ends a family of consistent poses: the
     answer holds the truth as a branch end, and every pose sampled along a family keeps the
@@ -324,7 +309,6 @@ def test_a_family_ends_at_the_truth_and_its_samples_reproduce_the_reading() -> N
     refuted).  The solver's zero-noise verification accepts every sample, and the reference
     simulator each one that the part does not press into the hand by more than the solver's
     float floor (the reference allows 1e-9 m, the floor here is 4.4e-9 m)."""
-    from graspose.core.geometry.planar import world_from_object
     from graspose.core.solver.verify import verify_poses
 
     data = json.loads((ROOT / "tests" / "data" / "family_end_truth.json").read_text())
@@ -348,6 +332,6 @@ def test_a_family_ends_at_the_truth_and_its_samples_reproduce_the_reading() -> N
             ):
                 continue
             refuted += 1
-            depth = _depth(state.geo.corners, world_from_object(vertices, s))
+            depth = refsim.max_penetration(body["hand"], obj, tuple(s), body["joint_angles"])
             assert depth <= state.tol.distance, (s, depth)
     assert refuted <= 2
