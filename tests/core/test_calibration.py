@@ -5,7 +5,6 @@ from __future__ import annotations
 import copy
 import json
 import math
-import os
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +29,7 @@ from graspose.wire_json import (
     calibration_request_from_dict,
 )
 from graspose.wire_json import calibration as calibration_json
+from support.thesis import THESIS
 
 WEIGHT = 100.0
 
@@ -543,18 +543,6 @@ def test_accumulator_validates_and_names_the_stream_index() -> None:
 
 
 # --------------------------------------------------------------------------- the paper's scale
-
-#: The thesis text, when this checkout sits next to it (GRASPOSE_THESIS_TEXT names another
-#: place); the test that checks the quoted numbers against it skips without it.
-THESIS = Path(
-    os.environ.get(
-        "GRASPOSE_THESIS_TEXT",
-        Path(__file__).resolve().parents[3]
-        / "shared"
-        / "seed"
-        / "siegel-1991-pose-determination-of-a-grasped-object.txt",
-    )
-)
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import os
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +10,7 @@ import pytest
 from graspose_bench import paper_solver as ps
 
 from graspose.cli import main
+from support.thesis import THESIS
 
 
 def test_the_full_tree_is_the_papers() -> None:
@@ -66,15 +66,6 @@ def test_the_quick_run_writes_the_papers_rows(tmp_path: Path) -> None:
     assert "84,844" in md and "137,871" in md  # tables 3.7 and 3.8, each its own
 
 
-THESIS = Path(
-    os.environ.get(
-        "GRASPOSE_THESIS_TEXT",
-        Path(__file__).resolve().parents[3]
-        / "shared"
-        / "seed"
-        / "siegel-1991-pose-determination-of-a-grasped-object.txt",
-    )
-)
 FIELDS = {
     "vertices": "vertices",
     "finger segments": "segments",
