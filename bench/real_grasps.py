@@ -60,6 +60,7 @@ from graspose.cli import solve_request  # noqa: E402
 from graspose.core.geometry.planar import world_from_object  # noqa: E402
 from graspose.core.model import ObjectModel, Pose  # noqa: E402
 from support import refsim  # type: ignore[import-not-found]  # noqa: E402
+from support.neighbours import poses_of  # type: ignore[import-not-found]  # noqa: E402
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "real_grasps.json"
 STRATEGIES = ("sequential", "simultaneous")
@@ -96,11 +97,9 @@ def same_vertex_set(obj: ObjectModel, truth: Pose, cand: dict[str, float], tol: 
 
 
 def stood_for(cand: dict[str, Any]) -> list[dict[str, float]]:
-    """The poses a candidate stands for: its own and, for a family, each branch's end (another
-    verified pose at a family's end is merged into the family, as ``tests/support/neighbours``
-    counts it)."""
-    family = cand.get("family") or {}
-    return [cand["pose"], *(b["end"] for b in family.get("branches", []))]
+    """The poses a candidate stands for, by the suite's rule (``support.neighbours.poses_of``:
+    its own and, for a family, each branch's end), as pose dicts."""
+    return [{"x": x, "y": y, "theta": t} for x, y, t in poses_of(cand)]
 
 
 def pivots(hand: dict[str, Any], angles: list[list[float]]) -> np.ndarray:
