@@ -51,7 +51,7 @@ import numpy as np
 
 from graspose.core.errors import GraspSimulationError
 from graspose.core.geometry.kinematics import hand_geometry
-from graspose.core.geometry.planar import world_from_object
+from graspose.core.geometry.planar import segment_segment_range, world_from_object
 from graspose.core.model import GraspReading, Hand, ObjectModel, Pose, SolveOptions
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.core.simulation.scenarios import (
@@ -150,42 +150,17 @@ def segments_of(hand: Hand, joint_angles: Any) -> np.ndarray:
     return np.stack([corners[:, 0], corners[:, 1]], axis=1)
 
 
-def _segment_distance_range(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
-    """The shortest and the longest distance between a point of segment ``a`` (2, 2) and one
-    of segment ``b``."""
-    longest = max(float(np.hypot(*(p - q))) for p in a for q in b)
-
-    def point_segment(p: np.ndarray, s: np.ndarray) -> float:
-        d = s[1] - s[0]
-        t = float(np.clip(np.dot(p - s[0], d) / max(float(np.dot(d, d)), 1e-300), 0.0, 1.0))
-        return float(np.hypot(*(p - (s[0] + t * d))))
-
-    (p1, p2), (q1, q2) = a, b
-    d1, d2, r = p2 - p1, q2 - q1, q1 - p1
-    den = d1[0] * d2[1] - d1[1] * d2[0]
-    if abs(den) > 1e-15:  # the segments cross?
-        t = (r[0] * d2[1] - r[1] * d2[0]) / den
-        u = (r[0] * d1[1] - r[1] * d1[0]) / den
-        if 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0:
-            return 0.0, longest
-    shortest = min(
-        point_segment(p1, b), point_segment(p2, b), point_segment(q1, a), point_segment(q2, a)
-    )
-    return shortest, longest
-
-
 def pair_table(segments: np.ndarray, vertices: np.ndarray, slack: float = 1e-9) -> np.ndarray:
     """``ok[i, j, s, t]``: vertices ``i`` and ``j`` may lie on segments ``s`` and ``t``."""
     n_s, n_v = segments.shape[0], vertices.shape[0]
     dist = np.linalg.norm(vertices[:, None] - vertices[None], axis=-1)
-    lo = np.zeros((n_s, n_s))
-    hi = np.zeros((n_s, n_s))
-    for s in range(n_s):
-        for t in range(n_s):
-            if s == t:
-                hi[s, t] = float(np.hypot(*(segments[s, 1] - segments[s, 0])))
-            else:
-                lo[s, t], hi[s, t] = _segment_distance_range(segments[s], segments[t])
+    # two segments: the distances their points span; one segment: up to its length
+    lo, hi = segment_segment_range(
+        segments[:, None, 0], segments[:, None, 1], segments[None, :, 0], segments[None, :, 1]
+    )
+    same = np.arange(n_s)
+    lo[same, same] = 0.0
+    hi[same, same] = np.linalg.norm(segments[:, 1] - segments[:, 0], axis=-1)
     d = dist[:, :, None, None]
     ok = (d >= lo[None, None] - slack) & (d <= hi[None, None] + slack)
     ok[np.arange(n_v), np.arange(n_v)] = False  # one vertex is not a pair
