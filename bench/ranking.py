@@ -352,7 +352,7 @@ def turn(pose: tuple[float, ...], angle: float, about: np.ndarray) -> tuple[floa
 
 
 def reference_blocked(case: Any, f: int, j: int, by: float) -> bool:
-    import shapely  # type: ignore[import-untyped]
+    import shapely
 
     hand = refsim._Hand.from_dict(case.hand)
     world = refsim._world_vertices(case.obj, case.pose)

@@ -26,8 +26,12 @@ ALLOWED: dict[str, set[str]] = {
     "solver": {"errors", "memo", "model", "geometry", "simulation", "solver"},
     "memory": {"errors", "memo", "model", "geometry", "simulation", "solver", "memory"},
     "calibration": {"errors", "model", "calibration"},
+    # 3-D parts: meshes, stable faces and slices, for the solver's planar problems
+    "solid": {"errors", "memo", "model", "geometry", "solid"},
 }
 THIRD_PARTY = {"numpy", "scipy"}
+#: Libraries of the field a part of the core may use besides numpy and scipy.
+THIRD_PARTY_OF: dict[str, set[str]] = {"solid": {"trimesh", "shapely"}}
 
 
 def _part(path: Path) -> str:
@@ -66,7 +70,8 @@ def test_core_module_imports_only_layers_above_it(path: Path) -> None:
             target = name.split(".")[2]
             assert target in ALLOWED[part], f"{part}/{path.name} may not import {name}"
         else:  # no web, gRPC or Redis client, no wire-format code
-            assert top in THIRD_PARTY or top in sys.stdlib_module_names, f"{path.name}: {name}"
+            allowed = THIRD_PARTY | THIRD_PARTY_OF.get(part, set())
+            assert top in allowed or top in sys.stdlib_module_names, f"{path.name}: {name}"
 
 
 #: Names that mark conversion to or from a wire format (JSON, protobuf, the stored form).

@@ -6,6 +6,7 @@ in-process LRU, which answers when the store is unreachable.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections import OrderedDict
 from collections.abc import Iterator
@@ -17,13 +18,21 @@ from graspose.app.errors import RegistryLimitError, ServiceUnavailableError
 from graspose.app.memory import hand_fingerprint
 from graspose.core.errors import InvalidInputError, UnknownResourceError
 from graspose.core.model import Hand, ObjectModel, check_resource_id
-from graspose.wire_json import hand_from_dict, hand_to_dict, object_from_dict, object_to_dict
+from graspose.core.solid.mesh import MeshPart
+from graspose.wire_json import (
+    Part,
+    hand_from_dict,
+    hand_to_dict,
+    mesh_part_to_dict,
+    object_to_dict,
+    part_from_dict,
+)
 from memory_store import PoseMemory, RegistryFullError, StoreUnavailableError, fingerprint
 from memory_store.base import ResourceKind
 
 log = logging.getLogger("graspose.registry")
 
-Parsed = Hand | ObjectModel
+Parsed = Hand | ObjectModel | MeshPart
 
 
 @contextmanager
@@ -43,6 +52,11 @@ def _body_fields(kind: ResourceKind) -> Iterator[None]:
         else:
             raise
         raise InvalidInputError(field, exc.message, exc.value) from None
+
+
+def _parse_object(body: Any) -> Part:
+    with _body_fields("object"):
+        return part_from_dict(body, "object")
 
 
 class Registry:
@@ -88,16 +102,18 @@ class Registry:
         self._remember("hand", stored_id, data, hand)
         return hand, hand_fingerprint(hand)
 
-    async def put_object(self, resource_id: str, raw: Any, cell: Cell) -> tuple[ObjectModel, str]:
+    async def put_object(self, resource_id: str, raw: Any, cell: Cell) -> tuple[Part, str]:
         check_resource_id(resource_id, "id")
         if isinstance(raw, dict) and raw.get("id") not in (None, resource_id):
             raise InvalidInputError("id", "must match the id in the path", raw.get("id"))
         body = dict(raw) if isinstance(raw, dict) else raw
         if isinstance(body, dict):
             body["id"] = resource_id
-        with _body_fields("object"):
-            obj = object_from_dict(body, "object")
-        data = object_to_dict(obj)
+        if isinstance(body, dict) and "mesh" in body:  # loading a mesh takes milliseconds
+            obj = await asyncio.to_thread(_parse_object, body)
+        else:
+            obj = _parse_object(body)
+        data = mesh_part_to_dict(obj) if isinstance(obj, MeshPart) else object_to_dict(obj)
         stored_id = cell.resource_id(resource_id)
         await self._put("object", stored_id, data)
         self._remember("object", stored_id, data, obj)
@@ -126,7 +142,7 @@ class Registry:
             return cached[1]
         try:
             parsed: Parsed = (
-                hand_from_dict(data, "hand") if kind == "hand" else object_from_dict(data, "object")
+                hand_from_dict(data, "hand") if kind == "hand" else part_from_dict(data, "object")
             )
         except InvalidInputError:
             self.corrupt += 1
@@ -140,9 +156,9 @@ class Registry:
         assert isinstance(hand, Hand)
         return hand
 
-    async def get_object(self, resource_id: str, cell: Cell) -> ObjectModel:
+    async def get_object(self, resource_id: str, cell: Cell) -> Part:
         obj = await self._get("object", resource_id, cell)
-        assert isinstance(obj, ObjectModel)
+        assert isinstance(obj, (ObjectModel, MeshPart))
         return obj
 
     async def delete(self, kind: ResourceKind, resource_id: str, cell: Cell) -> None:

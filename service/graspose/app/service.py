@@ -47,15 +47,16 @@ from graspose.core.memory.interpolation import (
 )
 from graspose.core.model import (
     Hand,
-    ObjectModel,
     PoseRequest,
     SolveResult,
     Triple,
     check_resource_id,
 )
 from graspose.core.simulation.grasp import simulate_grasp
+from graspose.core.solid.mesh import MeshPart
 from graspose.wire_json import (
     ParsedModels,
+    Part,
     accumulator_from_dict,
     add_sample,
     calibrate_dict,
@@ -63,9 +64,11 @@ from graspose.wire_json import (
     fit_orientation_dict,
     grasp_to_dict,
     hand_to_dict,
+    mesh_part_to_dict,
     object_to_dict,
     parse_pose_request,
     parse_simulate_request,
+    registered_part_to_dict,
 )
 from memory_store import (
     CircuitBreaker,
@@ -231,7 +234,7 @@ class PoseService:
         # Ids are checked for their form before any lookup: a malformed id is invalid input,
         # never an unknown resource (the rest of the body is validated by parse_pose_request).
         hands = await self._registered(data, "hand", "hand_id", self._fetch_hand, cell)
-        objects: dict[str, ObjectModel] = {}
+        objects: dict[str, Part] = {}
         ids = data.get("object_ids")
         if isinstance(ids, list):
             for i, oid in enumerate(ids):
@@ -262,7 +265,7 @@ class PoseService:
         except UnknownResourceError:
             raise UnknownReferenceError("hand", hand_id, field) from None
 
-    async def _fetch_object(self, object_id: str, field: str, cell: Cell) -> ObjectModel:
+    async def _fetch_object(self, object_id: str, field: str, cell: Cell) -> Part:
         try:
             return await self.registry.get_object(object_id, cell)
         except UnknownResourceError:
@@ -513,13 +516,15 @@ class PoseService:
         return {"id": hand_id, "fingerprint": hand_fingerprint(hand), **hand_to_dict(hand)}
 
     async def put_object(self, object_id: str, data: Any, cell: Cell) -> dict[str, Any]:
-        """Register (or replace) an object model; its id is ``object_id``."""
+        """Register (or replace) an object model; its id is ``object_id``.  A 3-D part's
+        mesh is loaded and its stable faces found off the event loop."""
         obj, fp = await self.registry.put_object(object_id, data, cell)
-        return {**object_to_dict(obj), "fingerprint": fp}
+        return {**_registered_object(obj), "fingerprint": fp}
 
     async def get_object(self, object_id: str, cell: Cell) -> dict[str, Any]:
-        data = object_to_dict(await self.registry.get_object(object_id, cell))
-        return {**data, "fingerprint": fingerprint(data)}
+        obj = await self.registry.get_object(object_id, cell)
+        stored = mesh_part_to_dict(obj) if isinstance(obj, MeshPart) else object_to_dict(obj)
+        return {**_registered_object(obj), "fingerprint": fingerprint(stored)}
 
     async def delete_resource(self, kind: ResourceKind, resource_id: str, cell: Cell) -> None:
         await self.registry.delete(kind, resource_id, cell)
@@ -648,3 +653,8 @@ class PoseService:
         reachable = await self.store.ping()
         ok = reachable or not self.settings.ready_requires_store
         return ok, {"store": self.store.kind, "store_reachable": reachable}
+
+
+def _registered_object(obj: Part) -> dict[str, Any]:
+    """A registered object as ``GET /v1/objects/{id}`` shows it (a mesh without its file)."""
+    return registered_part_to_dict(obj) if isinstance(obj, MeshPart) else object_to_dict(obj)

@@ -109,6 +109,8 @@ class Hand:
     palm: Palm
     fingers: tuple[Finger, ...]
     closing: ClosingStrategy = "sequential"
+    #: How high above the table the hand's plane grasps a 3-D part (m); None: not said.
+    grasp_height: float | None = None
 
     @property
     def n_joints(self) -> int:
@@ -122,11 +124,43 @@ class Hand:
 
 
 @dataclass(frozen=True)
+class FaceSection:
+    """Where a planar part comes from when it is the slice of a 3-D part (a mesh).
+
+    Attributes
+    ----------
+    part_id : str
+        The mesh part's id.
+    mesh_hash : str
+        SHA-256 of its mesh file.
+    face : int
+        The stable face the part rests on (its index in the registry's list).
+    probability : float
+        That face's prior probability.
+    height : float
+        Of the grasp plane above the table (m).
+    rest_from_mesh : tuple of 4 tuples of 4 floats
+        Takes a mesh point to the face's rest frame (z up from the table).
+    """
+
+    part_id: str
+    mesh_hash: str
+    face: int
+    probability: float
+    height: float
+    rest_from_mesh: tuple[tuple[float, ...], ...]
+
+
+@dataclass(frozen=True)
 class ObjectModel:
-    """A simple, counter-clockwise polygon in the object's own frame."""
+    """A simple, counter-clockwise polygon in the object's own frame.
+
+    ``section`` is set when the polygon is a 3-D part's slice on one of its stable faces.
+    """
 
     id: str
     vertices: tuple[tuple[float, float], ...]
+    section: FaceSection | None = None
 
     @property
     def vertex_array(self) -> FloatArray:
@@ -205,6 +239,23 @@ class Pose:
 
     def as_array(self) -> FloatArray:
         return np.array([self.x, self.y, self.theta], dtype=float)
+
+
+@dataclass(frozen=True)
+class Pose3D:
+    """A 3-D part's full pose in the palm frame (the grasp plane is z = 0, z up from the
+    table).
+
+    Attributes
+    ----------
+    position : (x, y, z)
+        Where the mesh's origin lands (m).
+    quaternion : (x, y, z, w)
+        The mesh frame's orientation, a unit quaternion, scalar last (ROS order), w >= 0.
+    """
+
+    position: tuple[float, float, float]
+    quaternion: tuple[float, float, float, float]
 
 
 TorqueFlag = bool | None
@@ -334,6 +385,9 @@ class PoseRequest:
     reading: GraspReading
     options: SolveOptions
     hand_id: str | None = None
+    #: Stable faces of 3-D parts whose slice could not be made (a slice in several pieces or
+    #: with holes the part's options refuse), as warnings: those faces are not searched.
+    skipped_faces: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -438,6 +492,10 @@ class Candidate:
     #: holds the poses the grasp cannot tell apart).
     constraints: int = 3
     family: PoseFamily | None = None
+    #: For a 3-D part: the stable face, its prior probability and the full pose.
+    face: int | None = None
+    face_probability: float | None = None
+    pose3d: Pose3D | None = None
 
 
 @dataclass
@@ -562,6 +620,15 @@ class SolveResult:
     @property
     def ambiguous(self) -> bool:
         return len(self.candidates) > 1
+
+
+def with_skipped_faces(result: SolveResult, req: PoseRequest) -> SolveResult:
+    """``result`` as the answer to ``req``: when some of its parts' stable faces could not be
+    sliced (:attr:`PoseRequest.skipped_faces`), it says so and is not complete (a copy: the
+    memory's kept answer is shared)."""
+    if not req.skipped_faces:
+        return result
+    return replace(result, complete=False, warnings=[*result.warnings, *req.skipped_faces])
 
 
 # --------------------------------------------------------------------------- validation

@@ -8,6 +8,7 @@ messages; REST's pydantic schemas only document the shape (``openapi.yaml``).  T
 - :mod:`.text`: JSON text to values (:func:`loads_strict`);
 - :mod:`.fields`: required and unknown members, lists, member paths;
 - :mod:`.models`: hands, objects, readings, options, priors, poses and contacts, both ways;
+- :mod:`.meshes`: 3-D parts (mesh objects), their stable faces;
 - :mod:`.requests`: the pose and simulation request bodies;
 - :mod:`.cache`: hands and object models validated once per distinct content;
 - :mod:`.results`: solve results, candidates and simulated grasps;
@@ -36,6 +37,14 @@ from graspose.wire_json.fields import (
     reject_unknown,
     required,
 )
+from graspose.wire_json.meshes import (
+    MESH_OBJECT_FIELDS,
+    Part,
+    mesh_part_from_dict,
+    mesh_part_to_dict,
+    part_from_dict,
+    registered_part_to_dict,
+)
 from graspose.wire_json.models import (
     FINGER_FIELDS,
     HAND_FIELDS,
@@ -61,6 +70,7 @@ from graspose.wire_json.models import (
 )
 from graspose.wire_json.requests import (
     MAX_OBJECTS,
+    MAX_SECTIONS,
     REQUEST_FIELDS,
     SIMULATE_FIELDS,
     parse_pose_request,
@@ -71,6 +81,7 @@ from graspose.wire_json.results import (
     candidate_to_dict,
     family_to_dict,
     grasp_to_dict,
+    pose3d_to_dict,
     result_to_dict,
 )
 from graspose.wire_json.text import (
@@ -85,6 +96,8 @@ __all__ = [
     "HAND_FIELDS",
     "LINK_FIELDS",
     "MAX_OBJECTS",
+    "MAX_SECTIONS",
+    "MESH_OBJECT_FIELDS",
     "OBJECT_FIELDS",
     "PALM_FIELDS",
     "REQUEST_FIELDS",
@@ -92,6 +105,7 @@ __all__ = [
     "UNKNOWN_FIELD",
     "NonFiniteNumberError",
     "ParsedModels",
+    "Part",
     "TooDeepError",
     "accumulator_from_dict",
     "add_sample",
@@ -115,6 +129,8 @@ __all__ = [
     "json_error_reason",
     "loads_strict",
     "member_path",
+    "mesh_part_from_dict",
+    "mesh_part_to_dict",
     "object_from_dict",
     "object_to_dict",
     "options_from_dict",
@@ -123,11 +139,14 @@ __all__ = [
     "palm_from_dict",
     "parse_pose_request",
     "parse_simulate_request",
+    "part_from_dict",
+    "pose3d_to_dict",
     "pose_to_dict",
     "prior_from_dict",
     "prior_to_dict",
     "reading_from_dict",
     "reading_to_dict",
+    "registered_part_to_dict",
     "reject_unknown",
     "required",
     "result_to_dict",

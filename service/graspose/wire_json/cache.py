@@ -17,7 +17,9 @@ from collections.abc import Callable, Mapping
 from typing import Any, TypeVar
 
 from graspose.core.model import Hand, ObjectModel
-from graspose.wire_json.models import hand_from_dict, object_from_dict
+from graspose.core.solid.mesh import MeshPart
+from graspose.wire_json.meshes import Part, part_from_dict
+from graspose.wire_json.models import hand_from_dict
 
 T = TypeVar("T")
 
@@ -33,16 +35,17 @@ class ParsedModels:
         self.size = size
         self.hits = 0
         self.misses = 0
-        self._values: OrderedDict[tuple[str, str], Hand | ObjectModel] = OrderedDict()
+        self._values: OrderedDict[tuple[str, str], Hand | Part] = OrderedDict()
         self._lock = threading.Lock()
 
     def hand(self, data: Any, field_name: str = "hand") -> Hand:
         """:func:`~graspose.wire_json.models.hand_from_dict`, once per distinct ``data``."""
         return self._parsed("hand", data, field_name, hand_from_dict, Hand)
 
-    def object(self, data: Any, field_name: str = "objects[0]") -> ObjectModel:
-        """:func:`~graspose.wire_json.models.object_from_dict`, once per distinct ``data``."""
-        return self._parsed("object", data, field_name, object_from_dict, ObjectModel)
+    def object(self, data: Any, field_name: str = "objects[0]") -> Part:
+        """:func:`~graspose.wire_json.meshes.part_from_dict`, once per distinct ``data``
+        (a 3-D part's mesh is loaded and analysed once)."""
+        return self._parsed("object", data, field_name, part_from_dict, (ObjectModel, MeshPart))
 
     def __len__(self) -> int:
         return len(self._values)
@@ -53,7 +56,7 @@ class ParsedModels:
         data: Any,
         field_name: str,
         parse: Callable[[Any, str], T],
-        expected: type[T],
+        expected: type[T] | tuple[type, ...],
     ) -> T:
         key = _canonical(data)
         if key is None:  # not plain JSON: the parser says what is wrong with it
@@ -64,7 +67,7 @@ class ParsedModels:
                 self._values.move_to_end((kind, key))
                 self.hits += 1
         if isinstance(found, expected):
-            return found
+            return found  # type: ignore[return-value]
         value = parse(data, field_name)
         with self._lock:
             self.misses += 1

@@ -55,7 +55,7 @@ from graspose.wire_json.fields import (
 )
 
 #: The fields of each part of a hand and of an object model, as the wire spells them.
-HAND_FIELDS = ("palm", "fingers", "closing")
+HAND_FIELDS = ("palm", "fingers", "closing", "grasp_height")
 
 
 PALM_FIELDS = ("start", "end", "width")
@@ -150,10 +150,21 @@ def hand_from_dict(data: Mapping[str, Any], field_name: str = "hand") -> Hand:
     )
     # absent: the paper's sequential closing; present, it must name a strategy (not null)
     closing = check_closing(data.get("closing", "sequential"), f"{field_name}.closing")
-    return Hand(palm=palm, fingers=fingers, closing=closing)
+    raw_height = data.get("grasp_height")
+    height = (
+        None if raw_height is None else check_dimension(raw_height, f"{field_name}.grasp_height")
+    )
+    return Hand(palm=palm, fingers=fingers, closing=closing, grasp_height=height)
 
 
 def hand_to_dict(hand: Hand) -> dict[str, Any]:
+    out = _hand_dict(hand)
+    if hand.grasp_height is not None:  # absent otherwise: a planar hand's form is unchanged
+        out["grasp_height"] = hand.grasp_height
+    return out
+
+
+def _hand_dict(hand: Hand) -> dict[str, Any]:
     return {
         "palm": {
             "start": list(hand.palm.start),

@@ -11,21 +11,26 @@ from graspose.core.model import (
     ObjectModel,
     PoseRequest,
     SimulateRequest,
+    check_dimension,
     check_resource_id,
     options_for_hand,
 )
+from graspose.core.solid.mesh import MeshPart
+from graspose.core.solid.section import check_height, face_height, face_section, sections_of
 from graspose.wire_json.cache import ParsedModels
 from graspose.wire_json.fields import reject_unknown
+from graspose.wire_json.meshes import Part, part_from_dict
 from graspose.wire_json.models import (
     check_pose,
     hand_from_dict,
-    object_from_dict,
     options_from_dict,
     reading_from_dict,
 )
 
-#: Most object models one request may name (small-set recognition).
+#: Most object models one request may name (small-set recognition), and most planar
+#: problems they may make (a 3-D part makes one per stable face).
 MAX_OBJECTS = 16
+MAX_SECTIONS = 64
 
 
 #: The fields of a ``POST /v1/poses`` body.
@@ -38,18 +43,19 @@ REQUEST_FIELDS = (
     "torque_flags",
     "link_contacts",
     "palm_contact",
+    "grasp_height",
     "options",
 )
 
 
 #: The fields of a ``POST /v1/grasps:simulate`` body.
-SIMULATE_FIELDS = ("hand", "hand_id", "object", "object_id", "pose")
+SIMULATE_FIELDS = ("hand", "hand_id", "object", "object_id", "pose", "face", "grasp_height")
 
 
 def parse_pose_request(
     data: Mapping[str, Any],
     resolve_hand: Callable[[str], Hand] | None = None,
-    resolve_object: Callable[[str], ObjectModel] | None = None,
+    resolve_object: Callable[[str], Part] | None = None,
     models: ParsedModels | None = None,
 ) -> PoseRequest:
     """Validate a request dictionary; ``hand_id`` / ``object_ids`` go through the resolvers.
@@ -71,7 +77,7 @@ def parse_pose_request(
     parse_hand, parse_object = _parsers(models)
     hand = _one_of(data, "hand", "hand_id", parse_hand, resolve_hand)
 
-    objects: list[ObjectModel] = []
+    objects: list[Part] = []
     raw_objects = data.get("objects")
     if raw_objects is not None:
         if not isinstance(raw_objects, Sequence) or isinstance(raw_objects, (str, bytes)):
@@ -97,38 +103,103 @@ def parse_pose_request(
 
     options = options_for_hand(options_from_dict(data.get("options")), hand)
     reading = reading_from_dict(data, hand, options.joint_noise)
+    planar, skipped = planar_problems(objects, *grasp_height(data, hand))
+    if options.mode in ("precomputed", "interpolate") and any(o.section for o in planar):
+        raise InvalidInputError(
+            "options.mode",
+            "precomputed and interpolated memories hold planar parts: solve 3-D parts with "
+            "exact or memory",
+            options.mode,
+        )
     return PoseRequest(
         hand=hand,
-        objects=tuple(objects),
+        objects=planar,
         reading=reading,
         options=options,
         hand_id=hand_id if isinstance(hand_id, str) else None,
+        skipped_faces=skipped,
     )
+
+
+def grasp_height(data: Mapping[str, Any], hand: Hand) -> tuple[float | None, str]:
+    """The grasp plane's height above the table (m) and the field that gave it: the
+    request's ``grasp_height``, else the hand's, else None (each face's middle)."""
+    raw = data.get("grasp_height")
+    if raw is not None:
+        return check_dimension(raw, "grasp_height"), "grasp_height"
+    if hand.grasp_height is not None:
+        return hand.grasp_height, "hand.grasp_height"
+    return None, "grasp_height"  # each face's middle: a bad slice is cured by giving one
+
+
+def planar_problems(
+    objects: list[Part], height: float | None, height_field: str = "grasp_height"
+) -> tuple[tuple[ObjectModel, ...], tuple[str, ...]]:
+    """The planar parts to solve: each polygon, and each 3-D part's slice on every one of
+    its stable faces (:func:`~graspose.core.solid.section.sections_of`); and the faces left
+    out, as warnings."""
+    out: list[ObjectModel] = []
+    skipped: list[str] = []
+    for obj in objects:
+        if isinstance(obj, MeshPart):
+            sections, left_out = sections_of(obj, height, height_field)
+            out.extend(sections)
+            skipped.extend(left_out)
+        else:
+            out.append(obj)
+    if len(out) > MAX_SECTIONS:
+        raise InvalidInputError(
+            "objects", f"make more than {MAX_SECTIONS} planar problems (stable faces)", len(out)
+        )
+    ids = [o.id for o in out]
+    dup = next((i for i in ids if ids.count(i) > 1), None)
+    if dup is not None:
+        raise InvalidInputError("objects", "object ids must be unique (a face's is id:faceK)", dup)
+    return tuple(out), tuple(skipped)
 
 
 def parse_simulate_request(
     data: Mapping[str, Any],
     resolve_hand: Callable[[str], Hand] | None = None,
-    resolve_object: Callable[[str], ObjectModel] | None = None,
+    resolve_object: Callable[[str], Part] | None = None,
     models: ParsedModels | None = None,
 ) -> SimulateRequest:
-    """Validate a simulation request; ``hand_id`` / ``object_id`` go through the resolvers."""
+    """Validate a simulation request; ``hand_id`` / ``object_id`` go through the resolvers.
+
+    A 3-D part is simulated on its stable face ``face`` (default 0), sliced at the grasp
+    height (the request's, the hand's, or that face's middle).
+    """
     if not isinstance(data, Mapping):
         raise InvalidInputError("body", "must be a JSON object", type(data).__name__)
     reject_unknown(data, SIMULATE_FIELDS, "", "is not a request field")
     parse_hand, parse_object = _parsers(models)
     hand = _one_of(data, "hand", "hand_id", parse_hand, resolve_hand)
-    obj = _one_of(data, "object", "object_id", parse_object, resolve_object)
+    part = _one_of(data, "object", "object_id", parse_object, resolve_object)
     if data.get("pose") is None:
         raise InvalidInputError("pose", "is required: {x, y, theta}")
+    raw_face = data.get("face")
+    if isinstance(part, MeshPart):
+        face = 0 if raw_face is None else raw_face
+        n = len(part.faces)
+        if isinstance(face, bool) or not isinstance(face, int) or not 0 <= face < n:
+            raise InvalidInputError("face", f"must be a stable face index in [0, {n - 1}]", face)
+        height, height_field = grasp_height(data, hand)
+        check_height(
+            part, part.faces[face], face_height(part, part.faces[face], height), height_field
+        )
+        obj = face_section(part, face, height, height_field)
+    else:
+        if raw_face is not None:
+            raise InvalidInputError("face", "applies to 3-D parts (mesh objects) only", raw_face)
+        obj = part
     return SimulateRequest(hand, obj, check_pose(data["pose"], "pose"))
 
 
 def _parsers(
     models: ParsedModels | None,
-) -> tuple[Callable[[Any, str], Hand], Callable[[Any, str], ObjectModel]]:
+) -> tuple[Callable[[Any, str], Hand], Callable[[Any, str], Part]]:
     if models is None:
-        return hand_from_dict, object_from_dict
+        return hand_from_dict, part_from_dict
     return models.hand, models.object
 
 

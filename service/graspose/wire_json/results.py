@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from graspose.core.model import Advice, Candidate, PoseFamily, SolveResult
+from graspose.core.model import Advice, Candidate, Pose3D, PoseFamily, SolveResult
 from graspose.core.simulation.grasp import SimulatedGrasp
 from graspose.core.solver.covariance import uncertainty_of
 from graspose.wire_json.models import contact_to_dict, pose_to_dict, stats_to_dict
@@ -34,11 +34,20 @@ def candidate_to_dict(c: Candidate) -> dict[str, Any]:
         "constraints": c.constraints,
         "family": None if c.family is None else family_to_dict(c.family),
     }
+    if c.face is not None:  # a 3-D part's: its stable face and its full pose
+        out["face"] = c.face
+        out["face_probability"] = c.face_probability
+        out["pose3d"] = None if c.pose3d is None else pose3d_to_dict(c.pose3d)
     if c.covariance is not None:
         out["covariance"] = [list(row) for row in c.covariance]
         u = uncertainty_of(np.array(c.covariance, dtype=float))
         out["uncertainty"] = {"semi_axes_mm": list(u.semi_axes_mm), "theta_deg": u.theta_deg}
     return out
+
+
+def pose3d_to_dict(p: Pose3D) -> dict[str, list[float]]:
+    """``{"position": [x, y, z], "quaternion": [x, y, z, w]}`` (palm frame, ROS order)."""
+    return {"position": list(p.position), "quaternion": list(p.quaternion)}
 
 
 def family_to_dict(family: PoseFamily) -> dict[str, Any]:

@@ -400,7 +400,9 @@ def rank_candidates(
         return [], False, warnings
     # a part with n-fold symmetry lies on the same points under n poses: under a uniform
     # prior over poses its every placement is n times as likely (a prior sums its images)
-    bare = np.array([a.log_mass for a in analyses])
+    # a 3-D part's slice on one of its stable faces: that face's prior probability
+    faces = np.array([_log_face(by_id[a.candidate.object_id]) for a in analyses])
+    bare = np.array([a.log_mass for a in analyses]) + faces
     logs = bare + np.array([math.log(_n_images(by_id[a.candidate.object_id])) for a in analyses])
     if rc.prior is not None:
         priors = [_log_prior(rc, by_id[a.candidate.object_id], a) for a in analyses]
@@ -427,6 +429,14 @@ def rank_candidates(
     ]
     determinate = all(a.family is None and a.constraints == 3 for a in analyses)
     return out, determinate, warnings
+
+
+def _log_face(obj: ObjectModel) -> float:
+    """The log prior probability of the stable face ``obj`` is the slice of (0 for a
+    planar part)."""
+    if obj.section is None:
+        return 0.0
+    return math.log(max(obj.section.probability, 1e-300))
 
 
 def _analyse_object(
@@ -482,7 +492,7 @@ def _analyse_object(
     period = 2 * math.pi * L
 
     def on_path(pose: FloatArray, path: FloatArray) -> bool:
-        return any(_near_path(_w(p, L), path, tol, period) for p in _images(obj, pose))
+        return any(_near_path(_w(p, L), path, tol, period) for p in symmetric_images(obj, pose))
 
     dropped: set[int] = set()
     for i, a in enumerate(analyses):
@@ -984,7 +994,7 @@ def _n_images(obj: ObjectModel) -> int:
     return len(obj.vertices) // obj.symmetry_shift
 
 
-def _images(obj: ObjectModel, pose: FloatArray) -> list[FloatArray]:
+def symmetric_images(obj: ObjectModel, pose: FloatArray) -> list[FloatArray]:
     """``pose`` and the other poses that put a symmetric part on the same points."""
     shift = obj.symmetry_shift
     n = len(obj.vertices)
@@ -1038,7 +1048,7 @@ def _log_prior(rc: RankingContext, obj: ObjectModel, a: _Analysis) -> float:
     logs: list[float] = []
     assert a.path is not None and a.weights is not None
     for pose, weight in zip(a.path, a.weights, strict=True):
-        for image in _images(obj, pose):
+        for image in symmetric_images(obj, pose):
             if isinstance(prior, GaussianPrior):
                 cov = np.array(prior.covariance)
                 delta = _wrapped(image - prior.mean.as_array())

@@ -49,6 +49,7 @@ from graspose.core.model import (
 from graspose.core.simulation.grasp import contact_factor, contacts_with_gaps
 from graspose.core.solver.covariance import contact_jacobians, pose_covariance
 from graspose.core.solver.disambiguation import advise
+from graspose.core.solver.faces import on_faces
 from graspose.core.solver.hypotheses import (
     VE,
     FewTable,
@@ -337,6 +338,9 @@ def rank_answer(
             result.candidates,
             regrasp=options.disambiguation == "regrasp",
         )
+    # a 3-D part's slices answer as the part: its id, face and 6-DoF pose (the last step:
+    # the slices' ids name nothing the caller sent)
+    on_faces(result, objects, hand.scale, options.max_candidates)
 
 
 def _add_stats(a: SolveStats, b: SolveStats) -> SolveStats:

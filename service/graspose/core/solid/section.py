@@ -1,0 +1,256 @@
+"""Cross-sections of a resting part at the grasp plane (the paper's §3.7).
+
+A part resting on stable face ``k`` and grasped in a plane at height ``h`` above the table is
+the planar part its slice at ``z = h`` cuts, in the *section frame* (the face's rest frame
+moved down by ``h``; :mod:`graspose.core.geometry.frames` maps a planar pose of the slice
+back to the part's 6-DoF pose).
+
+Slices are cached by (mesh hash, face, height, options): a cell sends the same part with
+every request.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import OrderedDict
+
+import numpy as np
+import shapely
+import trimesh
+from numpy.typing import NDArray
+from shapely.geometry import MultiPolygon, Polygon
+from shapely.geometry.polygon import orient
+
+from graspose.core.errors import InvalidInputError
+from graspose.core.model import (
+    MAX_OBJECT_VERTICES,
+    FaceSection,
+    ObjectModel,
+    check_simple_ccw_polygon,
+)
+from graspose.core.solid.mesh import MeshPart, SectionOptions, StableFace
+
+FloatArray = NDArray[np.float64]
+
+#: A grasp plane closer than this share of the part's height to the table or the part's top
+#: slices a face or an edge, not the part: it is refused.
+_PLANE_MARGIN = 1e-6
+#: Endpoints of the cut closer than this share of the part's size are one point.
+_SNAP = 1e-9
+#: Slices kept (mesh hash, face, height, options).
+_CACHE_SIZE = 512
+
+
+def face_height(part: MeshPart, face: StableFace, height: float | None) -> float:
+    """The grasp plane's height on ``face``: ``height``, or half the part's height there."""
+    return face.top / 2 if height is None else height
+
+
+def check_height(part: MeshPart, face: StableFace, height: float, field_name: str) -> None:
+    """Raise unless a plane at ``height`` (m above the table) cuts the part on ``face``."""
+    margin = _PLANE_MARGIN * face.top
+    if not math.isfinite(height) or not margin < height < face.top - margin:
+        raise InvalidInputError(
+            field_name,
+            f"misses part {part.id!r} on stable face {face.index}: it stands "
+            f"{face.top:.6g} m high there, so the grasp plane must lie strictly between 0 and "
+            "that",
+            height,
+        )
+
+
+def slice_outline(
+    part: MeshPart,
+    face: StableFace,
+    height: float,
+    options: SectionOptions | None = None,
+    field_name: str = "grasp_height",
+) -> FloatArray:
+    """The planar part cut at ``height`` on ``face``: a simple counter-clockwise polygon.
+
+    Parameters
+    ----------
+    part : MeshPart
+    face : StableFace
+    height : float
+        Of the grasp plane above the table (m).
+    options : SectionOptions, optional
+        The part's own (``part.section``) when not given.
+    field_name : str
+        The field that gave the height, for errors.
+
+    Returns
+    -------
+    ndarray, shape (V, 2)
+        The outline in the section frame (m), without repeated or collinear vertices.
+
+    Raises
+    ------
+    InvalidInputError
+        When the plane misses the part, or the slice has several pieces or holes that the
+        options do not resolve, or more than ``MAX_OBJECT_VERTICES`` vertices.
+    """
+    options = options or part.section
+    check_height(part, face, height, field_name)
+    key = (part.mesh_hash, face.rest_from_mesh, float(height), options)
+    with _LOCK:
+        found = _SLICES.get(key)
+        if found is not None:
+            _SLICES.move_to_end(key)
+            return found.copy()
+    outline = _cut(part, face, height, options, field_name)
+    with _LOCK:
+        _SLICES[key] = outline
+        while len(_SLICES) > _CACHE_SIZE:
+            _SLICES.popitem(last=False)
+    return outline.copy()
+
+
+_SLICES: OrderedDict[tuple[object, ...], FloatArray] = OrderedDict()
+_LOCK = threading.Lock()
+
+
+def _cut(
+    part: MeshPart, face: StableFace, height: float, options: SectionOptions, field_name: str
+) -> FloatArray:
+    rest = trimesh.Trimesh(part.rest_vertices(face), part.triangles, process=False)
+    segments = trimesh.intersections.mesh_plane(  # type: ignore[no-untyped-call]
+        rest, plane_normal=[0.0, 0.0, 1.0], plane_origin=[0.0, 0.0, height]
+    )
+    where = f"part {part.id!r} on stable face {face.index} at height {height:.6g} m"
+    region = _region(np.asarray(segments, dtype=float)[:, :, :2], part.size)
+    if region.is_empty:
+        raise InvalidInputError(field_name, f"cuts no area of {where}", height)
+    if options.convex:
+        hull = region.convex_hull
+        assert isinstance(hull, Polygon)
+        polygon = hull
+    elif isinstance(region, MultiPolygon):
+        raise InvalidInputError(
+            field_name,
+            f"cuts {where} in {len(region.geoms)} pieces: set section.convex to true to take "
+            "their convex hull, or choose another height",
+            height,
+        )
+    else:
+        assert isinstance(region, Polygon)
+        polygon = region
+        if polygon.interiors:
+            if options.loops != "outer":
+                raise InvalidInputError(
+                    field_name,
+                    f"cuts {where} in a loop with {len(polygon.interiors)} hole(s): set "
+                    "section.loops to 'outer' to take the outer loop, or section.convex to true",
+                    height,
+                )
+            polygon = Polygon(polygon.exterior)
+    outline = _clean(np.asarray(orient(polygon, 1.0).exterior.coords, dtype=float)[:-1])
+    if len(outline) > MAX_OBJECT_VERTICES:
+        raise InvalidInputError(
+            field_name,
+            f"cuts {where} in an outline of {len(outline)} vertices, more than "
+            f"{MAX_OBJECT_VERTICES}: set section.convex to true or simplify the mesh",
+            height,
+        )
+    check_simple_ccw_polygon(outline, field_name)
+    return outline
+
+
+def _region(segments: FloatArray, size: float) -> Polygon | MultiPolygon:
+    """The area the cut's segments (S, 2, 2) enclose: loops joined, holes subtracted."""
+    snap = _SNAP * size
+    pts = np.round(segments / snap) * snap
+    lengths = np.linalg.norm(pts[:, 1] - pts[:, 0], axis=1)
+    pts = pts[lengths > 0]
+    if len(pts) == 0:
+        return Polygon()
+    lines = shapely.linestrings(pts)
+    faces = shapely.get_parts(shapely.polygonize(shapely.get_parts(shapely.node(lines))))
+    if len(faces) == 0:
+        return Polygon()
+    # polygonize returns every face of the arrangement: a loop inside another is a hole
+    # (even-odd), so alternate union and difference by nesting depth
+    region: Polygon | MultiPolygon = Polygon()
+    for piece in sorted(faces, key=lambda g: -g.area):
+        depth = sum(1 for other in faces if other is not piece and other.contains(piece))
+        region = region.union(piece) if depth % 2 == 0 else region.difference(piece)
+    return shapely.make_valid(region) if not region.is_valid else region
+
+
+def _clean(outline: FloatArray) -> FloatArray:
+    """Drop vertices that lie on the line through their neighbours (shape (V, 2))."""
+    scale = float(np.max(np.ptp(outline, axis=0)))
+    keep = np.ones(len(outline), dtype=bool)
+    changed = True
+    while changed and keep.sum() > 3:
+        changed = False
+        idx = np.flatnonzero(keep)
+        for k, i in enumerate(idx):
+            a, b = outline[idx[k - 1]], outline[idx[(k + 1) % len(idx)]]
+            p = outline[i]
+            cross = (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
+            if abs(cross) <= 1e-12 * scale * scale:
+                keep[i] = False
+                changed = True
+                break
+    return outline[keep]
+
+
+def section_id(part_id: str, face_index: int) -> str:
+    """The planar object id of a part's face, in a request (``bracket:face2``)."""
+    return f"{part_id}:face{face_index}"
+
+
+def sections_of(
+    part: MeshPart, height: float | None = None, field_name: str = "grasp_height"
+) -> tuple[tuple[ObjectModel, ...], tuple[str, ...]]:
+    """One planar part per stable face, each cut at ``height`` (or its own middle).
+
+    Returns
+    -------
+    sections : tuple of ObjectModel
+        Each with its :class:`~graspose.core.model.FaceSection`.
+    skipped : tuple of str
+        Why each face whose slice the part's options refuse (pieces, holes, too many
+        vertices) was left out.
+
+    Raises
+    ------
+    InvalidInputError
+        When ``height`` misses the part on some face, or no face gives a slice.
+    """
+    out = []
+    skipped = []
+    first_error: InvalidInputError | None = None
+    for face in part.faces:
+        check_height(part, face, face_height(part, face, height), field_name)
+        try:
+            out.append(face_section(part, face.index, height, field_name))
+        except InvalidInputError as exc:
+            first_error = first_error or exc
+            skipped.append(f"{part.id} stable face {face.index} not solved: {exc.message}")
+    if first_error is not None and not out:
+        raise first_error
+    return tuple(out), tuple(skipped)
+
+
+def face_section(
+    part: MeshPart, face_index: int, height: float | None, field_name: str = "grasp_height"
+) -> ObjectModel:
+    """The planar part of one stable face (raises when its slice cannot be made)."""
+    face = part.faces[face_index]
+    h = face_height(part, face, height)
+    outline = slice_outline(part, face, h, part.section, field_name)
+    return ObjectModel(
+        id=section_id(part.id, face.index),
+        vertices=tuple((float(x), float(y)) for x, y in outline),
+        section=FaceSection(
+            part_id=part.id,
+            mesh_hash=part.mesh_hash,
+            face=face.index,
+            probability=face.probability,
+            height=h,
+            rest_from_mesh=face.rest_from_mesh,
+        ),
+    )

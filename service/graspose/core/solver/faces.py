@@ -1,0 +1,185 @@
+"""Candidates of a 3-D part's slices as candidates of the part: id, stable face, 6-DoF pose.
+
+The solver treats each stable face's slice as a planar part.  Two things change on the way
+back to the part:
+
+- The answer names the part (``object_id``), the face and its prior probability, and adds
+  the full pose (:func:`~graspose.core.geometry.frames.pose3d_of`).
+- A slice can be more symmetric than the part: a wedge resting on its back is cut in a
+  rectangle, which a half turn maps onto itself, but the wedge is not.  The planar solver
+  answers one pose per set of points the slice covers; here each such pose becomes one
+  candidate per distinct 3-D placement among its symmetric images, sharing its probability
+  (a uniform prior over poses gives each image the same mass).  Images that put the whole
+  part on the same points (a hexagonal prism on its end) stay one candidate.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from graspose.core.geometry.frames import palm_from_mesh, pose3d_of
+from graspose.core.model import (
+    Advice,
+    Candidate,
+    FaceSection,
+    FamilyBranch,
+    ObjectModel,
+    Pose,
+    PoseFamily,
+    SolveResult,
+)
+from graspose.core.solver.likelihood import symmetric_images
+
+FloatArray = NDArray[np.float64]
+
+#: Two placements of a part whose points lie closer than this share of the hand's size are
+#: one placement.
+_SAME_PLACEMENT = 1e-7
+
+
+def on_faces(
+    result: SolveResult, objects: Sequence[ObjectModel], hand_scale: float, limit: int
+) -> None:
+    """Turn ``result``'s slice candidates into the parts' (in place); at most ``limit``.
+
+    Parameters
+    ----------
+    result : SolveResult
+        Ranked, best first.
+    objects : sequence of ObjectModel
+        The request's planar parts (a slice carries its ``section``).
+    hand_scale : float
+        The hand's size (m): the unit of a family direction's theta component.
+    limit : int
+        ``options.max_candidates``.
+    """
+    by_id = {o.id: o for o in objects}
+    if not any(by_id[c.object_id].section is not None for c in result.candidates):
+        return
+    out: list[Candidate] = []
+    new_index: list[list[int]] = []
+    for c in result.candidates:
+        obj = by_id[c.object_id]
+        images = [c] if obj.section is None else _images_on_face(c, obj, obj.section, hand_scale)
+        new_index.append(list(range(len(out), len(out) + len(images))))
+        out.extend(images)
+    order = sorted(range(len(out)), key=lambda i: -out[i].score)[:limit]
+    where = {old: new for new, old in enumerate(order)}
+    result.candidates = [out[i] for i in order]
+    result.disambiguation = [_renumbered(a, new_index, where) for a in result.disambiguation]
+
+
+def _images_on_face(
+    c: Candidate, obj: ObjectModel, section: FaceSection, hand_scale: float
+) -> list[Candidate]:
+    verts = np.asarray(obj.vertices, dtype=float)
+    base = c.pose.as_array()
+    images = symmetric_images(obj, base)
+    points = _part_points(section)
+    kept: list[tuple[int, FloatArray]] = []
+    tol = _SAME_PLACEMENT * hand_scale
+    for m, image in enumerate(images):
+        placed = _placed(points, image, section)
+        if all(not _same_set(placed, other, tol) for _, other in kept):
+            kept.append((m, placed))
+    share = c.score / len(kept)
+    n = len(verts)
+    shift = n // len(images)
+    out = []
+    for m, _ in kept:
+        if m == 0:
+            pose, cov, family = c.pose, c.covariance, c.family
+        else:
+            pose = _pose(images[m])
+            cov, family = _moved(c, obj, m * shift, hand_scale)
+        out.append(
+            replace(
+                c,
+                object_id=section.part_id,
+                pose=pose,
+                score=round(share, 6),
+                covariance=cov,
+                family=family,
+                face=section.face,
+                face_probability=section.probability,
+                pose3d=pose3d_of(pose, section),
+            )
+        )
+    return out
+
+
+def _part_points(section: FaceSection) -> FloatArray:
+    """Points that fix a placement of the part: the rest frame's unit axes and origin,
+    taken back to the mesh frame, shape (4, 3)."""
+    m = np.asarray(section.rest_from_mesh, dtype=float)
+    inv = np.linalg.inv(m)
+    frame = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    out: FloatArray = frame @ inv[:3, :3].T + inv[:3, 3]
+    return out
+
+
+def _placed(points: FloatArray, pose: FloatArray, section: FaceSection) -> FloatArray:
+    m = palm_from_mesh(_pose(pose), section)
+    out: FloatArray = points @ m[:3, :3].T + m[:3, 3]
+    return out
+
+
+def _same_set(a: FloatArray, b: FloatArray, tol: float) -> bool:
+    return bool(np.max(np.linalg.norm(a - b, axis=1)) <= tol)
+
+
+def _pose(p: FloatArray) -> Pose:
+    theta = (float(p[2]) + math.pi) % (2 * math.pi) - math.pi
+    return Pose(float(p[0]), float(p[1]), theta)
+
+
+def _image(obj: ObjectModel, pose: Pose, shift: int) -> Pose:
+    """The pose that puts vertex ``i + shift`` where ``pose`` puts vertex ``i``."""
+    images = symmetric_images(obj, pose.as_array())
+    step = len(obj.vertices) // len(images)
+    return _pose(images[shift // step])
+
+
+def _moved(
+    c: Candidate, obj: ObjectModel, shift: int, hand_scale: float
+) -> tuple[tuple[tuple[float, float, float], ...] | None, PoseFamily | None]:
+    """The candidate's covariance and family carried to its image ``shift`` vertices on."""
+    base = c.pose.as_array()
+    image = _image(obj, c.pose, shift).as_array()
+    # image = pose o S^-1: its translation turns with theta about the pose's origin
+    c0, s0 = math.cos(base[2]), math.sin(base[2])
+    local = np.array([[c0, s0], [-s0, c0]]) @ (image[:2] - base[:2])  # R(theta)^T (t' - t)
+    jac = np.eye(3)
+    jac[0, 2], jac[1, 2] = -s0 * local[0] - c0 * local[1], c0 * local[0] - s0 * local[1]
+    cov = None
+    if c.covariance is not None:
+        moved = jac @ np.asarray(c.covariance, dtype=float) @ jac.T
+        cov = tuple((float(r[0]), float(r[1]), float(r[2])) for r in moved)
+    family = None
+    if c.family is not None:
+        branches = []
+        for b in c.family.branches:
+            d = np.array(b.direction, dtype=float)
+            d[2] /= hand_scale
+            d = jac @ d
+            d[2] *= hand_scale
+            d /= max(float(np.linalg.norm(d)), 1e-300)
+            end = _image(obj, b.end, shift)
+            direction = (float(d[0]), float(d[1]), float(d[2]))
+            branches.append(FamilyBranch(direction, b.length, end))
+        samples = tuple(_image(obj, p, shift) for p in c.family.samples)
+        family = PoseFamily(tuple(branches), samples)
+    return cov, family
+
+
+def _renumbered(a: Advice, new_index: list[list[int]], where: dict[int, int]) -> Advice:
+    outcomes = tuple(
+        (label, p, tuple(where[j] for i in members for j in new_index[i] if j in where))
+        for label, p, members in a.outcomes
+    )
+    return replace(a, outcomes=outcomes)
