@@ -151,6 +151,11 @@ class FaceSection:
     rest_from_mesh: tuple[tuple[float, ...], ...]
 
 
+def section_id(part_id: str, face: int) -> str:
+    """The planar part id of a 3-D part's stable face in a request (``bracket:face2``)."""
+    return f"{part_id}:face{face}"
+
+
 @dataclass(frozen=True)
 class ObjectModel:
     """A simple, counter-clockwise polygon in the object's own frame.

@@ -28,6 +28,7 @@ from graspose.core.model import (
     FaceSection,
     ObjectModel,
     check_simple_ccw_polygon,
+    section_id,
 )
 from graspose.core.solid.mesh import MeshPart, SectionOptions, StableFace
 
@@ -195,11 +196,6 @@ def _clean(outline: FloatArray) -> FloatArray:
                 changed = True
                 break
     return outline[keep]
-
-
-def section_id(part_id: str, face_index: int) -> str:
-    """The planar object id of a part's face, in a request (``bracket:face2``)."""
-    return f"{part_id}:face{face_index}"
 
 
 def sections_of(

@@ -32,6 +32,7 @@ from graspose.core.model import (
     Pose,
     PoseFamily,
     SolveResult,
+    section_id,
 )
 from graspose.core.solver.likelihood import symmetric_images
 
@@ -183,3 +184,10 @@ def _renumbered(a: Advice, new_index: list[list[int]], where: dict[int, int]) ->
         for label, p, members in a.outcomes
     )
     return replace(a, outcomes=outcomes)
+
+
+def planar_part_of(c: Candidate, objects: Sequence[ObjectModel]) -> ObjectModel | None:
+    """The planar part a candidate was solved on: its object, or for a 3-D part's candidate
+    the slice of its face (None when ``objects`` has neither)."""
+    wanted = c.object_id if c.face is None else section_id(c.object_id, c.face)
+    return next((o for o in objects if o.id == wanted), None)
