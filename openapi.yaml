@@ -536,7 +536,7 @@
       "tags":
         - "registry"
       "summary": "Put Object"
-      "description": "Register (or replace) an object model (in the caller's cell); its id is the path's."
+      "description": "Register (or replace) an object model (in the caller's cell); its id is the path's.\n\nA polygon or a 3-D part as JSON, or a mesh file as the whole body (``model/stl``,\n``model/obj``, ``model/ply`` or ``application/octet-stream`` with ``?format=``), with\n``?unit=``, ``?min_face_probability=``, ``?loops=`` and ``?convex=``."
       "operationId": "put_object_v1_objects__object_id__put"
       "security":
         - "ApiKey": []
@@ -551,13 +551,46 @@
             "description": "Resource id"
             "title": "Object Id"
           "description": "Resource id"
+        - "name": "format"
+          "in": "query"
+          "required": false
+          "schema":
+            "type": "string"
+          "description": "Mesh file bodies only: stl, obj or ply (needed with application/octet-stream)"
+        - "name": "unit"
+          "in": "query"
+          "required": false
+          "schema":
+            "type": "string"
+          "description": "Mesh file bodies only: m (default), cm, mm or in"
+        - "name": "min_face_probability"
+          "in": "query"
+          "required": false
+          "schema":
+            "type": "number"
+          "description": "Mesh file bodies only: stable faces less probable are not solved"
+        - "name": "loops"
+          "in": "query"
+          "required": false
+          "schema":
+            "type": "string"
+          "description": "Mesh file bodies only: refuse (default) or outer: a slice with holes"
+        - "name": "convex"
+          "in": "query"
+          "required": false
+          "schema":
+            "type": "boolean"
+          "description": "Mesh file bodies only: take each slice's convex hull"
       "responses":
         "200":
           "description": "Successful Response"
           "content":
             "application/json":
               "schema":
-                "$ref": "#/components/schemas/RegisteredObjectSchema"
+                "anyOf":
+                  - "$ref": "#/components/schemas/RegisteredPolygonSchema"
+                  - "$ref": "#/components/schemas/RegisteredMeshSchema"
+                "title": "Response Put Object V1 Objects  Object Id  Put"
         "401":
           "description": "Problem (RFC 9457)"
           "content":
@@ -605,6 +638,34 @@
           "application/json":
             "schema":
               "$ref": "#/components/schemas/ObjectBodySchema"
+          "model/stl":
+            "schema":
+              "type": "string"
+              "format": "binary"
+          "model/x.stl-binary":
+            "schema":
+              "type": "string"
+              "format": "binary"
+          "model/x.stl-ascii":
+            "schema":
+              "type": "string"
+              "format": "binary"
+          "application/sla":
+            "schema":
+              "type": "string"
+              "format": "binary"
+          "model/obj":
+            "schema":
+              "type": "string"
+              "format": "binary"
+          "model/ply":
+            "schema":
+              "type": "string"
+              "format": "binary"
+          "application/octet-stream":
+            "schema":
+              "type": "string"
+              "format": "binary"
         "required": true
     "get":
       "tags":
@@ -630,7 +691,10 @@
           "content":
             "application/json":
               "schema":
-                "$ref": "#/components/schemas/RegisteredObjectSchema"
+                "anyOf":
+                  - "$ref": "#/components/schemas/RegisteredPolygonSchema"
+                  - "$ref": "#/components/schemas/RegisteredMeshSchema"
+                "title": "Response Get Object V1 Objects  Object Id  Get"
         "401":
           "description": "Problem (RFC 9457)"
           "content":
@@ -1090,6 +1154,23 @@
             - "$ref": "#/components/schemas/FamilySchema"
             - "type": "null"
           "description": "The poses the grasp cannot tell from this one (null: none)"
+        "face":
+          "anyOf":
+            - "type": "integer"
+            - "type": "null"
+          "title": "Face"
+          "description": "3-D parts only: the stable face the part rests on (its index in GET /v1/objects/{id}'s stable_faces); pose is then the pose of that face's slice"
+        "face_probability":
+          "anyOf":
+            - "type": "number"
+            - "type": "null"
+          "title": "Face Probability"
+          "description": "3-D parts only: that face's prior probability"
+        "pose3d":
+          "anyOf":
+            - "$ref": "#/components/schemas/Pose3DSchema"
+            - "type": "null"
+          "description": "3-D parts only: the part's full pose in the palm frame"
       "type": "object"
       "required":
         - "object_id"
@@ -1316,6 +1397,14 @@
             - "simultaneous"
           "title": "Closing"
           "type": "string"
+        "grasp_height":
+          "anyOf":
+            - "exclusiveMinimum": 0
+              "type": "number"
+            - "type": "null"
+          "default": null
+          "description": "How high above the table the hand's plane grasps a 3-D part (m); absent: each stable face's middle, unless the request gives grasp_height"
+          "title": "Grasp Height"
       "required":
         - "palm"
         - "fingers"
@@ -1370,9 +1459,9 @@
         - "namespace"
         - "removed_keys"
       "title": "MemoryClearedSchema"
-    "ObjectBodySchema":
+    "MeshBodySchema":
       "additionalProperties": false
-      "description": "``PUT /v1/objects/{id}`` body (the id comes from the path)."
+      "description": "A 3-D part's ``PUT /v1/objects/{id}`` body (the id comes from the path)."
       "properties":
         "id":
           "anyOf":
@@ -1383,22 +1472,102 @@
           "default": null
           "description": "If given, must equal the path id"
           "title": "Id"
-        "vertices":
-          "items":
-            "description": "[x, y] in metres"
-            "items":
-              "type": "number"
-            "maxItems": 2
-            "minItems": 2
-            "type": "array"
-          "maxItems": 64
-          "minItems": 3
-          "title": "Vertices"
-          "type": "array"
+        "mesh":
+          "$ref": "#/components/schemas/MeshFileSchema"
+        "mesh_hash":
+          "anyOf":
+            - "type": "string"
+            - "type": "null"
+          "default": null
+          "description": "If given, must be the SHA-256 (hex) of the decoded data"
+          "title": "Mesh Hash"
+        "min_face_probability":
+          "default": 0.01
+          "description": "Stable faces less probable than this are not solved"
+          "exclusiveMaximum": 1
+          "minimum": 0
+          "title": "Min Face Probability"
+          "type": "number"
+        "section":
+          "anyOf":
+            - "$ref": "#/components/schemas/SectionOptionsSchema"
+            - "type": "null"
+          "default": null
       "required":
-        - "vertices"
-      "title": "ObjectBodySchema"
+        - "mesh"
+      "title": "MeshBodySchema"
       "type": "object"
+    "MeshFileSchema":
+      "additionalProperties": false
+      "description": "A mesh file in base64: STL (binary or ASCII), OBJ or PLY, watertight."
+      "properties":
+        "format":
+          "enum":
+            - "stl"
+            - "obj"
+            - "ply"
+          "title": "Format"
+          "type": "string"
+        "data":
+          "description": "The file's bytes in base64 (at most 4194304 bytes decoded, 20000 triangles)"
+          "title": "Data"
+          "type": "string"
+        "unit":
+          "default": "m"
+          "description": "What one unit of the file's coordinates is"
+          "enum":
+            - "m"
+            - "cm"
+            - "mm"
+            - "in"
+          "title": "Unit"
+          "type": "string"
+      "required":
+        - "format"
+        - "data"
+      "title": "MeshFileSchema"
+      "type": "object"
+    "MeshObjectSchema":
+      "additionalProperties": false
+      "description": "A 3-D part: its mesh; the service finds its stable faces and slices each at the grasp\nplane (one planar problem per face)."
+      "properties":
+        "id":
+          "default": "object"
+          "description": "Letters, digits and . _ : - (1-128 characters, a letter or digit first)"
+          "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
+          "title": "Id"
+          "type": "string"
+        "mesh":
+          "$ref": "#/components/schemas/MeshFileSchema"
+        "mesh_hash":
+          "anyOf":
+            - "type": "string"
+            - "type": "null"
+          "default": null
+          "description": "If given, must be the SHA-256 (hex) of the decoded data"
+          "title": "Mesh Hash"
+        "min_face_probability":
+          "default": 0.01
+          "description": "Stable faces less probable than this are not solved"
+          "exclusiveMaximum": 1
+          "minimum": 0
+          "title": "Min Face Probability"
+          "type": "number"
+        "section":
+          "anyOf":
+            - "$ref": "#/components/schemas/SectionOptionsSchema"
+            - "type": "null"
+          "default": null
+      "required":
+        - "mesh"
+      "title": "MeshObjectSchema"
+      "type": "object"
+    "ObjectBodySchema":
+      "anyOf":
+        - "$ref": "#/components/schemas/PolygonBodySchema"
+        - "$ref": "#/components/schemas/MeshBodySchema"
+      "description": "``PUT /v1/objects/{id}`` body: a polygon or a 3-D part (the id comes from the path)."
+      "title": "ObjectBodySchema"
     "ObjectSchema":
       "additionalProperties": false
       "description": "A simple counter-clockwise polygon in the object's own frame."
@@ -1657,6 +1826,59 @@
         - "width"
       "title": "PalmSchema"
       "type": "object"
+    "PolygonBodySchema":
+      "additionalProperties": false
+      "description": "A planar part: a simple counter-clockwise polygon (the id comes from the path)."
+      "properties":
+        "id":
+          "anyOf":
+            - "description": "Letters, digits and . _ : - (1-128 characters, a letter or digit first)"
+              "pattern": "^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
+              "type": "string"
+            - "type": "null"
+          "default": null
+          "description": "If given, must equal the path id"
+          "title": "Id"
+        "vertices":
+          "items":
+            "description": "[x, y] in metres"
+            "items":
+              "type": "number"
+            "maxItems": 2
+            "minItems": 2
+            "type": "array"
+          "maxItems": 64
+          "minItems": 3
+          "title": "Vertices"
+          "type": "array"
+      "required":
+        - "vertices"
+      "title": "PolygonBodySchema"
+      "type": "object"
+    "Pose3DSchema":
+      "properties":
+        "position":
+          "items":
+            "type": "number"
+          "type": "array"
+          "maxItems": 3
+          "minItems": 3
+          "title": "Position"
+          "description": "Where the mesh's origin lands, [x, y, z] (m)"
+        "quaternion":
+          "items":
+            "type": "number"
+          "type": "array"
+          "maxItems": 4
+          "minItems": 4
+          "title": "Quaternion"
+          "description": "The mesh frame's orientation, [x, y, z, w] (scalar last, w >= 0)"
+      "type": "object"
+      "required":
+        - "position"
+        - "quaternion"
+      "title": "Pose3DSchema"
+      "description": "A 3-D part's pose in the palm frame, the grasp plane z = 0 and z up from the table\n(docs/conventions.md: it maps onto geometry_msgs/Pose)."
     "PoseRequestSchema":
       "additionalProperties": false
       "description": "``POST /v1/poses``: a hand (or ``hand_id``), objects (or ``object_ids``) and the reading."
@@ -1677,7 +1899,9 @@
         "objects":
           "anyOf":
             - "items":
-                "$ref": "#/components/schemas/ObjectSchema"
+                "anyOf":
+                  - "$ref": "#/components/schemas/ObjectSchema"
+                  - "$ref": "#/components/schemas/MeshObjectSchema"
               "maxItems": 16
               "type": "array"
             - "type": "null"
@@ -1733,6 +1957,14 @@
             - "type": "null"
           "default": null
           "title": "Palm Contact"
+        "grasp_height":
+          "anyOf":
+            - "exclusiveMinimum": 0
+              "type": "number"
+            - "type": "null"
+          "default": null
+          "description": "3-D parts: the grasp plane's height above the table (m); absent: the hand's grasp_height, else each stable face's middle"
+          "title": "Grasp Height"
         "options":
           "anyOf":
             - "$ref": "#/components/schemas/OptionsSchema"
@@ -1875,6 +2107,13 @@
           "title": "Closing"
           "description": "How the hand's controller closes it: sequential (joint by joint, move-until-contact, the part stands still) or simultaneous (every joint at once under a torque limit; the part may slide)"
           "default": "sequential"
+        "grasp_height":
+          "anyOf":
+            - "type": "number"
+              "exclusiveMinimum": 0.0
+            - "type": "null"
+          "title": "Grasp Height"
+          "description": "How high above the table the hand's plane grasps a 3-D part (m); absent: each stable face's middle, unless the request gives grasp_height"
         "id":
           "type": "string"
           "title": "Id"
@@ -1890,7 +2129,58 @@
         - "id"
         - "fingerprint"
       "title": "RegisteredHandSchema"
-    "RegisteredObjectSchema":
+    "RegisteredMeshFileSchema":
+      "properties":
+        "format":
+          "type": "string"
+          "title": "Format"
+        "unit":
+          "type": "string"
+          "title": "Unit"
+        "bytes":
+          "type": "integer"
+          "title": "Bytes"
+      "type": "object"
+      "required":
+        - "format"
+        - "unit"
+        - "bytes"
+      "title": "RegisteredMeshFileSchema"
+    "RegisteredMeshSchema":
+      "properties":
+        "id":
+          "type": "string"
+          "title": "Id"
+        "mesh":
+          "$ref": "#/components/schemas/RegisteredMeshFileSchema"
+        "mesh_hash":
+          "type": "string"
+          "title": "Mesh Hash"
+          "description": "SHA-256 (hex) of the mesh file"
+        "min_face_probability":
+          "type": "number"
+          "title": "Min Face Probability"
+        "section":
+          "$ref": "#/components/schemas/SectionOptionsSchema"
+        "stable_faces":
+          "items":
+            "$ref": "#/components/schemas/StableFaceSchema"
+          "type": "array"
+          "title": "Stable Faces"
+        "fingerprint":
+          "type": "string"
+          "title": "Fingerprint"
+      "type": "object"
+      "required":
+        - "id"
+        - "mesh"
+        - "mesh_hash"
+        - "min_face_probability"
+        - "section"
+        - "stable_faces"
+        - "fingerprint"
+      "title": "RegisteredMeshSchema"
+    "RegisteredPolygonSchema":
       "properties":
         "id":
           "type": "string"
@@ -1913,7 +2203,26 @@
         - "id"
         - "vertices"
         - "fingerprint"
-      "title": "RegisteredObjectSchema"
+      "title": "RegisteredPolygonSchema"
+    "SectionOptionsSchema":
+      "additionalProperties": false
+      "description": "How a stable face's slice at the grasp plane becomes the planar part."
+      "properties":
+        "loops":
+          "default": "refuse"
+          "description": "A slice with holes: refuse it, or take its outer loop"
+          "enum":
+            - "refuse"
+            - "outer"
+          "title": "Loops"
+          "type": "string"
+        "convex":
+          "default": false
+          "description": "Take the slice's convex hull (pieces and holes included)"
+          "title": "Convex"
+          "type": "boolean"
+      "title": "SectionOptionsSchema"
+      "type": "object"
     "SimulateRequestSchema":
       "additionalProperties": false
       "description": "``POST /v1/grasps:simulate``: close the hand on the object placed at ``pose``."
@@ -1934,8 +2243,10 @@
         "object":
           "anyOf":
             - "$ref": "#/components/schemas/ObjectSchema"
+            - "$ref": "#/components/schemas/MeshObjectSchema"
             - "type": "null"
           "default": null
+          "title": "Object"
         "object_id":
           "anyOf":
             - "description": "Letters, digits and . _ : - (1-128 characters, a letter or digit first)"
@@ -1946,6 +2257,22 @@
           "title": "Object Id"
         "pose":
           "$ref": "#/components/schemas/PoseSchema"
+        "face":
+          "anyOf":
+            - "minimum": 0
+              "type": "integer"
+            - "type": "null"
+          "default": null
+          "description": "A 3-D part's stable face to rest on (default 0)"
+          "title": "Face"
+        "grasp_height":
+          "anyOf":
+            - "exclusiveMinimum": 0
+              "type": "number"
+            - "type": "null"
+          "default": null
+          "description": "A 3-D part: the grasp plane's height (m)"
+          "title": "Grasp Height"
       "required":
         - "pose"
       "title": "SimulateRequestSchema"
@@ -1989,6 +2316,74 @@
         - "link_contacts"
         - "palm_contact"
       "title": "SimulateResponseSchema"
+    "SliceSchema":
+      "properties":
+        "height":
+          "type": "number"
+          "title": "Height"
+          "description": "Of the grasp plane above the table (m)"
+        "vertices":
+          "anyOf":
+            - "items":
+                "items":
+                  "type": "number"
+                "type": "array"
+                "maxItems": 2
+                "minItems": 2
+                "description": "[x, y] in metres"
+              "type": "array"
+            - "type": "null"
+          "title": "Vertices"
+          "description": "The slice in the face's section frame; null when it cannot be made"
+        "error":
+          "anyOf":
+            - "type": "string"
+            - "type": "null"
+          "title": "Error"
+          "description": "Why the slice cannot be made"
+      "type": "object"
+      "required":
+        - "height"
+        - "vertices"
+      "title": "SliceSchema"
+    "StableFaceSchema":
+      "properties":
+        "index":
+          "type": "integer"
+          "title": "Index"
+        "probability":
+          "type": "number"
+          "title": "Probability"
+          "description": "Of coming to rest so (trimesh's estimate)"
+        "top":
+          "type": "number"
+          "title": "Top"
+          "description": "How high the part stands on this face (m)"
+        "equivalent":
+          "type": "integer"
+          "title": "Equivalent"
+          "description": "Resting poses a symmetry of the part makes this one"
+        "rest_from_mesh":
+          "items":
+            "items":
+              "type": "number"
+            "type": "array"
+          "type": "array"
+          "title": "Rest From Mesh"
+          "description": "4 x 4, row-major: a mesh point to the rest frame (z up from the table)"
+        "section":
+          "$ref": "#/components/schemas/SliceSchema"
+          "description": "The slice at half the part's height there"
+      "type": "object"
+      "required":
+        - "index"
+        - "probability"
+        - "top"
+        - "equivalent"
+        - "rest_from_mesh"
+        - "section"
+      "title": "StableFaceSchema"
+      "description": "One way the part rests on the table."
     "StandardErrorsSchema":
       "properties":
         "rotation_vector":

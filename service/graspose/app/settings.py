@@ -111,6 +111,9 @@ class Settings(BaseSettings):
 
     # http
     max_body_bytes: Annotated[int, Field(ge=1)] = 1 << 20
+    #: ``PUT /v1/objects/{id}`` bodies, which may carry a mesh file (in base64 JSON, 4/3 of
+    #: the file): room for the largest mesh a part may have (4 MiB).
+    max_object_body_bytes: Annotated[int, Field(ge=1)] = 6 << 20
     #: On SIGTERM, in-flight HTTP requests get this long to finish before the server stops.
     shutdown_grace_s: Annotated[float, Field(ge=0)] = 10.0
     access_log: bool = False

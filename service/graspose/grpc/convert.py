@@ -10,6 +10,7 @@ calibration core rejects ``samples[k].hand_rotation``).
 
 from __future__ import annotations
 
+import base64
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
@@ -75,13 +76,38 @@ def hand_from_message(hand: ppb.Hand) -> dict[str, Any]:
     ]
     if hand.HasField("closing"):
         out["closing"] = hand.closing
+    if hand.HasField("grasp_height"):
+        out["grasp_height"] = hand.grasp_height
     return out
 
 
 def object_from_message(obj: ppb.ObjectModel) -> dict[str, Any]:
-    out: dict[str, Any] = {"vertices": [_point(v) for v in obj.vertices]}
+    """A planar part, or a 3-D part (``mesh`` set: its bytes go on in base64, as in JSON)."""
+    out: dict[str, Any] = {}
     if obj.id:
         out["id"] = obj.id
+    if not obj.HasField("mesh"):
+        out["vertices"] = [_point(v) for v in obj.vertices]
+        return out
+    if obj.vertices:
+        out["vertices"] = [_point(v) for v in obj.vertices]  # refused: a part is one or other
+    mesh: dict[str, Any] = {
+        "format": obj.mesh.format,
+        "data": base64.b64encode(obj.mesh.data).decode("ascii"),
+    }
+    if obj.mesh.HasField("unit"):
+        mesh["unit"] = obj.mesh.unit
+    out["mesh"] = mesh
+    if obj.HasField("min_face_probability"):
+        out["min_face_probability"] = obj.min_face_probability
+    if obj.HasField("mesh_hash"):
+        out["mesh_hash"] = obj.mesh_hash
+    if obj.HasField("section"):
+        section: dict[str, Any] = {}
+        for name in ("loops", "convex"):
+            if obj.section.HasField(name):
+                section[name] = getattr(obj.section, name)
+        out["section"] = section
     return out
 
 
@@ -137,6 +163,8 @@ def pose_request_from_message(msg: ppb.PoseRequest) -> dict[str, Any]:
     out["palm_contact"] = flag_to_json(msg.palm_contact)
     if msg.HasField("options"):
         out["options"] = options_from_message(msg.options)
+    if msg.HasField("grasp_height"):
+        out["grasp_height"] = msg.grasp_height
     return out
 
 
@@ -189,6 +217,11 @@ def candidate_message(c: Mapping[str, Any]) -> ppb.Candidate:
     )
     if c.get("family") is not None:
         msg.family.CopyFrom(family_message(c["family"]))
+    if c.get("face") is not None:
+        msg.face = c["face"]
+        msg.face_probability = c["face_probability"]
+        p3 = c["pose3d"]
+        msg.pose3d.CopyFrom(ppb.Pose3D(position=p3["position"], quaternion=p3["quaternion"]))
     if c.get("covariance") is not None:
         msg.covariance.extend(x for row in c["covariance"] for x in row)
         u = c["uncertainty"]

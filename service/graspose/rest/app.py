@@ -83,7 +83,11 @@ def create_app(settings: Settings | None = None, *, warm_pool: bool = True) -> F
     install_problem_handlers(app)
     app.include_router(router)
     app.include_router(v1)
-    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.add_middleware(
+        BodyLimitMiddleware,
+        max_bytes=settings.max_body_bytes,
+        max_object_bytes=settings.max_object_body_bytes,
+    )
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     _document_schemas(app)
     _serve_docs_offline(app)

@@ -7,6 +7,7 @@ import time
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from graspose.app.metrics import Metrics
+from graspose.rest.jsonio import MESH_MEDIA_TYPES
 from graspose.rest.problems import problem_response
 
 _BODY_METHODS = {"POST", "PUT", "PATCH"}
@@ -18,23 +19,29 @@ class BodyLimitMiddleware:
     A body sent with a content type other than JSON is a 415 problem.
     """
 
-    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+    def __init__(self, app: ASGIApp, max_bytes: int, max_object_bytes: int | None = None) -> None:
         self.app = app
         self.max_bytes = max_bytes
+        #: ``PUT /v1/objects/{id}`` may carry a mesh file (raw or in base64 JSON): its limit.
+        self.max_object_bytes = max(max_bytes, max_object_bytes or max_bytes)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http" or scope["method"] not in _BODY_METHODS:
             await self.app(scope, receive, send)
             return
         headers = dict(scope["headers"])
+        is_object = scope["method"] == "PUT" and str(scope.get("path", "")).startswith(
+            "/v1/objects/"
+        )
+        limit = self.max_object_bytes if is_object else self.max_bytes
         length = headers.get(b"content-length")
         if length is not None:
             try:
                 declared = int(length)
             except ValueError:
                 declared = -1
-            if declared > self.max_bytes:
-                await self._too_large(scope, receive, send)
+            if declared > limit:
+                await self._too_large(scope, receive, send, limit)
                 return
         chunks: list[bytes] = []
         total = 0
@@ -45,17 +52,24 @@ class BodyLimitMiddleware:
                 return
             chunk = message.get("body", b"")
             total += len(chunk)
-            if total > self.max_bytes:
-                await self._too_large(scope, receive, send)
+            if total > limit:
+                await self._too_large(scope, receive, send, limit)
                 return
             chunks.append(chunk)
             more = message.get("more_body", False)
         body = b"".join(chunks)
         ctype = headers.get(b"content-type", b"").split(b";")[0].strip().lower()
-        if body and not (ctype == b"application/json" or ctype.endswith(b"+json")):
+        is_json = ctype == b"application/json" or ctype.endswith(b"+json")
+        is_mesh = is_object and ctype.decode("latin-1") in MESH_MEDIA_TYPES
+        if body and not (is_json or is_mesh):
+            said = "application/json" + (
+                ", or a mesh file as model/stl, model/obj, model/ply or application/octet-stream"
+                if is_object
+                else ""
+            )
             response = problem_response(
                 "unsupported-media-type",
-                "send the body as application/json",
+                f"send the body as {said}",
                 field="content-type",
                 instance=scope.get("path"),
             )
@@ -72,10 +86,10 @@ class BodyLimitMiddleware:
 
         await self.app(scope, replay, send)
 
-    async def _too_large(self, scope: Scope, receive: Receive, send: Send) -> None:
+    async def _too_large(self, scope: Scope, receive: Receive, send: Send, limit: int) -> None:
         response = problem_response(
             "payload-too-large",
-            f"the request body exceeds the limit of {self.max_bytes} bytes",
+            f"the request body exceeds the limit of {limit} bytes",
             field="body",
             instance=scope.get("path"),
             headers={"Connection": "close"},

@@ -10,13 +10,14 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, Path, Response, status
+from fastapi import APIRouter, Depends, Path, Request, Response, status
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from pydantic import BaseModel
 
+from graspose.core.errors import InvalidInputError
 from graspose.core.model import RESOURCE_ID
 from graspose.rest.deps import CellDep, MetricsDep, ServiceDep, get_cell
-from graspose.rest.jsonio import CompactJSONResponse, JsonBody
+from graspose.rest.jsonio import MESH_MEDIA_TYPES, CompactJSONResponse, JsonBody, ObjectBody
 from graspose.rest.problems import PROBLEM_JSON
 from graspose.rest.schemas import (
     CalibrationRequestSchema,
@@ -60,6 +61,30 @@ def _body(schema: type[BaseModel]) -> dict[str, Any]:
     REQUEST_SCHEMAS[schema.__name__] = schema
     ref = {"$ref": f"#/components/schemas/{schema.__name__}"}
     return {"requestBody": {"content": {"application/json": {"schema": ref}}, "required": True}}
+
+
+def _mesh_upload(extra: dict[str, Any]) -> dict[str, Any]:
+    """``extra`` with the mesh file media types a body may also have (``object_body``)."""
+    binary = {"schema": {"type": "string", "format": "binary"}}
+    extra["requestBody"]["content"].update({media: binary for media in MESH_MEDIA_TYPES})
+    params = {
+        "format": ("string", "stl, obj or ply (needed with application/octet-stream)"),
+        "unit": ("string", "m (default), cm, mm or in"),
+        "min_face_probability": ("number", "stable faces less probable are not solved"),
+        "loops": ("string", "refuse (default) or outer: a slice with holes"),
+        "convex": ("boolean", "take each slice's convex hull"),
+    }
+    extra["parameters"] = [
+        {
+            "name": name,
+            "in": "query",
+            "required": False,
+            "schema": {"type": kind},
+            "description": f"Mesh file bodies only: {said}",
+        }
+        for name, (kind, said) in params.items()
+    ]
+    return extra
 
 
 #: Health and metrics: open, for probes and scrapers.
@@ -223,13 +248,29 @@ async def delete_hand(hand_id: IdPath, service: ServiceDep, cell: CellDep) -> Re
     response_model=RegisteredObjectSchema,
     responses={**_BODY_ERRORS, **_problems(503, 507)},
     tags=["registry"],
-    openapi_extra=_body(ObjectBodySchema),
+    openapi_extra=_mesh_upload(_body(ObjectBodySchema)),
 )
 async def put_object(
-    object_id: IdPath, body: JsonBody, service: ServiceDep, cell: CellDep
+    object_id: IdPath, body: ObjectBody, service: ServiceDep, cell: CellDep, request: Request
 ) -> CompactJSONResponse:
-    """Register (or replace) an object model (in the caller's cell); its id is the path's."""
-    return CompactJSONResponse(await service.put_object(object_id, body, cell))
+    """Register (or replace) an object model (in the caller's cell); its id is the path's.
+
+    A polygon or a 3-D part as JSON, or a mesh file as the whole body (``model/stl``,
+    ``model/obj``, ``model/ply`` or ``application/octet-stream`` with ``?format=``), with
+    ``?unit=``, ``?min_face_probability=``, ``?loops=`` and ``?convex=``.
+    """
+    try:
+        return CompactJSONResponse(await service.put_object(object_id, body, cell))
+    except InvalidInputError as exc:
+        if not getattr(request.state, "mesh_upload", False):
+            raise
+        # a mesh file sent as the body: its fields are the body and the query parameters
+        field = _UPLOAD_FIELDS.get(exc.field, exc.field.removeprefix("section."))
+        raise InvalidInputError(field, exc.message, exc.value) from None
+
+
+#: A mesh upload's error fields: where the file and its query parameters went in the body.
+_UPLOAD_FIELDS = {"mesh.data": "body", "mesh.format": "format", "mesh.unit": "unit"}
 
 
 @v1.get(

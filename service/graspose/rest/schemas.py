@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, RootModel
 
 from graspose.core.calibration.fit import MAX_ITERATIONS, MAX_SAMPLES, MAX_TIPS
 from graspose.core.calibration.orientation import MAX_FACES
@@ -28,6 +28,11 @@ from graspose.core.model import (
     FaceSet,
     SolveMode,
     SolveOptions,
+)
+from graspose.core.solid.mesh import (
+    DEFAULT_MIN_FACE_PROBABILITY,
+    MAX_MESH_BYTES,
+    MAX_MESH_TRIANGLES,
 )
 from graspose.wire_json import MAX_OBJECTS
 
@@ -89,6 +94,12 @@ class HandSchema(Strict):
         "move-until-contact, the part stands still) or simultaneous (every joint at once "
         "under a torque limit; the part may slide)",
     )
+    grasp_height: float | None = Field(
+        default=None,
+        gt=0,
+        description="How high above the table the hand's plane grasps a 3-D part (m); "
+        "absent: each stable face's middle, unless the request gives grasp_height",
+    )
 
 
 class ObjectSchema(Strict):
@@ -98,11 +109,65 @@ class ObjectSchema(Strict):
     vertices: list[Point] = Field(min_length=3, max_length=MAX_OBJECT_VERTICES)
 
 
-class ObjectBodySchema(Strict):
-    """``PUT /v1/objects/{id}`` body (the id comes from the path)."""
+class PolygonBodySchema(Strict):
+    """A planar part: a simple counter-clockwise polygon (the id comes from the path)."""
 
     id: ResourceId | None = Field(default=None, description="If given, must equal the path id")
     vertices: list[Point] = Field(min_length=3, max_length=MAX_OBJECT_VERTICES)
+
+
+class MeshFileSchema(Strict):
+    """A mesh file in base64: STL (binary or ASCII), OBJ or PLY, watertight."""
+
+    format: Literal["stl", "obj", "ply"]
+    data: str = Field(
+        description=f"The file's bytes in base64 (at most {MAX_MESH_BYTES} bytes decoded, "
+        f"{MAX_MESH_TRIANGLES} triangles)"
+    )
+    unit: Literal["m", "cm", "mm", "in"] = Field(
+        default="m", description="What one unit of the file's coordinates is"
+    )
+
+
+class SectionOptionsSchema(Strict):
+    """How a stable face's slice at the grasp plane becomes the planar part."""
+
+    loops: Literal["refuse", "outer"] = Field(
+        default="refuse", description="A slice with holes: refuse it, or take its outer loop"
+    )
+    convex: bool = Field(
+        default=False, description="Take the slice's convex hull (pieces and holes included)"
+    )
+
+
+class MeshObjectSchema(Strict):
+    """A 3-D part: its mesh; the service finds its stable faces and slices each at the grasp
+    plane (one planar problem per face)."""
+
+    id: ResourceId = "object"
+    mesh: MeshFileSchema
+    mesh_hash: str | None = Field(
+        default=None, description="If given, must be the SHA-256 (hex) of the decoded data"
+    )
+    min_face_probability: float = Field(
+        default=DEFAULT_MIN_FACE_PROBABILITY,
+        ge=0,
+        lt=1,
+        description="Stable faces less probable than this are not solved",
+    )
+    section: SectionOptionsSchema | None = None
+
+
+class MeshBodySchema(MeshObjectSchema):
+    """A 3-D part's ``PUT /v1/objects/{id}`` body (the id comes from the path)."""
+
+    id: ResourceId | None = Field(  # type: ignore[assignment]
+        default=None, description="If given, must equal the path id"
+    )
+
+
+class ObjectBodySchema(RootModel[PolygonBodySchema | MeshBodySchema]):
+    """``PUT /v1/objects/{id}`` body: a polygon or a 3-D part (the id comes from the path)."""
 
 
 class PoseSchema(Strict):
@@ -181,7 +246,9 @@ class PoseRequestSchema(Strict):
 
     hand: HandSchema | None = None
     hand_id: ResourceId | None = None
-    objects: list[ObjectSchema] | None = Field(default=None, max_length=MAX_OBJECTS)
+    objects: list[ObjectSchema | MeshObjectSchema] | None = Field(
+        default=None, max_length=MAX_OBJECTS
+    )
     object_ids: list[ResourceId] | None = Field(default=None, max_length=MAX_OBJECTS)
     joint_angles: list[list[float]] = Field(
         max_length=MAX_FINGERS, description="joint_angles[f][j] (rad)"
@@ -192,6 +259,12 @@ class PoseRequestSchema(Strict):
     )
     link_contacts: list[list[Flag]] | None = Field(default=None, max_length=MAX_FINGERS)
     palm_contact: bool | None = None
+    grasp_height: float | None = Field(
+        default=None,
+        gt=0,
+        description="3-D parts: the grasp plane's height above the table (m); absent: the "
+        "hand's grasp_height, else each stable face's middle",
+    )
     options: OptionsSchema | None = None
 
 
@@ -237,9 +310,15 @@ class SimulateRequestSchema(Strict):
 
     hand: HandSchema | None = None
     hand_id: ResourceId | None = None
-    object: ObjectSchema | None = None
+    object: ObjectSchema | MeshObjectSchema | None = None
     object_id: ResourceId | None = None
     pose: PoseSchema
+    face: int | None = Field(
+        default=None, ge=0, description="A 3-D part's stable face to rest on (default 0)"
+    )
+    grasp_height: float | None = Field(
+        default=None, gt=0, description="A 3-D part: the grasp plane's height (m)"
+    )
 
 
 # --------------------------------------------------------------------- responses
@@ -299,6 +378,16 @@ class AdviceSchema(BaseModel):
     expected_entropy: float = Field(description="bits")
 
 
+class Pose3DSchema(BaseModel):
+    """A 3-D part's pose in the palm frame, the grasp plane z = 0 and z up from the table
+    (docs/conventions.md: it maps onto geometry_msgs/Pose)."""
+
+    position: Vec3 = Field(description="Where the mesh's origin lands, [x, y, z] (m)")
+    quaternion: Annotated[list[float], Field(min_length=4, max_length=4)] = Field(
+        description="The mesh frame's orientation, [x, y, z, w] (scalar last, w >= 0)"
+    )
+
+
 class CandidateSchema(BaseModel):
     object_id: str
     pose: PoseSchema
@@ -317,6 +406,17 @@ class CandidateSchema(BaseModel):
     )
     family: FamilySchema | None = Field(
         default=None, description="The poses the grasp cannot tell from this one (null: none)"
+    )
+    face: int | None = Field(
+        default=None,
+        description="3-D parts only: the stable face the part rests on (its index in GET "
+        "/v1/objects/{id}'s stable_faces); pose is then the pose of that face's slice",
+    )
+    face_probability: float | None = Field(
+        default=None, description="3-D parts only: that face's prior probability"
+    )
+    pose3d: Pose3DSchema | None = Field(
+        default=None, description="3-D parts only: the part's full pose in the palm frame"
     )
 
 
@@ -413,10 +513,50 @@ class RegisteredHandSchema(HandSchema):
     fingerprint: str = Field(description="sha256 of the canonical hand model: its memory namespace")
 
 
-class RegisteredObjectSchema(BaseModel):
+class RegisteredPolygonSchema(BaseModel):
     id: str
     vertices: list[Point]
     fingerprint: str
+
+
+class SliceSchema(BaseModel):
+    height: float = Field(description="Of the grasp plane above the table (m)")
+    vertices: list[Point] | None = Field(
+        description="The slice in the face's section frame; null when it cannot be made"
+    )
+    error: str | None = Field(default=None, description="Why the slice cannot be made")
+
+
+class StableFaceSchema(BaseModel):
+    """One way the part rests on the table."""
+
+    index: int
+    probability: float = Field(description="Of coming to rest so (trimesh's estimate)")
+    top: float = Field(description="How high the part stands on this face (m)")
+    equivalent: int = Field(description="Resting poses a symmetry of the part makes this one")
+    rest_from_mesh: list[list[float]] = Field(
+        description="4 x 4, row-major: a mesh point to the rest frame (z up from the table)"
+    )
+    section: SliceSchema = Field(description="The slice at half the part's height there")
+
+
+class RegisteredMeshFileSchema(BaseModel):
+    format: str
+    unit: str
+    bytes: int
+
+
+class RegisteredMeshSchema(BaseModel):
+    id: str
+    mesh: RegisteredMeshFileSchema
+    mesh_hash: str = Field(description="SHA-256 (hex) of the mesh file")
+    min_face_probability: float
+    section: SectionOptionsSchema
+    stable_faces: list[StableFaceSchema]
+    fingerprint: str
+
+
+RegisteredObjectSchema = RegisteredPolygonSchema | RegisteredMeshSchema
 
 
 class MemoryClearedSchema(BaseModel):

@@ -69,22 +69,50 @@ class Finger(_message.Message):
     def __init__(self, name: _Optional[str] = ..., base: _Optional[_Union[Point, _Mapping]] = ..., base_angle: _Optional[float] = ..., flex: _Optional[int] = ..., links: _Optional[_Iterable[_Union[Link, _Mapping]]] = ..., joint_limits: _Optional[_Iterable[_Union[JointLimit, _Mapping]]] = ...) -> None: ...
 
 class Hand(_message.Message):
-    __slots__ = ("palm", "fingers", "closing")
+    __slots__ = ("palm", "fingers", "closing", "grasp_height")
     PALM_FIELD_NUMBER: _ClassVar[int]
     FINGERS_FIELD_NUMBER: _ClassVar[int]
     CLOSING_FIELD_NUMBER: _ClassVar[int]
+    GRASP_HEIGHT_FIELD_NUMBER: _ClassVar[int]
     palm: Palm
     fingers: _containers.RepeatedCompositeFieldContainer[Finger]
     closing: str
-    def __init__(self, palm: _Optional[_Union[Palm, _Mapping]] = ..., fingers: _Optional[_Iterable[_Union[Finger, _Mapping]]] = ..., closing: _Optional[str] = ...) -> None: ...
+    grasp_height: float
+    def __init__(self, palm: _Optional[_Union[Palm, _Mapping]] = ..., fingers: _Optional[_Iterable[_Union[Finger, _Mapping]]] = ..., closing: _Optional[str] = ..., grasp_height: _Optional[float] = ...) -> None: ...
 
 class ObjectModel(_message.Message):
-    __slots__ = ("id", "vertices")
+    __slots__ = ("id", "vertices", "mesh", "min_face_probability", "section", "mesh_hash")
     ID_FIELD_NUMBER: _ClassVar[int]
     VERTICES_FIELD_NUMBER: _ClassVar[int]
+    MESH_FIELD_NUMBER: _ClassVar[int]
+    MIN_FACE_PROBABILITY_FIELD_NUMBER: _ClassVar[int]
+    SECTION_FIELD_NUMBER: _ClassVar[int]
+    MESH_HASH_FIELD_NUMBER: _ClassVar[int]
     id: str
     vertices: _containers.RepeatedCompositeFieldContainer[Point]
-    def __init__(self, id: _Optional[str] = ..., vertices: _Optional[_Iterable[_Union[Point, _Mapping]]] = ...) -> None: ...
+    mesh: MeshFile
+    min_face_probability: float
+    section: SectionOptions
+    mesh_hash: str
+    def __init__(self, id: _Optional[str] = ..., vertices: _Optional[_Iterable[_Union[Point, _Mapping]]] = ..., mesh: _Optional[_Union[MeshFile, _Mapping]] = ..., min_face_probability: _Optional[float] = ..., section: _Optional[_Union[SectionOptions, _Mapping]] = ..., mesh_hash: _Optional[str] = ...) -> None: ...
+
+class MeshFile(_message.Message):
+    __slots__ = ("format", "data", "unit")
+    FORMAT_FIELD_NUMBER: _ClassVar[int]
+    DATA_FIELD_NUMBER: _ClassVar[int]
+    UNIT_FIELD_NUMBER: _ClassVar[int]
+    format: str
+    data: bytes
+    unit: str
+    def __init__(self, format: _Optional[str] = ..., data: _Optional[bytes] = ..., unit: _Optional[str] = ...) -> None: ...
+
+class SectionOptions(_message.Message):
+    __slots__ = ("loops", "convex")
+    LOOPS_FIELD_NUMBER: _ClassVar[int]
+    CONVEX_FIELD_NUMBER: _ClassVar[int]
+    loops: str
+    convex: bool
+    def __init__(self, loops: _Optional[str] = ..., convex: _Optional[bool] = ...) -> None: ...
 
 class FingerAngles(_message.Message):
     __slots__ = ("angles",)
@@ -147,7 +175,7 @@ class BoxPrior(_message.Message):
     def __init__(self, low: _Optional[_Union[Pose, _Mapping]] = ..., high: _Optional[_Union[Pose, _Mapping]] = ...) -> None: ...
 
 class PoseRequest(_message.Message):
-    __slots__ = ("hand", "hand_id", "objects", "object_ids", "joint_angles", "torque_flags", "link_contacts", "palm_contact", "options")
+    __slots__ = ("hand", "hand_id", "objects", "object_ids", "joint_angles", "torque_flags", "link_contacts", "palm_contact", "options", "grasp_height")
     HAND_FIELD_NUMBER: _ClassVar[int]
     HAND_ID_FIELD_NUMBER: _ClassVar[int]
     OBJECTS_FIELD_NUMBER: _ClassVar[int]
@@ -157,6 +185,7 @@ class PoseRequest(_message.Message):
     LINK_CONTACTS_FIELD_NUMBER: _ClassVar[int]
     PALM_CONTACT_FIELD_NUMBER: _ClassVar[int]
     OPTIONS_FIELD_NUMBER: _ClassVar[int]
+    GRASP_HEIGHT_FIELD_NUMBER: _ClassVar[int]
     hand: Hand
     hand_id: str
     objects: _containers.RepeatedCompositeFieldContainer[ObjectModel]
@@ -166,7 +195,8 @@ class PoseRequest(_message.Message):
     link_contacts: _containers.RepeatedCompositeFieldContainer[FingerFlags]
     palm_contact: Flag
     options: Options
-    def __init__(self, hand: _Optional[_Union[Hand, _Mapping]] = ..., hand_id: _Optional[str] = ..., objects: _Optional[_Iterable[_Union[ObjectModel, _Mapping]]] = ..., object_ids: _Optional[_Iterable[str]] = ..., joint_angles: _Optional[_Iterable[_Union[FingerAngles, _Mapping]]] = ..., torque_flags: _Optional[_Iterable[_Union[FingerFlags, _Mapping]]] = ..., link_contacts: _Optional[_Iterable[_Union[FingerFlags, _Mapping]]] = ..., palm_contact: _Optional[_Union[Flag, str]] = ..., options: _Optional[_Union[Options, _Mapping]] = ...) -> None: ...
+    grasp_height: float
+    def __init__(self, hand: _Optional[_Union[Hand, _Mapping]] = ..., hand_id: _Optional[str] = ..., objects: _Optional[_Iterable[_Union[ObjectModel, _Mapping]]] = ..., object_ids: _Optional[_Iterable[str]] = ..., joint_angles: _Optional[_Iterable[_Union[FingerAngles, _Mapping]]] = ..., torque_flags: _Optional[_Iterable[_Union[FingerFlags, _Mapping]]] = ..., link_contacts: _Optional[_Iterable[_Union[FingerFlags, _Mapping]]] = ..., palm_contact: _Optional[_Union[Flag, str]] = ..., options: _Optional[_Union[Options, _Mapping]] = ..., grasp_height: _Optional[float] = ...) -> None: ...
 
 class Pose(_message.Message):
     __slots__ = ("x", "y", "theta")
@@ -205,7 +235,7 @@ class Uncertainty(_message.Message):
     def __init__(self, semi_axes_mm: _Optional[_Iterable[float]] = ..., theta_deg: _Optional[float] = ...) -> None: ...
 
 class Candidate(_message.Message):
-    __slots__ = ("object_id", "pose", "score", "contacts", "covariance", "uncertainty", "constraints", "family")
+    __slots__ = ("object_id", "pose", "score", "contacts", "covariance", "uncertainty", "constraints", "family", "face", "face_probability", "pose3d")
     OBJECT_ID_FIELD_NUMBER: _ClassVar[int]
     POSE_FIELD_NUMBER: _ClassVar[int]
     SCORE_FIELD_NUMBER: _ClassVar[int]
@@ -214,6 +244,9 @@ class Candidate(_message.Message):
     UNCERTAINTY_FIELD_NUMBER: _ClassVar[int]
     CONSTRAINTS_FIELD_NUMBER: _ClassVar[int]
     FAMILY_FIELD_NUMBER: _ClassVar[int]
+    FACE_FIELD_NUMBER: _ClassVar[int]
+    FACE_PROBABILITY_FIELD_NUMBER: _ClassVar[int]
+    POSE3D_FIELD_NUMBER: _ClassVar[int]
     object_id: str
     pose: Pose
     score: float
@@ -222,7 +255,18 @@ class Candidate(_message.Message):
     uncertainty: Uncertainty
     constraints: int
     family: Family
-    def __init__(self, object_id: _Optional[str] = ..., pose: _Optional[_Union[Pose, _Mapping]] = ..., score: _Optional[float] = ..., contacts: _Optional[_Iterable[_Union[Contact, _Mapping]]] = ..., covariance: _Optional[_Iterable[float]] = ..., uncertainty: _Optional[_Union[Uncertainty, _Mapping]] = ..., constraints: _Optional[int] = ..., family: _Optional[_Union[Family, _Mapping]] = ...) -> None: ...
+    face: int
+    face_probability: float
+    pose3d: Pose3D
+    def __init__(self, object_id: _Optional[str] = ..., pose: _Optional[_Union[Pose, _Mapping]] = ..., score: _Optional[float] = ..., contacts: _Optional[_Iterable[_Union[Contact, _Mapping]]] = ..., covariance: _Optional[_Iterable[float]] = ..., uncertainty: _Optional[_Union[Uncertainty, _Mapping]] = ..., constraints: _Optional[int] = ..., family: _Optional[_Union[Family, _Mapping]] = ..., face: _Optional[int] = ..., face_probability: _Optional[float] = ..., pose3d: _Optional[_Union[Pose3D, _Mapping]] = ...) -> None: ...
+
+class Pose3D(_message.Message):
+    __slots__ = ("position", "quaternion")
+    POSITION_FIELD_NUMBER: _ClassVar[int]
+    QUATERNION_FIELD_NUMBER: _ClassVar[int]
+    position: _containers.RepeatedScalarFieldContainer[float]
+    quaternion: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, position: _Optional[_Iterable[float]] = ..., quaternion: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class Family(_message.Message):
     __slots__ = ("branches", "samples")
