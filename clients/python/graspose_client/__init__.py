@@ -13,7 +13,7 @@ Every answer is a dictionary in the shape of the REST contract (``openapi.yaml``
 from graspose_client.answers import ACT_PROBABILITY, act_on, summary
 from graspose_client.errors import DeadlineExceededError, GrasposeClientError
 from graspose_client.grpc_client import AsyncGrpcClient, GrpcClient, channel_credentials
-from graspose_client.rest import AsyncRestClient, RestClient
+from graspose_client.rest import AsyncRestClient, RestClient, mesh_object
 from graspose_client.retry import NO_RETRY, RetryPolicy
 
 __version__ = "0.1.0"
@@ -31,5 +31,6 @@ __all__ = [
     "__version__",
     "act_on",
     "channel_credentials",
+    "mesh_object",
     "summary",
 ]

@@ -41,6 +41,9 @@ def summary(answer: dict[str, Any], limit: int = 3) -> str:
             f"  p={c['score']:.3f} {c['object_id']} x={p['x']:.4f} y={p['y']:.4f} "
             f"theta={p['theta']:.4f}"
         )
+        if c.get("face") is not None:
+            pos = ", ".join(f"{v:.4f}" for v in c["pose3d"]["position"])
+            line += f" on stable face {c['face']} (prior {c['face_probability']:.2f}) at [{pos}]"
         family = c.get("family")
         if family:
             reach = ", ".join(f"{b['length'] * 1000:.1f} mm" for b in family["branches"])

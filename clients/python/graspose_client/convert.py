@@ -6,6 +6,7 @@ REST API answers (so code written against one works with the other).
 
 from __future__ import annotations
 
+import base64
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -70,16 +71,35 @@ def hand_message(hand: Mapping[str, Any]) -> ppb.Hand:
     )
     if hand.get("closing") is not None:
         msg.closing = hand["closing"]
+    if hand.get("grasp_height") is not None:
+        msg.grasp_height = hand["grasp_height"]
+    return msg
+
+
+def object_message(o: Mapping[str, Any]) -> ppb.ObjectModel:
+    """An object of a pose request: a polygon, or a 3-D part (``mesh``, its data in base64)."""
+    msg = ppb.ObjectModel(id=o.get("id", ""), vertices=[_point(v) for v in o.get("vertices", [])])
+    mesh = o.get("mesh")
+    if mesh is not None:
+        msg.mesh.CopyFrom(ppb.MeshFile(format=mesh["format"], data=base64.b64decode(mesh["data"])))
+        if mesh.get("unit") is not None:
+            msg.mesh.unit = mesh["unit"]
+        for name in ("min_face_probability", "mesh_hash"):
+            if o.get(name) is not None:
+                setattr(msg, name, o[name])
+        section = o.get("section") or {}
+        if section:
+            msg.section.SetInParent()
+            for name in ("loops", "convex"):
+                if section.get(name) is not None:
+                    setattr(msg.section, name, section[name])
     return msg
 
 
 def pose_request_message(body: Mapping[str, Any]) -> ppb.PoseRequest:
     """A ``POST /v1/poses`` body as a ``PoseRequest``."""
     msg = ppb.PoseRequest(
-        objects=[
-            ppb.ObjectModel(id=o.get("id", ""), vertices=[_point(v) for v in o["vertices"]])
-            for o in body.get("objects") or []
-        ],
+        objects=[object_message(o) for o in body.get("objects") or []],
         object_ids=list(body.get("object_ids") or []),
         joint_angles=[ppb.FingerAngles(angles=list(r)) for r in body["joint_angles"]],
         torque_flags=[ppb.FingerFlags(flags=[_flag(x) for x in r]) for r in body["torque_flags"]],
@@ -92,6 +112,8 @@ def pose_request_message(body: Mapping[str, Any]) -> ppb.PoseRequest:
         msg.hand.CopyFrom(hand_message(body["hand"]))
     elif body.get("hand_id") is not None:
         msg.hand_id = body["hand_id"]
+    if body.get("grasp_height") is not None:
+        msg.grasp_height = body["grasp_height"]
     options = body.get("options")
     if options is not None:
         msg.options.SetInParent()
@@ -172,6 +194,18 @@ def candidate_dict(c: ppb.Candidate) -> JSON:
         else None,
         "constraints": c.constraints,
         "family": family_dict(c.family) if c.HasField("family") else None,
+        **_face_dict(c),
+    }
+
+
+def _face_dict(c: ppb.Candidate) -> JSON:
+    """A 3-D part's candidate: its face, the face's probability and the full pose."""
+    if not c.HasField("face"):
+        return {}
+    return {
+        "face": c.face,
+        "face_probability": c.face_probability,
+        "pose3d": {"position": list(c.pose3d.position), "quaternion": list(c.pose3d.quaternion)},
     }
 
 

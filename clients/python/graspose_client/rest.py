@@ -12,8 +12,10 @@ document and its ``field``.  ``transport=`` takes any httpx transport (tests pas
 from __future__ import annotations
 
 import asyncio
+import base64
 import os
 import time
+from pathlib import Path
 from typing import Any
 
 import httpx
@@ -23,6 +25,49 @@ from graspose_client.retry import Deadline, RetryPolicy
 
 JSON = dict[str, Any]
 _PROBLEM_PREFIX = "urn:graspose:problem:"
+
+
+#: File name endings of mesh files and the format each names.
+MESH_SUFFIXES = {".stl": "stl", ".obj": "obj", ".ply": "ply"}
+
+
+def mesh_object(
+    object_id: str | None,
+    mesh: str | Path | bytes,
+    *,
+    file_format: str | None = None,
+    unit: str = "m",
+    min_face_probability: float | None = None,
+    loops: str | None = None,
+    convex: bool | None = None,
+) -> JSON:
+    """A 3-D part in the contract's shape (``{"id", "mesh": {"format", "data", "unit"},
+    ...}``), for ``put_mesh`` or inline in a pose request's ``objects``.
+
+    ``mesh`` is a path (the format from its ending, unless ``file_format`` says) or the
+    file's bytes (then ``file_format`` is required).
+    """
+    if isinstance(mesh, bytes):
+        data = mesh
+    else:
+        path = Path(mesh)
+        data = path.read_bytes()
+        file_format = file_format or MESH_SUFFIXES.get(path.suffix.lower())
+    if file_format is None:
+        raise ValueError(
+            "file_format is required for a mesh given as bytes or without .stl/.obj/.ply"
+        )
+    out: JSON = {
+        "mesh": {"format": file_format, "data": base64.b64encode(data).decode(), "unit": unit}
+    }
+    if object_id is not None:
+        out["id"] = object_id
+    if min_face_probability is not None:
+        out["min_face_probability"] = min_face_probability
+    section = {k: v for k, v in (("loops", loops), ("convex", convex)) if v is not None}
+    if section:
+        out["section"] = section
+    return out
 
 
 def _error_of(response: httpx.Response) -> GrasposeClientError:
@@ -179,6 +224,11 @@ class RestClient(_Base):
     def put_object(self, object_id: str, vertices: list[list[float]]) -> JSON:
         return self.request("PUT", f"/v1/objects/{object_id}", {"vertices": vertices})
 
+    def put_mesh(self, object_id: str, mesh: str | Path | bytes, **options: Any) -> JSON:
+        """Register a 3-D part from a mesh file (a path, or its bytes with ``file_format``);
+        ``options`` are :func:`mesh_object`'s. The answer lists its stable faces."""
+        return self.request("PUT", f"/v1/objects/{object_id}", mesh_object(None, mesh, **options))
+
     def get_object(self, object_id: str) -> JSON:
         return self.request("GET", f"/v1/objects/{object_id}")
 
@@ -259,6 +309,11 @@ class AsyncRestClient(_Base):
 
     async def put_object(self, object_id: str, vertices: list[list[float]]) -> JSON:
         return await self.request("PUT", f"/v1/objects/{object_id}", {"vertices": vertices})
+
+    async def put_mesh(self, object_id: str, mesh: str | Path | bytes, **options: Any) -> JSON:
+        """:meth:`RestClient.put_mesh`."""
+        body = mesh_object(None, mesh, **options)
+        return await self.request("PUT", f"/v1/objects/{object_id}", body)
 
     async def calibrate(self, body: JSON, deadline_s: float | None = None) -> JSON:
         return await self.request("POST", "/v1/calibrations", body, deadline_s)
