@@ -23,7 +23,7 @@ from typing import Literal, get_args
 import numpy as np
 import trimesh
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
+from scipy.spatial import ConvexHull, cKDTree
 
 from graspose.core.errors import InvalidInputError
 from graspose.core.model import MIN_DIMENSION
@@ -43,8 +43,9 @@ MAX_MESH_TRIANGLES = 20_000
 MAX_PART_SIZE = 10.0
 #: Stable faces below this probability are dropped unless the caller sets another threshold.
 DEFAULT_MIN_FACE_PROBABILITY = 0.01
-#: Two vertices closer than this share of the part's size are one point (symmetry test).
-_SAME_POINT = 1e-7
+#: Two vertices closer than this share of the part's size are one point (symmetry test: a
+#: file's rounding, 8 digits in OBJ, moves them by ~1e-8 of the size).
+_SAME_POINT = 1e-4
 
 
 @dataclass(frozen=True)
@@ -303,26 +304,34 @@ def _same_resting_state(a: FloatArray, b: FloatArray, size: float) -> bool:
     for shift in range(n):
         src = np.roll(hull_a, -shift, axis=0)
         rot, trans = _fit_turn(src, hull_b)
-        if np.max(np.linalg.norm(src @ rot.T + trans - hull_b, axis=1)) > 1e3 * tol:
+        if np.max(np.linalg.norm(src @ rot.T + trans - hull_b, axis=1)) > tol:
             continue
         moved = a.copy()
         moved[:, :2] = a[:, :2] @ rot.T + trans
         moved[:, 2] += float(np.min(b[:, 2]) - np.min(a[:, 2]))
         dist, _ = tree.query(moved)
-        if float(np.max(dist)) <= 1e3 * tol:
+        if float(np.max(dist)) <= tol:
             back, _ = cKDTree(moved).query(b)
-            if float(np.max(back)) <= 1e3 * tol:
+            if float(np.max(back)) <= tol:
                 return True
     return False
 
 
 def _footprint(points: FloatArray) -> FloatArray:
-    """The convex hull of the xy projection, counter-clockwise, shape (H, 2)."""
-    from scipy.spatial import ConvexHull
-
+    """The convex hull of the xy projection, counter-clockwise, shape (H, 2), without the
+    corners that a file's rounding puts on its edges (turning by less than 1e-6 rad)."""
     xy = points[:, :2]
-    hull = ConvexHull(xy)
-    return np.asarray(xy[hull.vertices], dtype=float)
+    hull = np.asarray(xy[ConvexHull(xy).vertices], dtype=float)
+    while len(hull) > 3:
+        before, after = hull - np.roll(hull, 1, axis=0), np.roll(hull, -1, axis=0) - hull
+        cross = before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0]
+        lengths = np.linalg.norm(before, axis=1) * np.linalg.norm(after, axis=1)
+        turn = cross / np.maximum(lengths, 1e-300)
+        k = int(np.argmin(turn))
+        if turn[k] >= 1e-6:
+            break
+        hull = np.delete(hull, k, axis=0)
+    return hull
 
 
 def _fit_turn(src: FloatArray, dst: FloatArray) -> tuple[FloatArray, FloatArray]:
