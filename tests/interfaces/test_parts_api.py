@@ -174,6 +174,31 @@ async def test_the_grasp_height_is_part_of_the_memory_key(stack: Stack) -> None:
     assert (await stack.rest.post("/v1/poses", json=body)).json()["source"] == "memory"
 
 
+async def test_a_block_grasped_higher_gets_its_own_answer_from_memory(stack: Stack) -> None:
+    # a block is cut in the same rectangle at any height, to the last bit: only the memory
+    # key's height keeps the first answer's full poses (their z) from answering the second
+    block = trimesh.creation.box((0.030, 0.020, 0.024)).export(file_type="stl")
+    await stack.rest.put("/v1/objects/block", json=mesh_json(block))
+    faces = (await stack.rest.get("/v1/objects/block")).json()["stable_faces"]
+    tall = next(f["index"] for f in faces if f["top"] == pytest.approx(0.024))
+    g = await simulated(stack, "block", {"x": 0.0, "y": 0.045, "theta": 0.4}, tall)
+    body = {
+        "hand": HAND,
+        "object_ids": ["block"],
+        "joint_angles": g["joint_angles"],
+        "torque_flags": g["torque_flags"],
+    }
+    zs = []
+    for height in (0.008, 0.016, 0.008):
+        answer = (await stack.rest.post("/v1/poses", json={**body, "grasp_height": height})).json()
+        on_face = [c for c in answer["candidates"] if c["face"] == tall]
+        assert on_face, answer
+        zs.append((answer["source"], on_face[0]["pose3d"]["position"][2]))
+    assert [s for s, _ in zs] == ["solver", "solver", "memory"]
+    assert zs[0][1] - zs[1][1] == pytest.approx(0.008, abs=1e-9)  # the part sits 8 mm lower
+    assert zs[2][1] == zs[0][1]
+
+
 async def test_a_slice_the_part_refuses_is_left_out_and_said(stack: Stack) -> None:
     # a U: at half its height on its back, the slice is its two arms (two pieces)
     base = trimesh.creation.box((0.040, 0.015, 0.008))

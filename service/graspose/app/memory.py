@@ -13,6 +13,7 @@ import graspose
 from graspose.app.access import Cell
 from graspose.core.model import (
     AnswerBasis,
+    FaceSection,
     Hand,
     Interpretation,
     ObjectModel,
@@ -55,15 +56,24 @@ def context_fingerprint(
     hand_fp: str, objects: tuple[ObjectModel, ...], options: SolveOptions
 ) -> str:
     """Fingerprint of what, beside the reading, decides the answer."""
-    return fingerprint(
-        {
-            "hand": hand_fp,
-            "objects": [object_to_dict(o) for o in objects],
-            "options": options.fingerprint_fields(),
-            "solver": graspose.SOLVER_VERSION,
-            "memory": ENTRY_SCHEMA_VERSION,
-        }
-    )
+    context: dict[str, Any] = {
+        "hand": hand_fp,
+        "objects": [object_to_dict(o) for o in objects],
+        "options": options.fingerprint_fields(),
+        "solver": graspose.SOLVER_VERSION,
+        "memory": ENTRY_SCHEMA_VERSION,
+    }
+    if any(o.section is not None for o in objects):
+        # a 3-D part's slices: the mesh and the grasp height decide the full poses even
+        # where the slice is the same (a prism on its side is cut in one rectangle anywhere)
+        context["sections"] = [_section_key(o.section) for o in objects]
+    return fingerprint(context)
+
+
+def _section_key(section: FaceSection | None) -> dict[str, Any] | None:
+    if section is None:
+        return None
+    return {"mesh": section.mesh_hash, "face": section.face, "height": section.height}
 
 
 def memory_key(req: PoseRequest, cell: Cell) -> MemoryKey:
