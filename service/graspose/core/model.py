@@ -141,6 +141,11 @@ class FaceSection:
         Of the grasp plane above the table (m).
     rest_from_mesh : tuple of 4 tuples of 4 floats
         Takes a mesh point to the face's rest frame (z up from the table).
+    images : tuple of int
+        The slice's symmetric images (0: itself; ``k``: the pose that puts vertex ``i + k s``
+        where it put vertex ``i``, ``s`` the slice's symmetry shift) that place the whole
+        part on different points: a slice more symmetric than its part answers one
+        candidate per image kept.
     """
 
     part_id: str
@@ -149,6 +154,7 @@ class FaceSection:
     probability: float
     height: float
     rest_from_mesh: tuple[tuple[float, ...], ...]
+    images: tuple[int, ...] = (0,)
 
 
 def section_id(part_id: str, face: int) -> str:

@@ -303,7 +303,7 @@ def _same_resting_state(a: FloatArray, b: FloatArray, size: float) -> bool:
     n = len(hull_a)
     for shift in range(n):
         src = np.roll(hull_a, -shift, axis=0)
-        rot, trans = _fit_turn(src, hull_b)
+        rot, trans = fit_turn(src, hull_b)
         if np.max(np.linalg.norm(src @ rot.T + trans - hull_b, axis=1)) > tol:
             continue
         moved = a.copy()
@@ -334,7 +334,7 @@ def _footprint(points: FloatArray) -> FloatArray:
     return hull
 
 
-def _fit_turn(src: FloatArray, dst: FloatArray) -> tuple[FloatArray, FloatArray]:
+def fit_turn(src: FloatArray, dst: FloatArray) -> tuple[FloatArray, FloatArray]:
     """The rotation (2 x 2, det +1) and shift best taking ``src`` onto ``dst`` (K, 2)."""
     cs, cd = src.mean(axis=0), dst.mean(axis=0)
     h = (src - cs).T @ (dst - cd)

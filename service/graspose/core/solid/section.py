@@ -19,6 +19,7 @@ import numpy as np
 import shapely
 import trimesh
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.polygon import orient
 
@@ -30,7 +31,7 @@ from graspose.core.model import (
     check_simple_ccw_polygon,
     section_id,
 )
-from graspose.core.solid.mesh import MeshPart, SectionOptions, StableFace
+from graspose.core.solid.mesh import MeshPart, SectionOptions, StableFace, fit_turn
 
 FloatArray = NDArray[np.float64]
 
@@ -238,9 +239,10 @@ def face_section(
     face = part.faces[face_index]
     h = face_height(part, face, height)
     outline = slice_outline(part, face, h, part.section, field_name)
+    vertices = tuple((float(x), float(y)) for x, y in outline)
     return ObjectModel(
         id=section_id(part.id, face.index),
-        vertices=tuple((float(x), float(y)) for x, y in outline),
+        vertices=vertices,
         section=FaceSection(
             part_id=part.id,
             mesh_hash=part.mesh_hash,
@@ -248,5 +250,27 @@ def face_section(
             probability=face.probability,
             height=h,
             rest_from_mesh=face.rest_from_mesh,
+            images=distinct_images(part, face, outline),
         ),
     )
+
+
+def distinct_images(part: MeshPart, face: StableFace, outline: FloatArray) -> tuple[int, ...]:
+    """The symmetric images of a slice (shape (V, 2)) that place the part differently.
+
+    A turn that maps the slice onto itself (vertex ``i`` onto ``i + k s``) places the part
+    on the same points only when it maps the part, resting on ``face``, onto itself too.
+    """
+    shift = ObjectModel(part.id, tuple((float(x), float(y)) for x, y in outline)).symmetry_shift
+    n = len(outline)
+    rest = part.rest_vertices(face)
+    tol = 1e-6 * part.size
+    kept: list[tuple[int, FloatArray]] = [(0, rest)]
+    for k, m in enumerate(range(shift, n, shift), start=1):
+        rot, trans = fit_turn(outline, np.roll(outline, -m, axis=0))
+        moved = rest.copy()
+        moved[:, :2] = rest[:, :2] @ rot.T + trans
+        tree = cKDTree(moved)
+        if all(float(np.max(tree.query(other)[0])) > tol for _, other in kept):
+            kept.append((k, moved))
+    return tuple(k for k, _ in kept)

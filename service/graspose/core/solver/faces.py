@@ -10,7 +10,8 @@ back to the part:
   answers one pose per set of points the slice covers; here each such pose becomes one
   candidate per distinct 3-D placement among its symmetric images, sharing its probability
   (a uniform prior over poses gives each image the same mass).  Images that put the whole
-  part on the same points (a hexagonal prism on its end) stay one candidate.
+  part on the same points (a hexagonal prism on its end or its side) stay one candidate:
+  which ones do is found once per slice (:attr:`~graspose.core.model.FaceSection.images`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.geometry.frames import palm_from_mesh, pose3d_of
+from graspose.core.geometry.frames import pose3d_of
 from graspose.core.model import (
     Advice,
     Candidate,
@@ -37,10 +38,6 @@ from graspose.core.model import (
 from graspose.core.solver.likelihood import symmetric_images
 
 FloatArray = NDArray[np.float64]
-
-#: Two placements of a part whose points lie closer than this share of the hand's size are
-#: one placement.
-_SAME_PLACEMENT = 1e-7
 
 
 def on_faces(
@@ -81,18 +78,14 @@ def _images_on_face(
     verts = np.asarray(obj.vertices, dtype=float)
     base = c.pose.as_array()
     images = symmetric_images(obj, base)
-    points = _part_points(section)
-    kept: list[tuple[int, FloatArray]] = []
-    tol = _SAME_PLACEMENT * hand_scale
-    for m, image in enumerate(images):
-        placed = _placed(points, image, section)
-        if all(not _same_set(placed, other, tol) for _, other in kept):
-            kept.append((m, placed))
+    # the slice's images that place the whole part differently (found with the slice:
+    # FaceSection.images); each stands for an equal share of the candidate's mass
+    kept = [m for m in section.images if m < len(images)]
     share = c.score / len(kept)
     n = len(verts)
     shift = n // len(images)
     out = []
-    for m, _ in kept:
+    for m in kept:
         if m == 0:
             pose, cov, family = c.pose, c.covariance, c.family
         else:
@@ -112,26 +105,6 @@ def _images_on_face(
             )
         )
     return out
-
-
-def _part_points(section: FaceSection) -> FloatArray:
-    """Points that fix a placement of the part: the rest frame's unit axes and origin,
-    taken back to the mesh frame, shape (4, 3)."""
-    m = np.asarray(section.rest_from_mesh, dtype=float)
-    inv = np.linalg.inv(m)
-    frame = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-    out: FloatArray = frame @ inv[:3, :3].T + inv[:3, 3]
-    return out
-
-
-def _placed(points: FloatArray, pose: FloatArray, section: FaceSection) -> FloatArray:
-    m = palm_from_mesh(_pose(pose), section)
-    out: FloatArray = points @ m[:3, :3].T + m[:3, 3]
-    return out
-
-
-def _same_set(a: FloatArray, b: FloatArray, tol: float) -> bool:
-    return bool(np.max(np.linalg.norm(a - b, axis=1)) <= tol)
 
 
 def _pose(p: FloatArray) -> Pose:
