@@ -377,3 +377,21 @@ def test_cli_simulate_then_solve_finds_the_truth_on_its_face(
     assert f"face={FACE}" in capsys.readouterr().out
     assert cli_main([*args, "--face", "9", "--pose", *pose]) == 2
     assert '"field": "--face"' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "path",
+    sorted(p for p in (MESHES / "requests").glob("*.json") if ".truth" not in p.name),
+    ids=lambda p: p.stem,
+)
+def test_each_example_mesh_request_finds_its_truth_on_its_face(path: Path) -> None:
+    from graspose.cli import solve_request
+
+    truth = json.loads(path.with_name(f"{path.stem}.truth.json").read_text())
+    answer = solve_request(json.loads(path.read_text()))
+    hits = [c for c in answer["candidates"] if is_truth(c, truth["face"], truth["pose"])]
+    assert len(hits) == 1, answer["candidates"]
+    assert hits[0]["pose3d"]["position"] == pytest.approx(truth["pose3d"]["position"], abs=1e-9)
+    assert hits[0]["pose3d"]["quaternion"] == pytest.approx(
+        truth["pose3d"]["quaternion"], abs=1e-9
+    )

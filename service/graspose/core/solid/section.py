@@ -235,9 +235,32 @@ def sections_of(
 def face_section(
     part: MeshPart, face_index: int, height: float | None, field_name: str = "grasp_height"
 ) -> ObjectModel:
-    """The planar part of one stable face (raises when its slice cannot be made)."""
+    """The planar part of one stable face (raises when its slice cannot be made).
+
+    The same part, face, height and options give the very same object every time, so the
+    solver's identity memos (object shapes, request states) serve a registered part's
+    slices as they serve a polygon's.
+    """
     face = part.faces[face_index]
     h = face_height(part, face, height)
+    key = (part.id, part.mesh_hash, face, float(h), part.section)
+    with _LOCK:
+        found = _SECTIONS.get(key)
+        if found is not None:
+            _SECTIONS.move_to_end(key)
+            return found
+    made = _face_section(part, face, h, field_name)
+    with _LOCK:
+        _SECTIONS[key] = made
+        while len(_SECTIONS) > _CACHE_SIZE:
+            _SECTIONS.popitem(last=False)
+    return made
+
+
+_SECTIONS: OrderedDict[tuple[object, ...], ObjectModel] = OrderedDict()
+
+
+def _face_section(part: MeshPart, face: StableFace, h: float, field_name: str) -> ObjectModel:
     outline = slice_outline(part, face, h, part.section, field_name)
     vertices = tuple((float(x), float(y)) for x, y in outline)
     return ObjectModel(
