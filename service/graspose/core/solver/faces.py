@@ -27,6 +27,7 @@ from graspose.core.geometry.frames import pose3d_of
 from graspose.core.model import (
     Advice,
     Candidate,
+    Contact,
     FaceSection,
     FamilyBranch,
     ObjectModel,
@@ -86,16 +87,19 @@ def _images_on_face(
     shift = n // len(images)
     out = []
     for m in kept:
+        contacts = c.contacts
         if m == 0:
             pose, cov, family = c.pose, c.covariance, c.family
         else:
             pose = _pose(images[m])
             cov, family = _moved(c, obj, m * shift, hand_scale)
+            contacts = tuple(_renamed(k, m * shift, n) for k in c.contacts)
         out.append(
             replace(
                 c,
                 object_id=section.part_id,
                 pose=pose,
+                contacts=contacts,
                 score=round(share, 6),
                 covariance=cov,
                 family=family,
@@ -105,6 +109,14 @@ def _images_on_face(
             )
         )
     return out
+
+
+def _renamed(contact: Contact, shift: int, n: int) -> Contact:
+    """A contact as the image ``shift`` vertices on sees it: where the candidate put vertex
+    ``i`` (edge ``e``), the image puts vertex ``i + shift`` (edge ``e + shift``)."""
+    vertex = None if contact.vertex is None else (contact.vertex + shift) % n
+    edge = None if contact.edge is None else (contact.edge + shift) % n
+    return replace(contact, vertex=vertex, edge=edge)
 
 
 def _pose(p: FloatArray) -> Pose:
