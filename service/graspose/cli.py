@@ -8,8 +8,10 @@ contract's shape, exactly as the REST API would answer with the solver.
 from __future__ import annotations
 
 import argparse
+import base64
 import importlib
 import json
+import re
 import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -17,17 +19,28 @@ from typing import Any
 
 import graspose
 from graspose.core.errors import GrasposeError, GraspSimulationError, InvalidInputError
-from graspose.core.model import Pose, check_finite
+from graspose.core.geometry.frames import pose3d_of
+from graspose.core.model import (
+    ObjectModel,
+    Pose,
+    check_dimension,
+    check_finite,
+    with_skipped_faces,
+)
 from graspose.core.simulation.grasp import simulate_grasp
+from graspose.core.solid.section import check_height, face_height, face_section
 from graspose.core.solver.search import solve
 from graspose.wire_json import (
     contact_to_dict,
     hand_from_dict,
     hand_to_dict,
     loads_strict,
+    mesh_part_from_dict,
+    mesh_part_to_dict,
     object_from_dict,
     object_to_dict,
     parse_pose_request,
+    pose3d_to_dict,
     pose_to_dict,
     result_to_dict,
 )
@@ -101,7 +114,7 @@ def solve_request(data: Any, memory_file: str | None = None) -> dict[str, Any]:
             return result_to_dict(precomputed_answer(memory, *args))
         return result_to_dict(interpolate_answer(build_interpolation(memory), *args))
     result = solve(request.hand, request.objects, request.reading, request.options)
-    return result_to_dict(result)
+    return result_to_dict(with_skipped_faces(result, request))
 
 
 _MEMORIES: dict[str, Any] = {}
@@ -147,6 +160,13 @@ def summary_lines(answer: dict[str, Any]) -> list[str]:
             f"  [{i}] p={c['score']:.3f} {c['object_id']} x={p['x']:.5f} y={p['y']:.5f} "
             f"theta={p['theta']:.4f} constraints={c['constraints']}"
         )
+        if c.get("face") is not None:
+            pos, q = c["pose3d"]["position"], c["pose3d"]["quaternion"]
+            line += (
+                f" face={c['face']} (p={c['face_probability']:.3f}) position="
+                f"[{pos[0]:.5f}, {pos[1]:.5f}, {pos[2]:.5f}] quaternion="
+                f"[{q[0]:.4f}, {q[1]:.4f}, {q[2]:.4f}, {q[3]:.4f}]"
+            )
         if c["family"]:
             line += " family: " + "; ".join(
                 f"{b['length'] * 1000:.1f} mm to x={b['end']['x']:.5f} y={b['end']['y']:.5f} "
@@ -170,13 +190,57 @@ def _load_json_file(path: str, what: str) -> Any:
         raise InvalidInputError(what, f"cannot read {path}: {exc}") from exc
 
 
+#: File name endings of mesh files (a 3-D part), and the format each names.
+MESH_SUFFIXES = {".stl": "stl", ".obj": "obj", ".ply": "ply"}
+
+
+def _load_part(args: argparse.Namespace) -> tuple[ObjectModel, dict[str, Any]]:
+    """``--object``: the planar part to simulate and the object's wire form for the request
+    (a mesh file: a 3-D part, simulated on the slice of its stable face ``--face``)."""
+    fmt = MESH_SUFFIXES.get(Path(args.object).suffix.lower())
+    if fmt is None:
+        for name in ("face", "grasp_height", "unit"):
+            if getattr(args, name) is not None:
+                flag = "--" + name.replace("_", "-")
+                raise InvalidInputError(flag, "applies to a mesh file (.stl, .obj, .ply) only")
+        obj = object_from_dict(_load_json_file(args.object, "--object"), "object")
+        return obj, object_to_dict(obj)
+    try:
+        data = Path(args.object).read_bytes()
+    except OSError as exc:
+        raise InvalidInputError("--object", f"cannot read {args.object}: {exc}") from exc
+    part_id = re.sub(r"[^A-Za-z0-9._:-]", "-", Path(args.object).stem) or "part"
+    part = mesh_part_from_dict(
+        {
+            "id": part_id if part_id[0].isalnum() else "part-" + part_id,
+            "mesh": {
+                "format": fmt,
+                "data": base64.b64encode(data).decode("ascii"),
+                "unit": args.unit or "m",
+            },
+        },
+        "--object",
+    )
+    face = 0 if args.face is None else args.face
+    if not 0 <= face < len(part.faces):
+        raise InvalidInputError(
+            "--face", f"must be a stable face of {part.id}: 0 to {len(part.faces) - 1}", face
+        )
+    height = None
+    if args.grasp_height is not None:
+        height = check_dimension(args.grasp_height, "--grasp-height")
+    resting = part.faces[face]
+    check_height(part, resting, face_height(part, resting, height), "--grasp-height")
+    return face_section(part, face, height, "--grasp-height"), mesh_part_to_dict(part)
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     hand = hand_from_dict(_load_json_file(args.hand, "--hand"))
-    obj = object_from_dict(_load_json_file(args.object, "--object"), "object")
+    obj, wire_object = _load_part(args)
     x, y, theta = (check_finite(v, "--pose") for v in args.pose)
     pose = Pose(x, y, theta)
     if args.engine == "mujoco":
-        return _simulate_mujoco(args, hand, obj, pose)
+        return _simulate_mujoco(args, hand, obj, pose, wire_object)
     for name in ("friction", "torque"):
         if getattr(args, name) is not None:
             raise InvalidInputError(f"--{name}", "applies to --engine mujoco only")
@@ -201,31 +265,43 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             angles.append(noisy)
     body: dict[str, Any] = {
         "hand": hand_to_dict(hand),
-        "objects": [object_to_dict(obj)],
+        "objects": [wire_object],
         "joint_angles": angles,
         "torque_flags": [list(r) for r in grasp.torque_flags],
         "options": {"joint_noise": args.noise},
     }
+    if args.grasp_height is not None:
+        body["grasp_height"] = args.grasp_height
     if args.contact_sensing:
         body["link_contacts"] = [list(r) for r in grasp.link_contacts]
         body["palm_contact"] = grasp.palm_contact
     if args.truth:
-        Path(args.truth).write_text(
-            json.dumps(
-                {
-                    "object_id": obj.id,
-                    "pose": pose_to_dict(pose),
-                    "contacts": [contact_to_dict(c) for c in grasp.contacts],
-                },
-                indent=2,
-            )
-            + "\n"
-        )
+        truth = {
+            "object_id": wire_object["id"],
+            "pose": pose_to_dict(pose),
+            "contacts": [contact_to_dict(c) for c in grasp.contacts],
+        }
+        Path(args.truth).write_text(json.dumps(_on_face(truth, obj), indent=2) + "\n")
     print(json.dumps(body, indent=args.indent or None))
     return 0
 
 
-def _simulate_mujoco(args: argparse.Namespace, hand: Any, obj: Any, pose: Pose) -> int:
+def _on_face(truth: dict[str, Any], obj: ObjectModel) -> dict[str, Any]:
+    """A truth file's entry for a 3-D part: its face and full pose beside the slice's pose."""
+    if obj.section is None:
+        return truth
+    pose = Pose(truth["pose"]["x"], truth["pose"]["y"], truth["pose"]["theta"])
+    return {
+        **truth,
+        "object_id": obj.section.part_id,
+        "face": obj.section.face,
+        "pose3d": pose3d_to_dict(pose3d_of(pose, obj.section)),
+    }
+
+
+def _simulate_mujoco(
+    args: argparse.Namespace, hand: Any, obj: ObjectModel, pose: Pose, wire_object: dict[str, Any]
+) -> int:
     """``simulate --engine mujoco``: close every joint at once in the physics engine."""
     from graspose.physics.mujoco_grasp import simulate_physics_grasp
 
@@ -246,41 +322,93 @@ def _simulate_mujoco(args: argparse.Namespace, hand: Any, obj: Any, pose: Pose) 
             json.dumps({"error": {"status": 422, "title": "Cannot simulate", "detail": str(exc)}})
         )
         return 1
-    body = dict(grasp.request)
+    body = {**grasp.request, "objects": [wire_object]}
+    if args.grasp_height is not None:
+        body["grasp_height"] = args.grasp_height
     if args.contact_sensing:
         body["link_contacts"], body["palm_contact"] = grasp.contact_flags()
     if args.truth:
-        Path(args.truth).write_text(json.dumps(grasp.truth_dict(), indent=2) + "\n")
+        truth = _on_face(grasp.truth_dict(), obj)
+        Path(args.truth).write_text(json.dumps(truth, indent=2) + "\n")
     print(json.dumps(body, indent=args.indent or None))
     return 0
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from graspose.render import best_contacts, describe_answer, render_png, render_svg
+    from graspose.core.model import section_id
+    from graspose.core.solid.mesh import MeshPart
+    from graspose.render import (
+        answer_candidates,
+        best_contacts,
+        describe_answer,
+        face_label,
+        render_answer_png,
+        render_part_png,
+        render_svg,
+    )
+    from graspose.wire_json import ParsedModels
+
+    def refuse(flag: str, detail: str) -> int:
+        error = {"status": 422, "title": "Cannot render", "detail": detail, "field": flag}
+        print(json.dumps({"error": error}), file=sys.stderr)
+        return 1
 
     data = _load_json_file(args.file, "file")
-    request = parse_pose_request(data)
+    models = ParsedModels()  # the request's 3-D parts, loaded once, for --3d
+    request = parse_pose_request(data, models=models)
+    if args.candidate is not None and not args.three_d:
+        return refuse("--candidate", "--candidate chooses the candidate --3d draws; give --3d")
+    if args.three_d and not any(o.section is not None for o in request.objects):
+        return refuse(
+            "--3d",
+            "--3d draws a 3-D part (a mesh object) in a candidate's pose; this request's "
+            "objects are all planar",
+        )
     if args.response:
         response = _load_json_file(args.response, "--response")
     else:
         response = solve_request(data)
-    by_id = {o.id: o for o in request.objects}
-    cands = []
-    scores = []
-    for c in response.get("candidates", [])[: args.max]:
-        p = c["pose"]
-        cands.append((by_id[c["object_id"]], Pose(p["x"], p["y"], p["theta"])))
-        scores.append(float(c.get("score", 0.0)))
+    try:
+        every = answer_candidates(response, request.objects)
+    except ValueError as exc:
+        raise InvalidInputError("--response", str(exc)) from None
+    solid = [k for k, (obj, _) in enumerate(every) if obj.section is not None]
+    if args.three_d:  # the candidate to draw in 3-D, checked before anything is written
+        if not solid:
+            return refuse("--3d", "--3d: the answer has no candidate on a 3-D part to draw")
+        chosen = solid[0] if args.candidate is None else args.candidate
+        if chosen not in solid:
+            listed_solid = ", ".join(map(str, solid[:10])) + (", ..." if len(solid) > 10 else "")
+            return refuse(
+                "--candidate",
+                f"--3d --candidate {chosen}: not a candidate on a 3-D part (those are "
+                f"{listed_solid})",
+            )
+    drawn = every[: args.max]
+    cands = [(obj, c.pose) for obj, c in drawn]
+    scores = [c.score for _, c in drawn]
+    faces = [c.face for _, c in drawn]
     truth = None
+    true_face = None
     if args.truth:
         t = _load_json_file(args.truth, "--truth")
         tp = t["pose"]
-        truth = (
-            by_id[t.get("object_id", request.objects[0].id)],
-            Pose(tp["x"], tp["y"], tp["theta"]),
-        )
-    listed = [str(c["object_id"]) for c in response.get("candidates", [])]
-    title = args.title or describe_answer(listed, bool(response.get("determinate")))
+        oid = str(t.get("object_id", request.objects[0].id))
+        true_face = t.get("face")
+        by_id = {o.id: o for o in request.objects}
+        # a 3-D part's truth names the part and its face (the slice's id may be given too)
+        wanted = oid if true_face is None or oid in by_id else section_id(oid, int(true_face))
+        if wanted not in by_id:
+            raise InvalidInputError("--truth", "names no part of the request", wanted)
+        truth = (by_id[wanted], Pose(tp["x"], tp["y"], tp["theta"]))
+    listed = response.get("candidates", [])
+    title = args.title or describe_answer(
+        [str(c["object_id"]) for c in listed],
+        bool(response.get("determinate")),
+        [c.get("face") for c in listed],
+    )
+    if not args.title and len(drawn) < len(listed):
+        title += f"; the best {len(drawn)} drawn"
     points, kinds = best_contacts(request.hand, request.reading.joint_angles, cands, response)
     svg = render_svg(
         request.hand,
@@ -291,6 +419,8 @@ def cmd_render(args: argparse.Namespace) -> int:
         contacts_points=points,
         contact_kinds=kinds,
         title=title,
+        faces=faces,
+        true_face=true_face,
     )
     out = Path(args.out) if args.out else None
     if out is None:
@@ -298,8 +428,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     else:
         out.write_text(svg, encoding="utf-8")
         print(f"wrote {out}", file=sys.stderr)
-    if args.png:
-        render_png(
+    if args.png:  # a panel per stable face when the candidates lie on several
+        render_answer_png(
             request.hand,
             request.reading.joint_angles,
             cands,
@@ -309,8 +439,41 @@ def cmd_render(args: argparse.Namespace) -> int:
             contacts_points=points,
             contact_kinds=kinds,
             title=title,
+            faces=faces,
+            true_face=true_face,
         )
         print(f"wrote {args.png}", file=sys.stderr)
+    if args.three_d:
+        obj, candidate = every[chosen]
+        section = obj.section
+        assert section is not None
+        part = next(
+            (
+                p
+                for i, raw in enumerate(data.get("objects") or [])
+                if isinstance(p := models.object(raw, f"objects[{i}]"), MeshPart)
+                and p.mesh_hash == section.mesh_hash
+            ),
+            None,
+        )
+        if part is None:  # a registered part (object_ids): the CLI has no registry
+            return refuse("--3d", f"--3d needs the mesh of {section.part_id!r} in the request")
+        true_section = None if truth is None else truth[0].section
+        on_part = true_section is not None and true_section.mesh_hash == part.mesh_hash
+        true_3d = truth if on_part else None
+        label = f"{part.id} {face_label(chosen, candidate)}"
+        render_part_png(
+            request.hand,
+            request.reading.joint_angles,
+            part,
+            obj,
+            candidate.pose,
+            args.three_d,
+            true_pose=true_3d,
+            label=label,
+            title=args.title or f"{label}: the part in the candidate's pose",
+        )
+        print(f"wrote {args.three_d}", file=sys.stderr)
     return 0
 
 
@@ -370,15 +533,34 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="simulate a grasp: hand + object + pose -> request body")
     p.add_argument("--hand", required=True, help="hand model JSON file")
-    p.add_argument("--object", required=True, help="object model JSON file")
+    p.add_argument(
+        "--object",
+        required=True,
+        help="object model JSON file (a polygon), or a mesh file (.stl, .obj, .ply: a 3-D "
+        "part, grasped on one of its stable faces)",
+    )
     p.add_argument(
         "--pose",
         required=True,
         nargs=3,
         type=float,
         metavar=("X", "Y", "THETA"),
-        help="the object's true pose in the palm frame: x and y in metres, theta in radians",
+        help="the object's true pose in the palm frame: x and y in metres, theta in radians "
+        "(a 3-D part: the pose of its face's slice)",
     )
+    p.add_argument(
+        "--face",
+        type=int,
+        help="a mesh: the stable face it rests on (default 0, the most probable; the order "
+        "of GET /v1/objects/{id}'s stable_faces)",
+    )
+    p.add_argument(
+        "--grasp-height",
+        type=float,
+        help="a mesh: the grasp plane's height above the table (m; default: the hand's "
+        "grasp_height, else half the part's height on that face)",
+    )
+    p.add_argument("--unit", help="a mesh: the file's unit, m (default), cm, mm or in")
     p.add_argument("--noise", type=float, default=0.0, help="joint noise sigma (rad) to add")
     p.add_argument("--seed", type=int, default=0, help="seed of the added joint noise")
     p.add_argument("--contact-sensing", action="store_true", help="add link/palm contact flags")
@@ -406,13 +588,33 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("render", help="SVG (and PNG) of a request's hand and its candidates")
     p.add_argument("file", help="request JSON file")
     p.add_argument("--response", help="draw these candidates instead of solving")
-    p.add_argument("--truth", help="truth JSON ({object_id, pose}) to draw too")
+    p.add_argument(
+        "--truth", help="truth JSON ({object_id, pose}; a 3-D part's adds face) to draw too"
+    )
     p.add_argument("--out", help="SVG file (default: standard output)")
-    p.add_argument("--png", help="also write a PNG here")
+    p.add_argument(
+        "--png",
+        help="also write a PNG here (a panel per stable face when the candidates of 3-D "
+        "parts lie on several)",
+    )
     p.add_argument("--max", type=int, default=8, help="draw at most this many candidates")
     p.add_argument(
         "--title",
-        help="the picture's title (default: the request file's name without its extension)",
+        help="the picture's title (default: the parts, how many candidates, on how many "
+        "stable faces, and whether the grasp fixes the pose)",
+    )
+    p.add_argument(
+        "--3d",
+        dest="three_d",
+        metavar="PNG",
+        help="also write a PNG of a 3-D part (mesh object) in a candidate's pose, in 3-D, "
+        "against the hand's plane and the table",
+    )
+    p.add_argument(
+        "--candidate",
+        type=int,
+        metavar="K",
+        help="--3d: draw candidate K (default: the first on a 3-D part)",
     )
     p.set_defaults(func=cmd_render)
 

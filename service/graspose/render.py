@@ -10,6 +10,11 @@ the right, y out of the palm toward the fingers) and a scale bar in millimetres.
 Everything is drawn in the palm frame.  :func:`render_svg` builds the SVG text
 directly (no dependencies); :func:`render_png` and :func:`render_grid_png` draw the
 same picture with matplotlib's Agg backend (imported lazily, no pyplot state).
+
+A 3-D part's candidate is drawn on its own stable face's slice (the planar part it was
+solved on, :func:`~graspose.core.solver.faces.planar_part_of`) and labelled with the face;
+:func:`render_part_png` draws the whole part in a candidate's pose, in 3-D, against the
+hand's plane and the table.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
@@ -26,7 +31,11 @@ from numpy.typing import NDArray
 
 from graspose.core.geometry.kinematics import hand_geometry
 from graspose.core.geometry.planar import world_from_object
-from graspose.core.model import Contact, Hand, ObjectModel, Pose
+from graspose.core.model import Candidate, Contact, Hand, ObjectModel, Pose
+from graspose.core.solver.faces import planar_part_of
+
+if TYPE_CHECKING:
+    from graspose.core.solid.mesh import MeshPart
 
 FloatArray = NDArray[np.float64]
 
@@ -35,8 +44,11 @@ PointsLike = Sequence[tuple[float, float]] | Sequence[Sequence[float]] | FloatAr
 
 __all__ = [
     "RenderPanel",
+    "answer_candidates",
     "contact_points",
+    "render_answer_png",
     "render_grid_png",
+    "render_part_png",
     "render_png",
     "render_svg",
 ]
@@ -53,6 +65,7 @@ TRUTH_COLOUR = "#e07000"
 CONTACT_COLOUR = "#c0143c"
 AXIS_COLOUR = "#111111"
 TEXT_COLOUR = "#111111"
+TABLE_COLOUR = "#b8ab93"
 FONT_FAMILY = "DejaVu Sans, Helvetica, Arial, sans-serif"
 
 
@@ -76,6 +89,15 @@ class RenderPanel:
         One score per candidate, shown in its label.
     title : str or None
         Caption above the picture.
+    faces : sequence of (int or None) or None
+        One per candidate: the stable face of a 3-D part's candidate (None for a planar
+        part's), shown in its label.
+    true_face : int or None
+        The true pose's stable face, for a 3-D part.
+    ranks : sequence of int or None
+        One per candidate: the rank its label shows (default its place in ``candidates``).
+    contact_kinds : sequence of str or None
+        One per contact point, as for :func:`render_svg`.
     """
 
     hand: Hand
@@ -85,6 +107,10 @@ class RenderPanel:
     contacts_points: PointsLike | None = None
     scores: Sequence[float] | None = None
     title: str | None = None
+    faces: Sequence[int | None] | None = None
+    true_face: int | None = None
+    ranks: Sequence[int] | None = None
+    contact_kinds: Sequence[str] | None = None
 
 
 # --------------------------------------------------------------------------- scene
@@ -168,9 +194,18 @@ def _build_scene(
     scores: Sequence[float] | None,
     title: str | None,
     contact_kinds: Sequence[str] | None = None,
+    faces: Sequence[int | None] | None = None,
+    true_face: int | None = None,
+    ranks: Sequence[int] | None = None,
 ) -> _Scene:
     if scores is not None and len(scores) != len(candidates):
         raise ValueError(f"scores needs one entry per candidate ({len(candidates)})")
+    if faces is not None and len(faces) != len(candidates):
+        raise ValueError(f"faces needs one entry per candidate ({len(candidates)})")
+    if ranks is not None and len(ranks) != len(candidates):
+        raise ValueError(f"ranks needs one entry per candidate ({len(candidates)})")
+    face_of = list(faces) if faces is not None else [None] * len(candidates)
+    rank_of = list(ranks) if ranks is not None else list(range(len(candidates)))
     geo = hand_geometry(hand, [list(map(float, row)) for row in joint_angles])
     mm = 1000.0
     bodies = [np.asarray(c * mm, dtype=float) for c in geo.corners]
@@ -180,7 +215,8 @@ def _build_scene(
     labels: list[str] = []
     for i, (obj, pose) in enumerate(candidates):
         polys.append(np.asarray(world_from_object(obj.vertex_array, pose.as_array()) * mm))
-        labels.append(f"#{i}")
+        rank = rank_of[i]
+        labels.append(f"#{rank}" if face_of[i] is None else f"#{rank} f{face_of[i]}")
     truth = None
     if true_pose is not None:
         obj, pose = true_pose
@@ -208,8 +244,11 @@ def _build_scene(
     pad = 6.0 * unit
     bar_space = 8.0 * unit
     title_space = 8.0 * unit if title else 0.0
-    legend = _legend_rows(len(polys), scores, truth is not None, kinds)
-    legend_space = (LEGEND_WIDTH + 2.0) * unit if legend else 0.0
+    legend = _legend_rows(rank_of, scores, truth is not None, kinds, face_of, true_face)
+    legend_width = LEGEND_WIDTH
+    if any(f is not None for f in face_of):  # rows name faces: as wide as the longest
+        legend_width = max(LEGEND_WIDTH, 7.0 + 1.6 * max(len(text) for _, _, text in legend))
+    legend_space = (legend_width + 2.0) * unit if legend else 0.0
     legend_rows_height = (len(legend) + 0.5) * LEGEND_ROW * unit
     y0 = min(y0, y1 - legend_rows_height)  # room for every row beside the picture
     view = (x0 - pad, x1 + pad + legend_space, y0 - pad - bar_space, y1 + pad + title_space)
@@ -229,7 +268,7 @@ def _build_scene(
         bar_origin=(view[0] + pad, view[2] + 0.5 * pad + 0.5 * bar_space),
         title_pos=(0.5 * (view[0] + view[1]), view[3] - 0.5 * pad - 0.3 * title_space),
         contact_kinds=kinds,
-        label_pos=_place_labels(polys, 3.6 * unit),
+        label_pos=_place_labels(polys, _label_gap(labels, face_of) * unit),
         legend=legend,
         legend_pos=(x1 + pad + 1.0 * unit, y1),
     )
@@ -243,17 +282,35 @@ LEGEND_ROW = 4.2
 CONTACT_KIND_NAMES = {"vertex": "contact, part vertex", "edge": "contact, part edge"}
 
 
+def _label_gap(labels: Sequence[str], faces: Sequence[int | None]) -> float:
+    """How far apart (scene units) the rank labels' centres must be: 3.6, or about the
+    longest label's width when some name a stable face (``#0 f2``)."""
+    if all(f is None for f in faces):
+        return 3.6
+    return max(3.6, 1.7 * max(len(t) for t in labels))
+
+
 def _legend_rows(
-    n_candidates: int, scores: Sequence[float] | None, truth: bool, kinds: Sequence[str]
+    ranks: Sequence[int],
+    scores: Sequence[float] | None,
+    truth: bool,
+    kinds: Sequence[str],
+    faces: Sequence[int | None] = (),
+    true_face: int | None = None,
 ) -> list[tuple[str, str, str]]:
-    """(style, colour, text) per legend row: each candidate by rank with its probability,
-    the true pose, each contact kind drawn."""
+    """(style, colour, text) per legend row: each candidate by rank with its stable face
+    (a 3-D part's) and probability, the true pose, each contact kind drawn."""
     rows: list[tuple[str, str, str]] = []
-    for i in range(n_candidates):
-        text = f"#{i}" if scores is None else f"#{i}  p = {float(scores[i]):.2f}"
+    for i, rank in enumerate(ranks):
+        text = f"#{rank}"
+        if i < len(faces) and faces[i] is not None:
+            text += f"  face {faces[i]}"
+        if scores is not None:
+            text += f"  p = {float(scores[i]):.2f}"
         rows.append(("best" if i == 0 else "other", CAND0_COLOUR if i == 0 else CAND_COLOUR, text))
     if truth:
-        rows.append(("truth", TRUTH_COLOUR, "true pose"))
+        text = "true pose" if true_face is None else f"true pose, face {true_face}"
+        rows.append(("truth", TRUTH_COLOUR, text))
     for kind in dict.fromkeys(kinds):
         rows.append((f"contact-{kind}", CONTACT_COLOUR, CONTACT_KIND_NAMES.get(kind, kind)))
     return rows
@@ -367,17 +424,65 @@ def contact_marks(
     return np.asarray(np.stack(points), dtype=float), kinds
 
 
-def describe_answer(object_ids: Sequence[str], determinate: bool) -> str:
+def describe_answer(
+    object_ids: Sequence[str], determinate: bool, faces: Sequence[int | None] | None = None
+) -> str:
     """A picture's title for an answer whose candidates are of ``object_ids`` (best first):
-    the parts, how many candidates, and whether the grasp fixes the pose."""
+    the parts, how many candidates (and on how many stable faces, with ``faces``, one per
+    candidate: a 3-D part's face or None), and whether the grasp fixes the pose."""
     if not object_ids:
         return "no pose explains this grasp"
     title = f"{', '.join(dict.fromkeys(object_ids))}: {len(object_ids)} candidate(s)"
+    on_faces = {(o, f) for o, f in zip(object_ids, faces or (), strict=False) if f is not None}
+    if on_faces:
+        title += f" on {len(on_faces)} stable face(s)"
     if not determinate:
         title += ", the grasp does not fix the pose"
     elif len(object_ids) > 1:
         title += ", ambiguous"
     return title
+
+
+def answer_candidates(
+    answer: Mapping[str, Any], objects: Sequence[ObjectModel], limit: int | None = None
+) -> list[tuple[ObjectModel, Candidate]]:
+    """An answer's candidates (the wire form, best first; at most ``limit``), each with the
+    planar part it was solved on: its object, or a 3-D part's candidate's stable-face slice.
+
+    Raises
+    ------
+    ValueError
+        When a candidate names no planar part of ``objects`` (the answer is not to this
+        request).
+    """
+    from graspose.wire_json import contact_from_dict
+
+    out: list[tuple[ObjectModel, Candidate]] = []
+    for i, c in enumerate(list(answer.get("candidates", []))[:limit]):
+        p = c["pose"]
+        face = c.get("face")
+        candidate = Candidate(
+            object_id=str(c["object_id"]),
+            pose=Pose(float(p["x"]), float(p["y"]), float(p["theta"])),
+            score=float(c.get("score", 0.0)),
+            contacts=tuple(contact_from_dict(x) for x in c.get("contacts", [])),
+            face=None if face is None else int(face),
+            face_probability=c.get("face_probability"),
+        )
+        obj = planar_part_of(candidate, objects)
+        if obj is None:
+            where = "" if face is None else f" face {face}"
+            raise ValueError(
+                f"candidate {i} is of {candidate.object_id!r}{where}, not a part of the request"
+            )
+        out.append((obj, candidate))
+    return out
+
+
+def face_label(index: int, candidate: Candidate) -> str:
+    """A candidate's caption: ``#0 face 2 p=0.31`` (a planar part's without the face)."""
+    face = "" if candidate.face is None else f" face {candidate.face}"
+    return f"#{index}{face} p={candidate.score:.2f}"
 
 
 def best_contacts(
@@ -597,6 +702,8 @@ def render_svg(
     scores: Sequence[float] | None = None,
     title: str | None = None,
     size_px: int = 480,
+    faces: Sequence[int | None] | None = None,
+    true_face: int | None = None,
 ) -> str:
     """Draw a grasp as an SVG document.
 
@@ -623,6 +730,11 @@ def render_svg(
         Caption above the picture (escaped).
     size_px : int
         Size in pixels of the picture's longer side.
+    faces : sequence of (int or None), optional
+        One per candidate: a 3-D part's candidate's stable face (its polygon is then that
+        face's slice), shown in its label (``#0 f2``) and legend row (``#0  face 2``).
+    true_face : int, optional
+        The true pose's stable face (a 3-D part's), named in the legend.
 
     Returns
     -------
@@ -641,7 +753,16 @@ def render_svg(
     if size_px < 16:
         raise ValueError("size_px must be at least 16")
     scene = _build_scene(
-        hand, joint_angles, candidates, true_pose, contacts_points, scores, title, contact_kinds
+        hand,
+        joint_angles,
+        candidates,
+        true_pose,
+        contacts_points,
+        scores,
+        title,
+        contact_kinds,
+        faces,
+        true_face,
     )
     return _svg_from_scene(scene, size_px)
 
@@ -844,13 +965,15 @@ def render_png(
     scores: Sequence[float] | None = None,
     title: str | None = None,
     size_px: int = 480,
+    faces: Sequence[int | None] | None = None,
+    true_face: int | None = None,
 ) -> Path:
     """Draw the picture of :func:`render_svg` to a PNG file with matplotlib (Agg).
 
     Parameters
     ----------
     hand, joint_angles, candidates, true_pose, contacts_points, contact_kinds, scores, title
-        As for :func:`render_svg`; ``size_px`` too.
+        As for :func:`render_svg`; ``size_px``, ``faces`` and ``true_face`` too.
     path : str or Path
         Where to write the PNG (parent folders are created).
 
@@ -864,7 +987,16 @@ def render_png(
     if size_px < 16:
         raise ValueError("size_px must be at least 16")
     scene = _build_scene(
-        hand, joint_angles, candidates, true_pose, contacts_points, scores, title, contact_kinds
+        hand,
+        joint_angles,
+        candidates,
+        true_pose,
+        contacts_points,
+        scores,
+        title,
+        contact_kinds,
+        faces,
+        true_face,
     )
     dpi = 100.0
     px_per_mm = size_px / max(scene.width, scene.height)
@@ -881,6 +1013,8 @@ def render_grid_png(
     cols: int = 3,
     *,
     panel_px: int = 360,
+    title: str | None = None,
+    fit_cells: bool = False,
 ) -> Path:
     """Draw several grasps side by side in one PNG (benchmark and documentation figures).
 
@@ -894,6 +1028,11 @@ def render_grid_png(
         Number of columns.
     panel_px : int
         Size in pixels of each panel's cell (square).
+    title : str, optional
+        A caption above the whole grid.
+    fit_cells : bool
+        Cells ``panel_px`` wide and only as tall as the tallest panel needs (at most square),
+        instead of square.
 
     Returns
     -------
@@ -914,9 +1053,8 @@ def render_grid_png(
     cols = min(cols, len(panels))
     rows = math.ceil(len(panels) / cols)
     dpi = 100.0
-    fig = Figure(figsize=(cols * panel_px / dpi, rows * panel_px / dpi), dpi=dpi)
-    for k, panel in enumerate(panels):
-        scene = _build_scene(
+    scenes = [
+        _build_scene(
             panel.hand,
             panel.joint_angles,
             panel.candidates,
@@ -924,11 +1062,394 @@ def render_grid_png(
             panel.contacts_points,
             panel.scores,
             panel.title,
+            panel.contact_kinds,
+            faces=panel.faces,
+            true_face=panel.true_face,
+            ranks=panel.ranks,
         )
+        for panel in panels
+    ]
+    cell_px = float(panel_px)
+    if fit_cells:  # as tall as the tallest panel needs
+        cell_px *= min(1.0, max(sc.height / sc.width for sc in scenes))
+    band = 0.09 * panel_px if title else 0.0  # the caption's strip above the panels (px)
+    height = rows * cell_px + band
+    fig = Figure(figsize=(cols * panel_px / dpi, height / dpi), dpi=dpi)
+    if title:
+        fig.text(0.5, 1.0 - 0.5 * band / height, title, ha="center", va="center", fontsize=12)
+    for k, scene in enumerate(scenes):
         r, c = divmod(k, cols)
-        ax = fig.add_axes((c / cols, 1.0 - (r + 1) / rows, 1.0 / cols, 1.0 / rows))
-        # equal aspect inside a square cell: the longer side fills it
-        px_per_mm = panel_px / max(scene.width, scene.height)
+        cell = cell_px / height
+        ax = fig.add_axes((c / cols, 1.0 - band / height - (r + 1) * cell, 1.0 / cols, cell))
+        # equal aspect inside the cell: the longer side fills it
+        px_per_mm = min(panel_px / scene.width, cell_px / scene.height)
         _draw_axes(ax, scene, px_per_mm, dpi)
+    _save_figure(fig, path, dpi)
+    return Path(path)
+
+
+def render_answer_png(
+    hand: Hand,
+    joint_angles: Sequence[Sequence[float]],
+    candidates: Sequence[tuple[ObjectModel, Pose]],
+    path: str | Path,
+    *,
+    true_pose: tuple[ObjectModel, Pose] | None = None,
+    contacts_points: PointsLike | None = None,
+    contact_kinds: Sequence[str] | None = None,
+    scores: Sequence[float] | None = None,
+    title: str | None = None,
+    faces: Sequence[int | None] | None = None,
+    true_face: int | None = None,
+    size_px: int = 480,
+    panel_px: int = 420,
+) -> Path:
+    """An answer's PNG: :func:`render_png`, or, when its candidates lie on several stable
+    faces of 3-D parts, one panel per face's slice (:func:`render_grid_png`).
+
+    The slices of different faces are different polygons, and candidates on a few faces
+    in one picture hide each other; a panel per face shows each face's candidates (their
+    ranks in the answer kept, the face's best drawn solid), the best candidate's contacts
+    with it, and the true pose on its own face's panel (a panel of its own when no
+    candidate is on that face).
+    Arguments are those of :func:`render_png`; ``panel_px`` is the size of a panel.
+    """
+    face_of = list(faces) if faces is not None else [None] * len(candidates)
+    groups: dict[str, list[int]] = {}
+    for i, (obj, _pose) in enumerate(candidates):
+        groups.setdefault(obj.id, []).append(i)
+    if all(f is None for f in face_of) or len(groups) < 2:
+        return render_png(
+            hand,
+            joint_angles,
+            candidates,
+            path,
+            true_pose=true_pose,
+            contacts_points=contacts_points,
+            contact_kinds=contact_kinds,
+            scores=scores,
+            title=title,
+            size_px=size_px,
+            faces=faces,
+            true_face=true_face,
+        )
+    if true_pose is not None and true_pose[0].id not in groups:
+        groups[true_pose[0].id] = []
+    panels = []
+    for oid, members in groups.items():
+        truth_here = true_pose if true_pose is not None and true_pose[0].id == oid else None
+        obj = ([candidates[i][0] for i in members] + [p[0] for p in [truth_here] if p])[0]
+        name = oid if obj.section is None else f"{obj.section.part_id} face {obj.section.face}"
+        if members:
+            total = sum(float(scores[i]) for i in members) if scores is not None else None
+            caption = f"{name}: {len(members)} candidate(s)"
+            caption += "" if total is None else f", p = {total:.2f}"
+        else:
+            caption = f"{name}: the true pose, no candidate"
+        best_here = 0 in members
+        panels.append(
+            RenderPanel(
+                hand=hand,
+                joint_angles=joint_angles,
+                candidates=[candidates[i] for i in members],
+                true_pose=truth_here,
+                contacts_points=contacts_points if best_here else None,
+                contact_kinds=contact_kinds if best_here else None,
+                scores=None if scores is None else [scores[i] for i in members],
+                title=caption,
+                faces=[face_of[i] for i in members],
+                true_face=true_face if truth_here is not None else None,
+                ranks=members,
+            )
+        )
+    cols = len(panels) if len(panels) <= 3 else math.ceil(math.sqrt(len(panels)))
+    return render_grid_png(panels, path, cols, panel_px=panel_px, title=title, fit_cells=True)
+
+
+# --------------------------------------------------------------------------- 3-D
+
+
+#: Feature edges of a mesh: triangle edges whose two faces turn by more than this (rad).
+_FEATURE_ANGLE = math.radians(1.0)
+#: Where the light comes from in the 3-D picture (palm frame, towards the light).
+_LIGHT = np.array([-0.35, -0.55, 1.0]) / np.linalg.norm([-0.35, -0.55, 1.0])
+
+
+def _placed_mesh(part: MeshPart, placement: FloatArray) -> FloatArray:
+    """The part's vertices (N, 3) moved by a 4 x 4 ``palm_from_mesh``, in millimetres."""
+    m = np.asarray(placement, dtype=float)
+    out: FloatArray = (np.asarray(part.vertices, dtype=float) @ m[:3, :3].T + m[:3, 3]) * 1000.0
+    return out
+
+
+def _triangle_normals(verts: FloatArray, tris: NDArray[np.int64]) -> FloatArray:
+    a, b, c = verts[tris[:, 0]], verts[tris[:, 1]], verts[tris[:, 2]]
+    n = np.cross(b - a, c - a)
+    out: FloatArray = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    return out
+
+
+def _feature_edges(verts: FloatArray, tris: NDArray[np.int64]) -> FloatArray:
+    """The mesh's outline: the edges (E, 2, 3) where it folds (not the flat faces'
+    triangulation diagonals), and any edge without exactly two triangles."""
+    tris = np.asarray(tris, dtype=np.int64)
+    normals = _triangle_normals(verts, tris)
+    edges = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
+    owner = np.tile(np.arange(len(tris)), 3)
+    keys, inverse, counts = np.unique(
+        np.sort(edges, axis=1), axis=0, return_inverse=True, return_counts=True
+    )
+    inverse = inverse.reshape(-1)
+    order = np.argsort(inverse, kind="stable")
+    start = np.cumsum(counts) - counts
+    first = owner[order[start]]
+    second = owner[order[np.minimum(start + 1, len(order) - 1)]]
+    turn = np.einsum("ij,ij->i", normals[first], normals[second])
+    keep = (counts != 2) | (turn < math.cos(_FEATURE_ANGLE))
+    out: FloatArray = verts[keys[keep]]
+    return out
+
+
+def _shaded(colour: str, normals: FloatArray, alpha: float) -> FloatArray:
+    """RGBA per triangle: ``colour`` lit from :data:`_LIGHT` (Lambert, with an ambient part)."""
+    from matplotlib.colors import to_rgb
+
+    base = np.asarray(to_rgb(colour), dtype=float)
+    light = np.clip(normals @ _LIGHT, 0.0, 1.0)[:, None]
+    rgb = np.clip(base * (0.55 + 0.45 * light) + 0.35 * (1.0 - base) * light, 0.0, 1.0)
+    out: FloatArray = np.concatenate([rgb, np.full((len(normals), 1), alpha)], axis=1)
+    return out
+
+
+def render_part_png(
+    hand: Hand,
+    joint_angles: Sequence[Sequence[float]],
+    part: MeshPart,
+    obj: ObjectModel,
+    pose: Pose,
+    path: str | Path,
+    *,
+    true_pose: tuple[ObjectModel, Pose] | None = None,
+    label: str | None = None,
+    title: str | None = None,
+    size_px: int = 720,
+    elev: float = 38.0,
+    azim: float = -62.0,
+) -> Path:
+    """Draw a 3-D part in a candidate's pose against the hand's plane, to a PNG (matplotlib).
+
+    Everything is in the palm frame, in millimetres: the grasp plane is z = 0 and holds the
+    hand's bodies (flat outlines, as :func:`render_svg` draws them) and the candidate's slice
+    (an outline on the part); the table the part rests on is the plane z = -h (``h`` the
+    slice's height above it), drawn lightly.  The part is its shaded triangles moved by
+    :func:`~graspose.core.geometry.frames.palm_from_mesh` of ``pose`` on ``obj``'s face; the
+    true pose, when given, is a second mesh drawn as its outline only.
+
+    Parameters
+    ----------
+    hand : Hand
+        The hand model.
+    joint_angles : sequence of sequence of float
+        ``joint_angles[f][j]`` (rad).
+    part : MeshPart
+        The part (its triangles, metres).
+    obj : ObjectModel
+        The slice of the face the candidate rests on (its ``section`` is set).
+    pose : Pose
+        The candidate's planar pose of that slice.
+    path : str or Path
+        Where to write the PNG (parent folders are created).
+    true_pose : (ObjectModel, Pose), optional
+        The true face's slice and planar pose.
+    label : str, optional
+        The candidate's legend entry (default: the part's id and face).
+    title : str, optional
+        Caption above the picture.
+    size_px : int
+        Width of the picture in pixels (its height is 4/5 of it).
+    elev, azim : float
+        The camera's elevation and azimuth (degrees).
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    ValueError
+        When ``obj`` (or the truth's) is not a slice of ``part``.
+    """
+    import mpl_toolkits.mplot3d  # type: ignore[import-untyped]  # noqa: F401  (the projection)
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    from matplotlib.ticker import MaxNLocator
+    from mpl_toolkits.mplot3d.art3d import (  # type: ignore[import-untyped]
+        Line3DCollection,
+        Poly3DCollection,
+    )
+
+    from graspose.core.geometry.frames import palm_from_mesh
+
+    if size_px < 64:
+        raise ValueError("size_px must be at least 64")
+    for what, o in (("obj", obj), ("true_pose", None if true_pose is None else true_pose[0])):
+        if o is not None and (o.section is None or o.section.mesh_hash != part.mesh_hash):
+            raise ValueError(f"{what} must be a slice of part {part.id!r} (a stable face's)")
+    assert obj.section is not None
+    tris = np.asarray(part.triangles, dtype=np.int64)
+    verts = _placed_mesh(part, palm_from_mesh(pose, obj.section))
+    table_z = -obj.section.height * 1000.0
+    outline = np.asarray(world_from_object(obj.vertex_array, pose.as_array())) * 1000.0
+    truth_verts = None
+    truth_table_z = None
+    if true_pose is not None:
+        t_obj, t_pose = true_pose
+        assert t_obj.section is not None
+        truth_verts = _placed_mesh(part, palm_from_mesh(t_pose, t_obj.section))
+        if abs(t_obj.section.height - obj.section.height) > 1e-9:
+            truth_table_z = -t_obj.section.height * 1000.0
+    geo = hand_geometry(hand, [list(map(float, row)) for row in joint_angles])
+    bodies = np.asarray(geo.corners, dtype=float) * 1000.0
+
+    # the box: everything drawn, and the table a margin beyond it
+    xy = np.concatenate(
+        [bodies.reshape(-1, 2), verts[:, :2]]
+        + ([] if truth_verts is None else [truth_verts[:, :2]])
+    )
+    if not np.all(np.isfinite(xy)) or not np.all(np.isfinite(verts)):
+        raise ValueError("geometry to render is not finite")
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    margin = 0.08 * float(np.max(hi - lo))
+    lo, hi = lo - margin, hi + margin
+    zs = [0.0, table_z, float(verts[:, 2].max())]
+    if truth_verts is not None:
+        zs.append(float(truth_verts[:, 2].max()))
+    if truth_table_z is not None:
+        zs.append(truth_table_z)
+    z_lo, z_hi = min(zs), max(zs)
+
+    dpi = 100.0
+    fig = Figure(figsize=(size_px / dpi, 0.8 * size_px / dpi), dpi=dpi)
+    ax: Any = fig.add_subplot(projection="3d", computed_zorder=False)
+    ax.set_position((0.0, 0.08, 1.0, 0.84))
+
+    def table(z: float) -> list[list[tuple[float, float, float]]]:
+        x0, y0 = (float(v) for v in lo)
+        x1, y1 = (float(v) for v in hi)
+        return [[(x0, y0, z), (x1, y0, z), (x1, y1, z), (x0, y1, z)]]
+
+    ax.add_collection3d(
+        Poly3DCollection(
+            table(table_z), facecolor=TABLE_COLOUR, alpha=0.22, edgecolor=TABLE_COLOUR, zorder=1
+        )
+    )
+    if truth_table_z is not None:
+        ax.add_collection3d(
+            Poly3DCollection(
+                table(truth_table_z),
+                facecolor="none",
+                edgecolor=TRUTH_COLOUR,
+                linestyle=(0, (4, 3)),
+                linewidth=0.8,
+                zorder=1,
+            )
+        )
+    # the part's shadow on the table: where it rests
+    shadow = verts[tris].copy()
+    shadow[..., 2] = table_z
+    ax.add_collection3d(
+        Poly3DCollection(list(shadow), facecolor="#7a7060", alpha=0.06, edgecolor="none", zorder=2)
+    )
+    hand_faces = [[(float(x), float(y), 0.0) for x, y in body] for body in bodies]
+    ax.add_collection3d(
+        Poly3DCollection(
+            hand_faces,
+            facecolor=[PALM_FILL] + [LINK_FILL] * (len(bodies) - 1),
+            edgecolor=BODY_STROKE,
+            linewidth=0.7,
+            alpha=0.55,
+            zorder=3,
+        )
+    )
+    ax.add_collection3d(
+        Poly3DCollection(
+            list(verts[tris]),
+            facecolor=list(_shaded(CAND_COLOUR, _triangle_normals(verts, tris), 0.8)),
+            edgecolor="none",
+            zorder=4,
+        )
+    )
+    ax.add_collection3d(
+        Line3DCollection(
+            list(_feature_edges(verts, tris)), colors=CAND0_COLOUR, linewidths=1.0, zorder=5
+        )
+    )
+    ring = np.vstack([outline, outline[:1]])
+    ax.plot(
+        ring[:, 0], ring[:, 1], np.zeros(len(ring)), color=CONTACT_COLOUR, linewidth=1.1, zorder=6
+    )
+    if truth_verts is not None:
+        ax.add_collection3d(
+            Line3DCollection(
+                list(_feature_edges(truth_verts, tris)),
+                colors=TRUTH_COLOUR,
+                linewidths=1.6,
+                linestyles="solid",
+                zorder=7,
+            )
+        )
+
+    ax.set_xlim(float(lo[0]), float(hi[0]))
+    ax.set_ylim(float(lo[1]), float(hi[1]))
+    ax.set_zlim(z_lo, z_hi)
+    ax.set_box_aspect(
+        (float(hi[0] - lo[0]), float(hi[1] - lo[1]), max(z_hi - z_lo, 1e-6)), zoom=1.2
+    )
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_xlabel("x (mm)", fontsize=8, labelpad=-2)
+    ax.set_ylabel("y (mm)", fontsize=8, labelpad=-2)
+    ax.set_zlabel("z (mm)", fontsize=8, labelpad=-4)
+    ax.tick_params(labelsize=7, pad=-1)
+    ax.zaxis.set_major_locator(MaxNLocator(3))
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_pane_color((1.0, 1.0, 1.0, 0.0))
+        axis._axinfo["grid"]["color"] = (0.85, 0.85, 0.85, 1.0)
+    assert obj.section is not None
+    handles: list[Any] = [
+        Patch(
+            facecolor=CAND0_COLOUR,
+            alpha=0.6,
+            edgecolor=CAND0_COLOUR,
+            label=label or f"{part.id}, face {obj.section.face}",
+        ),
+        Line2D([], [], color=CONTACT_COLOUR, linewidth=1.1, label="slice at the grasp plane"),
+    ]
+    if true_pose is not None:
+        assert true_pose[0].section is not None
+        handles.append(
+            Line2D(
+                [],
+                [],
+                color=TRUTH_COLOUR,
+                linewidth=1.6,
+                label=f"true pose, face {true_pose[0].section.face}"
+                + ("" if truth_table_z is None else f" (its table dashed, {truth_table_z:.1f} mm)"),
+            )
+        )
+    handles += [
+        Patch(facecolor=LINK_FILL, edgecolor=BODY_STROKE, label="hand, z = 0"),
+        Patch(
+            facecolor=TABLE_COLOUR,
+            alpha=0.4,
+            label=f"table, z = {table_z:.1f} mm",
+        ),
+    ]
+    fig.legend(
+        handles=handles, loc="lower center", ncol=min(len(handles), 3), frameon=False, fontsize=8
+    )
+    if title:
+        fig.text(0.5, 0.965, title, ha="center", va="top", fontsize=10)
     _save_figure(fig, path, dpi)
     return Path(path)

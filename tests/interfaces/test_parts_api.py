@@ -130,7 +130,8 @@ async def test_a_mesh_in_millimetres_is_scaled(stack: Stack) -> None:
     )
     assert r.status_code == 200, r.text
     tops = [f["top"] for f in r.json()["stable_faces"]]
-    want = [f["top"] for f in (await stack.rest.get("/v1/objects/wedge")).json()["stable_faces"]]
+    metres = await stack.rest.put("/v1/objects/wedge-m", json=mesh_json(stl("wedge")))
+    want = [f["top"] for f in metres.json()["stable_faces"]]
     assert tops == pytest.approx(want, abs=1e-9)
 
 
@@ -320,6 +321,7 @@ async def test_bad_upload_parameters_and_heights_are_named(stack: Stack) -> None
 
 
 async def test_grpc_answers_a_mesh_part_as_rest_does(stack: Stack) -> None:
+    await stack.rest.put("/v1/objects/wedge", json=mesh_json(stl("wedge")))
     g = await simulated(stack, "wedge", POSE, FACE)
     body = {
         "hand": HAND,
@@ -392,6 +394,4 @@ def test_each_example_mesh_request_finds_its_truth_on_its_face(path: Path) -> No
     hits = [c for c in answer["candidates"] if is_truth(c, truth["face"], truth["pose"])]
     assert len(hits) == 1, answer["candidates"]
     assert hits[0]["pose3d"]["position"] == pytest.approx(truth["pose3d"]["position"], abs=1e-9)
-    assert hits[0]["pose3d"]["quaternion"] == pytest.approx(
-        truth["pose3d"]["quaternion"], abs=1e-9
-    )
+    assert hits[0]["pose3d"]["quaternion"] == pytest.approx(truth["pose3d"]["quaternion"], abs=1e-9)

@@ -51,6 +51,7 @@ from graspose.core.model import (
     SolveResult,
     Triple,
     check_resource_id,
+    with_skipped_faces,
 )
 from graspose.core.simulation.grasp import simulate_grasp
 from graspose.core.solid.mesh import MeshPart
@@ -275,7 +276,7 @@ class PoseService:
 
     async def poses(self, data: Mapping[str, Any], cell: Cell) -> tuple[PoseRequest, SolveResult]:
         req = await self.parse_pose_request(data, cell)
-        return req, await self.solve_request(req, cell)
+        return req, with_skipped_faces(await self.solve_request(req, cell), req)
 
     async def solve_request(self, req: PoseRequest, cell: Cell) -> SolveResult:
         """The answer to a validated request, by ``options.mode``.
@@ -532,17 +533,20 @@ class PoseService:
     # -------------------------------------------------------------- rendering
 
     async def render(self, data: Mapping[str, Any], cell: Cell) -> str:
-        """An SVG picture of the hand and every candidate of the request's answer."""
+        """An SVG picture of the hand and every candidate of the request's answer; a 3-D
+        part's candidate is drawn on its own stable face's slice, labelled with the face."""
+        from graspose.core.solver.faces import planar_part_of
+
         try:
             from graspose.render import contact_marks, describe_answer, render_svg
         except ImportError as exc:
             raise NotAvailableError("the renderer is not available in this build") from exc
         req, result = await self.poses(data, cell)
-        by_id = {o.id: o for o in req.objects}
-        listed = [c for c in result.candidates if c.object_id in by_id]
-        shown = [(by_id[c.object_id], c.pose) for c in listed]
+        drawn = [(planar_part_of(c, req.objects), c) for c in result.candidates]
+        listed = [(obj, c) for obj, c in drawn if obj is not None]
+        shown = [(obj, c.pose) for obj, c in listed]
         points, kinds = (
-            contact_marks(req.hand, req.reading.joint_angles, *shown[0], listed[0].contacts)
+            contact_marks(req.hand, req.reading.joint_angles, *shown[0], listed[0][1].contacts)
             if listed
             else (None, None)
         )
@@ -550,10 +554,15 @@ class PoseService:
             req.hand,
             req.reading.joint_angles,
             shown,
-            scores=[c.score for c in listed],
+            scores=[c.score for _, c in listed],
             contacts_points=points,
             contact_kinds=kinds,
-            title=describe_answer([c.object_id for c in result.candidates], result.determinate),
+            faces=[c.face for _, c in listed],
+            title=describe_answer(
+                [c.object_id for c in result.candidates],
+                result.determinate,
+                [c.face for c in result.candidates],
+            ),
         )
 
     # ------------------------------------------------------------ calibration
