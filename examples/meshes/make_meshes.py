@@ -6,7 +6,7 @@
 - ``hex_prism.stl``: a hexagonal prism (a six-sided cylinder);
 - ``wedge.stl``: a right-triangular wedge (the convex hull of its six corners).
 
-``tests/interfaces/test_meshes.py`` checks that the committed files are what this script
+``tests/core/test_solid.py`` checks that the committed files are what this script
 writes.
 """
 

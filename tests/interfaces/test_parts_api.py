@@ -200,6 +200,43 @@ async def test_a_block_grasped_higher_gets_its_own_answer_from_memory(stack: Sta
     assert zs[2][1] == zs[0][1]
 
 
+async def test_faces_the_grasp_plane_passes_above_are_left_out(stack: Stack) -> None:
+    # the bracket lies 15 mm high on its two sides: a hand grasping 20 mm above the table
+    # cannot touch it there, so those faces are no candidates' and the answer stays complete
+    await stack.rest.put("/v1/objects/bracket-20", json=mesh_json(stl("l_bracket")))
+    faces = (await stack.rest.get("/v1/objects/bracket-20")).json()["stable_faces"]
+    low = [f["index"] for f in faces if f["top"] < 0.020]
+    high = next(f["index"] for f in faces if f["top"] > 0.025)
+    assert low
+    r = await stack.rest.post(
+        "/v1/grasps:simulate",
+        json={
+            "hand": HAND,
+            "object_id": "bracket-20",
+            "pose": {"x": 0.0, "y": 0.045, "theta": 0.3},
+            "face": high,
+            "grasp_height": 0.020,
+        },
+    )
+    g = r.json()
+    body = {
+        "hand": HAND,
+        "object_ids": ["bracket-20"],
+        "joint_angles": g["joint_angles"],
+        "torque_flags": g["torque_flags"],
+        "grasp_height": 0.020,
+    }
+    answer = (await stack.rest.post("/v1/poses", json=body)).json()
+    assert answer["complete"] is True
+    assert not {c["face"] for c in answer["candidates"]} & set(low)
+    for k in low:
+        assert any(f"stable face {k} left out" in w for w in answer["warnings"]), answer
+    miss = await stack.rest.post(
+        "/v1/poses", json={**body, "grasp_height": 0.045}
+    )  # above the part on every face
+    assert miss.status_code == 422 and miss.json()["field"] == "grasp_height"
+
+
 async def test_a_slice_the_part_refuses_is_left_out_and_said(stack: Stack) -> None:
     # a U: at half its height on its back, the slice is its two arms (two pieces)
     base = trimesh.creation.box((0.040, 0.015, 0.008))

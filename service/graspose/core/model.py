@@ -399,6 +399,9 @@ class PoseRequest:
     #: Stable faces of 3-D parts whose slice could not be made (a slice in several pieces or
     #: with holes the part's options refuse), as warnings: those faces are not searched.
     skipped_faces: tuple[str, ...] = ()
+    #: Stable faces the grasp plane misses (it passes above a part resting on them): no pose
+    #: on them can give a grasp, so the answer stays complete without them.
+    missed_faces: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -634,12 +637,16 @@ class SolveResult:
 
 
 def with_skipped_faces(result: SolveResult, req: PoseRequest) -> SolveResult:
-    """``result`` as the answer to ``req``: when some of its parts' stable faces could not be
-    sliced (:attr:`PoseRequest.skipped_faces`), it says so and is not complete (a copy: the
-    memory's kept answer is shared)."""
-    if not req.skipped_faces:
+    """``result`` as the answer to ``req``: it names the stable faces left out, and is not
+    complete when a face's slice was refused (:attr:`PoseRequest.skipped_faces`), since a
+    pose there was not searched (a copy: the memory's kept answer is shared)."""
+    if not req.skipped_faces and not req.missed_faces:
         return result
-    return replace(result, complete=False, warnings=[*result.warnings, *req.skipped_faces])
+    return replace(
+        result,
+        complete=result.complete and not req.skipped_faces,
+        warnings=[*result.warnings, *req.skipped_faces, *req.missed_faces],
+    )
 
 
 # --------------------------------------------------------------------------- validation

@@ -103,7 +103,7 @@ def parse_pose_request(
 
     options = options_for_hand(options_from_dict(data.get("options")), hand)
     reading = reading_from_dict(data, hand, options.joint_noise)
-    planar, skipped = planar_problems(objects, *grasp_height(data, hand))
+    planar, skipped, missed = planar_problems(objects, *grasp_height(data, hand))
     if options.mode in ("precomputed", "interpolate") and any(o.section for o in planar):
         raise InvalidInputError(
             "options.mode",
@@ -118,6 +118,7 @@ def parse_pose_request(
         options=options,
         hand_id=hand_id if isinstance(hand_id, str) else None,
         skipped_faces=skipped,
+        missed_faces=missed,
     )
 
 
@@ -134,17 +135,19 @@ def grasp_height(data: Mapping[str, Any], hand: Hand) -> tuple[float | None, str
 
 def planar_problems(
     objects: list[Part], height: float | None, height_field: str = "grasp_height"
-) -> tuple[tuple[ObjectModel, ...], tuple[str, ...]]:
+) -> tuple[tuple[ObjectModel, ...], tuple[str, ...], tuple[str, ...]]:
     """The planar parts to solve: each polygon, and each 3-D part's slice on every one of
     its stable faces (:func:`~graspose.core.solid.section.sections_of`); and the faces left
-    out, as warnings."""
+    out, as warnings: those whose slice is refused, and those the grasp plane misses."""
     out: list[ObjectModel] = []
     skipped: list[str] = []
+    missed: list[str] = []
     for obj in objects:
         if isinstance(obj, MeshPart):
-            sections, left_out = sections_of(obj, height, height_field)
-            out.extend(sections)
-            skipped.extend(left_out)
+            made = sections_of(obj, height, height_field)
+            out.extend(made.sections)
+            skipped.extend(made.refused)
+            missed.extend(made.missed)
         else:
             out.append(obj)
     if len(out) > MAX_SECTIONS:
@@ -155,7 +158,7 @@ def planar_problems(
     dup = next((i for i in ids if ids.count(i) > 1), None)
     if dup is not None:
         raise InvalidInputError("objects", "object ids must be unique (a face's is id:faceK)", dup)
-    return tuple(out), tuple(skipped)
+    return tuple(out), tuple(skipped), tuple(missed)
 
 
 def parse_simulate_request(

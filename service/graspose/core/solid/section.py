@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import threading
 from collections import OrderedDict
+from typing import NamedTuple
 
 import numpy as np
 import shapely
@@ -147,7 +148,7 @@ def _cut(
                     height,
                 )
             polygon = Polygon(polygon.exterior)
-    outline = _clean(np.asarray(orient(polygon, 1.0).exterior.coords, dtype=float)[:-1])
+    outline = _clean(np.asarray(orient(polygon, 1.0).exterior.coords, dtype=float)[:-1], part.size)
     if len(outline) > MAX_OBJECT_VERTICES:
         raise InvalidInputError(
             field_name,
@@ -171,18 +172,20 @@ def _region(segments: FloatArray, size: float) -> Polygon | MultiPolygon:
     faces = shapely.get_parts(shapely.polygonize(shapely.get_parts(shapely.node(lines))))
     if len(faces) == 0:
         return Polygon()
-    # polygonize returns every face of the arrangement: a loop inside another is a hole
-    # (even-odd), so alternate union and difference by nesting depth
+    # polygonize returns every face of the arrangement, a ring around a hole with the hole
+    # already cut and the hole's own disk beside it: the region is the even-odd combination
+    # of the faces' outer loops (a loop inside another is a hole, one inside that an island)
     region: Polygon | MultiPolygon = Polygon()
-    for piece in sorted(faces, key=lambda g: -g.area):
-        depth = sum(1 for other in faces if other is not piece and other.contains(piece))
-        region = region.union(piece) if depth % 2 == 0 else region.difference(piece)
+    for piece in faces:
+        region = region.symmetric_difference(Polygon(piece.exterior))
     return shapely.make_valid(region) if not region.is_valid else region
 
 
-def _clean(outline: FloatArray) -> FloatArray:
-    """Drop vertices that lie on the line through their neighbours (shape (V, 2))."""
-    scale = float(np.max(np.ptp(outline, axis=0)))
+def _clean(outline: FloatArray, size: float) -> FloatArray:
+    """Drop vertices that lie on the line through their neighbours (shape (V, 2)), to the
+    cut's snap grid: a side's diagonal crossing the plane leaves a point on an edge that the
+    grid puts up to ``_SNAP * size`` off it."""
+    tol = 10 * _SNAP * size
     keep = np.ones(len(outline), dtype=bool)
     changed = True
     while changed and keep.sum() > 3:
@@ -192,44 +195,67 @@ def _clean(outline: FloatArray) -> FloatArray:
             a, b = outline[idx[k - 1]], outline[idx[(k + 1) % len(idx)]]
             p = outline[i]
             cross = (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
-            if abs(cross) <= 1e-12 * scale * scale:
+            if abs(cross) <= tol * float(np.hypot(*(b - a))):  # p within tol of line ab
                 keep[i] = False
                 changed = True
                 break
     return outline[keep]
 
 
+class Sections(NamedTuple):
+    """A 3-D part's planar problems at one grasp height.
+
+    Attributes
+    ----------
+    sections : tuple of ObjectModel
+        One per stable face sliced, each with its :class:`~graspose.core.model.FaceSection`.
+    refused : tuple of str
+        Why each face whose slice the part's options refuse (pieces, holes, too many
+        vertices) was left out: a pose on it was not searched.
+    missed : tuple of str
+        The faces the grasp plane passes above (or below): a hand grasping there cannot
+        touch a part resting on them, so no pose on them is possible.
+    """
+
+    sections: tuple[ObjectModel, ...]
+    refused: tuple[str, ...]
+    missed: tuple[str, ...]
+
+
 def sections_of(
     part: MeshPart, height: float | None = None, field_name: str = "grasp_height"
-) -> tuple[tuple[ObjectModel, ...], tuple[str, ...]]:
+) -> Sections:
     """One planar part per stable face, each cut at ``height`` (or its own middle).
-
-    Returns
-    -------
-    sections : tuple of ObjectModel
-        Each with its :class:`~graspose.core.model.FaceSection`.
-    skipped : tuple of str
-        Why each face whose slice the part's options refuse (pieces, holes, too many
-        vertices) was left out.
 
     Raises
     ------
     InvalidInputError
-        When ``height`` misses the part on some face, or no face gives a slice.
+        When no face gives a slice: ``height`` misses the part on every face, or every
+        slice is refused (the first face's reason).
     """
     out = []
-    skipped = []
+    refused = []
+    missed = []
     first_error: InvalidInputError | None = None
     for face in part.faces:
-        check_height(part, face, face_height(part, face, height), field_name)
+        try:
+            check_height(part, face, face_height(part, face, height), field_name)
+        except InvalidInputError as exc:
+            first_error = first_error or exc
+            missed.append(
+                f"{part.id} stable face {face.index} left out: a grasp plane "
+                f"{face_height(part, face, height):.6g} m above the table misses the part "
+                f"resting there ({face.top:.6g} m high)"
+            )
+            continue
         try:
             out.append(face_section(part, face.index, height, field_name))
         except InvalidInputError as exc:
             first_error = first_error or exc
-            skipped.append(f"{part.id} stable face {face.index} not solved: {exc.message}")
+            refused.append(f"{part.id} stable face {face.index} not solved: {exc.message}")
     if first_error is not None and not out:
         raise first_error
-    return tuple(out), tuple(skipped)
+    return Sections(tuple(out), tuple(refused), tuple(missed))
 
 
 def face_section(
