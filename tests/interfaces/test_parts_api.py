@@ -432,3 +432,44 @@ def test_each_example_mesh_request_finds_its_truth_on_its_face(path: Path) -> No
     assert len(hits) == 1, answer["candidates"]
     assert hits[0]["pose3d"]["position"] == pytest.approx(truth["pose3d"]["position"], abs=1e-9)
     assert hits[0]["pose3d"]["quaternion"] == pytest.approx(truth["pose3d"]["quaternion"], abs=1e-9)
+
+
+def test_cli_simulates_a_mesh_in_the_physics_engine_and_solves_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("mujoco")
+    import numpy as np
+
+    from graspose.core.geometry.frames import palm_from_mesh
+    from graspose.core.model import Pose
+    from graspose.wire_json import parse_pose_request, part_from_dict
+
+    hand = tmp_path / "hand.json"
+    hand.write_text((ROOT / "examples" / "hands" / "two_finger_four_link.json").read_text())
+    truth_file = tmp_path / "truth.json"
+    mesh = MESHES / "hex_prism.stl"
+    args = ["simulate", "--engine", "mujoco", "--hand", str(hand), "--object", str(mesh)]
+    pose = ["--pose", "0.003", "0.05", "-0.2", "--face", "1", "--truth", str(truth_file)]
+    assert cli_main([*args, *pose]) == 0
+    body = json.loads(capsys.readouterr().out)
+    truth = json.loads(truth_file.read_text())
+    assert body["options"]["closing"] == "simultaneous" and "mesh" in body["objects"][0]
+    assert truth["face"] == 1 and len(truth["pose3d"]["quaternion"]) == 4
+    from graspose.cli import solve_request
+
+    answer = solve_request(body)
+    # the part slid: the truth is where it settled, within 2 mm at every vertex
+    part = part_from_dict(body["objects"][0])
+    req = parse_pose_request(body)
+    slices = {o.section.face: o.section for o in req.objects if o.section}
+    p = truth["pose"]
+    want = palm_from_mesh(Pose(p["x"], p["y"], p["theta"]), slices[truth["face"]])
+    points = part.vertices @ want[:3, :3].T + want[:3, 3]  # type: ignore[union-attr]
+    best = np.inf
+    for c in answer["candidates"]:
+        q = c["pose"]
+        m = palm_from_mesh(Pose(q["x"], q["y"], q["theta"]), slices[c["face"]])
+        got = part.vertices @ m[:3, :3].T + m[:3, 3]  # type: ignore[union-attr]
+        d = np.linalg.norm(got[:, None] - points[None], axis=-1)
+        best = min(best, float(max(d.min(axis=0).max(), d.min(axis=1).max())))
+    assert best < 0.002, best
