@@ -11,7 +11,9 @@ problem per stable face, at ``joint_noise`` 0 and at sigma = 0.003 (seeded Gauss
 the joint angles). Reported per mesh:
 
 - recall: some candidate (or a family branch end) puts every mesh vertex within 1e-6 m of
-  the truth at noise 0, within 2 mm at sigma 0.003 (vertex sets, so symmetric images count);
+  the truth at noise 0; at sigma 0.003 within 2 mm plus 2 deg times the vertex's distance
+  from the part's centre (the 3-D form of the suite's "2 mm / 2 deg"); vertex sets are
+  compared, so symmetric images count;
 - right face first: ``candidates[0]`` rests on the true face, or on one placing the part on
   the same points;
 - truth first: ``candidates[0]`` is the truth (the recall rule);
@@ -52,6 +54,7 @@ DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "parts.json"
 NOISE = 0.003
 EXACT_TOL = 1e-6
 NOISY_TOL = 0.002
+NOISY_TURN = np.radians(2.0)
 
 
 def placed(part: MeshPart, pose: Pose, obj: Any) -> np.ndarray[Any, Any]:
@@ -61,8 +64,13 @@ def placed(part: MeshPart, pose: Pose, obj: Any) -> np.ndarray[Any, Any]:
 
 
 def same_points(a: np.ndarray[Any, Any], b: np.ndarray[Any, Any], tol: float) -> bool:
+    """Whether the vertex sets ``a`` and ``b`` (N, 3) match within ``tol`` (m) plus, under
+    noise, ``NOISY_TURN`` rad times each vertex's distance from the part's centre: the 3-D
+    form of the planar "within 2 mm / 2 deg"."""
+    turn = NOISY_TURN if tol >= NOISY_TOL else 0.0
+    slack = tol + turn * np.linalg.norm(b - b.mean(axis=0), axis=1)
     d = np.linalg.norm(a[:, None] - b[None], axis=-1)
-    return bool(d.min(axis=1).max() <= tol and d.min(axis=0).max() <= tol)
+    return bool(np.all(d.min(axis=0) <= slack) and np.all(d.min(axis=1) <= slack.max()))
 
 
 def stands_for(
