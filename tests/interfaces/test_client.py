@@ -35,6 +35,8 @@ from graspose_client import (  # noqa: E402
     GrpcClient,
     RestClient,
     RetryPolicy,
+    mesh_object,
+    summary,
 )
 
 ERRORS = np.array([[0.1, -0.05, 0.0], [0.02, 0.08, -0.03], [-0.06, 0.01, 0.04]])
@@ -111,6 +113,29 @@ def test_rest_and_grpc_sync_clients(live: Live) -> None:
             "model_normals": [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
         }
         assert rpc.orient(normals) == rest.orient(normals)
+
+
+def test_a_mesh_part_registered_and_sent_inline_answers_alike(live: Live) -> None:
+    import json
+
+    request = json.loads((ROOT / "examples/meshes/requests/thumb_finger__wedge.json").read_text())
+    truth = json.loads(
+        (ROOT / "examples/meshes/requests/thumb_finger__wedge.truth.json").read_text()
+    )
+    wedge = ROOT / "examples" / "meshes" / "wedge.stl"
+    with RestClient(live.rest_url) as rest, GrpcClient(live.grpc_target) as rpc:
+        registered = rest.put_mesh("c-wedge", wedge)
+        assert len(registered["stable_faces"]) == 5
+        reading = {k: request[k] for k in ("hand", "joint_angles", "torque_flags")}
+        by_id = rest.poses({**reading, "object_ids": ["c-wedge"]})
+        inline = rpc.poses({**reading, "objects": [mesh_object("c-wedge", wedge)]})
+        assert [c["face"] for c in by_id["candidates"]] == [c["face"] for c in inline["candidates"]]
+        best = by_id["candidates"][0]
+        assert best["object_id"] == "c-wedge" and best["face"] == truth["face"]
+        assert best["pose3d"]["position"] == pytest.approx(truth["pose3d"]["position"], abs=1e-9)
+        assert f"on stable face {truth['face']}" in summary(by_id)
+        with pytest.raises(ValueError, match="file_format"):
+            mesh_object("x", wedge.read_bytes())
 
 
 def test_errors_carry_the_field(live: Live) -> None:
