@@ -21,9 +21,7 @@ from dataclasses import dataclass
 from typing import Literal, get_args
 
 import numpy as np
-import trimesh
 from numpy.typing import NDArray
-from scipy.spatial import ConvexHull, cKDTree
 
 from graspose.core.errors import InvalidInputError
 from graspose.core.model import MIN_DIMENSION
@@ -195,6 +193,8 @@ def load_mesh(
         raise InvalidInputError(where, f"is larger than {MAX_MESH_BYTES} bytes", len(data))
     if not data:
         raise InvalidInputError(where, "is empty")
+    import trimesh  # loaded on the first mesh: its imports take most of a second
+
     try:
         loaded = trimesh.load(io.BytesIO(data), file_type=file_format, force="mesh", process=True)
     except Exception as exc:  # trimesh raises whatever its parsers raise on a bad file
@@ -255,6 +255,8 @@ def stable_faces(
     InvalidInputError
         When no face reaches ``min_probability`` (naming ``field_name``).
     """
+    import trimesh
+
     mesh = trimesh.Trimesh(vertices, triangles, process=False)
     transforms, probabilities = trimesh.poses.compute_stable_poses(mesh)
     size = float(np.max(np.ptp(vertices, axis=0)))
@@ -296,6 +298,8 @@ def _same_resting_state(a: FloatArray, b: FloatArray, size: float) -> bool:
     tol = _SAME_POINT * size
     if abs(float(np.ptp(a[:, 2]) - np.ptp(b[:, 2]))) > tol:
         return False
+    from scipy.spatial import cKDTree
+
     hull_a, hull_b = _footprint(a), _footprint(b)
     if len(hull_a) != len(hull_b):
         return False
@@ -320,6 +324,8 @@ def _same_resting_state(a: FloatArray, b: FloatArray, size: float) -> bool:
 def _footprint(points: FloatArray) -> FloatArray:
     """The convex hull of the xy projection, counter-clockwise, shape (H, 2), without the
     corners that a file's rounding puts on its edges (turning by less than 1e-6 rad)."""
+    from scipy.spatial import ConvexHull
+
     xy = points[:, :2]
     hull = np.asarray(xy[ConvexHull(xy).vertices], dtype=float)
     while len(hull) > 3:

@@ -14,15 +14,10 @@ from __future__ import annotations
 import math
 import threading
 from collections import OrderedDict
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-import shapely
-import trimesh
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
-from shapely.geometry import MultiPolygon, Polygon
-from shapely.geometry.polygon import orient
 
 from graspose.core.errors import InvalidInputError
 from graspose.core.model import (
@@ -33,6 +28,9 @@ from graspose.core.model import (
     section_id,
 )
 from graspose.core.solid.mesh import MeshPart, SectionOptions, StableFace, fit_turn
+
+if TYPE_CHECKING:
+    from shapely.geometry import MultiPolygon, Polygon
 
 FloatArray = NDArray[np.float64]
 
@@ -117,6 +115,11 @@ _LOCK = threading.Lock()
 def _cut(
     part: MeshPart, face: StableFace, height: float, options: SectionOptions, field_name: str
 ) -> FloatArray:
+    # trimesh and shapely load on the first slice (0.9 s of imports a planar cell never needs)
+    import trimesh
+    from shapely.geometry import MultiPolygon, Polygon
+    from shapely.geometry.polygon import orient
+
     rest = trimesh.Trimesh(part.rest_vertices(face), part.triangles, process=False)
     segments = trimesh.intersections.mesh_plane(  # type: ignore[no-untyped-call]
         rest, plane_normal=[0.0, 0.0, 1.0], plane_origin=[0.0, 0.0, height]
@@ -162,6 +165,9 @@ def _cut(
 
 def _region(segments: FloatArray, size: float) -> Polygon | MultiPolygon:
     """The area the cut's segments (S, 2, 2) enclose: loops joined, holes subtracted."""
+    import shapely
+    from shapely.geometry import Polygon
+
     snap = _SNAP * size
     pts = np.round(segments / snap) * snap
     lengths = np.linalg.norm(pts[:, 1] - pts[:, 0], axis=1)
@@ -312,6 +318,8 @@ def distinct_images(part: MeshPart, face: StableFace, outline: FloatArray) -> tu
     """
     shift = ObjectModel(part.id, tuple((float(x), float(y)) for x, y in outline)).symmetry_shift
     n = len(outline)
+    from scipy.spatial import cKDTree
+
     rest = part.rest_vertices(face)
     tol = 1e-6 * part.size
     kept: list[tuple[int, FloatArray]] = [(0, rest)]
