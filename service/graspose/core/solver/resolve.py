@@ -40,11 +40,13 @@ from graspose.core.solver.hypotheses import EV, VE, FewTable, HandLists, few_tab
 from graspose.core.solver.placement import FEW_TRIPLES, place_few, place_triples
 from graspose.core.solver.search import (
     ObjectSearch,
+    apply_sensing,
     object_shape,
     orientation_slack,
     rank_answer,
     request_state,
     verify_and_rank,
+    without_sensing,
 )
 
 FloatArray = NDArray[np.float64]
@@ -170,7 +172,9 @@ def resolve(
     naming an unknown object or an impossible contact are skipped.
     """
     t0 = time.perf_counter()
-    state = request_state(hand, reading, options.joint_noise, options.closing_for(hand))
+    # as a fresh solve: verified without the contact sensing, which apply_sensing then keeps
+    bare = without_sensing(reading)
+    state = request_state(hand, bare, options.joint_noise, options.closing_for(hand))
     tol, geo, ctx = state.tol, state.geo, state.ctx
     by_id = {o.id: o for o in objects}
     stats = SolveStats()
@@ -214,6 +218,8 @@ def resolve(
         source="memory",
         basis=basis_of(candidates, objects),
     )
+    if bare is not reading:
+        apply_sensing(result, hand, objects, reading, options)
     rank_answer(result, hand, objects, reading, options)
     stats.solve_ms = (time.perf_counter() - t0) * 1000.0
     return result

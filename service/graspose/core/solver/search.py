@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -73,10 +73,12 @@ from graspose.core.solver.verify import (
     tolerances_for,
     verify_placed,
     verify_polygons,
+    verify_poses,
 )
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
 
 #: Consistent pairs expanded between deadline checks.
 _CHUNK_PAIRS = 4000
@@ -287,17 +289,98 @@ def solve(
     """
     t0 = time.perf_counter()
     deadline = t0 + options.deadline_ms / 1000.0
+    bare = without_sensing(reading)
+
+    def searched(faces: FaceSet) -> SolveResult:
+        # the search and verification go without the contact sensing; apply_sensing then
+        # keeps what agrees with it (moving a family's candidate inside the family)
+        found = _search(hand, objects, bare, options, faces, deadline)
+        if bare is not reading:
+            apply_sensing(found, hand, objects, reading, options)
+        return found
+
     if options.faces != "auto":
-        result = _search(hand, objects, reading, options, options.faces, deadline)
+        result = searched(options.faces)
     else:
-        result = _search(hand, objects, reading, options, "inner", deadline)
+        result = searched("inner")
         if not result.candidates and result.complete:
-            wide = _search(hand, objects, reading, options, "all", deadline)
+            wide = searched("all")
             wide.stats = _add_stats(result.stats, wide.stats)
             result = wide
     rank_answer(result, hand, objects, reading, options)
     result.stats.solve_ms = (time.perf_counter() - t0) * 1000.0
     return result
+
+
+#: Poses tried along each family of poses, for one that agrees with the contact sensing.
+SENSING_SAMPLES = 48
+
+
+def without_sensing(reading: GraspReading) -> GraspReading:
+    """``reading`` without its link and palm contact flags (itself when it has none)."""
+    if reading.link_contacts is None and reading.palm_contact is None:
+        return reading
+    return replace(reading, link_contacts=None, palm_contact=None)
+
+
+def apply_sensing(
+    result: SolveResult,
+    hand: Hand,
+    objects: Sequence[ObjectModel],
+    reading: GraspReading,
+    options: SolveOptions,
+) -> None:
+    """Keep the candidates of ``result`` (verified without ``reading``'s contact flags) that
+    agree with the flags, in place.
+
+    A grasp with two contacts leaves a family of poses, and the search finds it at its ends,
+    where a third contact (the palm, another link) closes the curve.  A sensed reading that
+    says that body is not touched rules out the ends, not the poses between them: each
+    family (traced without the flags) is sampled, and its candidate moves to the middle one
+    of the samples that agree, whose family :func:`rank_answer` traces again with the flags.
+    Every placement that agrees stays as it is (exact).  A family whose candidate does not
+    agree gets the moved one besides; when another kept placement already reaches it, the
+    ranking merges the two.  Without this, most sensed two-contact grasps had no candidate.
+    """
+    if not result.candidates:
+        return
+    bare = without_sensing(reading)
+    closing = options.closing_for(hand)
+    state = request_state(hand, bare, options.joint_noise, closing)
+    floor = request_state(hand, bare, 0.0, closing)
+    rc = ranking_context(
+        hand,
+        bare,
+        state.tol,
+        state.geo,
+        state.ctx,
+        closing,
+        None,
+        SENSING_SAMPLES,
+        exact=(floor.tol, floor.ctx),
+    )
+    sensed = request_state(hand, reading, options.joint_noise, closing)
+    by_id = {o.id: o for o in objects}
+
+    def agree(obj: ObjectModel, poses: list[Pose]) -> BoolArray:
+        return verify_poses(sensed.ctx, obj.vertex_array, np.array([p.as_array() for p in poses]))
+
+    # the placements themselves (exact: a family's ends among them) that agree
+    kept = [c for c in result.candidates if agree(by_id[c.object_id], [c.pose])[0]]
+    with np.errstate(all="ignore"):
+        ranked, _, _ = rank_candidates(rc, objects, result.candidates)
+    for c in ranked:
+        if c.family is None or not c.family.samples or agree(by_id[c.object_id], [c.pose])[0]:
+            continue  # an isolated pose, or one kept above (the ranking traces its family)
+        obj = by_id[c.object_id]
+        samples = list(c.family.samples)
+        ok = np.flatnonzero(agree(obj, samples))
+        if ok.size:
+            pose = samples[int(ok[ok.size // 2])]
+            contacts, _ = describe_pose(sensed.geo, obj.vertex_array, pose.as_array(), sensed.tol)
+            kept.append(replace(c, pose=pose, contacts=contacts, family=None))
+    result.candidates = kept
+    result.stats.verified_poses = len(kept)
 
 
 def rank_answer(
