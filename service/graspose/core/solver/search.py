@@ -47,6 +47,7 @@ from graspose.core.model import (
     contact_key,
 )
 from graspose.core.simulation.grasp import contact_factor, contacts_with_gaps
+from graspose.core.simulation.scenarios import pose_equivalent
 from graspose.core.solver.covariance import contact_jacobians, pose_covariance
 from graspose.core.solver.disambiguation import advise
 from graspose.core.solver.faces import on_faces
@@ -375,10 +376,18 @@ def apply_sensing(
         obj = by_id[c.object_id]
         samples = list(c.family.samples)
         ok = np.flatnonzero(agree(obj, samples))
-        if ok.size:
-            pose = samples[int(ok[ok.size // 2])]
-            contacts, _ = describe_pose(sensed.geo, obj.vertex_array, pose.as_array(), sensed.tol)
-            kept.append(replace(c, pose=pose, contacts=contacts, family=None))
+        if not ok.size:
+            continue
+        pose = samples[int(ok[ok.size // 2])]
+        # samples next to a kept end agree with it to the tolerance: that end answers them
+        spacing = sum(b.length for b in c.family.branches) / max(len(samples) - 1, 1)
+        near = 1.5 * spacing + sensed.tol.distance
+        if any(
+            k.object_id == c.object_id and pose_equivalent(obj, k.pose, pose, near) for k in kept
+        ):
+            continue
+        contacts, _ = describe_pose(sensed.geo, obj.vertex_array, pose.as_array(), sensed.tol)
+        kept.append(replace(c, pose=pose, contacts=contacts, family=None))
     result.candidates = kept
     result.stats.verified_poses = len(kept)
 
