@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from graspose.core.geometry.planar import world_from_object
 from graspose.core.model import PoseRequest, SolveResult
@@ -70,3 +71,16 @@ def test_a_rectangle_slice_of_a_wedge_answers_both_turns_with_their_own_contacts
     for ka, kb in zip(touched_a, touched_b, strict=True):
         assert (ka.kind, ka.finger, ka.link) == (kb.kind, kb.finger, kb.link)
         assert np.allclose(world_a[ka.vertex], world_b[kb.vertex], atol=1e-9)
+
+
+def test_the_advice_counts_the_parts_candidates_not_the_slices() -> None:
+    # the advice is worked out after the images are split, so its expected count of
+    # candidates left is the count over the outcomes' candidates of the answer itself
+    _req, result = _answer(0, {"x": 0.0, "y": 0.04, "theta": 0.4})
+    assert len(result.candidates) > 1 and result.disambiguation
+    for advice in result.disambiguation:
+        named = {i for _, _, members in advice.outcomes for i in members}
+        assert named <= set(range(len(result.candidates)))
+        expected = sum(p * len(members) for _, p, members in advice.outcomes)
+        assert advice.expected_candidates == pytest.approx(expected, abs=1e-4), advice
+    assert all(c.object_id == "wedge" for c in result.candidates)

@@ -4,7 +4,9 @@ The solver treats each stable face's slice as a planar part.  Two things change 
 back to the part:
 
 - The answer names the part (``object_id``), the face and its prior probability, and adds
-  the full pose (:func:`~graspose.core.geometry.frames.pose3d_of`).
+  the full pose (:func:`~graspose.core.geometry.frames.pose3d_of`): :func:`expand_images`
+  after the ranking, then the advice over the part's own candidates, then
+  :func:`name_parts`.
 - A slice can be more symmetric than the part: a wedge resting on its back is cut in a
   rectangle, which a half turn maps onto itself, but the wedge is not.  The planar solver
   answers one pose per set of points the slice covers; here each such pose becomes one
@@ -25,7 +27,6 @@ from numpy.typing import NDArray
 
 from graspose.core.geometry.frames import pose3d_of
 from graspose.core.model import (
-    Advice,
     Candidate,
     Contact,
     FaceSection,
@@ -41,10 +42,14 @@ from graspose.core.solver.likelihood import symmetric_images
 FloatArray = NDArray[np.float64]
 
 
-def on_faces(
+def expand_images(
     result: SolveResult, objects: Sequence[ObjectModel], hand_scale: float, limit: int
 ) -> None:
-    """Turn ``result``'s slice candidates into the parts' (in place); at most ``limit``.
+    """Give ``result``'s slice candidates their face and 6-DoF pose, one per distinct 3-D
+    placement among their symmetric images (in place; best first, at most ``limit``).
+
+    The candidates keep their slices' ids, so what comes next (the advice) finds their
+    planar parts; :func:`name_parts` then names the parts.
 
     Parameters
     ----------
@@ -61,16 +66,22 @@ def on_faces(
     if not any(by_id[c.object_id].section is not None for c in result.candidates):
         return
     out: list[Candidate] = []
-    new_index: list[list[int]] = []
     for c in result.candidates:
         obj = by_id[c.object_id]
-        images = [c] if obj.section is None else _images_on_face(c, obj, obj.section, hand_scale)
-        new_index.append(list(range(len(out), len(out) + len(images))))
-        out.extend(images)
-    order = sorted(range(len(out)), key=lambda i: -out[i].score)[:limit]
-    where = {old: new for new, old in enumerate(order)}
-    result.candidates = [out[i] for i in order]
-    result.disambiguation = [_renumbered(a, new_index, where) for a in result.disambiguation]
+        out.extend([c] if obj.section is None else _images_on_face(c, obj, obj.section, hand_scale))
+    result.candidates = sorted(out, key=lambda k: -k.score)[:limit]
+
+
+def name_parts(result: SolveResult, objects: Sequence[ObjectModel]) -> None:
+    """A slice's candidates as its part's (in place): the last step of an answer, since a
+    slice's id (``part:faceK``) names nothing the caller sent."""
+    by_id = {o.id: o for o in objects}
+    result.candidates = [
+        c
+        if (section := by_id[c.object_id].section) is None
+        else replace(c, object_id=section.part_id)
+        for c in result.candidates
+    ]
 
 
 def _images_on_face(
@@ -97,7 +108,6 @@ def _images_on_face(
         out.append(
             replace(
                 c,
-                object_id=section.part_id,
                 pose=pose,
                 contacts=contacts,
                 score=round(share, 6),
@@ -161,14 +171,6 @@ def _moved(
         samples = tuple(_image(obj, p, shift) for p in c.family.samples)
         family = PoseFamily(tuple(branches), samples)
     return cov, family
-
-
-def _renumbered(a: Advice, new_index: list[list[int]], where: dict[int, int]) -> Advice:
-    outcomes = tuple(
-        (label, p, tuple(where[j] for i in members for j in new_index[i] if j in where))
-        for label, p, members in a.outcomes
-    )
-    return replace(a, outcomes=outcomes)
 
 
 def planar_part_of(c: Candidate, objects: Sequence[ObjectModel]) -> ObjectModel | None:

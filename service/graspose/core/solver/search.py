@@ -50,7 +50,7 @@ from graspose.core.simulation.grasp import contact_factor, contacts_with_gaps
 from graspose.core.simulation.scenarios import pose_equivalent
 from graspose.core.solver.covariance import contact_jacobians, pose_covariance
 from graspose.core.solver.disambiguation import advise
-from graspose.core.solver.faces import on_faces
+from graspose.core.solver.faces import expand_images, name_parts
 from graspose.core.solver.hypotheses import (
     VE,
     FewTable,
@@ -420,6 +420,8 @@ def rank_answer(
     result.candidates = ranked[: options.max_candidates]
     result.determinate = determinate
     result.warnings.extend(warnings)
+    # a 3-D part's slices: each distinct placement of the part is a candidate of its own
+    expand_images(result, objects, hand.scale, options.max_candidates)
     if result.ambiguous and options.disambiguation != "none":
         result.disambiguation = advise(
             hand,
@@ -430,9 +432,7 @@ def rank_answer(
             result.candidates,
             regrasp=options.disambiguation == "regrasp",
         )
-    # a 3-D part's slices answer as the part: its id, face and 6-DoF pose (the last step:
-    # the slices' ids name nothing the caller sent)
-    on_faces(result, objects, hand.scale, options.max_candidates)
+    name_parts(result, objects)
 
 
 def _add_stats(a: SolveStats, b: SolveStats) -> SolveStats:
