@@ -10,25 +10,21 @@ import base64
 import json
 import sys
 from collections.abc import AsyncIterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import grpc
 import httpx
 import pytest
 import trimesh
 
-from graspose.app.settings import Settings
 from graspose.cli import main as cli_main
 from graspose.core.solid.mesh import MAX_MESH_BYTES
-from graspose.grpc import attach_to_app
-from graspose.rest import create_app
+from support.service_fixtures import Stack, rest_and_grpc
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "clients" / "python"))
 
-from graspose_client import AsyncGrpcClient, GrasposeClientError, mesh_object  # noqa: E402
+from graspose_client import GrasposeClientError, mesh_object  # noqa: E402
 
 pytestmark = pytest.mark.anyio
 MESHES = ROOT / "examples" / "meshes"
@@ -38,23 +34,10 @@ POSE = {"x": 0.0, "y": 0.04, "theta": 0.5}
 FACE = 2
 
 
-@dataclass
-class Stack:
-    rest: httpx.AsyncClient
-    grpc: AsyncGrpcClient
-
-
 @pytest.fixture(scope="module")
 async def stack() -> AsyncIterator[Stack]:
-    settings = Settings(grpc_port=0, workers=1)
-    app = create_app(settings)
-    attach_to_app(app, settings)
-    async with app.router.lifespan_context(app):
-        channel = grpc.aio.insecure_channel(f"127.0.0.1:{app.state.grpc_port}")
-        transport = httpx.ASGITransport(app=app)
-        async with httpx.AsyncClient(transport=transport, base_url="http://graspose") as rest:
-            yield Stack(rest, AsyncGrpcClient(transport=channel, deadline_s=30.0))
-        await channel.close()
+    async with rest_and_grpc() as both:
+        yield both
 
 
 def stl(name: str) -> bytes:
