@@ -64,7 +64,7 @@ from graspose.core.model import Pose  # noqa: E402
 from graspose.core.simulation.grasp import simulate_grasp  # noqa: E402
 from graspose.wire_json import hand_from_dict, object_from_dict  # noqa: E402
 from support import refsim  # type: ignore[import-not-found]  # noqa: E402
-from support.neighbours import same_points  # type: ignore[import-not-found]  # noqa: E402
+from support.neighbours import family_holds  # type: ignore[import-not-found]  # noqa: E402
 from support.neighbours import stands_for as stands_exactly  # noqa: E402
 
 EXACT_TOL = 1e-6
@@ -99,12 +99,7 @@ def stands_for(
     exact, samples = poses_of(c)
     if noisy:
         return any(pose_close(Pose(*truth), p) for p in exact + samples)
-    if stands_exactly(obj, c, truth, EXACT_TOL):
-        return True
-    if len(samples) < 2:
-        return False
-    spacing = sum(b["length"] for b in c["family"]["branches"]) / (len(samples) - 1)
-    return any(same_points(obj, truth, _pose(p), 1e-5 + spacing) for p in samples)
+    return bool(stands_exactly(obj, c, truth, EXACT_TOL) or family_holds(obj, c, truth))
 
 
 def honest_prior(rng: np.random.Generator, truth: tuple[float, ...]) -> dict[str, Any]:

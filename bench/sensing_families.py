@@ -31,7 +31,10 @@ sys.path.insert(0, str(ROOT / "tests"))
 from graspose.core.solver.search import solve  # noqa: E402
 from graspose.wire_json import parse_pose_request, result_to_dict  # noqa: E402
 from support import refsim  # type: ignore[import-not-found]  # noqa: E402
-from support.neighbours import same_points  # type: ignore[import-not-found]  # noqa: E402
+from support.neighbours import (  # type: ignore[import-not-found]  # noqa: E402
+    family_holds,
+    stands_for,
+)
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "sensing_families.json"
 HANDS = ("two_finger_two_link", "thumb_finger", "two_finger_four_link")
@@ -39,16 +42,11 @@ PARTS = ("square", "pentagon", "wedge", "notched")
 
 
 def holds_truth(answer: dict[str, Any], obj: dict[str, Any], pose: Any) -> bool:
-    for c in answer["candidates"]:
-        poses = [c["pose"]]
-        spacing = 0.0
-        if c["family"]:
-            poses += [b["end"] for b in c["family"]["branches"]] + c["family"]["samples"]
-            n = len(c["family"]["samples"])
-            spacing = sum(b["length"] for b in c["family"]["branches"]) / max(n - 1, 1)
-        if any(same_points(obj, pose, (p["x"], p["y"], p["theta"]), 1e-5 + spacing) for p in poses):
-            return True
-    return False
+    """Some candidate, one of its family's ends (within 1e-5 m) or a pose inside its family
+    (``support.neighbours.family_holds``) puts the part on the truth's points."""
+    return any(
+        stands_for(obj, c, pose, 1e-5) or family_holds(obj, c, pose) for c in answer["candidates"]
+    )
 
 
 def main() -> None:

@@ -21,7 +21,7 @@ from graspose.core.solver.resolve import resolve
 from graspose.core.solver.search import solve
 from graspose.wire_json import parse_pose_request, result_to_dict
 from support import refsim
-from support.neighbours import same_points
+from support.neighbours import family_holds, stands_for
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -60,17 +60,12 @@ def _body(hand: Any, obj: Any, grasp: Any, sensed: bool, mode: str = "exact") ->
     return body
 
 
-def _holds_truth(answer: dict[str, Any], obj: Any, pose: Any) -> bool:
-    for c in answer["candidates"]:
-        poses = [c["pose"]]
-        spacing = 0.0
-        if c["family"]:
-            poses += [b["end"] for b in c["family"]["branches"]] + c["family"]["samples"]
-            n = len(c["family"]["samples"])
-            spacing = sum(b["length"] for b in c["family"]["branches"]) / max(n - 1, 1)
-        if any(same_points(obj, pose, (p["x"], p["y"], p["theta"]), 1e-5 + spacing) for p in poses):
-            return True
-    return False
+def _holds_truth(answer: dict[str, Any], obj: dict[str, Any], pose: Any) -> bool:
+    """Some candidate, one of its family's ends (within 1e-5 m) or a pose inside its family
+    (``support.neighbours.family_holds``) puts the part on the truth's points."""
+    return any(
+        stands_for(obj, c, pose, 1e-5) or family_holds(obj, c, pose) for c in answer["candidates"]
+    )
 
 
 @pytest.mark.parametrize("object_name", ["square", "notched"])

@@ -59,6 +59,19 @@ def stands_for(obj: dict[str, Any], cand: dict[str, Any], pose: Pose3, tol: floa
     )
 
 
+def family_holds(obj: dict[str, Any], cand: dict[str, Any], pose: Pose3) -> bool:
+    """Whether ``pose`` lies inside ``cand``'s family: within the spacing of the family's
+    samples (``options.family_samples``, at least two) of one of them, on the same points."""
+    family = cand.get("family")
+    samples = [] if not family else family["samples"]
+    if cand["object_id"] != obj["id"] or len(samples) < 2:
+        return False
+    spacing = sum(b["length"] for b in family["branches"]) / (len(samples) - 1)
+    return any(
+        same_points(obj, (p["x"], p["y"], p["theta"]), pose, 1e-5 + spacing) for p in samples
+    )
+
+
 def has_pose(obj: dict[str, Any], cands: list[dict[str, Any]], pose: Pose3, tol: float) -> bool:
     return any(stands_for(obj, c, pose, tol) for c in cands)
 
