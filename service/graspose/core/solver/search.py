@@ -40,6 +40,7 @@ from graspose.core.model import (
     Hand,
     ObjectModel,
     Pose,
+    Prior,
     SolveOptions,
     SolveResult,
     SolveStats,
@@ -63,7 +64,7 @@ from graspose.core.solver.hypotheses import (
     hand_points,
     pair_consistency,
 )
-from graspose.core.solver.likelihood import rank_candidates, ranking_context
+from graspose.core.solver.likelihood import RankingContext, rank_candidates, ranking_context
 from graspose.core.solver.placement import (
     place_triples,
 )
@@ -345,21 +346,8 @@ def apply_sensing(
     """
     if not result.candidates:
         return
-    bare = without_sensing(reading)
     closing = options.closing_for(hand)
-    state = request_state(hand, bare, options.joint_noise, closing)
-    floor = request_state(hand, bare, 0.0, closing)
-    rc = ranking_context(
-        hand,
-        bare,
-        state.tol,
-        state.geo,
-        state.ctx,
-        closing,
-        None,
-        SENSING_SAMPLES,
-        exact=(floor.tol, floor.ctx),
-    )
+    rc = _ranking_of(hand, without_sensing(reading), options, None, SENSING_SAMPLES)
     sensed = request_state(hand, reading, options.joint_noise, closing)
     by_id = {o.id: o for o in objects}
 
@@ -392,6 +380,31 @@ def apply_sensing(
     result.stats.verified_poses = len(kept)
 
 
+def _ranking_of(
+    hand: Hand,
+    reading: GraspReading,
+    options: SolveOptions,
+    prior: Prior | None,
+    family_samples: int,
+) -> RankingContext:
+    """The ranking context of ``reading`` at the declared noise, with its noise-floor twin
+    (both request states memoised)."""
+    closing = options.closing_for(hand)
+    state = request_state(hand, reading, options.joint_noise, closing)
+    floor = request_state(hand, reading, 0.0, closing)
+    return ranking_context(
+        hand,
+        reading,
+        state.tol,
+        state.geo,
+        state.ctx,
+        closing,
+        prior,
+        family_samples,
+        exact=(floor.tol, floor.ctx),
+    )
+
+
 def rank_answer(
     result: SolveResult,
     hand: Hand,
@@ -402,20 +415,7 @@ def rank_answer(
     """Give ``result``'s candidates their probabilities, families and determinacy, best
     first, and keep at most ``options.max_candidates`` (the probabilities are shares of
     every verified pose, so a cut answer's sum to less than 1)."""
-    closing = options.closing_for(hand)
-    state = request_state(hand, reading, options.joint_noise, closing)
-    floor = request_state(hand, reading, 0.0, closing)  # memoised, as the state is
-    rc = ranking_context(
-        hand,
-        reading,
-        state.tol,
-        state.geo,
-        state.ctx,
-        closing,
-        options.prior,
-        options.family_samples,
-        exact=(floor.tol, floor.ctx),
-    )
+    rc = _ranking_of(hand, reading, options, options.prior, options.family_samples)
     ranked, determinate, warnings = rank_candidates(rc, objects, result.candidates)
     result.candidates = ranked[: options.max_candidates]
     result.determinate = determinate
@@ -427,8 +427,8 @@ def rank_answer(
             hand,
             objects,
             reading,
-            state.tol,
-            state.geo,
+            rc.tol,
+            rc.geo,
             result.candidates,
             regrasp=options.disambiguation == "regrasp",
         )
