@@ -65,17 +65,10 @@ def main() -> None:
             counts = ("grasps", "held_bare", "held_sensed", "empty_bare", "empty_sensed")
             row: dict[str, int] = {k: 0 for k in counts}
             for _ in range(args.tries):
-                pose = (
-                    float(rng.uniform(-0.01, 0.01)),
-                    float(rng.uniform(0.02, 0.05)),
-                    float(rng.uniform(-np.pi, np.pi)),
-                )
-                try:
-                    grasp = refsim.simulate(hand, obj, pose)
-                except refsim.RefSimError:
+                found = refsim.two_contact_grasp(rng, hand, obj)
+                if found is None:
                     continue
-                if refsim.contact_rank(hand, obj, pose, grasp.joint_angles) != 2:
-                    continue
+                pose, grasp = found
                 row["grasps"] += 1
                 body = {
                     "hand": hand,

@@ -32,17 +32,9 @@ def _two_contact_grasps(hand_name: str, object_name: str, n: int, seed: int) -> 
     rng = np.random.default_rng(seed)
     out = []
     while len(out) < n:
-        pose = (
-            float(rng.uniform(-0.01, 0.01)),
-            float(rng.uniform(0.02, 0.05)),
-            float(rng.uniform(-np.pi, np.pi)),
-        )
-        try:
-            grasp = refsim.simulate(hand, obj, pose)
-        except refsim.RefSimError:
-            continue
-        if refsim.contact_rank(hand, obj, pose, grasp.joint_angles) == 2:
-            out.append((hand, obj, pose, grasp))
+        found = refsim.two_contact_grasp(rng, hand, obj)
+        if found is not None:
+            out.append((hand, obj, *found))
     return out
 
 

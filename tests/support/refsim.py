@@ -818,6 +818,26 @@ def _clearance_ok(
     return True
 
 
+def two_contact_grasp(
+    rng: np.random.Generator, hand: dict[str, Any], obj: dict[str, Any]
+) -> tuple[tuple[float, float, float], RefGrasp] | None:
+    """One random placement of ``obj`` in ``hand`` (x within 10 mm of the palm's middle, y
+    20-50 mm above it, any turn) and its grasp, if the grasp leaves exactly two independent
+    contact constraints (a family of poses); None otherwise."""
+    pose = (
+        float(rng.uniform(-0.01, 0.01)),
+        float(rng.uniform(0.02, 0.05)),
+        float(rng.uniform(-np.pi, np.pi)),
+    )
+    try:
+        grasp = simulate(hand, obj, pose)
+    except RefSimError:
+        return None
+    if contact_rank(hand, obj, pose, grasp.joint_angles) != 2:
+        return None
+    return pose, grasp
+
+
 def random_grasps(
     rng: np.random.Generator,
     n: int,
