@@ -57,6 +57,17 @@ async def simulated(stack: Stack, part_id: str, pose: dict[str, float], face: in
     return r.json()
 
 
+def by_id(grasp: Any, part_id: str, **extra: Any) -> dict[str, Any]:
+    """A pose request for a simulated grasp of a registered part, as a cell sends it."""
+    return {
+        "hand": HAND,
+        "object_ids": [part_id],
+        "joint_angles": grasp["joint_angles"],
+        "torque_flags": grasp["torque_flags"],
+        **extra,
+    }
+
+
 def is_truth(candidate: dict[str, Any], face: int, pose: dict[str, float]) -> bool:
     p = candidate["pose"]
     return candidate.get("face") == face and all(
@@ -121,12 +132,7 @@ async def test_a_mesh_in_millimetres_is_scaled(stack: Stack) -> None:
 async def test_a_grasp_of_a_registered_part_answers_its_face_and_full_pose(stack: Stack) -> None:
     await stack.rest.put("/v1/objects/wedge", json=mesh_json(stl("wedge")))
     g = await simulated(stack, "wedge", POSE, FACE)
-    body = {
-        "hand": HAND,
-        "object_ids": ["wedge"],
-        "joint_angles": g["joint_angles"],
-        "torque_flags": g["torque_flags"],
-    }
+    body = by_id(g, "wedge")
     r = await stack.rest.post("/v1/poses", json=body)
     assert r.status_code == 200, r.text
     answer = r.json()
@@ -146,12 +152,7 @@ async def test_a_grasp_of_a_registered_part_answers_its_face_and_full_pose(stack
 async def test_the_grasp_height_is_part_of_the_memory_key(stack: Stack) -> None:
     await stack.rest.put("/v1/objects/bracket", json=mesh_json(stl("l_bracket")))
     g = await simulated(stack, "bracket", {"x": 0.0, "y": 0.04, "theta": 0.3}, 0)
-    body = {
-        "hand": HAND,
-        "object_ids": ["bracket"],
-        "joint_angles": g["joint_angles"],
-        "torque_flags": g["torque_flags"],
-    }
+    body = by_id(g, "bracket")
     first = (await stack.rest.post("/v1/poses", json=body)).json()
     lower = (await stack.rest.post("/v1/poses", json={**body, "grasp_height": 0.005})).json()
     assert first["source"] == "solver" and lower["source"] == "solver"
@@ -166,12 +167,7 @@ async def test_a_block_grasped_higher_gets_its_own_answer_from_memory(stack: Sta
     faces = (await stack.rest.get("/v1/objects/block")).json()["stable_faces"]
     tall = next(f["index"] for f in faces if f["top"] == pytest.approx(0.024))
     g = await simulated(stack, "block", {"x": 0.0, "y": 0.045, "theta": 0.4}, tall)
-    body = {
-        "hand": HAND,
-        "object_ids": ["block"],
-        "joint_angles": g["joint_angles"],
-        "torque_flags": g["torque_flags"],
-    }
+    body = by_id(g, "block")
     zs = []
     for height in (0.008, 0.016, 0.008):
         answer = (await stack.rest.post("/v1/poses", json={**body, "grasp_height": height})).json()
@@ -202,13 +198,7 @@ async def test_faces_the_grasp_plane_passes_above_are_left_out(stack: Stack) -> 
         },
     )
     g = r.json()
-    body = {
-        "hand": HAND,
-        "object_ids": ["bracket-20"],
-        "joint_angles": g["joint_angles"],
-        "torque_flags": g["torque_flags"],
-        "grasp_height": 0.020,
-    }
+    body = by_id(g, "bracket-20", grasp_height=0.020)
     answer = (await stack.rest.post("/v1/poses", json=body)).json()
     assert answer["complete"] is True
     assert not {c["face"] for c in answer["candidates"]} & set(low)
@@ -234,12 +224,7 @@ async def test_a_slice_the_part_refuses_is_left_out_and_said(stack: Stack) -> No
     assert refused and "pieces" in refused[0]["section"]["error"]
     kept = next(f for f in faces if f["section"]["vertices"] is not None)
     g = await simulated(stack, "u", {"x": 0.0, "y": 0.045, "theta": 0.2}, kept["index"])
-    body = {
-        "hand": HAND,
-        "object_ids": ["u"],
-        "joint_angles": g["joint_angles"],
-        "torque_flags": g["torque_flags"],
-    }
+    body = by_id(g, "u")
     answer = (await stack.rest.post("/v1/poses", json=body)).json()
     assert answer["complete"] is False
     assert any(f"stable face {refused[0]['index']} not solved" in w for w in answer["warnings"])
@@ -318,12 +303,7 @@ async def test_bad_upload_parameters_and_heights_are_named(stack: Stack) -> None
     assert r.status_code == 415
     await put({})
     g = await simulated(stack, "w", POSE, FACE)
-    body = {
-        "hand": HAND,
-        "object_ids": ["w"],
-        "joint_angles": g["joint_angles"],
-        "torque_flags": g["torque_flags"],
-    }
+    body = by_id(g, "w")
     for height, field in ((0.5, "grasp_height"), (-0.01, "grasp_height")):
         r = await stack.rest.post("/v1/poses", json={**body, "grasp_height": height})
         assert r.status_code == 422 and r.json()["field"] == field, r.text
