@@ -318,11 +318,21 @@ def solve(
 SENSING_SAMPLES = 48
 
 
+#: Recent readings without their contact flags, by the sensed reading object: the search,
+#: apply_sensing and a memory hit's re-solve then share one object, and its request state.
+_BARE: IdentityMemo[GraspReading] = IdentityMemo(8)
+
+
 def without_sensing(reading: GraspReading) -> GraspReading:
-    """``reading`` without its link and palm contact flags (itself when it has none)."""
+    """``reading`` without its link and palm contact flags (itself when it has none); the
+    same object for the same reading object."""
     if reading.link_contacts is None and reading.palm_contact is None:
         return reading
-    return replace(reading, link_contacts=None, palm_contact=None)
+    bare = _BARE.get((reading,))
+    if bare is None:
+        bare = replace(reading, link_contacts=None, palm_contact=None)
+        _BARE.put((reading,), None, bare)
+    return bare
 
 
 def apply_sensing(
