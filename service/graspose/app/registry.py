@@ -141,9 +141,12 @@ class Registry:
             self._cache.move_to_end(key)
             return cached[1]
         try:
-            parsed: Parsed = (
-                hand_from_dict(data, "hand") if kind == "hand" else part_from_dict(data, "object")
-            )
+            if kind == "hand":
+                parsed: Parsed = hand_from_dict(data, "hand")
+            elif "mesh" in data:  # a 3-D part: loading its mesh takes milliseconds
+                parsed = await asyncio.to_thread(part_from_dict, data, "object")
+            else:
+                parsed = part_from_dict(data, "object")
         except InvalidInputError:
             self.corrupt += 1
             log.warning("ignoring an invalid stored %s %r", kind, resource_id)
