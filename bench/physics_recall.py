@@ -1,7 +1,7 @@
 """Recall on grasps closed by a physics engine (target: >= 97 % within 2 mm / 2 deg).
 
 Run ``python bench/physics_recall.py [--n 200] [--seed 2026] [--out FILE] [--omit-closing]
-[--faces auto|inner|all]``
+[--faces auto|inner|all] [--contact-sensing]``
 (needs ``graspose[physics]``).  Writes ``bench/results/physics_recall.json`` by default and
 prints a summary.
 
@@ -21,6 +21,8 @@ the CLI's own path (``graspose solve``).
   symmetric part; random parts never are, so the pose test decides in practice).
 * ``--omit-closing`` drops ``options.closing`` (for a solver that does not know it yet: it
   then verifies the grasp as a sequential one, and recall is expected to be low).
+* ``--contact-sensing`` also sends the engine's final link and palm contact flags
+  (``link_contacts``, ``palm_contact``), as a hand with contact sensors would.
 """
 
 from __future__ import annotations
@@ -77,12 +79,16 @@ def _pct(values: list[float], q: float) -> float | None:
     return float(np.percentile(values, q)) if values else None
 
 
-def evaluate(sc: PhysicsScenario, omit_closing: bool, faces: str = "auto") -> dict[str, Any]:
+def evaluate(
+    sc: PhysicsScenario, omit_closing: bool, faces: str = "auto", sensing: bool = False
+) -> dict[str, Any]:
     """Solve one grasp's request body and compare with the engine's final pose."""
     body = copy.deepcopy(sc.grasp.request)
     body["options"]["faces"] = faces
     if omit_closing:
         body["options"].pop("closing", None)
+    if sensing:
+        body["link_contacts"], body["palm_contact"] = sc.grasp.contact_flags()
     truth = sc.grasp.final_pose
     row: dict[str, Any] = {
         "fingers": len(sc.hand.fingers),
@@ -113,12 +119,19 @@ def evaluate(sc: PhysicsScenario, omit_closing: bool, faces: str = "auto") -> di
     return row
 
 
-def run(n: int, seed: int, sigma: float, omit_closing: bool, faces: str = "auto") -> dict[str, Any]:
+def run(
+    n: int,
+    seed: int,
+    sigma: float,
+    omit_closing: bool,
+    faces: str = "auto",
+    sensing: bool = False,
+) -> dict[str, Any]:
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
     gen = random_physics_grasps(rng, n, joint_noise=sigma)
     gen_s = time.perf_counter() - t0
-    rows = [evaluate(sc, omit_closing, faces) for sc in gen.scenarios]
+    rows = [evaluate(sc, omit_closing, faces, sensing) for sc in gen.scenarios]
     found = [r for r in rows if r["found"]]
     det = [r for r in rows if r["determinate"]]
     errors = [r for r in rows if "error" in r]
@@ -129,6 +142,7 @@ def run(n: int, seed: int, sigma: float, omit_closing: bool, faces: str = "auto"
         "sigma": sigma,
         "closing": None if omit_closing else "simultaneous",
         "faces": faces,
+        "contact_sensing": sensing,
         "machine": {
             "python": platform.python_version(),
             "machine": platform.machine(),
@@ -190,14 +204,20 @@ def main() -> None:
     parser.add_argument(
         "--faces", choices=("auto", "inner", "all"), default="auto", help="options.faces"
     )
+    parser.add_argument(
+        "--contact-sensing",
+        action="store_true",
+        help="also send the engine's final link and palm contact flags",
+    )
     args = parser.parse_args()
-    out = run(args.n, args.seed, args.noise, args.omit_closing, args.faces)
+    out = run(args.n, args.seed, args.noise, args.omit_closing, args.faces, args.contact_sensing)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=2) + "\n")
     sim = out["simulation"]
     print(
         f"physics grasps {out['grasps']} (of {out['attempts']} attempts; rejected "
-        f"{out['rejected']}), closing {out['closing']}, sigma {out['sigma']}"
+        f"{out['rejected']}), closing {out['closing']}, sigma {out['sigma']}, contact "
+        f"sensing {out['contact_sensing']}"
     )
     print(
         f"determinate {out['determinate']}  recall {_fmt(out['recall'])}  "

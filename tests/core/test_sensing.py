@@ -1,10 +1,10 @@
-"""Contact sensing on a grasp that leaves a family of poses (core/solver/search.apply_sensing).
+"""Contact sensing on a grasp that leaves a family of poses (search.add_sensed_families).
 
 A two-contact grasp's family is found at its ends, where a third contact closes the curve.
 The reading's link and palm flags say that third body is not touched: they rule out the ends
 but not the poses between.  Of 185 such grasps of the example hands (the independent
 reference simulator, ``python bench/sensing_families.py``), an answer held the truth in 33
-once their sensing was sent, and 76 answered nothing; with apply_sensing 182 do, as many as
+once their sensing was sent, and 76 answered nothing; with add_sensed_families 182 do, as many as
 without the flags.
 """
 

@@ -40,7 +40,8 @@ from graspose.core.solver.hypotheses import EV, VE, FewTable, HandLists, few_tab
 from graspose.core.solver.placement import FEW_TRIPLES, place_few, place_triples
 from graspose.core.solver.search import (
     ObjectSearch,
-    apply_sensing,
+    add_sensed_families,
+    joined_bases,
     object_shape,
     orientation_slack,
     rank_answer,
@@ -158,26 +159,18 @@ def _table_for_triples(
     return few, tri
 
 
-def resolve(
+def _verified(
     hand: Hand,
     objects: Sequence[ObjectModel],
     reading: GraspReading,
     options: SolveOptions,
     entries: Sequence[tuple[str, tuple[Contact, Contact, Contact]]],
-) -> SolveResult:
-    """Re-solve stored ``(object_id, contact triple)`` entries exactly for ``reading``.
-
-    Each triple's pose is recomputed in closed form for the query's joint
-    angles and goes through the same verification as a fresh solve.  Entries
-    naming an unknown object or an impossible contact are skipped.
-    """
-    t0 = time.perf_counter()
-    # as a fresh solve: verified without the contact sensing, which apply_sensing then keeps
-    bare = without_sensing(reading)
-    state = request_state(hand, bare, options.joint_noise, options.closing_for(hand))
+    stats: SolveStats,
+) -> list[Candidate]:
+    """The stored triples placed for ``reading`` and verified as a fresh solve verifies."""
+    state = request_state(hand, reading, options.joint_noise, options.closing_for(hand))
     tol, geo, ctx = state.tol, state.geo, state.ctx
     by_id = {o.id: o for o in objects}
-    stats = SolveStats()
     candidates: list[Candidate] = []
     grouped: dict[str, list[tuple[Contact, Contact, Contact]]] = {}
     for object_id, triple in entries:
@@ -211,15 +204,34 @@ def resolve(
         )
         stats.verified_poses += len(found)
         candidates.extend(found)
+    return candidates
+
+
+def resolve(
+    hand: Hand,
+    objects: Sequence[ObjectModel],
+    reading: GraspReading,
+    options: SolveOptions,
+    entries: Sequence[tuple[str, tuple[Contact, Contact, Contact]]],
+) -> SolveResult:
+    """Re-solve stored ``(object_id, contact triple)`` entries exactly for ``reading``.
+
+    Each triple's pose is recomputed in closed form for the query's joint
+    angles and goes through the same verification as a fresh solve.  Entries
+    naming an unknown object or an impossible contact are skipped.
+    """
+    t0 = time.perf_counter()
+    stats = SolveStats()
+    candidates = _verified(hand, objects, reading, options, entries, stats)
+    basis = basis_of(candidates, objects)
     result = SolveResult(
-        candidates=candidates,
-        complete=True,
-        stats=stats,
-        source="memory",
-        basis=basis_of(candidates, objects),
+        candidates=candidates, complete=True, stats=stats, source="memory", basis=basis
     )
-    if bare is not reading:
-        apply_sensing(result, hand, objects, reading, options)
+    bare = without_sensing(reading)
+    if bare is not reading:  # as a fresh solve: the families only an unsensed search finds
+        unsensed = _verified(hand, objects, bare, options, entries, SolveStats())
+        add_sensed_families(result, unsensed, hand, objects, reading, options)
+        result.basis = joined_bases(basis, basis_of(unsensed, objects))
     rank_answer(result, hand, objects, reading, options)
     stats.solve_ms = (time.perf_counter() - t0) * 1000.0
     return result

@@ -32,6 +32,7 @@ from graspose.core.geometry.planar import (
 )
 from graspose.core.memo import IdentityMemo
 from graspose.core.model import (
+    AnswerBasis,
     Candidate,
     ClosingStrategy,
     Contact,
@@ -294,11 +295,14 @@ def solve(
     bare = without_sensing(reading)
 
     def searched(faces: FaceSet) -> SolveResult:
-        # the search and verification go without the contact sensing; apply_sensing then
-        # keeps what agrees with it (moving a family's candidate inside the family)
-        found = _search(hand, objects, bare, options, faces, deadline)
+        found = _search(hand, objects, reading, options, faces, deadline)
         if bare is not reading:
-            apply_sensing(found, hand, objects, reading, options)
+            # the contact flags rule out a family's ends, not the poses between them: search
+            # without them too, and add the families that agree inside
+            unsensed = _search(hand, objects, bare, options, faces, deadline)
+            add_sensed_families(found, unsensed.candidates, hand, objects, reading, options)
+            found.basis = joined_bases(found.basis, unsensed.basis)
+            found.complete = found.complete and unsensed.complete
         return found
 
     if options.faces != "auto":
@@ -319,7 +323,7 @@ SENSING_SAMPLES = 48
 
 
 #: Recent readings without their contact flags, by the sensed reading object: the search,
-#: apply_sensing and a memory hit's re-solve then share one object, and its request state.
+#: add_sensed_families and a memory hit's re-solve then share one object, and its state.
 _BARE: IdentityMemo[GraspReading] = IdentityMemo(8)
 
 
@@ -335,26 +339,35 @@ def without_sensing(reading: GraspReading) -> GraspReading:
     return bare
 
 
-def apply_sensing(
+def joined_bases(a: AnswerBasis | None, b: AnswerBasis | None) -> AnswerBasis | None:
+    """What a sensed answer rests on: its own placements' and the unsensed search's (whose
+    families it may have added); None when either is unknown."""
+    if a is None or b is None:
+        return None
+    return AnswerBasis(a.verified + b.verified)
+
+
+def add_sensed_families(
     result: SolveResult,
+    unsensed: Sequence[Candidate],
     hand: Hand,
     objects: Sequence[ObjectModel],
     reading: GraspReading,
     options: SolveOptions,
 ) -> None:
-    """Keep the candidates of ``result`` (verified without ``reading``'s contact flags) that
-    agree with the flags, in place.
+    """Add to ``result`` (verified with ``reading``'s contact flags) the families of poses
+    that only a search without the flags finds, in place.
 
     A grasp with two contacts leaves a family of poses, and the search finds it at its ends,
     where a third contact (the palm, another link) closes the curve.  A sensed reading that
-    says that body is not touched rules out the ends, not the poses between them: each
-    family (traced without the flags) is sampled, and its candidate moves to the middle one
-    of the samples that agree, whose family :func:`rank_answer` traces again with the flags.
-    Every placement that agrees stays as it is (exact).  A family whose candidate does not
-    agree gets the moved one besides; when another kept placement already reaches it, the
-    ranking merges the two.  Without this, most sensed two-contact grasps had no candidate.
+    says that body is not touched rules out the ends, not the poses between them.  Each
+    family of the ``unsensed`` candidates (traced without the flags) whose own candidate
+    does not agree is sampled, and the middle one of its samples that agree becomes a
+    candidate, unless it lies next to one ``result`` has; :func:`rank_answer` then traces its
+    family again with the flags.  Without this, most sensed two-contact grasps had no
+    candidate.
     """
-    if not result.candidates:
+    if not unsensed:
         return
     closing = options.closing_for(hand)
     rc = _ranking_of(hand, without_sensing(reading), options, None, SENSING_SAMPLES)
@@ -364,30 +377,30 @@ def apply_sensing(
     def agree(obj: ObjectModel, poses: list[Pose]) -> BoolArray:
         return verify_poses(sensed.ctx, obj.vertex_array, np.array([p.as_array() for p in poses]))
 
-    # the placements themselves (exact: a family's ends among them) that agree
-    kept = [c for c in result.candidates if agree(by_id[c.object_id], [c.pose])[0]]
     with np.errstate(all="ignore"):
-        ranked, _, _ = rank_candidates(rc, objects, result.candidates)
+        ranked, _, _ = rank_candidates(rc, objects, list(unsensed))
+    added = 0
     for c in ranked:
         if c.family is None or not c.family.samples or agree(by_id[c.object_id], [c.pose])[0]:
-            continue  # an isolated pose, or one kept above (the ranking traces its family)
+            continue  # an isolated pose, or one the sensed search verifies itself
         obj = by_id[c.object_id]
         samples = list(c.family.samples)
         ok = np.flatnonzero(agree(obj, samples))
         if not ok.size:
             continue
         pose = samples[int(ok[ok.size // 2])]
-        # samples next to a kept end agree with it to the tolerance: that end answers them
+        # samples next to a kept candidate agree with it to the tolerance: it answers them
         spacing = sum(b.length for b in c.family.branches) / max(len(samples) - 1, 1)
         near = 1.5 * spacing + sensed.tol.distance
         if any(
-            k.object_id == c.object_id and pose_equivalent(obj, k.pose, pose, near) for k in kept
+            k.object_id == c.object_id and pose_equivalent(obj, k.pose, pose, near)
+            for k in result.candidates
         ):
             continue
         contacts, _ = describe_pose(sensed.geo, obj.vertex_array, pose.as_array(), sensed.tol)
-        kept.append(replace(c, pose=pose, contacts=contacts, family=None))
-    result.candidates = kept
-    result.stats.verified_poses = len(kept)
+        result.candidates.append(replace(c, pose=pose, contacts=contacts, family=None))
+        added += 1
+    result.stats.verified_poses += added
 
 
 def _ranking_of(
