@@ -355,6 +355,27 @@ def centre_of_mass(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("name", EXAMPLES)
+def test_stable_faces_do_not_depend_on_trimesh_s_order(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # trimesh lists resting poses of equal probability in an order that changed between
+    # dependency versions; each face's transform, and the faces' order, must not follow it
+    part = example_part(name)
+    reference = stable_faces(part.vertices, part.triangles, 0.0)
+    compute = trimesh.poses.compute_stable_poses
+    for order in ("reversed", "rolled"):
+
+        def shuffled(mesh: trimesh.Trimesh, order: str = order) -> tuple[Any, Any]:
+            transforms, probabilities = compute(mesh)
+            index = np.arange(len(probabilities))
+            index = index[::-1] if order == "reversed" else np.roll(index, 3)
+            return transforms[index], probabilities[index]
+
+        monkeypatch.setattr(trimesh.poses, "compute_stable_poses", shuffled)
+        assert stable_faces(part.vertices, part.triangles, 0.0) == reference, order
+
+
+@pytest.mark.parametrize("name", EXAMPLES)
 def test_stable_faces_are_stable_and_sorted(name: str) -> None:
     part = example_part(name)
     probs = [f.probability for f in part.faces]

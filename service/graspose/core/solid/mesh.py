@@ -260,17 +260,23 @@ def stable_faces(
     mesh = trimesh.Trimesh(vertices, triangles, process=False)
     transforms, probabilities = trimesh.poses.compute_stable_poses(mesh)
     size = float(np.max(np.ptp(vertices, axis=0)))
-    merged: list[tuple[FloatArray, float, int]] = []
+    classes: list[tuple[list[FloatArray], float]] = []
     for m, p in zip(transforms, probabilities, strict=True):
+        m = np.asarray(m, dtype=float)
         rest = vertices @ m[:3, :3].T + m[:3, 3]
-        for k, (other, q, n) in enumerate(merged):
-            other_rest = vertices @ other[:3, :3].T + other[:3, 3]
-            if _same_resting_state(rest, other_rest, size):
-                merged[k] = (other, q + float(p), n + 1)
+        for k, (members, q) in enumerate(classes):
+            other = members[0]
+            if _same_resting_state(rest, vertices @ other[:3, :3].T + other[:3, 3], size):
+                classes[k] = ([*members, m], q + float(p))
                 break
         else:
-            merged.append((np.asarray(m, dtype=float), float(p), 1))
-    merged.sort(key=lambda item: -item[1])
+            classes.append(([m], float(p)))
+    # trimesh's order of the resting poses must not decide the answer (among poses of equal
+    # probability it varies with the versions of trimesh and its dependencies): each face is
+    # its member that turns the part least, and faces of equal probability go in the order
+    # of those transforms.
+    merged = [(min(members, key=_turn_key), q, len(members)) for members, q in classes]
+    merged.sort(key=lambda item: (-round(item[1], 9), _turn_key(item[0])))
     kept = [item for item in merged if item[1] >= min_probability]
     if not kept:
         best = merged[0][1] if merged else 0.0
@@ -287,6 +293,12 @@ def stable_faces(
         matrix = tuple(tuple(float(x) for x in row) for row in m)
         out.append(StableFace(index, round(p, 12), matrix, top, n))
     return tuple(out)
+
+
+def _turn_key(m: FloatArray) -> tuple[float, ...]:
+    """Orders resting poses: the least turn first (the largest trace), then by the rotation's
+    entries (rounded, so that a file's rounding does not reorder ties)."""
+    return (-round(float(np.trace(m[:3, :3])), 9), *(round(float(x), 9) for x in m[:3, :3].ravel()))
 
 
 def _same_resting_state(a: FloatArray, b: FloatArray, size: float) -> bool:

@@ -698,7 +698,12 @@ def verify_and_rank(
             best_i = int(group[0])
         else:
             fits = np.array([_rms(search.hyps, support, poses[g], tol) for g in group])
-            best_i = int(group[int(np.argmin(fits))])
+            # Of the members that fit best, the one turned least (then the first in the
+            # canonical order): a tie (a symmetric part's images, exact data) must not go
+            # by the fits' last bits or by the order the roots came in.
+            tied = group[fits <= fits.min() + 1e-9 * scale]
+            turn = np.abs(np.remainder(poses[tied, 2] + np.pi, 2 * np.pi) - np.pi)
+            best_i = int(tied[int(np.argmin(np.round(turn, 9)))])
         pose = poses[best_i]
         polygon = polygons[best_i]
         edges = features = None
