@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Set up and run the whole test suite: lint, types, tests.
 # Installs redis-server and chromium with apt (one update) when they are missing and we are
-# root (the tests start their own redis-server processes on free ports).
+# root (the tests start their own redis-server processes on free ports); scripts/setup.sh does
+# the same for gcc and the Python headers, which build the C placement kernel.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # redis-server: the tests start their own. chromium: test_docs_offline renders /docs offline.

@@ -8,12 +8,7 @@ import numpy as np
 import pytest
 
 from graspose.core.geometry.planar import polygon_edge_normals, world_from_object
-from graspose.core.solver.pose3 import (
-    determinant_coefficients,
-    determinant_roots,
-    ev_rows,
-    translations,
-)
+from graspose.core.solver.pose3 import ev_rows, triple_roots
 from graspose.core.solver.pose3 import ve_rows as _ve_rows
 
 SQUARE = np.array([[-0.02, -0.02], [0.02, -0.02], [0.02, 0.02], [-0.02, 0.02]])
@@ -37,9 +32,7 @@ def _ev(edge: int, pose: np.ndarray, along: float) -> np.ndarray:
 
 def _solve(rows: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     triple = np.stack(rows)[None]  # (1, 3, 3, 3)
-    coef = determinant_coefficients(triple)
-    theta, degenerate = determinant_roots(coef, zero_tol=1e-14)
-    t, res, ok = translations(triple, theta)
+    theta, t, res, ok, degenerate = triple_roots(triple)
     return theta[0], t[0], (ok & (res < 1e-9))[0] & ~degenerate[0]
 
 

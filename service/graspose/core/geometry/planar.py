@@ -19,27 +19,6 @@ BoolArray = NDArray[np.bool_]
 TWO_PI = 2.0 * np.pi
 
 
-def _scalar_trig_matches() -> bool:
-    """Whether numpy's float64 cos / sin give math.cos / math.sin's bits on a sample.
-
-    They do where numpy calls the C library (not its own SIMD kernels); then
-    plain-float code may take its cosines from :mod:`math` and still agree
-    with the batched numpy code to the last bit.
-    """
-    x = np.concatenate(
-        [np.random.default_rng(20260101).uniform(-4.0 * np.pi, 4.0 * np.pi, 4096), [0.0, -0.0]]
-    )
-    xs = x.tolist()
-    return bool(
-        np.cos(x).tolist() == [math.cos(v) for v in xs]
-        and np.sin(x).tolist() == [math.sin(v) for v in xs]
-    )
-
-
-#: numpy's cos / sin agree with :mod:`math`'s here (see :func:`_scalar_trig_matches`).
-SCALAR_TRIG = _scalar_trig_matches()
-
-
 def mod_two_pi(x: NDArray[np.floating[Any]]) -> FloatArray:
     """``np.mod(x, 2 pi)``, bit for bit, for ``x`` in [-2 pi, 4 pi) (and NaN).
 

@@ -141,9 +141,6 @@ def _hand_points(geo: HandGeometry, buried: float) -> tuple[HandPoints, BoolArra
 THETA_BINS = 128
 _BIN_WIDTH = 2.0 * np.pi / THETA_BINS
 _BIN_CENTRES = (np.arange(THETA_BINS) + 0.5) * _BIN_WIDTH
-#: Width (rad) and centres (THETA_BINS,) of the orientation-mask bins.
-BIN_WIDTH = _BIN_WIDTH
-BIN_CENTRES = _BIN_CENTRES
 
 
 def arc_mask(a: FloatArray, b: FloatArray, slack: float) -> BoolArray:
@@ -167,28 +164,6 @@ def arc_mask(a: FloatArray, b: FloatArray, slack: float) -> BoolArray:
     return np.asarray(inside | padding[..., None])
 
 
-def arc_mask_at(a: FloatArray, b: FloatArray, slack: float, bins: NDArray[np.int64]) -> BoolArray:
-    """:func:`arc_mask` evaluated only at one bin per leading row.
-
-    Parameters
-    ----------
-    a, b : ndarray, shape (n, ..., 2)
-    slack : float
-    bins : ndarray of int, shape (n,)
-
-    Returns
-    -------
-    ndarray of bool, shape (n, ...)
-    """
-    dot = a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
-    crs = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    phi = np.arctan2(-crs, dot)
-    centre = _BIN_CENTRES[bins].reshape((-1,) + (1,) * (phi.ndim - 1))
-    diff = np.abs(mod_two_pi(centre - phi + np.pi) - np.pi)
-    inside = diff <= 0.5 * np.pi + slack + 0.5 * _BIN_WIDTH
-    return np.asarray(inside | ((np.abs(dot) + np.abs(crs)) == 0))
-
-
 def pack_mask(mask: BoolArray) -> NDArray[np.uint64]:
     """Pack (..., THETA_BINS) booleans into (..., 2) 64-bit words."""
     packed = np.packbits(mask, axis=-1)  # (..., 16) bytes
@@ -196,15 +171,6 @@ def pack_mask(mask: BoolArray) -> NDArray[np.uint64]:
 
 
 _ALL_BINS = np.uint64(np.iinfo(np.uint64).max)
-
-
-def theta_bin(theta: FloatArray) -> NDArray[np.int64]:
-    """Mask bin index of angles (any range)."""
-    if theta.size and -np.pi <= theta.min() and theta.max() < 3.0 * np.pi:
-        wrapped = mod_two_pi(theta)  # np.mod on this range, without the library call
-    else:
-        wrapped = np.mod(theta, 2 * np.pi)
-    return np.asarray(np.floor(wrapped / _BIN_WIDTH).astype(np.int64) % THETA_BINS)
 
 
 @dataclass(frozen=True)
@@ -439,11 +405,6 @@ class FewTable:
     rows : list, (N, 3, 3)
     seg_a, seg_b, feature : list, (N, 2)
     side_a, side_b : list, (N, 4, 2)
-    sides : list
-        Per hypothesis, ``(a . b, a x b)`` of its open-side pairs that are not
-        padding (padding pairs pass every test).
-    phis : list
-        Per hypothesis, :func:`arc_mask`'s centre angle ``phi`` of the same pairs.
     """
 
     kind: list[int]
@@ -460,8 +421,6 @@ class FewTable:
     feature: list[list[float]]
     side_a: list[list[list[float]]]
     side_b: list[list[list[float]]]
-    sides: list[list[tuple[float, float]]]
-    phis: list[list[float]]
     _built: list[Hypotheses] = field(default_factory=list, compare=False, repr=False)
 
     @property
@@ -683,27 +642,6 @@ def few_table(
             )
             side_a.append(inc[j])
             side_b.append([m_l[j]] * 4)
-    # the open-side pairs' dot and cross products (padding pairs are all zero)
-    sides: list[list[tuple[float, float]]] = []
-    for sa, sb in zip(side_a, side_b, strict=True):
-        sides.append(
-            [
-                (ux * wx + uy * wy, ux * wy - uy * wx)
-                for (ux, uy), (wx, wy) in zip(sa, sb, strict=True)
-                if (ux * wx + uy * wy) != 0.0 or (ux * wy - uy * wx) != 0.0
-            ]
-        )
-    flat_pairs = [p for pairs in sides for p in pairs]
-    if flat_pairs:
-        dc = np.array(flat_pairs)
-        phi_all = np.arctan2(-dc[:, 1], dc[:, 0]).tolist()  # as arc_mask computes it
-    else:
-        phi_all = []
-    phis: list[list[float]] = []
-    at = 0
-    for pairs in sides:
-        phis.append(phi_all[at : at + len(pairs)])
-        at += len(pairs)
     return FewTable(
         kind,
         vertex,
@@ -719,23 +657,7 @@ def few_table(
         feature,
         side_a,
         side_b,
-        sides,
-        phis,
     )
-
-
-def orientation_ok(
-    hyps: Hypotheses, index: IntArray, bins: NDArray[np.int64], slack: float
-) -> BoolArray:
-    """Whether hypotheses ``index`` (n, k) all allow the orientation bins ``bins`` (n,), (n,).
-
-    Reads the table's masks, or evaluates them (with ``slack``, the table's
-    orientation slack) when the table was built without.
-    """
-    if hyps.theta_bits.shape[1]:
-        return np.asarray(hyps.theta_bits[index, bins[:, None]].all(axis=1))
-    ok = arc_mask_at(hyps.side_a[index], hyps.side_b[index], slack, bins)  # (n, k, 4)
-    return np.asarray(ok.all(axis=(1, 2)))
 
 
 def pair_consistency(h: Hypotheses, slack: float) -> BoolArray:

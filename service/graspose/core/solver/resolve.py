@@ -37,7 +37,7 @@ from graspose.core.model import (
     basis_of,
 )
 from graspose.core.solver.hypotheses import EV, VE, FewTable, HandLists, few_table
-from graspose.core.solver.placement import FEW_TRIPLES, place_few, place_triples
+from graspose.core.solver.placement import place_triples
 from graspose.core.solver.search import (
     ObjectSearch,
     add_sensed_families,
@@ -186,10 +186,7 @@ def _verified(
         few, tri = _table_for_triples(geo, hand_l, shape, triples, hand_arrays(hand).memo)
         if tri.shape[0] == 0:
             continue
-        if tri.shape[0] <= FEW_TRIPLES:
-            poses, which = place_few(None, tri, tol, slack, few)
-        else:
-            poses, which = place_triples(few.hypotheses(), tri, tol, slack)
+        poses, which = place_triples(few.hypotheses(), tri, tol, slack)
         stats.generated_poses += poses.shape[0]
         search = ObjectSearch(obj, verts, None, [], [], shape, few)
         found = verify_and_rank(

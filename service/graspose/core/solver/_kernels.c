@@ -1,0 +1,397 @@
+/* graspose.core.solver._kernels: the pose-from-three placement kernel, compiled (docs/kernels.md).
+ *
+ * One implementation serves one triple and thousands alike: for each hypothesis triple, the
+ * 7-sample DFT of the 3x3 determinant det [A(theta) | b(theta)], its roots as a polynomial in
+ * z = exp(i theta) (Aberth-Ehrlich, no LAPACK), three guarded Newton steps on the real angle,
+ * the orientation masks at the root's bin, the least-squares translation, and the segment and
+ * open-side tests.  docs/solver.md has the mathematics; pose3.py and placement.py the Python
+ * side, which allocates every output and passes contiguous buffers (so only Python.h is needed
+ * to build this: no numpy headers).
+ *
+ * Functions (all buffers C-contiguous; float64 unless said):
+ *   roots(rows (N,3,3,3), rel_zero_tol, theta (N,6), t (N,6,2), res (N,6), ok (N,6) uint8,
+ *         degenerate (N,) uint8) -> None
+ *       Every real-theta root of each triple, finite ones first and NaN after, with its
+ *       translation, largest row residual and whether the 2x2 system was well conditioned.
+ *   place(rows (H,3,3), triples (T,3) int64, kind (H,) int64, seg_a (H,2), seg_b (H,2),
+ *         feature (H,2), side_a (H,4,2), side_b (H,4,2), theta_bits (H,B) uint8 with B = 0
+ *         or 128, distance, side_slack, out_pose (6T,3), out_which (6T,) int64) -> int
+ *       The accepted placements of the triples, in triple order, and the count written.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <complex.h>
+#include <math.h>
+#include <stdint.h>
+
+#define UNIT_CIRCLE_TOL 2e-2 /* roots this far off |z| = 1 still count (near double roots) */
+#define REL_ZERO 1e-12       /* harmonics below this share of the largest coefficient drop */
+#define THETA_BINS 128       /* the orientation masks' bins (hypotheses.THETA_BINS) */
+#define VE 0                 /* hypotheses.VE; EV is 1 */
+#define TWO_PI (2.0 * M_PI)
+#ifndef KERNEL_SOURCE_SHA256
+#define KERNEL_SOURCE_SHA256 ""
+#endif
+
+static double CS[7], SN[7], CK[3][7], SK[3][7];
+
+/* The trigonometric coefficients (a0, a1, b1, a2, b2, a3, b3) of the triple's determinant;
+ * r[(row * 3 + col) * 3 + basis], basis (1, cos, sin). */
+static void coefficients(const double *r, double *out) {
+    double d[7];
+    for (int j = 0; j < 7; j++) {
+        double c = CS[j], s = SN[j], m[9];
+        for (int e = 0; e < 9; e++) m[e] = r[3 * e] + r[3 * e + 1] * c + r[3 * e + 2] * s;
+        d[j] = m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6]) +
+               m[2] * (m[3] * m[7] - m[4] * m[6]);
+    }
+    double a0 = 0.0;
+    for (int j = 0; j < 7; j++) a0 += d[j];
+    out[0] = a0 / 7.0;
+    for (int k = 0; k < 3; k++) {
+        double a = 0.0, b = 0.0;
+        for (int j = 0; j < 7; j++) {
+            a += d[j] * CK[k][j];
+            b += d[j] * SK[k][j];
+        }
+        out[1 + 2 * k] = (2.0 / 7.0) * a;
+        out[2 + 2 * k] = (2.0 / 7.0) * b;
+    }
+}
+
+/* The degree m of the monic polynomial p[0..m] (highest power first) in z whose roots on the
+ * unit circle are the determinant's real roots; 0 when it has none, -1 when the determinant is
+ * identically zero (the triple does not fix the pose). */
+static int monic(const double *cf, double zero_tol, double complex *p) {
+    double scale = 0.0;
+    for (int k = 0; k < 7; k++) scale = fmax(scale, fabs(cf[k]));
+    if (scale <= zero_tol) return -1;
+    double complex c[7];
+    c[3] = cf[0];
+    int high = 0;
+    for (int k = 1; k < 4; k++) {
+        double a = cf[2 * k - 1], b = cf[2 * k];
+        c[3 + k] = CMPLX(0.5 * a, -0.5 * b);
+        c[3 - k] = CMPLX(0.5 * a, 0.5 * b);
+        if (0.5 * hypot(a, b) > REL_ZERO * scale) high = k;
+    }
+    int m = 2 * high;
+    if (m) {
+        double complex lead = c[3 + high];
+        for (int j = 0; j <= m; j++) p[j] = c[3 + high - j] / lead;
+    }
+    return m;
+}
+
+/* Aberth-Ehrlich iteration (Gauss-Seidel sweeps) for the m roots z of the monic p.  A root
+ * whose correction fell below 1e-15 (relative) is frozen.  Returns 0 if every root is finite. */
+static int aberth(const double complex *p, int m, double complex *z, double start) {
+    int done[6] = {0, 0, 0, 0, 0, 0};
+    /* start on the circle of the roots' geometric mean radius |p[m]|^(1/m) */
+    double radius = pow(cabs(p[m]), 1.0 / m);
+    if (!(radius > 1e-3 && radius < 1e3)) radius = 1.0;
+    for (int k = 0; k < m; k++) {
+        double ang = TWO_PI * k / m + start;
+        z[k] = CMPLX(radius * cos(ang), radius * sin(ang));
+    }
+    for (int it = 0; it < 200; it++) {
+        int active = 0;
+        for (int k = 0; k < m; k++) {
+            if (done[k]) continue;
+            double complex zk = z[k], f = p[0], df = 0.0, w, s = 0.0;
+            for (int j = 1; j <= m; j++) {
+                df = df * zk + f;
+                f = f * zk + p[j];
+            }
+            if (f == 0.0) {
+                done[k] = 1;
+                continue;
+            }
+            for (int j = 0; j < m; j++)
+                if (j != k) s += 1.0 / (zk - z[j]);
+            if (df == 0.0) {
+                w = f;
+            } else {
+                double complex ratio = f / df, den = 1.0 - ratio * s;
+                w = den == 0.0 ? ratio : ratio / den;
+            }
+            z[k] = zk - w;
+            if (cabs(w) < 1e-15 * (1.0 + cabs(zk)))
+                done[k] = 1;
+            else
+                active++;
+        }
+        if (!active) break;
+    }
+    for (int k = 0; k < m; k++)
+        if (!isfinite(creal(z[k])) || !isfinite(cimag(z[k]))) return 1;
+    return 0;
+}
+
+/* Three guarded Newton steps on the real root t of the trigonometric polynomial cf. */
+static double polish(const double *cf, double t) {
+    double a1 = cf[1], b1 = cf[2], a2 = cf[3], b2 = cf[4], a3 = cf[5], b3 = cf[6];
+    for (int it = 0; it < 3; it++) {
+        double c1 = cos(t), s1 = sin(t), c2 = cos(2.0 * t), s2 = sin(2.0 * t);
+        double c3 = cos(3.0 * t), s3 = sin(3.0 * t);
+        double val = cf[0] + a1 * c1 + b1 * s1 + a2 * c2 + b2 * s2 + a3 * c3 + b3 * s3;
+        double der = (-a1 * s1 + b1 * c1) + 2.0 * (-a2 * s2 + b2 * c2) + 3.0 * (-a3 * s3 + b3 * c3);
+        double step = fabs(der) > 1e-300 ? val / der : 0.0;
+        t = t - fmin(fmax(step, -0.05), 0.05);
+    }
+    return t;
+}
+
+/* The real-theta roots (in [-pi, pi), eigenvalue order) of the triple r; returns their count,
+ * or -1 when the determinant is identically zero. */
+static int triple_roots(const double *r, double rel_zero_tol, double *theta) {
+    double cf[7], zt = 0.0;
+    double complex p[7], z[6];
+    coefficients(r, cf);
+    for (int e = 0; e < 27; e++) zt = fmax(zt, fabs(r[e]));
+    int m = monic(cf, rel_zero_tol * zt, p);
+    if (m <= 0) return m;
+    if (aberth(p, m, z, 0.7) && aberth(p, m, z, 0.3)) return 0;
+    int q = 0;
+    for (int j = 0; j < m; j++) {
+        if (!(fabs(cabs(z[j]) - 1.0) <= UNIT_CIRCLE_TOL)) continue;
+        double t0 = atan2(cimag(z[j]), creal(z[j]));
+        double tp = polish(cf, t0);
+        double th = fabs(tp - t0) < 0.1 ? tp : t0;
+        double x = th + M_PI; /* into [-pi, pi): x lies in [-0.15, 2 pi + 0.15] */
+        if (x < 0.0)
+            x += TWO_PI;
+        else if (x >= TWO_PI)
+            x -= TWO_PI;
+        theta[q++] = x - M_PI;
+    }
+    return q;
+}
+
+/* The least-squares translation of the triple r at angle th, and its largest row residual
+ * (metres: rows have unit normals).  0 when the 2x2 normal equations are ill conditioned. */
+static int translation(const double *r, double c, double s, double *out_t, double *out_res) {
+    double v[9];
+    for (int e = 0; e < 9; e++) v[e] = r[3 * e] + r[3 * e + 1] * c + r[3 * e + 2] * s;
+    double x0 = v[0], y0 = v[1], b0 = v[2], x1 = v[3], y1 = v[4], b1 = v[5];
+    double x2 = v[6], y2 = v[7], b2 = v[8];
+    double a00 = x0 * x0 + x1 * x1 + x2 * x2, a01 = x0 * y0 + x1 * y1 + x2 * y2;
+    double a11 = y0 * y0 + y1 * y1 + y2 * y2;
+    double v0 = x0 * b0 + x1 * b1 + x2 * b2, v1 = y0 * b0 + y1 * b1 + y2 * b2;
+    double det = a00 * a11 - a01 * a01;
+    if (!(det > 1e-10)) {
+        out_t[0] = out_t[1] = 0.0;
+        *out_res = INFINITY;
+        return 0;
+    }
+    double tx = (a11 * v0 - a01 * v1) / det, ty = (a00 * v1 - a01 * v0) / det;
+    out_t[0] = tx;
+    out_t[1] = ty;
+    *out_res = fmax(fmax(fabs(x0 * tx + y0 * ty - b0), fabs(x1 * tx + y1 * ty - b1)),
+                    fabs(x2 * tx + y2 * ty - b2));
+    return 1;
+}
+
+static void roots_all(Py_ssize_t n, const double *rows, double rel_zero_tol, double *theta,
+                      double *t, double *res, uint8_t *ok, uint8_t *degenerate) {
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double *r = rows + 27 * i;
+        double th[6];
+        for (int q = 0; q < 6; q++) {
+            theta[6 * i + q] = NAN;
+            res[6 * i + q] = INFINITY;
+            ok[6 * i + q] = 0;
+            t[12 * i + 2 * q] = t[12 * i + 2 * q + 1] = 0.0;
+        }
+        int nq = triple_roots(r, rel_zero_tol, th);
+        degenerate[i] = nq < 0;
+        for (int q = 0; q < nq; q++) {
+            theta[6 * i + q] = th[q];
+            ok[6 * i + q] = (uint8_t)translation(r, cos(th[q]), sin(th[q]), t + 12 * i + 2 * q,
+                                                 res + 6 * i + q);
+        }
+    }
+}
+
+/* Whether the open side of hypothesis h's pairs (a, b) allows bin `bin`: a . R(theta) b =
+ * cos(theta - phi) >= -sin(slack) over the bin, widened by half a bin (hypotheses.arc_mask). */
+static int arc_allows(const double *sa, const double *sb, double slack, int bin) {
+    const double bw = TWO_PI / THETA_BINS, centre = (bin + 0.5) * bw;
+    for (int k = 0; k < 4; k++) {
+        double ux = sa[2 * k], uy = sa[2 * k + 1], wx = sb[2 * k], wy = sb[2 * k + 1];
+        double dot = ux * wx + uy * wy, crs = ux * wy - uy * wx;
+        if (fabs(dot) + fabs(crs) == 0.0) continue; /* padding allows every bin */
+        double x = centre - atan2(-crs, dot) + M_PI; /* in [0, 4 pi) */
+        if (x >= TWO_PI) x -= TWO_PI;
+        if (!(fabs(x - M_PI) <= 0.5 * M_PI + slack + 0.5 * bw)) return 0;
+    }
+    return 1;
+}
+
+typedef struct {
+    const double *rows, *seg_a, *seg_b, *feature, *side_a, *side_b;
+    const int64_t *kind;
+    const uint8_t *bits; /* (H, THETA_BINS) or NULL */
+    double distance, slack;
+} Table;
+
+static Py_ssize_t place_all(const Table *tab, Py_ssize_t n_triples, const int64_t *triples,
+                            double *out_pose, int64_t *out_which) {
+    const double floor_ = -sin(fmin(tab->slack, 0.5 * M_PI));
+    Py_ssize_t n_out = 0;
+    for (Py_ssize_t i = 0; i < n_triples; i++) {
+        const int64_t *hs = triples + 3 * i;
+        double r[27], th[6], ref = 0.0;
+        for (int q = 0; q < 3; q++)
+            for (int e = 0; e < 9; e++) r[9 * q + e] = tab->rows[9 * hs[q] + e];
+        for (int e = 0; e < 27; e++) ref = fmax(ref, fabs(r[e]));
+        int nq = triple_roots(r, 1e-12, th);
+        for (int q = 0; q < nq; q++) {
+            double wrapped = th[q] < 0.0 ? th[q] + TWO_PI : th[q];
+            int bin = (int)floor(wrapped / (TWO_PI / THETA_BINS)) % THETA_BINS;
+            int good = 1;
+            for (int k = 0; k < 3 && good; k++) { /* the orientation masks at the root's bin */
+                int64_t h = hs[k];
+                good = tab->bits ? tab->bits[THETA_BINS * h + bin] != 0
+                                 : arc_allows(tab->side_a + 8 * h, tab->side_b + 8 * h, tab->slack,
+                                              bin);
+            }
+            if (!good) continue;
+            double c = cos(th[q]), s = sin(th[q]), tr[2], res;
+            if (!translation(r, c, s, tr, &res)) continue;
+            if (!(res <= tab->distance + 1e-12 * ref)) continue;
+            for (int k = 0; k < 3 && good; k++) { /* each contact on its segment, open sides */
+                int64_t h = hs[k];
+                const double *a = tab->seg_a + 2 * h, *b = tab->seg_b + 2 * h;
+                const double *p = tab->feature + 2 * h;
+                double sx = b[0] - a[0], sy = b[1] - a[1], seg_len2 = sx * sx + sy * sy;
+                double qx, qy;
+                if (tab->kind[h] == VE) { /* the object vertex into the palm frame */
+                    qx = c * p[0] - s * p[1] + tr[0];
+                    qy = s * p[0] + c * p[1] + tr[1];
+                } else { /* the hand point into the object frame */
+                    double dx = p[0] - tr[0], dy = p[1] - tr[1];
+                    qx = c * dx + s * dy;
+                    qy = -s * dx + c * dy;
+                }
+                /* a degenerate segment gives NaN and fails, as numpy's arithmetic did */
+                double u = ((qx - a[0]) * sx + (qy - a[1]) * sy) / seg_len2;
+                double margin = tab->distance / sqrt(seg_len2) + 1e-9;
+                good = u >= -margin && u <= 1.0 + margin;
+                const double *sa = tab->side_a + 8 * h, *sb = tab->side_b + 8 * h;
+                for (int j = 0; j < 4 && good; j++) {
+                    double ux = sa[2 * j], uy = sa[2 * j + 1], wx = sb[2 * j], wy = sb[2 * j + 1];
+                    double dot = ux * wx + uy * wy, crs = ux * wy - uy * wx;
+                    good = c * dot - s * crs >= floor_;
+                }
+            }
+            if (!good) continue;
+            out_pose[3 * n_out] = tr[0];
+            out_pose[3 * n_out + 1] = tr[1];
+            out_pose[3 * n_out + 2] = th[q];
+            out_which[n_out++] = (int64_t)i;
+        }
+    }
+    return n_out;
+}
+
+/* A buffer argument's checks: its byte size must be count * item. */
+static int sized(Py_buffer *b, Py_ssize_t count, Py_ssize_t item, const char *name) {
+    if (b->len != count * item) {
+        PyErr_Format(PyExc_ValueError, "%s: %zd bytes, expected %zd", name, b->len, count * item);
+        return 0;
+    }
+    return 1;
+}
+
+static PyObject *py_roots(PyObject *self, PyObject *args) {
+    Py_buffer rows, theta, t, res, ok, dg;
+    double rel;
+    if (!PyArg_ParseTuple(args, "y*dw*w*w*w*w*", &rows, &rel, &theta, &t, &res, &ok, &dg))
+        return NULL;
+    Py_ssize_t n = rows.len / (27 * (Py_ssize_t)sizeof(double));
+    PyObject *out = NULL;
+    if (sized(&rows, 27 * n, sizeof(double), "rows") && sized(&theta, 6 * n, sizeof(double), "theta") &&
+        sized(&t, 12 * n, sizeof(double), "t") && sized(&res, 6 * n, sizeof(double), "res") &&
+        sized(&ok, 6 * n, 1, "ok") && sized(&dg, n, 1, "degenerate")) {
+        Py_BEGIN_ALLOW_THREADS roots_all(n, rows.buf, rel, theta.buf, t.buf, res.buf, ok.buf, dg.buf);
+        Py_END_ALLOW_THREADS out = Py_None;
+        Py_INCREF(out);
+    }
+    PyBuffer_Release(&rows);
+    PyBuffer_Release(&theta);
+    PyBuffer_Release(&t);
+    PyBuffer_Release(&res);
+    PyBuffer_Release(&ok);
+    PyBuffer_Release(&dg);
+    return out;
+}
+
+static PyObject *py_place(PyObject *self, PyObject *args) {
+    Py_buffer rows, triples, kind, seg_a, seg_b, feature, side_a, side_b, bits, pose, which;
+    double distance, slack;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*y*y*ddw*w*", &rows, &triples, &kind, &seg_a,
+                          &seg_b, &feature, &side_a, &side_b, &bits, &distance, &slack, &pose,
+                          &which))
+        return NULL;
+    Py_buffer *all[] = {&rows, &triples, &kind, &seg_a, &seg_b, &feature,
+                        &side_a, &side_b, &bits, &pose, &which};
+    Py_ssize_t h = kind.len / (Py_ssize_t)sizeof(int64_t);
+    Py_ssize_t n = triples.len / (3 * (Py_ssize_t)sizeof(int64_t));
+    PyObject *out = NULL;
+    int ok = sized(&rows, 9 * h, sizeof(double), "rows") &&
+             sized(&triples, 3 * n, sizeof(int64_t), "triples") &&
+             sized(&seg_a, 2 * h, sizeof(double), "seg_a") &&
+             sized(&seg_b, 2 * h, sizeof(double), "seg_b") &&
+             sized(&feature, 2 * h, sizeof(double), "feature") &&
+             sized(&side_a, 8 * h, sizeof(double), "side_a") &&
+             sized(&side_b, 8 * h, sizeof(double), "side_b") &&
+             (bits.len == 0 || sized(&bits, THETA_BINS * h, 1, "theta_bits")) &&
+             sized(&pose, 18 * n, sizeof(double), "out_pose") &&
+             sized(&which, 6 * n, sizeof(int64_t), "out_which");
+    const int64_t *tri = triples.buf;
+    for (Py_ssize_t i = 0; ok && i < 3 * n; i++) {
+        if (tri[i] < 0 || tri[i] >= h) {
+            PyErr_Format(PyExc_IndexError, "triples: hypothesis %lld outside 0..%zd",
+                         (long long)tri[i], h - 1);
+            ok = 0;
+        }
+    }
+    if (ok) {
+        Table tab = {rows.buf, seg_a.buf, seg_b.buf, feature.buf, side_a.buf, side_b.buf,
+                     kind.buf, bits.len ? bits.buf : NULL, distance, slack};
+        Py_ssize_t count;
+        Py_BEGIN_ALLOW_THREADS count = place_all(&tab, n, tri, pose.buf, which.buf);
+        Py_END_ALLOW_THREADS out = PyLong_FromSsize_t(count);
+    }
+    for (size_t k = 0; k < sizeof(all) / sizeof(all[0]); k++) PyBuffer_Release(all[k]);
+    return out;
+}
+
+static PyMethodDef methods[] = {
+    {"roots", py_roots, METH_VARARGS, "Real roots, translations and residuals of triples."},
+    {"place", py_place, METH_VARARGS, "Accepted placements of hypothesis triples."},
+    {NULL, NULL, 0, NULL}};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_kernels", "graspose's compiled placement kernel.", -1, methods,
+    NULL, NULL, NULL, NULL};
+
+PyMODINIT_FUNC PyInit__kernels(void) {
+    for (int j = 0; j < 7; j++) {
+        double st = TWO_PI * j / 7.0;
+        CS[j] = cos(st);
+        SN[j] = sin(st);
+        for (int k = 0; k < 3; k++) {
+            CK[k][j] = cos((k + 1) * st);
+            SK[k][j] = sin((k + 1) * st);
+        }
+    }
+    PyObject *mod = PyModule_Create(&module);
+    /* the SHA-256 of this file when it was built (setup.py): a stale build is found at import */
+    if (mod && PyModule_AddStringConstant(mod, "SOURCE_SHA256", KERNEL_SOURCE_SHA256) < 0) {
+        Py_DECREF(mod);
+        return NULL;
+    }
+    return mod;
+}

@@ -1,0 +1,32 @@
+"""Types of the compiled placement kernel (``_kernels.c``); the buffers are numpy arrays."""
+
+from typing import Any
+
+SOURCE_SHA256: str
+
+def roots(
+    rows: Any,
+    rel_zero_tol: float,
+    theta: Any,
+    t: Any,
+    residual: Any,
+    ok: Any,
+    degenerate: Any,
+    /,
+) -> None: ...
+def place(
+    rows: Any,
+    triples: Any,
+    kind: Any,
+    seg_a: Any,
+    seg_b: Any,
+    feature: Any,
+    side_a: Any,
+    side_b: Any,
+    theta_bits: Any,
+    distance: float,
+    side_slack: float,
+    out_pose: Any,
+    out_which: Any,
+    /,
+) -> int: ...

@@ -1,0 +1,261 @@
+"""The compiled placement kernel (``_kernels.c``) against numpy oracles written here.
+
+The oracles are the numpy code the kernel replaced: the companion-matrix roots of each
+triple's determinant (LAPACK's eigenvalues, where the kernel iterates Aberth-Ehrlich), and
+the batched acceptance tests of a root (translation, residual, segments, orientation masks,
+open sides).  They share no code with the kernel.  Roots agree to 1e-9 except at
+near-double roots, which only a tolerance of about the square root of the float epsilon
+determines (docs/kernels.md, "Numerical parity"); the tests say so where they allow it.
+
+The few-pair and many-pair branches of the blocked test, still two implementations, are held
+to the same answers here too.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from graspose.core.geometry.planar import placed_polygons, world_from_object
+from graspose.core.model import GraspReading, SolveOptions
+from graspose.core.simulation.scenarios import Scenario, random_scenario
+from graspose.core.solver import compiled, verify
+from graspose.core.solver.hypotheses import (
+    THETA_BINS,
+    VE,
+    Hypotheses,
+    build_hypotheses,
+    consistent_triples,
+    pair_consistency,
+)
+from graspose.core.solver.placement import place_triples
+from graspose.core.solver.pose3 import UNIT_CIRCLE_TOL, triple_roots
+from graspose.core.solver.resolve import _table_for_triples
+from graspose.core.solver.search import (
+    anchor_bodies,
+    object_shape,
+    orientation_slack,
+    request_state,
+    solve,
+)
+from graspose.core.solver.verify import Tolerances
+
+SEEDS = range(12)
+FloatArray = NDArray[np.float64]
+
+
+def _scenario(seed: int) -> Scenario:
+    rng = np.random.default_rng(1000 + seed)
+    return random_scenario(
+        rng, n_fingers=2 + seed % 2, n_links=2 + seed % 2, n_vertices=4 + seed % 4
+    )
+
+
+def _reading(sc: Scenario) -> GraspReading:
+    g = sc.grasp
+    return GraspReading(joint_angles=g.joint_angles, torque_flags=g.torque_flags)
+
+
+def _search_rows(sc: Scenario, noise: float = 1e-3):  # type: ignore[no-untyped-def]
+    """The hypotheses and every consistent triple of the scenario's search (faces all)."""
+    state = request_state(sc.hand, _reading(sc), noise, sc.hand.closing)
+    anchors = anchor_bodies(sc.hand, state.geo, _reading(sc))
+    verts = sc.obj.vertex_array
+    hyps, _ = build_hypotheses(
+        state.geo, verts, "all", anchors, state.tol.distance, orientation_slack(noise)
+    )
+    adj = pair_consistency(hyps, slack=2.0 * state.tol.distance)
+    triples, _, _ = consistent_triples(adj, hyps.theta_mask, hyps.n_anchor, 0, 10**9)
+    return state, hyps, triples
+
+
+# ---- the oracles -------------------------------------------------------------------------
+
+_S = 2.0 * np.pi * np.arange(7) / 7
+
+
+def _coefficients(rows: FloatArray) -> FloatArray:
+    """(a0, a1, b1, a2, b2, a3, b3) of det [A(theta) | b(theta)], rows (N, 3, 3, 3), by DFT."""
+    vals = rows[..., 0, None] + rows[..., 1, None] * np.cos(_S) + rows[..., 2, None] * np.sin(_S)
+    d = np.linalg.det(np.moveaxis(vals, -1, 1))  # (N, 7)
+    out = np.empty((rows.shape[0], 7))
+    out[:, 0] = d.mean(axis=1)
+    for k in (1, 2, 3):
+        out[:, 2 * k - 1] = 2.0 / 7.0 * d @ np.cos(k * _S)
+        out[:, 2 * k] = 2.0 / 7.0 * d @ np.sin(k * _S)
+    return out
+
+
+def _trig(cf: FloatArray, t: float) -> tuple[float, float]:
+    """Value and derivative of the trigonometric polynomial ``cf`` (7,) at ``t``."""
+    a, b, k = cf[1::2], cf[2::2], np.array([1.0, 2.0, 3.0])
+    c, s = np.cos(k * t), np.sin(k * t)
+    return float(cf[0] + a @ c + b @ s), float(k @ (b * c - a * s))
+
+
+def _oracle_roots(rows: FloatArray) -> list[tuple[list[float], list[bool]]]:
+    """Per triple: its real-theta roots (companion-matrix eigenvalues, 3 guarded Newton steps),
+    and whether each is simple (|f'| not tiny against the rows' scale)."""
+    out = []
+    for r, cf in zip(rows, _coefficients(rows), strict=True):
+        scale = np.abs(cf).max()
+        if scale <= 1e-12 * np.abs(r).max():
+            out.append(([], []))
+            continue
+        c = np.empty(7, dtype=complex)  # c_k of z^(k+3), k = -3..3
+        c[3] = cf[0]
+        for k in (1, 2, 3):
+            c[3 + k] = 0.5 * (cf[2 * k - 1] - 1j * cf[2 * k])
+            c[3 - k] = 0.5 * (cf[2 * k - 1] + 1j * cf[2 * k])
+        high = max((k for k in (1, 2, 3) if abs(c[3 + k]) > 1e-12 * scale), default=0)
+        if not high:
+            out.append(([], []))
+            continue
+        z = np.roots(c[3 - high : 3 + high + 1][::-1])
+        roots, simple = [], []
+        for zi in z[np.abs(np.abs(z) - 1.0) <= UNIT_CIRCLE_TOL]:
+            t0 = t = float(np.angle(zi))
+            for _ in range(3):
+                val, der = _trig(cf, t)
+                t -= min(max(val / der if abs(der) > 1e-300 else 0.0, -0.05), 0.05)
+            t = t if abs(t - t0) < 0.1 else t0
+            roots.append(math.remainder(t, 2 * math.pi))
+            simple.append(abs(_trig(cf, t)[1]) > 1e-3 * np.abs(r).max() ** 3)
+        out.append((roots, simple))
+    return out
+
+
+def _oracle_accepts(
+    hyps: Hypotheses, triple: NDArray[np.int64], pose: FloatArray, tol: Tolerances, slack: float
+) -> bool:
+    """The placement tests of one root ``pose`` of ``triple``, in numpy."""
+    tx, ty, th = pose
+    c, s = math.cos(th), math.sin(th)
+    rows = hyps.rows[triple]  # (3, 3, 3)
+    vals = rows[..., 0] + rows[..., 1] * c + rows[..., 2] * s
+    residual = np.abs(vals[:, :2] @ [tx, ty] - vals[:, 2]).max()
+    if residual > tol.distance + 1e-12 * np.abs(rows).max():
+        return False
+    b = int(np.floor(np.mod(th, 2 * np.pi) / (2 * np.pi / THETA_BINS))) % THETA_BINS
+    floor = -math.sin(min(slack, math.pi / 2))
+    for h in triple:
+        a, e, p = hyps.seg_a[h], hyps.seg_b[h], hyps.feature[h]
+        if hyps.theta_bits.shape[1] and not hyps.theta_bits[h, b]:
+            return False
+        rot = np.array([[c, -s], [s, c]])
+        q = rot @ p + [tx, ty] if hyps.kind[h] == VE else rot.T @ (p - [tx, ty])
+        seg = e - a
+        u = (q - a) @ seg / (seg @ seg)
+        margin = tol.distance / math.sqrt(seg @ seg) + 1e-9
+        if not -margin <= u <= 1.0 + margin:
+            return False
+        for sa, sb in zip(hyps.side_a[h], hyps.side_b[h], strict=True):
+            if sa @ rot @ sb < floor:  # a . R(theta) b on the open side
+                return False
+    return True
+
+
+# ---- the tests ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_roots_match_the_companion_matrix(seed: int) -> None:
+    _state, hyps, triples = _search_rows(_scenario(seed))
+    rows = hyps.rows[triples[:300]]
+    theta, _t, _res, _ok, degenerate = triple_roots(rows)
+    simple_roots = 0
+    for i, (roots, simple) in enumerate(_oracle_roots(rows)):
+        mine = theta[i][np.isfinite(theta[i])]
+        assert mine.size == len(roots), (i, mine, roots)
+        for root, is_simple in zip(roots, simple, strict=True):
+            gap = np.abs(np.remainder(mine - root + np.pi, 2 * np.pi) - np.pi).min()
+            # a near-double root is only fixed to about sqrt(eps); a simple root to the bit
+            assert gap <= (1e-9 if is_simple else 3e-2), (i, root, mine)
+            simple_roots += is_simple
+        if degenerate[i]:
+            assert mine.size == 0
+    assert simple_roots > 100
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_placements_are_the_roots_the_oracle_accepts(seed: int) -> None:
+    state, hyps, triples = _search_rows(_scenario(seed))
+    slack = orientation_slack(1e-3)
+    part = triples[:400]
+    poses, which = place_triples(hyps, part, state.tol, slack)
+    theta, t, _res, ok, _degenerate = triple_roots(hyps.rows[part])
+    expected = [
+        (i, np.array([*t[i, q], theta[i, q]]))
+        for i, q in zip(*np.isfinite(theta).nonzero(), strict=True)
+        if ok[i, q]
+        and _oracle_accepts(hyps, part[i], np.array([*t[i, q], theta[i, q]]), state.tol, slack)
+    ]
+    assert [i for i, _ in expected] == which.tolist()
+    for (_, pose), got in zip(expected, poses, strict=True):
+        assert np.array_equal(pose, got)
+    assert poses.shape[0] > 0
+    # without the table's masks, the kernel evaluates each open side's arc itself: a mask is
+    # conservative, so every placement the masks let through is still placed
+    bare = Hypotheses(**{**hyps.__dict__, "theta_bits": np.zeros((hyps.size, 0), dtype=bool)})
+    unmasked, which_u = place_triples(bare, part, state.tol, slack)
+    pairs = {(int(i), tuple(p)) for i, p in zip(which_u, unmasked, strict=True)}
+    assert {(int(i), tuple(p)) for i, p in zip(which, poses, strict=True)} <= pairs
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_stored_triples_replace_every_candidate(seed: int) -> None:
+    # The memory hit's table of just the stored contacts places each verified candidate's
+    # triples back at its pose.
+    sc = _scenario(seed)
+    reading = _reading(sc)
+    result = solve(sc.hand, [sc.obj], reading, SolveOptions(joint_noise=1e-6))
+    assert result.candidates, "the scenario's solve found no candidate"
+    state = request_state(sc.hand, reading, 1e-6, sc.hand.closing)
+    for cand in result.candidates:
+        few, tri = _table_for_triples(
+            state.geo, state.lists(), object_shape(sc.obj), list(cand.members)
+        )
+        poses, _ = place_triples(few.hypotheses(), tri, state.tol, orientation_slack(1e-6))
+        pose = np.array([cand.pose.x, cand.pose.y, cand.pose.theta])
+        gap = np.abs(poses - pose)
+        gap[:, 2] = np.abs(np.remainder(gap[:, 2] + np.pi, 2 * np.pi) - np.pi)
+        assert np.any(np.all(gap <= [1e-6, 1e-6, 1e-5], axis=1)), (cand.pose, poses)
+
+
+def test_the_kernel_refuses_bad_shapes_and_indices() -> None:
+    state, hyps, _triples = _search_rows(_scenario(0))
+    tol = state.tol
+    with pytest.raises(IndexError, match="outside"):
+        place_triples(hyps, np.array([[0, 1, hyps.size]]), tol)
+    with pytest.raises(ValueError, match=r"\(N, 3, 3, 3\)"):
+        triple_roots(np.zeros((2, 3, 3)))
+    empty, which = place_triples(hyps, np.zeros((0, 3), dtype=np.int64), tol)
+    assert empty.shape == (0, 3) and which.shape == (0,)
+
+
+def test_a_stale_build_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(compiled.kernels, "SOURCE_SHA256", "0" * 64)
+    with pytest.raises(ImportError, match=r"older than _kernels\.c"):
+        compiled._load()
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_blocked_branches_agree(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    sc = _scenario(seed)
+    state = request_state(sc.hand, _reading(sc), 1e-3, sc.hand.closing)
+    verts = sc.obj.vertex_array
+    rng = np.random.default_rng(seed)
+    truth = np.array([sc.pose.x, sc.pose.y, sc.pose.theta])
+    # the truth and poses near it: the blocked test has contacts to judge there
+    poses = truth + rng.normal(0.0, [2e-4, 2e-4, 2e-3], size=(40, 3))
+    poses[0] = truth
+    for pose in poses:
+        placed = placed_polygons(world_from_object(verts, pose[None, :]))
+        monkeypatch.setattr(verify, "_FEW_PAIRS", 10**9)
+        few = verify.all_blocked(state.ctx.blocks, placed, state.tol)
+        monkeypatch.setattr(verify, "_FEW_PAIRS", -1)
+        batched = verify.all_blocked(state.ctx.blocks, placed, state.tol)
+        assert np.array_equal(few, batched), pose
