@@ -2,7 +2,8 @@
  *
  * One implementation serves one triple and thousands alike: for each hypothesis triple, the
  * 7-sample DFT of the 3x3 determinant det [A(theta) | b(theta)], its roots as a polynomial in
- * z = exp(i theta) (Aberth-Ehrlich, no LAPACK), three guarded Newton steps on the real angle,
+ * z = exp(i theta) (a quadratic in closed form, else Aberth-Ehrlich; no LAPACK), three guarded
+ * Newton steps on the real angle,
  * the orientation masks at the root's bin, the least-squares translation, and the segment and
  * open-side tests.  docs/solver.md has the mathematics; pose3.py and placement.py the Python
  * side, which allocates every output and passes contiguous buffers (so only Python.h is needed
@@ -83,6 +84,8 @@ static int monic(const double *cf, double zero_tol, double complex *p) {
     return m;
 }
 
+static inline double norm2(double complex z) { return creal(z) * creal(z) + cimag(z) * cimag(z); }
+
 /* Aberth-Ehrlich iteration (Gauss-Seidel sweeps) for the m roots z of the monic p.  A root
  * whose correction fell below 1e-15 (relative) is frozen.  Returns 0 if every root is finite. */
 static int aberth(const double complex *p, int m, double complex *z, double start) {
@@ -116,7 +119,7 @@ static int aberth(const double complex *p, int m, double complex *z, double star
                 w = den == 0.0 ? ratio : ratio / den;
             }
             z[k] = zk - w;
-            if (cabs(w) < 1e-15 * (1.0 + cabs(zk)))
+            if (norm2(w) < 1e-30 * (1.0 + norm2(zk))) /* |w| below 1e-15 of the root's size */
                 done[k] = 1;
             else
                 active++;
@@ -132,8 +135,10 @@ static int aberth(const double complex *p, int m, double complex *z, double star
 static double polish(const double *cf, double t) {
     double a1 = cf[1], b1 = cf[2], a2 = cf[3], b2 = cf[4], a3 = cf[5], b3 = cf[6];
     for (int it = 0; it < 3; it++) {
-        double c1 = cos(t), s1 = sin(t), c2 = cos(2.0 * t), s2 = sin(2.0 * t);
-        double c3 = cos(3.0 * t), s3 = sin(3.0 * t);
+        /* the second and third harmonics by the angle-sum formulas: two library calls, not six */
+        double c1 = cos(t), s1 = sin(t);
+        double c2 = c1 * c1 - s1 * s1, s2 = 2.0 * s1 * c1;
+        double c3 = c2 * c1 - s2 * s1, s3 = s2 * c1 + c2 * s1;
         double val = cf[0] + a1 * c1 + b1 * s1 + a2 * c2 + b2 * s2 + a3 * c3 + b3 * s3;
         double der = (-a1 * s1 + b1 * c1) + 2.0 * (-a2 * s2 + b2 * c2) + 3.0 * (-a3 * s3 + b3 * c3);
         double step = fabs(der) > 1e-300 ? val / der : 0.0;
@@ -151,7 +156,17 @@ static int triple_roots(const double *r, double rel_zero_tol, double *theta) {
     for (int e = 0; e < 27; e++) zt = fmax(zt, fabs(r[e]));
     int m = monic(cf, rel_zero_tol * zt, p);
     if (m <= 0) return m;
-    if (aberth(p, m, z, 0.7) && aberth(p, m, z, 0.3)) return 0;
+    if (m == 2) { /* a quadratic (every triple of three vertex contacts): in closed form */
+        double complex root = csqrt(p[1] * p[1] - 4.0 * p[2]);
+        /* the larger of -p1 +- root first, the other from the product p2 (no cancellation) */
+        double complex big = creal(conj(p[1]) * root) >= 0.0 ? -0.5 * (p[1] + root)
+                                                               : -0.5 * (p[1] - root);
+        if (big == 0.0) return 0; /* p1 = p2 = 0: a double root at 0, off the unit circle */
+        z[0] = big;
+        z[1] = p[2] / big;
+    } else if (aberth(p, m, z, 0.7) && aberth(p, m, z, 0.3)) {
+        return 0;
+    }
     int q = 0;
     for (int j = 0; j < m; j++) {
         if (!(fabs(cabs(z[j]) - 1.0) <= UNIT_CIRCLE_TOL)) continue;
