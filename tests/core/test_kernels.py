@@ -7,19 +7,19 @@ open sides).  They share no code with the kernel.  Roots agree to 1e-9 except at
 near-double roots, which only a tolerance of about the square root of the float epsilon
 determines (docs/kernels.md, "Numerical parity"); the tests say so where they allow it.
 
-The few-pair and many-pair branches of the blocked test, still two implementations, are held
-to the same answers here too.
+The blocked test's kernel is held to a pair-by-pair numpy oracle of the same rules.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from graspose.core.geometry.planar import placed_polygons, world_from_object
+from graspose.core.geometry.planar import PlacedPolygons, placed_polygons, world_from_object
 from graspose.core.model import GraspReading, SolveOptions
 from graspose.core.simulation.scenarios import Scenario, random_scenario
 from graspose.core.solver import compiled, verify
@@ -239,23 +239,109 @@ def test_the_kernel_refuses_bad_shapes_and_indices() -> None:
 def test_a_stale_build_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(compiled.kernels, "SOURCE_SHA256", "0" * 64)
     with pytest.raises(ImportError, match=r"older than _kernels\.c"):
-        compiled._load()
+        compiled.check_build(compiled.kernels)
+
+
+def _oracle_blocked(rows: verify.BlockRows, placed: PlacedPolygons, tol: Tolerances) -> bool:
+    """:func:`verify.all_blocked` of one placement, pair by pair in numpy."""
+    n_v = placed.points.shape[1]
+    pts, nxt, nrm = placed.points[0], placed.nxt[0], placed.normals[0]
+    blocked = np.zeros(rows.n_joints, dtype=bool)
+    slack = math.asin(min(1.0, tol.direction))
+
+    def cone(corner: int, vertex: int) -> bool:
+        here, prev_, next_ = pts[vertex], pts[(vertex - 1) % n_v], pts[(vertex + 1) % n_v]
+        body = corner - corner % 4
+        c = rows.corner[corner]
+        gens = [
+            prev_ - here,
+            next_ - here,
+            c - rows.corner[body + (corner % 4 + 1) % 4],
+            c - rows.corner[body + (corner % 4 - 1) % 4],
+        ]
+        if np.cross(gens[1], gens[0]) < 0:  # a reflex vertex
+            return True
+        v = rows.velocity[corner]
+        if not v.any():
+            return False
+        phis = [math.atan2(float(np.cross(v, g)), float(v @ g)) for g in gens]
+        left = [ph for ph in phis if ph >= -slack]
+        right = [ph for ph in phis if ph <= slack]
+        return bool(left and right and min(left) - max(right) <= math.pi)
+
+    def dist(p: FloatArray, a: FloatArray, b: FloatArray) -> float:
+        t = np.clip((p - a) @ (b - a) / max((b - a) @ (b - a), 1e-300), 0.0, 1.0)
+        return float(np.linalg.norm(p - (a + t * (b - a))))
+
+    res = tol.resolution
+    for j in range(rows.n_corner):
+        h, v, speed = rows.corner[j], rows.velocity[j], rows.speed[j]
+        j_next = j - j % 4 + (j % 4 + 1) % 4
+        for k in range(n_v):
+            a, b, m = pts[k], nxt[k], nrm[k]
+            # (i) body corner j near object edge k, moving into the object
+            near = dist(h, a, b) <= tol.distance and speed > res
+            if near and -(v @ m) >= -tol.direction * speed:
+                at_a, at_b = np.linalg.norm(a - h) <= res, np.linalg.norm(b - h) <= res
+                if not (at_a or at_b) or cone(j, k if at_a else (k + 1) % n_v):
+                    blocked[rows.joint[j]] = True
+            # (ii) object vertex k near body edge j, the edge moving toward it
+            rq = a - rows.pivot[j]
+            vq = rows.sense[j] * np.array([-rq[1], rq[0]])
+            sq = float(np.linalg.norm(vq))
+            start, end = rows.start[j], rows.end[j]
+            near = dist(a, start, end) <= tol.distance and sq > res
+            if near and vq @ rows.normal[j] >= -tol.direction * sq:
+                at_a = np.linalg.norm(start - a) <= res
+                at_b = np.linalg.norm(rows.corner[j_next] - a) <= res
+                if not (at_a or at_b) or cone(j if at_a else j_next, k):
+                    blocked[rows.joint[j]] = True
+    return bool(blocked.all())
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_blocked_branches_agree(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_blocked_matches_a_pairwise_oracle(seed: int) -> None:
     sc = _scenario(seed)
     state = request_state(sc.hand, _reading(sc), 1e-3, sc.hand.closing)
+    assert state.ctx.blocks is not None
     verts = sc.obj.vertex_array
     rng = np.random.default_rng(seed)
     truth = np.array([sc.pose.x, sc.pose.y, sc.pose.theta])
     # the truth and poses near it: the blocked test has contacts to judge there
-    poses = truth + rng.normal(0.0, [2e-4, 2e-4, 2e-3], size=(40, 3))
+    poses = truth + rng.normal(0.0, [2e-4, 2e-4, 2e-3], size=(60, 3))
     poses[0] = truth
-    for pose in poses:
-        placed = placed_polygons(world_from_object(verts, pose[None, :]))
-        monkeypatch.setattr(verify, "_FEW_PAIRS", 10**9)
-        few = verify.all_blocked(state.ctx.blocks, placed, state.tol)
-        monkeypatch.setattr(verify, "_FEW_PAIRS", -1)
-        batched = verify.all_blocked(state.ctx.blocks, placed, state.tol)
-        assert np.array_equal(few, batched), pose
+    placed = placed_polygons(world_from_object(verts, poses))
+    together = verify.all_blocked(state.ctx.blocks, placed, state.tol)
+    one_by_one = [
+        _oracle_blocked(
+            state.ctx.blocks, placed_polygons(world_from_object(verts, p[None])), state.tol
+        )
+        for p in poses
+    ]
+    assert together.tolist() == one_by_one
+    assert together[0], "the true pose must be blocked"
+    BLOCKED_SHARE.append(float(together.mean()))
+
+
+BLOCKED_SHARE: list[float] = []
+
+
+def test_the_blocked_oracle_saw_both_answers() -> None:
+    # the poses near the truth must exercise both outcomes, or the comparison proves little
+    if len(BLOCKED_SHARE) < len(SEEDS):
+        pytest.skip("runs after the oracle comparisons, in the same process")
+    assert min(BLOCKED_SHARE) < 1.0 and max(BLOCKED_SHARE) > 0.0
+
+
+def test_the_blocked_kernel_refuses_bad_shapes() -> None:
+    sc = _scenario(0)
+    state = request_state(sc.hand, _reading(sc), 1e-3, sc.hand.closing)
+    rows = state.ctx.blocks
+    assert rows is not None
+    placed = placed_polygons(world_from_object(sc.obj.vertex_array, np.zeros((2, 3))))
+    wrong = dataclasses.replace(rows, joint=rows.joint + rows.n_joints)
+    with pytest.raises(IndexError, match="joint"):
+        verify.all_blocked(wrong, placed, state.tol)
+    short = dataclasses.replace(rows, sense=rows.sense[:-1])
+    with pytest.raises(ValueError, match="sense"):
+        verify.all_blocked(short, placed, state.tol)

@@ -1,6 +1,6 @@
-/* graspose.core.solver._kernels: the pose-from-three placement kernel, compiled (docs/kernels.md).
+/* graspose.core.solver._kernels: graspose's compiled kernels (docs/kernels.md).
  *
- * One implementation serves one triple and thousands alike: for each hypothesis triple, the
+ * Each serves one case and thousands alike.  The placement kernel: for each hypothesis triple, the
  * 7-sample DFT of the 3x3 determinant det [A(theta) | b(theta)], its roots as a polynomial in
  * z = exp(i theta) (a quadratic in closed form, else Aberth-Ehrlich; no LAPACK), three guarded
  * Newton steps on the real angle,
@@ -18,12 +18,18 @@
  *         feature (H,2), side_a (H,4,2), side_b (H,4,2), theta_bits (H,B) uint8 with B = 0
  *         or 128, distance, side_slack, out_pose (6T,3), out_which (6T,) int64) -> int
  *       The accepted placements of the triples, in triple order, and the count written.
+ *   blocked(corner (R,2), velocity (R,2), speed (R,), end (R,2), normal (R,2), pivot (R,2),
+ *           sense (R,), joint (R,) int64, n_joints, points (P*V,2), nxt (P*V,2),
+ *           normals (P*V,2), V, distance, direction, resolution, out (P,) uint8) -> None
+ *       Whether every joint is blocked at each of P placements of a V-gon (verify.all_blocked):
+ *       R body corners and the body edges that start at them, 4 per stopped body.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <complex.h>
 #include <math.h>
 #include <stdint.h>
+#include <string.h>
 
 #define UNIT_CIRCLE_TOL 2e-2 /* roots this far off |z| = 1 still count (near double roots) */
 #define REL_ZERO 1e-12       /* harmonics below this share of the largest coefficient drop */
@@ -383,13 +389,167 @@ static PyObject *py_place(PyObject *self, PyObject *args) {
     return out;
 }
 
+/* ---- the blocked test (verify.all_blocked) ------------------------------------------------ */
+
+typedef struct {
+    const double *corner, *velocity, *speed, *end, *normal, *pivot, *sense;
+    const int64_t *joint;
+    Py_ssize_t n_rows; /* body corners = body edges (4 per stopped body) */
+    double distance, direction, resolution, cone_slack;
+} Blocks;
+
+static double segment_distance(double px, double py, const double *a, const double *b) {
+    double abx = b[0] - a[0], aby = b[1] - a[1];
+    double t = ((px - a[0]) * abx + (py - a[1]) * aby) / fmax(abx * abx + aby * aby, 1e-300);
+    t = fmin(fmax(t, 0.0), 1.0);
+    double ex = px - (a[0] + t * abx), ey = py - (a[1] + t * aby);
+    return sqrt(ex * ex + ey * ey);
+}
+
+/* Whether turning the joint drives body corner `corner` into the object at its vertex
+ * `vertex` (0..n_v-1 of the placement's points `pts`) when the two touch: the corner's motion
+ * must lie in the cone of the object's edges at the vertex and the reversed body edges at the
+ * corner (a reflex vertex always blocks; verify._corner_vertex_blocks in docs/solver.md). */
+static int corner_vertex_blocks(const Blocks *bk, const double *pts, Py_ssize_t n_v,
+                                Py_ssize_t corner, Py_ssize_t vertex) {
+    const double *here = pts + 2 * vertex, *prev = pts + 2 * ((vertex + n_v - 1) % n_v);
+    const double *next = pts + 2 * ((vertex + 1) % n_v);
+    Py_ssize_t body = corner - corner % 4;
+    const double *c = bk->corner + 2 * corner;
+    const double *c_next = bk->corner + 2 * (body + (corner % 4 + 1) % 4);
+    const double *c_prev = bk->corner + 2 * (body + (corner % 4 + 3) % 4);
+    double vx = bk->velocity[2 * corner], vy = bk->velocity[2 * corner + 1];
+    double gens[4][2] = {{prev[0] - here[0], prev[1] - here[1]},
+                         {next[0] - here[0], next[1] - here[1]},
+                         {c[0] - c_next[0], c[1] - c_next[1]},
+                         {c[0] - c_prev[0], c[1] - c_prev[1]}};
+    if (gens[1][0] * gens[0][1] - gens[1][1] * gens[0][0] < 0.0) return 1; /* reflex vertex */
+    if (vx == 0.0 && vy == 0.0) return 0;
+    double left = INFINITY, right = -INFINITY; /* min of the angles >= -slack, max of <= slack */
+    for (int g = 0; g < 4; g++) {
+        double phi = atan2(vx * gens[g][1] - vy * gens[g][0], vx * gens[g][0] + vy * gens[g][1]);
+        if (phi >= -bk->cone_slack) left = fmin(left, phi);
+        if (phi <= bk->cone_slack) right = fmax(right, phi);
+    }
+    return isfinite(left) && isfinite(right) && left - right <= M_PI;
+}
+
+/* Whether every joint is blocked at the placement whose n_v points, edge ends and outward
+ * edge normals are pts, nxt and nrm: (i) a body corner near an object edge, moving into the
+ * object; (ii) an object vertex near a body edge, the edge moving toward it. A contact where
+ * a body corner meets an object vertex (within the resolution) is judged by its cone. */
+static int placement_blocked(const Blocks *bk, Py_ssize_t n_joints, const double *pts,
+                             const double *nxt, const double *nrm, Py_ssize_t n_v,
+                             uint8_t *joint_blocked) {
+    memset(joint_blocked, 0, (size_t)n_joints);
+    Py_ssize_t left = n_joints;
+    for (Py_ssize_t j = 0; j < bk->n_rows && left > 0; j++) {
+        int64_t joint = bk->joint[j];
+        if (joint_blocked[joint]) continue;
+        const double *h = bk->corner + 2 * j, *v = bk->velocity + 2 * j;
+        const double *e0 = bk->corner + 2 * j, *e1 = bk->end + 2 * j, *en = bk->normal + 2 * j;
+        const double *pv = bk->pivot + 2 * j;
+        double speed = bk->speed[j], sense = bk->sense[j];
+        int hit = 0;
+        for (Py_ssize_t k = 0; k < n_v && !hit; k++) {
+            /* (i) corner j near object edge k */
+            const double *a = pts + 2 * k, *b = nxt + 2 * k, *m = nrm + 2 * k;
+            if (speed > bk->resolution && segment_distance(h[0], h[1], a, b) <= bk->distance &&
+                -(v[0] * m[0] + v[1] * m[1]) >= -bk->direction * speed) {
+                int at_start = hypot(a[0] - h[0], a[1] - h[1]) <= bk->resolution;
+                int at_end = hypot(b[0] - h[0], b[1] - h[1]) <= bk->resolution;
+                hit = (at_start || at_end)
+                          ? corner_vertex_blocks(bk, pts, n_v, j, at_start ? k : (k + 1) % n_v)
+                          : 1;
+                if (hit) break;
+            }
+            /* (ii) object vertex k near body edge j */
+            double x = a[0], y = a[1];
+            double vqx = sense * -(y - pv[1]), vqy = sense * (x - pv[0]);
+            double sq = sqrt(vqx * vqx + vqy * vqy);
+            if (sq > bk->resolution && segment_distance(x, y, e0, e1) <= bk->distance &&
+                vqx * en[0] + vqy * en[1] >= -bk->direction * sq) {
+                Py_ssize_t j_next = j - j % 4 + (j % 4 + 1) % 4;
+                const double *c1 = bk->corner + 2 * j_next;
+                int at_start = hypot(e0[0] - x, e0[1] - y) <= bk->resolution;
+                int at_end = hypot(c1[0] - x, c1[1] - y) <= bk->resolution;
+                hit = (at_start || at_end)
+                          ? corner_vertex_blocks(bk, pts, n_v, at_start ? j : j_next, k)
+                          : 1;
+            }
+        }
+        if (hit) {
+            joint_blocked[joint] = 1;
+            left--;
+        }
+    }
+    return left == 0;
+}
+
+static PyObject *py_blocked(PyObject *self, PyObject *args) {
+    Py_buffer corner, velocity, speed, end, normal, pivot, sense, joint, pts, nxt, nrm, out;
+    Py_ssize_t n_joints, n_v;
+    double distance, direction, resolution;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*y*ny*y*y*ndddw*", &corner, &velocity, &speed,
+                          &end, &normal, &pivot, &sense, &joint, &n_joints, &pts, &nxt, &nrm,
+                          &n_v, &distance, &direction, &resolution, &out))
+        return NULL;
+    Py_buffer *all[] = {&corner, &velocity, &speed, &end, &normal, &pivot,
+                        &sense,  &joint,    &pts,   &nxt, &nrm,    &out};
+    Py_ssize_t r = speed.len / (Py_ssize_t)sizeof(double), n_p = out.len;
+    PyObject *result = NULL;
+    uint8_t *scratch = NULL;
+    int ok = n_v > 0 && n_joints > 0 && sized(&corner, 2 * r, sizeof(double), "corner") &&
+             sized(&velocity, 2 * r, sizeof(double), "velocity") &&
+             sized(&end, 2 * r, sizeof(double), "end") &&
+             sized(&normal, 2 * r, sizeof(double), "normal") &&
+             sized(&pivot, 2 * r, sizeof(double), "pivot") &&
+             sized(&sense, r, sizeof(double), "sense") &&
+             sized(&joint, r, sizeof(int64_t), "joint") &&
+             sized(&pts, 2 * n_p * n_v, sizeof(double), "points") &&
+             sized(&nxt, 2 * n_p * n_v, sizeof(double), "nxt") &&
+             sized(&nrm, 2 * n_p * n_v, sizeof(double), "normals");
+    if (ok && (r % 4 != 0)) {
+        PyErr_SetString(PyExc_ValueError, "corner: rows come 4 per body");
+        ok = 0;
+    }
+    const int64_t *jt = joint.buf;
+    for (Py_ssize_t i = 0; ok && i < r; i++) {
+        if (jt[i] < 0 || jt[i] >= n_joints) {
+            PyErr_Format(PyExc_IndexError, "joint: %lld outside 0..%zd", (long long)jt[i],
+                         n_joints - 1);
+            ok = 0;
+        }
+    }
+    if (ok && !(scratch = PyMem_Malloc((size_t)n_joints))) {
+        PyErr_NoMemory();
+        ok = 0;
+    }
+    if (ok) {
+        Blocks bk = {corner.buf, velocity.buf, speed.buf, end.buf,  normal.buf,
+                     pivot.buf,  sense.buf,    jt,        r,        distance,
+                     direction,  resolution,   asin(fmin(1.0, direction))};
+        uint8_t *o = out.buf;
+        const double *p = pts.buf, *q = nxt.buf, *m = nrm.buf;
+        Py_BEGIN_ALLOW_THREADS for (Py_ssize_t i = 0; i < n_p; i++) o[i] =
+            (uint8_t)placement_blocked(&bk, n_joints, p + 2 * n_v * i, q + 2 * n_v * i,
+                                       m + 2 * n_v * i, n_v, scratch);
+        Py_END_ALLOW_THREADS result = Py_None;
+        Py_INCREF(result);
+    }
+    PyMem_Free(scratch);
+    for (size_t k = 0; k < sizeof(all) / sizeof(all[0]); k++) PyBuffer_Release(all[k]);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"roots", py_roots, METH_VARARGS, "Real roots, translations and residuals of triples."},
     {"place", py_place, METH_VARARGS, "Accepted placements of hypothesis triples."},
+    {"blocked", py_blocked, METH_VARARGS, "Whether every joint is blocked at each placement."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {
-    PyModuleDef_HEAD_INIT, "_kernels", "graspose's compiled placement kernel.", -1, methods,
+    PyModuleDef_HEAD_INIT, "_kernels", "graspose's compiled kernels.", -1, methods,
     NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__kernels(void) {

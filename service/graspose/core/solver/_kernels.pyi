@@ -30,3 +30,23 @@ def place(
     out_which: Any,
     /,
 ) -> int: ...
+def blocked(
+    corner: Any,
+    velocity: Any,
+    speed: Any,
+    end: Any,
+    normal: Any,
+    pivot: Any,
+    sense: Any,
+    joint: Any,
+    n_joints: int,
+    points: Any,
+    nxt: Any,
+    normals: Any,
+    n_vertices: int,
+    distance: float,
+    direction: float,
+    resolution: float,
+    out: Any,
+    /,
+) -> None: ...

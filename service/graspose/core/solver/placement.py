@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.solver.compiled import kernels
+from graspose.core.solver.compiled import contiguous, kernels
 from graspose.core.solver.hypotheses import THETA_BINS, Hypotheses
 from graspose.core.solver.verify import Tolerances
 
@@ -60,14 +60,14 @@ def place_triples(
     poses = np.empty((6 * n, 3))
     which = np.empty(6 * n, dtype=np.int64)
     count = kernels.place(
-        _c(hyps.rows),
+        contiguous(hyps.rows),
         tri,
         np.ascontiguousarray(hyps.kind, dtype=np.int64),
-        _c(hyps.seg_a),
-        _c(hyps.seg_b),
-        _c(hyps.feature),
-        _c(hyps.side_a),
-        _c(hyps.side_b),
+        contiguous(hyps.seg_a),
+        contiguous(hyps.seg_b),
+        contiguous(hyps.feature),
+        contiguous(hyps.side_a),
+        contiguous(hyps.side_b),
         np.ascontiguousarray(bits).view(np.uint8) if bits.shape[1] else _NO_BITS,
         float(tol.distance),
         float(side_slack),
@@ -75,8 +75,3 @@ def place_triples(
         which,
     )
     return poses[:count], which[:count]
-
-
-def _c(a: FloatArray) -> FloatArray:
-    """``a`` as a C-contiguous float64 array (no copy when it is one)."""
-    return np.ascontiguousarray(a, dtype=np.float64)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,15 +38,9 @@ from graspose.core.geometry.kinematics import (
 )
 from graspose.core.geometry.overlap import BodySet, body_set_of, inset_bodies, overlap_any
 from graspose.core.geometry.planar import (
-    F_M,
-    F_MX,
-    F_ONE,
-    F_X,
-    N_FEATURES,
     PlacedPolygons,
     placed_polygons,
     point_segment_distance,
-    point_segment_distance_1,
     world_from_object,
 )
 from graspose.core.geometry.sweep import SweepRows, sweep_rows, touches_before
@@ -57,6 +51,7 @@ from graspose.core.model import (
     Hand,
     effective_noise,
 )
+from graspose.core.solver.compiled import contiguous, kernels
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -85,7 +80,7 @@ class Tolerances:
         the distance tolerance at the noise floor.  A contact this close to a
         joint's pivot cannot block the joint (turning it does not move the contact),
         and a body corner this close to an object vertex is a corner-on-vertex
-        contact (:func:`_corner_vertex_blocks`).
+        contact (:func:`all_blocked`).
     """
 
     distance: float
@@ -284,10 +279,6 @@ class BlockRows:
     joint : ndarray, shape (R,)
         The joint (0..J-1) of each row.
     n_joints : int
-    factor : ndarray, shape (N_FEATURES, R)
-        With :attr:`~graspose.core.geometry.planar.PlacedPolygons.features`, each row's
-        signed distance to the line it is tested against: a corner's to each
-        object edge line, an object vertex's to a body edge line.
     corner : ndarray, shape (n_corner, 2)
     velocity : ndarray, shape (n_corner, 2)
         The corner's velocity per unit joint rate.
@@ -303,7 +294,6 @@ class BlockRows:
     n_corner: int
     joint: NDArray[np.int64]
     n_joints: int
-    factor: FloatArray
     corner: FloatArray
     velocity: FloatArray
     speed: FloatArray
@@ -312,37 +302,6 @@ class BlockRows:
     normal: FloatArray
     pivot: FloatArray
     sense: FloatArray
-    _lists: list[_BlockLists] = field(default_factory=list, compare=False, repr=False)
-
-    def lists(self) -> _BlockLists:
-        """The per-row data as Python lists (built once)."""
-        if not self._lists:
-            corner_rows = np.concatenate(
-                [self.corner, self.velocity, self.speed[:, None]], axis=1
-            ).tolist()
-            edge_rows = np.concatenate(
-                [self.start, self.end, self.pivot, self.sense[:, None], self.normal], axis=1
-            ).tolist()
-            self._lists.append(_BlockLists(self.joint.tolist(), corner_rows, edge_rows))
-        return self._lists[0]
-
-
-@dataclass(frozen=True)
-class _BlockLists:
-    """:class:`BlockRows`' per-row data as lists.
-
-    Attributes
-    ----------
-    joint : list of int, (R,)
-    corner_rows : list, (n_corner, 5)
-        ``corner_x, corner_y, velocity_x, velocity_y, speed``.
-    edge_rows : list, (R - n_corner, 9)
-        ``start (2), end (2), pivot (2), sense, normal (2)``.
-    """
-
-    joint: list[int]
-    corner_rows: list[list[float]]
-    edge_rows: list[list[float]]
 
 
 def block_rows(
@@ -375,16 +334,10 @@ def block_rows(
     np.multiply(sen, rel[:, 0], out=vel[:, 1])
     nxt = np.concatenate([bodies[:, 1:], bodies[:, :1]], axis=1).reshape(-1, 2)
     normal = (body_edge_normals(bodies) if normals is None else normals).reshape(-1, 2)
-    r1 = pts.shape[0]
-    factor = np.zeros((N_FEATURES, 2 * r1))
-    factor[F_M, :r1], factor[F_M + 1, :r1], factor[F_MX, :r1] = pts[:, 0], pts[:, 1], -1.0
-    factor[F_X, r1:], factor[F_X + 1, r1:] = normal[:, 0], normal[:, 1]
-    factor[F_ONE, r1:] = -(normal[:, 0] * pts[:, 0] + normal[:, 1] * pts[:, 1])
     return BlockRows(
-        n_corner=r1,
+        n_corner=pts.shape[0],
         joint=np.concatenate([owner4, owner4]),
         n_joints=int(pivot.shape[0]),
-        factor=factor,
         corner=pts,
         velocity=vel,
         speed=norm2(vel),
@@ -399,194 +352,39 @@ def block_rows(
 def all_blocked(rows: BlockRows, placed: PlacedPolygons, tol: Tolerances) -> BoolArray:
     """Whether every joint of ``rows`` is blocked at each object placement, (P,).
 
-    A joint is blocked when turning it further drives a near contact into the
-    object: a body corner near an object edge moving into the object, or an object
-    vertex near a body edge that moves toward it.  A pair can only be near when
-    the point is near the segment's line; the line distances come from matrix
-    products, and the pairs within the tolerance of the line (the contacts) get the
-    exact tests.
+    A joint is blocked when turning it further drives a near contact into the object: a
+    body corner near an object edge moving into the object, or an object vertex near a body
+    edge that moves toward it.  A body corner on an object vertex (within
+    :attr:`Tolerances.resolution`) blocks only when the corner's motion lies in the cone of
+    the two wedges' edges (the translations that make them overlap); testing each edge alone
+    would accept a corner that slides off the vertex, and a reflex vertex always blocks.
+    The compiled kernel (``_kernels.c``) does the tests for one placement or thousands.
     """
-    n_p = placed.size
-    n_v = placed.points.shape[1]
+    n_p, n_v = placed.size, placed.points.shape[1]
+    out = np.empty(n_p, dtype=bool)
+    if n_p == 0:
+        return out
     r1 = rows.n_corner
-    near_line = tol.distance * (1.0 + 1e-6) + 1e-300
-    blocked = np.zeros((n_p, rows.n_joints), dtype=bool)
-    near = np.abs(placed.features @ rows.factor) <= near_line  # (P V, R) near the line
-    # (i) body corners near object edges, moving into the object
-    pv, r = near[:, :r1].nonzero()
-    # (ii) object vertices near body edges, the edge moving toward the vertex
-    pv2, r2 = near[:, r1:].nonzero()
-    if pv.size + pv2.size <= _FEW_PAIRS:
-        return _all_blocked_few(rows, placed, tol, pv, r, pv2, r2)
-    if pv.size:
-        p_ = rows.corner[r]
-        dist = point_segment_distance(p_, placed.points_f[pv], placed.nxt.reshape(-1, 2)[pv])
-        vel = rows.velocity[r]
-        m = placed.normals_f[pv]
-        speed = rows.speed[r]
-        into = -(vel[:, 0] * m[:, 0] + vel[:, 1] * m[:, 1]) >= -tol.direction * speed
-        hit = (dist <= tol.distance) & into & (speed > tol.resolution)
-        hit = _cone_checked(rows, placed, tol, pv, r, hit, corner_rows=True)
-        blocked[pv[hit] // n_v, rows.joint[r[hit]]] = True
-    # (ii) object vertices near body edges, the edge moving toward the vertex
-    pv, r = pv2, r2
-    if pv.size:
-        x = placed.points_f[pv]
-        dist = point_segment_distance(x, rows.start[r], rows.end[r])
-        sense = rows.sense[r]
-        rq = x - rows.pivot[r]
-        vqx = sense * -rq[:, 1]
-        vqy = sense * rq[:, 0]
-        sq = np.sqrt(vqx * vqx + vqy * vqy)
-        n = rows.normal[r]
-        toward = vqx * n[:, 0] + vqy * n[:, 1] >= -tol.direction * sq
-        hit = (dist <= tol.distance) & toward & (sq > tol.resolution)
-        hit = _cone_checked(rows, placed, tol, pv, r, hit, corner_rows=False)
-        blocked[pv[hit] // n_v, rows.joint[r1 + r[hit]]] = True
-    return np.asarray(blocked.all(axis=1))
-
-
-def _cone_checked(
-    rows: BlockRows,
-    placed: PlacedPolygons,
-    tol: Tolerances,
-    pv: IntArray,
-    r: IntArray,
-    hit: BoolArray,
-    corner_rows: bool,
-) -> BoolArray:
-    """``hit`` with each corner-on-vertex contact re-tested by :func:`_corner_vertex_blocks`.
-
-    ``pv`` (placement-vertex rows) and ``r`` pair a body corner with an object edge
-    (``corner_rows``) or an object vertex with a body edge; a hit where the point is also
-    within :attr:`Tolerances.resolution` of the other side's end is a body corner on an
-    object vertex.  (Under noise a corner a tolerance away from a vertex may as well touch
-    the edge beside it, so only a coincidence that noise cannot explain is re-tested.)
-    """
-    idx = hit.nonzero()[0]
-    if idx.size == 0:
-        return hit
-    n_v = placed.points.shape[1]
-    pts = placed.points_f
-    k = pv[idx]
-    j = r[idx]
-    k_next = k - k % n_v + (k % n_v + 1) % n_v
-    if corner_rows:  # a body corner near an object edge: at either end of the edge?
-        p = rows.corner[j]
-        at_start = norm2(pts[k] - p) <= tol.resolution
-        at_end = norm2(pts[k_next] - p) <= tol.resolution
-        corner = j
-        vertex = np.where(at_start, k, k_next)
-    else:  # an object vertex near a body edge: at either end of the edge?
-        j_next = j - j % 4 + (j % 4 + 1) % 4
-        at_start = norm2(rows.corner[j] - pts[k]) <= tol.resolution
-        at_end = norm2(rows.corner[j_next] - pts[k]) <= tol.resolution
-        corner = np.where(at_start, j, j_next)
-        vertex = k
-    on_vertex = (at_start | at_end).nonzero()[0]
-    if on_vertex.size == 0:
-        return hit
-    out = hit.copy()
-    for m in on_vertex.tolist():
-        out[idx[m]] = _corner_vertex_blocks(
-            rows, placed, tol, int(np.asarray(corner)[m]), int(np.asarray(vertex)[m])
-        )
+    kernels.blocked(
+        contiguous(rows.corner),
+        contiguous(rows.velocity),
+        contiguous(rows.speed),
+        contiguous(rows.end),
+        contiguous(rows.normal),
+        contiguous(rows.pivot),
+        contiguous(rows.sense),
+        np.ascontiguousarray(rows.joint[:r1], dtype=np.int64),
+        rows.n_joints,
+        contiguous(placed.points_f),
+        contiguous(placed.nxt.reshape(-1, 2)),
+        contiguous(placed.normals_f),
+        n_v,
+        float(tol.distance),
+        float(tol.direction),
+        float(tol.resolution),
+        out,
+    )
     return out
-
-
-def _corner_vertex_blocks(
-    rows: BlockRows, placed: PlacedPolygons, tol: Tolerances, corner: int, vertex: int
-) -> bool:
-    """Whether turning the joint drives body ``corner`` (a row of ``rows.corner``) into the
-    object at placed ``vertex`` (a row of ``placed.points_f``) when the two touch.
-
-    A corner on a vertex blocks the motion ``v`` of the corner exactly when ``v`` lies in
-    the cone spanned by the object's edges at the vertex and the reversed body edges at the
-    corner (the translations that make the two wedges overlap).  Testing each edge alone, as
-    for a corner on an edge's interior, accepts a corner that slides off the vertex.  A
-    reflex vertex counts as blocking (its wedge is not convex).
-    """
-    n_v = placed.points.shape[1]
-    first = vertex - vertex % n_v
-    here = placed.points_f[vertex]
-    prev_ = placed.points_f[first + (vertex % n_v - 1) % n_v]
-    next_ = placed.points_f[first + (vertex % n_v + 1) % n_v]
-    body = corner - corner % 4
-    c = rows.corner[corner]
-    c_next = rows.corner[body + (corner % 4 + 1) % 4]
-    c_prev = rows.corner[body + (corner % 4 - 1) % 4]
-    v = rows.velocity[corner]
-    to_prev, to_next = prev_ - here, next_ - here
-    if to_next[0] * to_prev[1] - to_next[1] * to_prev[0] < 0:  # a reflex vertex
-        return True
-    gens = (to_prev, to_next, c - c_next, c - c_prev)
-    vx, vy = float(v[0]), float(v[1])
-    if vx == 0.0 and vy == 0.0:
-        return False
-    slack = math.asin(min(1.0, tol.direction))
-    phis = [
-        math.atan2(vx * float(g[1]) - vy * float(g[0]), vx * float(g[0]) + vy * float(g[1]))
-        for g in gens
-    ]
-    left = [ph for ph in phis if ph >= -slack]
-    right = [ph for ph in phis if ph <= slack]
-    return bool(left and right and min(left) - max(right) <= math.pi)
-
-
-#: Up to this many candidate pairs, the exact tests run on plain floats.
-_FEW_PAIRS = 32
-
-
-def _all_blocked_few(
-    rows: BlockRows,
-    placed: PlacedPolygons,
-    tol: Tolerances,
-    pv: IntArray,
-    r: IntArray,
-    pv2: IntArray,
-    r2: IntArray,
-) -> BoolArray:
-    """:func:`all_blocked`'s exact tests on a few candidate pairs, on floats (same arithmetic)."""
-    n_v = placed.points.shape[1]
-    blocked = [[False] * rows.n_joints for _ in range(placed.size)]
-    dist_tol, dir_tol, pivot_tol = tol.distance, tol.direction, tol.resolution
-    rl = rows.lists()
-    pts = placed.points_f.tolist()
-    if pv.size:
-        nxt = placed.nxt.reshape(-1, 2).tolist()
-        normals = placed.normals_f.tolist()
-        hits = []
-        for k, j in zip(pv.tolist(), r.tolist(), strict=True):
-            hx, hy, vx, vy, speed = rl.corner_rows[j]
-            ax, ay = pts[k]
-            bx, by = nxt[k]
-            mx, my = normals[k]
-            hits.append(
-                point_segment_distance_1(hx, hy, ax, ay, bx, by) <= dist_tol
-                and -(vx * mx + vy * my) >= -dir_tol * speed
-                and speed > pivot_tol
-            )
-        hit = _cone_checked(rows, placed, tol, pv, r, np.array(hits, dtype=bool), True)
-        for k, j in zip(pv[hit].tolist(), r[hit].tolist(), strict=True):
-            blocked[k // n_v][rl.joint[j]] = True
-    if pv2.size:
-        r1 = rows.n_corner
-        hits = []
-        for k, j in zip(pv2.tolist(), r2.tolist(), strict=True):
-            x, y = pts[k]
-            ax, ay, bx, by, cx, cy, sense, nx, ny = rl.edge_rows[j]
-            vqx = sense * -(y - cy)
-            vqy = sense * (x - cx)
-            sq = math.sqrt(vqx * vqx + vqy * vqy)
-            hits.append(
-                point_segment_distance_1(x, y, ax, ay, bx, by) <= dist_tol
-                and vqx * nx + vqy * ny >= -dir_tol * sq
-                and sq > pivot_tol
-            )
-        hit = _cone_checked(rows, placed, tol, pv2, r2, np.array(hits, dtype=bool), False)
-        for k, j in zip(pv2[hit].tolist(), r2[hit].tolist(), strict=True):
-            blocked[k // n_v][rl.joint[r1 + j]] = True
-    return np.array([all(b) for b in blocked], dtype=bool)
 
 
 @dataclass
