@@ -215,10 +215,10 @@ def test_stored_triples_replace_every_candidate(seed: int) -> None:
     assert result.candidates, "the scenario's solve found no candidate"
     state = request_state(sc.hand, reading, 1e-6, sc.hand.closing)
     for cand in result.candidates:
-        few, tri = _table_for_triples(
-            state.geo, state.lists(), object_shape(sc.obj), list(cand.members)
+        table, tri = _table_for_triples(
+            state.geo, state.points(), state.corner_points(), object_shape(sc.obj), cand.members
         )
-        poses, _ = place_triples(few.hypotheses(), tri, state.tol, orientation_slack(1e-6))
+        poses, _ = place_triples(table, tri, state.tol, orientation_slack(1e-6))
         pose = np.array([cand.pose.x, cand.pose.y, cand.pose.theta])
         gap = np.abs(poses - pose)
         gap[:, 2] = np.abs(np.remainder(gap[:, 2] + np.pi, 2 * np.pi) - np.pi)
@@ -299,17 +299,22 @@ def _oracle_blocked(rows: verify.BlockRows, placed: PlacedPolygons, tol: Toleran
     return bool(blocked.all())
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-def test_blocked_matches_a_pairwise_oracle(seed: int) -> None:
+def _blocked_case(seed: int):  # type: ignore[no-untyped-def]
+    """A scenario's request state, and the truth with 59 poses near it, placed."""
     sc = _scenario(seed)
     state = request_state(sc.hand, _reading(sc), 1e-3, sc.hand.closing)
     assert state.ctx.blocks is not None
-    verts = sc.obj.vertex_array
     rng = np.random.default_rng(seed)
     truth = np.array([sc.pose.x, sc.pose.y, sc.pose.theta])
     # the truth and poses near it: the blocked test has contacts to judge there
     poses = truth + rng.normal(0.0, [2e-4, 2e-4, 2e-3], size=(60, 3))
     poses[0] = truth
+    return state, sc.obj.vertex_array, poses
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_blocked_matches_a_pairwise_oracle(seed: int) -> None:
+    state, verts, poses = _blocked_case(seed)
     placed = placed_polygons(world_from_object(verts, poses))
     together = verify.all_blocked(state.ctx.blocks, placed, state.tol)
     one_by_one = [
@@ -320,17 +325,17 @@ def test_blocked_matches_a_pairwise_oracle(seed: int) -> None:
     ]
     assert together.tolist() == one_by_one
     assert together[0], "the true pose must be blocked"
-    BLOCKED_SHARE.append(float(together.mean()))
 
 
-BLOCKED_SHARE: list[float] = []
-
-
-def test_the_blocked_oracle_saw_both_answers() -> None:
-    # the poses near the truth must exercise both outcomes, or the comparison proves little
-    if len(BLOCKED_SHARE) < len(SEEDS):
-        pytest.skip("runs after the oracle comparisons, in the same process")
-    assert min(BLOCKED_SHARE) < 1.0 and max(BLOCKED_SHARE) > 0.0
+def test_the_blocked_cases_have_both_answers() -> None:
+    # the poses near the truth must give both outcomes, or the comparison proves little
+    mixed = 0
+    for seed in SEEDS:
+        state, verts, poses = _blocked_case(seed)
+        placed = placed_polygons(world_from_object(verts, poses))
+        share = verify.all_blocked(state.ctx.blocks, placed, state.tol).mean()
+        mixed += 0.0 < share < 1.0
+    assert mixed >= len(SEEDS) // 2
 
 
 def test_the_blocked_kernel_refuses_bad_shapes() -> None:

@@ -17,7 +17,7 @@ are checked at the pose by the verifier instead of being branched on.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -312,8 +312,9 @@ def hypothesis_table(
 
     ``shape`` holds the polygon's derived arrays when the caller has them.
     Without ``masks`` the orientation masks are left empty (``theta_bits`` has
-    no bins, ``theta_mask`` is all ones): :func:`orientation_ok` then
-    evaluates them where asked, and the table cannot feed the search.
+    no bins, ``theta_mask`` is all ones): the placement kernel then evaluates
+    them at each root, and the table cannot feed the search (a memory hit's
+    table of its stored contacts is built so).
     """
     n_v = vertices.shape[0]
     n_ve, n_ev = ve.shape[0], ev.shape[0]
@@ -391,273 +392,20 @@ def hypothesis_table(
     )
 
 
-@dataclass(frozen=True)
-class FewTable:
-    """A small hypothesis table as Python lists (floats, ints), N hypotheses.
+def corner_points(geo: HandGeometry, pts: HandPoints) -> dict[tuple[int, int], int]:
+    """``(body, corner)`` to the first of the hand points ``pts`` at that body corner's
+    position (within ``1e-9`` of the hand's extent); corners with none are absent.
 
-    The same values as :func:`hypothesis_table` without masks;
-    :meth:`hypotheses` builds that table (once) when arrays are needed.
-
-    Attributes
-    ----------
-    kind, vertex, body, face, corner, point, edge : list of int
-    primary : list of bool
-    rows : list, (N, 3, 3)
-    seg_a, seg_b, feature : list, (N, 2)
-    side_a, side_b : list, (N, 4, 2)
-    """
-
-    kind: list[int]
-    vertex: list[int]
-    body: list[int]
-    face: list[int]
-    corner: list[int]
-    point: list[int]
-    edge: list[int]
-    primary: list[bool]
-    rows: list[list[list[float]]]
-    seg_a: list[list[float]]
-    seg_b: list[list[float]]
-    feature: list[list[float]]
-    side_a: list[list[list[float]]]
-    side_b: list[list[list[float]]]
-    _built: list[Hypotheses] = field(default_factory=list, compare=False, repr=False)
-
-    @property
-    def size(self) -> int:
-        return len(self.kind)
-
-    def contact(self, i: int, geo: HandGeometry) -> Contact:
-        """The wire description of hypothesis ``i`` (:meth:`Hypotheses.contact`)."""
-        if self.kind[i] == VE:
-            return body_contact(geo, self.body[i], self.vertex[i], self.face[i], None, None)
-        return body_contact(geo, self.body[i], None, None, self.corner[i], self.edge[i])
-
-    def hypotheses(self) -> Hypotheses:
-        """The table as a :class:`Hypotheses` (no orientation masks)."""
-        if not self._built:
-            self._built.append(self._build())
-        return self._built[0]
-
-    def _build(self) -> Hypotheses:
-        n = len(self.kind)
-        ints = np.array(
-            [self.kind, self.vertex, self.body, self.face, self.corner, self.point, self.edge],
-            dtype=np.int64,
-        ).reshape(7, n)
-        # one (n, 31) block of floats: rows 9, seg_a 2, seg_b 2, feature 2, side_a 8, side_b 8
-        flat = np.array(
-            [
-                [
-                    *r[0],
-                    *r[1],
-                    *r[2],
-                    *a,
-                    *b,
-                    *f,
-                    *(x for pair in sa for x in pair),
-                    *(x for pair in sb for x in pair),
-                ]
-                for r, a, b, f, sa, sb in zip(
-                    self.rows,
-                    self.seg_a,
-                    self.seg_b,
-                    self.feature,
-                    self.side_a,
-                    self.side_b,
-                    strict=True,
-                )
-            ],
-            dtype=float,
-        ).reshape(n, 31)
-        return Hypotheses(
-            kind=ints[0],
-            vertex=ints[1],
-            body=ints[2],
-            face=ints[3],
-            corner=ints[4],
-            point=ints[5],
-            edge=ints[6],
-            rows=flat[:, 0:9].reshape(n, 3, 3),
-            seg_a=flat[:, 9:11],
-            seg_b=flat[:, 11:13],
-            feature=flat[:, 13:15],
-            primary=np.array(self.primary, dtype=bool),
-            theta_mask=np.full((n, 2), _ALL_BINS, dtype=np.uint64),
-            side_a=flat[:, 15:23].reshape(n, 4, 2),
-            side_b=flat[:, 23:31].reshape(n, 4, 2),
-            theta_bits=np.zeros((n, 0), dtype=bool),
-            n_anchor=0,
-        )
-
-
-@dataclass(frozen=True)
-class HandLists:
-    """A hand shape's bodies and points as Python lists, for small tables.
-
-    Attributes
-    ----------
-    corners, normals : list, (B, 4, 2)
-    position : list, (P, 2)
-    incident : list, (P, 4, 2)
-    body, corner : list of int, (P,)
-    primary : list of bool, (P,)
-    point_of : dict
-        ``(body, corner)`` to the first hand point at that corner's position
-        (within ``1e-9`` of the hand's extent); corners with none are absent.
-    """
-
-    corners: list[list[list[float]]]
-    normals: list[list[list[float]]]
-    position: list[list[float]]
-    incident: list[list[list[float]]]
-    body: list[int]
-    corner: list[int]
-    primary: list[bool]
-    point_of: dict[tuple[int, int], int]
-
-
-def hand_lists(geo: HandGeometry, pts: HandPoints | None = None) -> HandLists:
-    """The :class:`HandLists` of a hand shape and its points (``hand_points(geo, inf)``).
-
-    Without ``pts`` the points are computed here, sharing the corners'
-    coincidence test with the lookup of each corner's point.
+    A stored contact names a body corner; the table's EV rows name hand points.
     """
     flat = geo.corners.reshape(-1, 2)
-    if pts is None:
-        pts, same = _hand_points(geo, math.inf)
-        # |point - corner| <= 1e-9 scale, each point being a corner (a representative)
-        reps = (pts.body * 4 + pts.corner).tolist()
-        at = same[:, reps]
-    else:
-        scale = float(np.abs(geo.corners).max()) or 1.0
-        at = norm2(pts.position[None] - flat[:, None]) <= 1e-9 * scale  # (4B, P)
-    first = np.argmax(at, axis=1).tolist() if at.shape[1] else [0] * flat.shape[0]
-    hits = [bool(x) for x in np.any(at, axis=1).tolist()]
-    point_of = {(k // 4, k % 4): p for k, (h, p) in enumerate(zip(hits, first, strict=True)) if h}
-    return HandLists(
-        corners=geo.corners.tolist(),
-        normals=geo.normals.tolist(),
-        position=pts.position.tolist(),
-        incident=pts.incident.tolist(),
-        body=pts.body.tolist(),
-        corner=pts.corner.tolist(),
-        primary=[bool(x) for x in pts.primary.tolist()],
-        point_of=point_of,
-    )
-
-
-def few_table(
-    hand: HandLists,
-    shape: PolygonArrays,
-    ve: list[tuple[int, int, int]],
-    ev: list[tuple[int, int]],
-) -> FewTable:
-    """:func:`hypothesis_table` without masks (``masks=False``) for a few hypotheses.
-
-    The same values, computed on Python floats with the arithmetic of
-    :func:`~graspose.core.solver.pose3.ve_rows` and :func:`~graspose.core.solver.pose3.ev_rows`.
-    """
-    verts_l, prev_l, next_l, m_all = shape.lists or (
-        shape.vertices.tolist(),
-        shape.to_prev.tolist(),
-        shape.to_next.tolist(),
-        shape.normals.tolist(),
-    )
-    n_v = len(verts_l)
-    zero = [0.0, 0.0]
-    kind: list[int] = []
-    vertex: list[int] = []
-    body: list[int] = []
-    face: list[int] = []
-    corner: list[int] = []
-    point: list[int] = []
-    edge: list[int] = []
-    seg_a: list[list[float]] = []
-    seg_b: list[list[float]] = []
-    feature: list[list[float]] = []
-    primary: list[bool] = []
-    rows: list[list[list[float]]] = []
-    side_a: list[list[list[float]]] = []
-    side_b: list[list[list[float]]] = []
-    if ve:
-        starts = [hand.corners[b][k] for _, b, k in ve]
-        ends = [hand.corners[b][(k + 1) % 4] for _, b, k in ve]
-        normals = [hand.normals[b][k] for _, b, k in ve]
-        verts = [verts_l[v] for v, _, _ in ve]
-        prev = [prev_l[v] for v, _, _ in ve]
-        nxt = [next_l[v] for v, _, _ in ve]
-        for j, (v, b, k) in enumerate(ve):
-            (nx, ny), (ax, ay), (px, py) = normals[j], starts[j], verts[j]
-            offset = nx * ax + ny * ay
-            kind.append(VE)
-            vertex.append(v)
-            body.append(b)
-            face.append(k)
-            corner.append(-1)
-            point.append(-1)
-            edge.append(-1)
-            seg_a.append(starts[j])
-            seg_b.append(ends[j])
-            feature.append(verts[j])
-            primary.append(k == 0)
-            rows.append(
-                [
-                    [nx, 0.0, 0.0],
-                    [ny, 0.0, 0.0],
-                    [offset, -(nx * px + ny * py), -(ny * px - nx * py)],
-                ]
-            )
-            side_a.append([normals[j], normals[j], zero, zero])
-            side_b.append([prev[j], nxt[j], zero, zero])
-    if ev:
-        starts = [verts_l[e] for _, e in ev]
-        ends = [verts_l[(e + 1) % n_v] for _, e in ev]
-        m_l = [m_all[e] for _, e in ev]
-        pos = [hand.position[q] for q, _ in ev]
-        inc = [hand.incident[q] for q, _ in ev]
-        pb = [hand.body[q] for q, _ in ev]
-        pc = [hand.corner[q] for q, _ in ev]
-        pp = [hand.primary[q] for q, _ in ev]
-        for j, (q, e) in enumerate(ev):
-            (mx, my), (ax, ay), (px, py) = m_l[j], starts[j], pos[j]
-            offset = mx * ax + my * ay
-            kind.append(EV)
-            vertex.append(-1)
-            body.append(pb[j])
-            face.append(-1)
-            corner.append(pc[j])
-            point.append(q)
-            edge.append(e)
-            seg_a.append(starts[j])
-            seg_b.append(ends[j])
-            feature.append(pos[j])
-            primary.append(pp[j])
-            rows.append(
-                [
-                    [0.0, mx, -my],
-                    [0.0, my, mx],
-                    [-offset, mx * px + my * py, -my * px + mx * py],
-                ]
-            )
-            side_a.append(inc[j])
-            side_b.append([m_l[j]] * 4)
-    return FewTable(
-        kind,
-        vertex,
-        body,
-        face,
-        corner,
-        point,
-        edge,
-        primary,
-        rows,
-        seg_a,
-        seg_b,
-        feature,
-        side_a,
-        side_b,
-    )
+    scale = float(np.abs(geo.corners).max()) or 1.0
+    at = norm2(pts.position[None] - flat[:, None]) <= 1e-9 * scale  # (4B, P)
+    if not at.shape[1]:
+        return {}
+    first = np.argmax(at, axis=1).tolist()
+    hits = np.any(at, axis=1).tolist()
+    return {(k // 4, k % 4): p for k, (h, p) in enumerate(zip(hits, first, strict=True)) if h}
 
 
 def pair_consistency(h: Hypotheses, slack: float) -> BoolArray:

@@ -36,7 +36,7 @@ from graspose.core.model import (
     SolveStats,
     basis_of,
 )
-from graspose.core.solver.hypotheses import EV, VE, FewTable, HandLists, few_table
+from graspose.core.solver.hypotheses import EV, VE, HandPoints, Hypotheses, hypothesis_table
 from graspose.core.solver.placement import place_triples
 from graspose.core.solver.search import (
     ObjectSearch,
@@ -107,15 +107,18 @@ def _parsed_contact(
 
 def _table_for_triples(
     geo: HandGeometry,
-    hand: HandLists,
+    pts: HandPoints,
+    point_of: dict[tuple[int, int], int],
     shape: PolygonArrays,
     triples: Sequence[tuple[Contact, Contact, Contact]],
     memo: dict[object, object] | None = None,
-) -> tuple[FewTable, IntArray]:
+) -> tuple[Hypotheses, IntArray]:
     """A hypothesis table holding just the stored triples' contacts, and their index rows.
 
-    The table carries no orientation masks (:func:`place_triples` evaluates
-    them at the roots it finds).
+    ``pts`` are every hand point (none left out as buried) and ``point_of`` maps a body
+    corner to its point (:func:`~graspose.core.solver.hypotheses.corner_points`).  The
+    table carries no orientation masks (:func:`place_triples` evaluates them at the roots
+    it finds).
     """
     vertices = shape.vertices
     ve: list[tuple[int, int, int]] = []
@@ -141,7 +144,7 @@ def _table_for_triples(
                 key.append((VE, ve_at[item]))
             else:
                 # the first hand point at the body corner's position
-                point = hand.point_of.get((body, part))
+                point = point_of.get((body, part))
                 if point is None:
                     break
                 ev_item = (point, feature)
@@ -151,12 +154,21 @@ def _table_for_triples(
                 key.append((EV, ev_at[ev_item]))
         else:
             keys.append(key)
-    few = few_table(hand, shape, ve, ev)
+    table = hypothesis_table(
+        geo,
+        vertices,
+        pts,
+        np.array(ve, dtype=np.int64).reshape(-1, 3),
+        np.array(ev, dtype=np.int64).reshape(-1, 2),
+        0.0,
+        shape,
+        masks=False,
+    )
     n_ve = len(ve)
     tri = np.array(
         [[i if k == VE else n_ve + i for k, i in row] for row in keys], dtype=np.int64
     ).reshape(-1, 3)
-    return few, tri
+    return table, tri
 
 
 def _verified(
@@ -176,19 +188,19 @@ def _verified(
     for object_id, triple in entries:
         if object_id in by_id:
             grouped.setdefault(object_id, []).append(triple)
-    hand_l = state.lists() if grouped else None
     slack = orientation_slack(options.joint_noise)
     for object_id, triples in grouped.items():
         obj = by_id[object_id]
         shape = object_shape(obj)
         verts = shape.vertices
-        assert hand_l is not None
-        few, tri = _table_for_triples(geo, hand_l, shape, triples, hand_arrays(hand).memo)
+        table, tri = _table_for_triples(
+            geo, state.points(), state.corner_points(), shape, triples, hand_arrays(hand).memo
+        )
         if tri.shape[0] == 0:
             continue
-        poses, which = place_triples(few.hypotheses(), tri, tol, slack)
+        poses, which = place_triples(table, tri, tol, slack)
         stats.generated_poses += poses.shape[0]
-        search = ObjectSearch(obj, verts, None, [], [], shape, few)
+        search = ObjectSearch(obj, verts, table, [], [], shape)
         found = verify_and_rank(
             search,
             poses,

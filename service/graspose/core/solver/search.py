@@ -55,13 +55,11 @@ from graspose.core.solver.disambiguation import advise
 from graspose.core.solver.faces import expand_images, name_parts
 from graspose.core.solver.hypotheses import (
     VE,
-    FewTable,
-    HandLists,
     HandPoints,
     Hypotheses,
     build_hypotheses,
     consistent_triples,
-    hand_lists,
+    corner_points,
     hand_points,
     pair_consistency,
 )
@@ -108,19 +106,10 @@ class ObjectSearch:
 
     obj: ObjectModel
     vertices: FloatArray
-    hyps_: Hypotheses | None
+    hyps: Hypotheses
     poses: list[FloatArray]
     triples: list[IntArray]
     shape: PolygonArrays | None = None
-    few: FewTable | None = None
-
-    @property
-    def hyps(self) -> Hypotheses:
-        """The hypothesis table (a small one is built from :attr:`few` on demand)."""
-        if self.hyps_ is None:
-            assert self.few is not None
-            return self.few.hypotheses()
-        return self.hyps_
 
 
 @dataclass
@@ -147,7 +136,7 @@ class RequestState:
     geo: HandGeometry
     ctx: VerifyContext
     _points: HandPoints | None = None
-    _lists: HandLists | None = None
+    _corner_points: dict[tuple[int, int], int] | None = None
     _factor: FloatArray | None = None
     _corner_lists: tuple[list[list[float]], list[list[float]]] | None = None
 
@@ -171,11 +160,11 @@ class RequestState:
             self._corner_lists = (c.reshape(-1, 2).tolist(), ends.reshape(-1, 2).tolist())
         return self._corner_lists
 
-    def lists(self) -> HandLists:
-        """The bodies and :meth:`points` as Python lists."""
-        if self._lists is None:
-            self._lists = hand_lists(self.geo, self._points)
-        return self._lists
+    def corner_points(self) -> dict[tuple[int, int], int]:
+        """:func:`~graspose.core.solver.hypotheses.corner_points` of :meth:`points`."""
+        if self._corner_points is None:
+            self._corner_points = corner_points(self.geo, self.points())
+        return self._corner_points
 
 
 #: Recent request states, by their (hand, reading) objects (:class:`IdentityMemo`).
@@ -663,7 +652,7 @@ def verify_and_rank(
     else:
         ok = verify_polygons(ctx, polygons, deadline)
     kept = ok.ravel().nonzero()[0]
-    describe = search.few.contact if search.few is not None else search.hyps.contact
+    describe = search.hyps.contact
     if kept.size > 1:
         memo: dict[int, tuple[Any, ...]] = {}
 
