@@ -1,4 +1,4 @@
-"""The one compiled part of graspose: the placement kernel (docs/kernels.md).
+"""The one compiled part of graspose: its kernels, graspose.core.kernels (docs/kernels.md).
 
 Everything else about the package is in pyproject.toml.  Building it needs a C compiler and
 the Python headers (Debian: ``gcc python3-dev``); ``scripts/setup.sh`` installs them when
@@ -11,13 +11,13 @@ from pathlib import Path
 
 from setuptools import Extension, setup
 
-SOURCE = "service/graspose/core/solver/_kernels.c"
+SOURCE = "service/graspose/core/kernels/_kernels.c"
 SOURCE_SHA256 = hashlib.sha256((Path(__file__).parent / SOURCE).read_bytes()).hexdigest()
 
 setup(
     ext_modules=[
         Extension(
-            "graspose.core.solver._kernels",
+            "graspose.core.kernels._kernels",
             sources=[SOURCE],
             define_macros=[("KERNEL_SOURCE_SHA256", f'"{SOURCE_SHA256}"')],
             # -fcx-limited-range: complex products and quotients without the C99 inf/nan

@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON="${PYTHON:-python3}"
-# graspose's placement kernel is C (service/graspose/core/solver/_kernels.c, docs/kernels.md):
+# graspose's placement kernel is C (service/graspose/core/kernels/_kernels.c, docs/kernels.md):
 # building it needs a C compiler and the interpreter's headers. Install them with apt when they
 # are missing and we are root; otherwise say what to install.
 include=$("$PYTHON" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')

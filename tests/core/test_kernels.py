@@ -19,10 +19,12 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from graspose.core import kernels as compiled
 from graspose.core.geometry.planar import PlacedPolygons, placed_polygons, world_from_object
+from graspose.core.geometry.sweep import TOUCH_EPS, SweepRows, touches_before
 from graspose.core.model import GraspReading, SolveOptions
 from graspose.core.simulation.scenarios import Scenario, random_scenario
-from graspose.core.solver import compiled, verify
+from graspose.core.solver import verify
 from graspose.core.solver.hypotheses import (
     THETA_BINS,
     VE,
@@ -45,6 +47,7 @@ from graspose.core.solver.verify import Tolerances
 
 SEEDS = range(12)
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 
 def _scenario(seed: int) -> Scenario:
@@ -350,3 +353,105 @@ def test_the_blocked_kernel_refuses_bad_shapes() -> None:
     short = dataclasses.replace(rows, sense=rows.sense[:-1])
     with pytest.raises(ValueError, match="sense"):
         verify.all_blocked(short, placed, state.tol)
+
+
+# ---- the early-touch sweep: the numpy implementation the kernel replaced, as its oracle ----
+
+
+def _oracle_early_roots(
+    K: FloatArray, A: FloatArray, B: FloatArray, limit: FloatArray, touch_eps: float
+) -> tuple[FloatArray, BoolArray]:
+    """The entering roots of :func:`_entering_roots` below ``limit`` (n,) (each > 0).
+
+    Returns the roots (those marked early are exact; the rest are not
+    meaningful) and which ones are below the limit.  The same roots as
+    :func:`_entering_roots`: a root just short of a full turn wraps to 0, a
+    point starting on the line and moving inward enters at 0.
+    """
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = -K / np.hypot(A, B)
+        raw = np.arctan2(B, A) + np.arccos(ratio)  # in [-pi, 2 pi]
+    delta = np.where(raw < 0.0, raw + 2 * np.pi, raw)
+    wrap = delta > 2 * np.pi - 1e-12  # just short of a full turn: 0
+    start = (np.abs(K + A) <= touch_eps) & (B < 0)
+    early = start | ((np.abs(ratio) <= 1.0) & ((delta < limit) | wrap))
+    return np.where(start | wrap, 0.0, delta), early
+
+
+def _oracle_touched(
+    rows: SweepRows, placed: PlacedPolygons, touch_eps: float = TOUCH_EPS
+) -> BoolArray:
+    """Whether any row's sweep touches each object placement below the row's limit, (P,).
+
+    The test of :func:`first_touch` reduced to the question verification asks (a
+    first touch below ``limit``) for many placements: the same entering roots and
+    segment test, with every coefficient from one matrix product.  Only (row, object
+    feature) pairs whose line the point's circle can reach go through the
+    trigonometry.
+    """
+    n_p = placed.size
+    n_v = placed.points.shape[1]
+    n_r = rows.size
+    kab = (placed.features @ rows.roots).reshape(-1, n_r, 3)  # (P V, R, 3)
+    k_, a_, b_ = kab[..., 0], kab[..., 1], kab[..., 2]
+    # A root exists where |K| <= hypot(A, B), or where the point starts on the line
+    # (|K + A| <= touch_eps, so |K| <= hypot(A, B) + touch_eps).  The squared test,
+    # widened relatively (float error) and absolutely (the start case: the largest
+    # 2 rho eps + eps^2 - 1e-9 rho^2 over rho is eps^2 (1e9 + 1)), keeps every such
+    # pair; the exact test follows.
+    slack = touch_eps * touch_eps * (1e9 + 1.0) * 2.0
+    reach = (a_ * a_ + b_ * b_) * (1.0 + 1e-9) + slack
+    at = (k_ * k_ <= reach).ravel().nonzero()[0]  # pv * R + col
+    if at.size == 0:
+        return np.zeros(n_p, dtype=bool)
+    col = at % n_r
+    k_a_b = np.ascontiguousarray(kab.reshape(-1, 3)[at].T)  # (3, n)
+    delta, early = _oracle_early_roots(k_a_b[0], k_a_b[1], k_a_b[2], rows.limit[col], touch_eps)
+    at, delta = at[early], delta[early]
+    if at.size == 0:
+        return np.zeros(n_p, dtype=bool)
+    # segment test at the root: (q - a) . d = G + U cos(delta) + W sin(delta), over |d|^2
+    pv = at // n_r
+    if placed.features.shape[0] <= 64:
+        guwl = (placed.features @ rows.segment).reshape(-1, 4)[at]  # (n, 4)
+    else:  # many placements: only the candidates' rows
+        cols = (at % n_r)[:, None] * 4 + np.arange(4)[None, :]  # (n, 4)
+        guwl = np.einsum("ni,ink->nk", placed.features[pv], rows.segment[:, cols])
+    g, u, w, ab2 = guwl.T
+    t = (g + np.cos(delta) * u + np.sin(delta) * w) / ab2
+    hit = (t >= -1e-9) & (t <= 1 + 1e-9)
+    out = np.zeros(n_p, dtype=bool)
+    out[pv[hit] // n_v] = True
+    return out
+
+
+def _sweep_case(seed: int):  # type: ignore[no-untyped-def]
+    """A scenario whose reading has sweeping joints, and poses around its truth, placed."""
+    rng = np.random.default_rng(3000 + seed)
+    sc = random_scenario(rng, n_fingers=2 + seed % 2, n_links=2 + seed % 2, n_vertices=4 + seed % 4)
+    state = request_state(sc.hand, _reading(sc), 1e-3, sc.hand.closing)
+    truth = np.array([sc.pose.x, sc.pose.y, sc.pose.theta])
+    poses = truth + rng.normal(0.0, [3e-3, 3e-3, 5e-2], size=(80, 3))
+    poses[0] = truth
+    return state, placed_polygons(world_from_object(sc.obj.vertex_array, poses))
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_touched_matches_the_numpy_sweep(seed: int) -> None:
+    state, placed = _sweep_case(seed)
+    rows = state.ctx.sweeps
+    if rows is None:
+        pytest.skip("no joint of this reading sweeps")
+    got = touches_before(rows, placed)
+    assert got.tolist() == _oracle_touched(rows, placed).tolist()
+    assert not got[0], "the true pose is never touched early"
+
+
+def test_the_sweep_cases_have_both_answers() -> None:
+    mixed = 0
+    for seed in SEEDS:
+        state, placed = _sweep_case(seed)
+        if state.ctx.sweeps is not None:
+            share = touches_before(state.ctx.sweeps, placed).mean()
+            mixed += 0.0 < share < 1.0
+    assert mixed >= len(SEEDS) // 2

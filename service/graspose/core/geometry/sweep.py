@@ -29,6 +29,7 @@ from graspose.core.geometry.planar import (
     mod_two_pi,
     polygon_edge_normals,
 )
+from graspose.core.kernels import contiguous, kernels
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -58,26 +59,6 @@ def _entering_roots(K: FloatArray, A: FloatArray, B: FloatArray, touch_eps: floa
     f0 = K + A
     start = (np.abs(f0) <= touch_eps) & (B < 0)
     return np.asarray(np.where(start, 0.0, delta))
-
-
-def _early_roots(
-    K: FloatArray, A: FloatArray, B: FloatArray, limit: FloatArray, touch_eps: float
-) -> tuple[FloatArray, BoolArray]:
-    """The entering roots of :func:`_entering_roots` below ``limit`` (n,) (each > 0).
-
-    Returns the roots (those marked early are exact; the rest are not
-    meaningful) and which ones are below the limit.  The same roots as
-    :func:`_entering_roots`: a root just short of a full turn wraps to 0, a
-    point starting on the line and moving inward enters at 0.
-    """
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = -K / np.hypot(A, B)
-        raw = np.arctan2(B, A) + np.arccos(ratio)  # in [-pi, 2 pi]
-    delta = np.where(raw < 0.0, raw + TWO_PI, raw)
-    wrap = delta > TWO_PI - _ANGLE_EPS  # just short of a full turn: 0
-    start = (np.abs(K + A) <= touch_eps) & (B < 0)
-    early = start | ((np.abs(ratio) <= 1.0) & ((delta < limit) | wrap))
-    return np.where(start | wrap, 0.0, delta), early
 
 
 def first_touch(
@@ -287,51 +268,34 @@ def sweep_rows(
     )
 
 
-_GUWL = np.arange(4)[None, :]
-
-
 def touches_before(
     rows: SweepRows, placed: PlacedPolygons, touch_eps: float = TOUCH_EPS
 ) -> BoolArray:
     """Whether any row's sweep touches each object placement below the row's limit, (P,).
 
-    The test of :func:`first_touch` reduced to the question verification asks (a
-    first touch below ``limit``) for many placements: the same entering roots and
-    segment test, with every coefficient from one matrix product.  Only (row, object
-    feature) pairs whose line the point's circle can reach go through the
-    trigonometry.
+    The test of :func:`first_touch` reduced to the question verification asks (a first
+    touch below ``limit``) for many placements: the same entering roots and segment test,
+    every coefficient bilinear in the placement's features (``features . roots``,
+    ``features . segment``).  Only (row, object feature) pairs whose line the point's
+    circle can reach go through the trigonometry: a root exists where ``|K| <= hypot(A, B)``
+    or the point starts on the line (``|K + A| <= touch_eps``), tested squared and widened
+    relatively (float error) and absolutely (the start case: the largest ``2 rho eps + eps^2
+    - 1e-9 rho^2`` over ``rho`` is ``eps^2 (1e9 + 1)``).  A root just short of a full turn
+    wraps to 0; a point starting on the line and moving inward enters at 0.  The compiled
+    kernel (``_kernels.c``) does the tests for one placement or thousands.
     """
-    n_p = placed.size
-    n_v = placed.points.shape[1]
-    n_r = rows.size
-    kab = (placed.features @ rows.roots).reshape(-1, n_r, 3)  # (P V, R, 3)
-    k_, a_, b_ = kab[..., 0], kab[..., 1], kab[..., 2]
-    # A root exists where |K| <= hypot(A, B), or where the point starts on the line
-    # (|K + A| <= touch_eps, so |K| <= hypot(A, B) + touch_eps).  The squared test,
-    # widened relatively (float error) and absolutely (the start case: the largest
-    # 2 rho eps + eps^2 - 1e-9 rho^2 over rho is eps^2 (1e9 + 1)), keeps every such
-    # pair; the exact test follows.
-    slack = touch_eps * touch_eps * (1e9 + 1.0) * 2.0
-    reach = (a_ * a_ + b_ * b_) * (1.0 + 1e-9) + slack
-    at = (k_ * k_ <= reach).ravel().nonzero()[0]  # pv * R + col
-    if at.size == 0:
-        return np.zeros(n_p, dtype=bool)
-    col = at % n_r
-    k_a_b = np.ascontiguousarray(kab.reshape(-1, 3)[at].T)  # (3, n)
-    delta, early = _early_roots(k_a_b[0], k_a_b[1], k_a_b[2], rows.limit[col], touch_eps)
-    at, delta = at[early], delta[early]
-    if at.size == 0:
-        return np.zeros(n_p, dtype=bool)
-    # segment test at the root: (q - a) . d = G + U cos(delta) + W sin(delta), over |d|^2
-    pv = at // n_r
-    if placed.features.shape[0] <= 64:
-        guwl = (placed.features @ rows.segment).reshape(-1, 4)[at]  # (n, 4)
-    else:  # many placements: only the candidates' rows
-        cols = (at % n_r)[:, None] * 4 + _GUWL  # (n, 4)
-        guwl = np.einsum("ni,ink->nk", placed.features[pv], rows.segment[:, cols])
-    g, u, w, ab2 = guwl.T
-    t = (g + np.cos(delta) * u + np.sin(delta) * w) / ab2
-    hit = (t >= -_SEG_EPS) & (t <= 1 + _SEG_EPS)
+    n_p, n_v = placed.size, placed.points.shape[1]
     out = np.zeros(n_p, dtype=bool)
-    out[pv[hit] // n_v] = True
+    if n_p == 0 or rows.size == 0:
+        return out
+    kernels.touched(
+        contiguous(placed.features),
+        n_v,
+        placed.features.shape[1],
+        contiguous(rows.roots),
+        contiguous(rows.segment),
+        contiguous(rows.limit),
+        float(touch_eps),
+        out,
+    )
     return out

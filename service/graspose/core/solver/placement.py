@@ -1,7 +1,7 @@
 """Placements of hypothesis triples: the roots of each triple's determinant, their
 translations and the segment, orientation and open-side tests (docs/solver.md).
 
-One compiled kernel (``_kernels.c``, :mod:`~graspose.core.solver.compiled`) does the work
+One compiled kernel (``_kernels.c``, :mod:`~graspose.core.kernels`) does the work
 for a memory hit's few triples and a search's thousands alike; this module hands it the
 hypothesis table's arrays and allocates what it writes.
 """
@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.solver.compiled import contiguous, kernels
+from graspose.core.kernels import contiguous, kernels
 from graspose.core.solver.hypotheses import THETA_BINS, Hypotheses
 from graspose.core.solver.verify import Tolerances
 

@@ -11,7 +11,7 @@ polynomial in ``z = exp(i theta)`` (Aberth-Ehrlich iteration); real-theta roots
 are polished by Newton and ``t`` follows by least squares.
 
 The rows are built here; the roots and translations are the compiled kernel's
-(``_kernels.c``, :mod:`~graspose.core.solver.compiled`), one implementation for
+(``_kernels.c``, :mod:`~graspose.core.kernels`), one implementation for
 one triple and for thousands.
 """
 
@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from graspose.core.solver.compiled import kernels
+from graspose.core.kernels import kernels
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

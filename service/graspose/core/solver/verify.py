@@ -44,6 +44,7 @@ from graspose.core.geometry.planar import (
     world_from_object,
 )
 from graspose.core.geometry.sweep import SweepRows, sweep_rows, touches_before
+from graspose.core.kernels import contiguous, kernels
 from graspose.core.model import (
     JOINT_NOISE_FLOOR,
     ClosingStrategy,
@@ -51,7 +52,6 @@ from graspose.core.model import (
     Hand,
     effective_noise,
 )
-from graspose.core.solver.compiled import contiguous, kernels
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

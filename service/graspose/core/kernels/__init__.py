@@ -19,7 +19,7 @@ __all__ = ["check_build", "contiguous", "kernels"]
 _REBUILD = "run `bash scripts/setup.sh` (it needs gcc and the Python headers: gcc python3-dev)"
 
 try:
-    from graspose.core.solver import _kernels as kernels
+    from graspose.core.kernels import _kernels as kernels
 except ImportError as exc:  # never built: an install without a compiler
     raise ImportError(f"graspose's compiled kernel is not built: {_REBUILD}") from exc
 

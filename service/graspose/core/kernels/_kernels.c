@@ -1,4 +1,4 @@
-/* graspose.core.solver._kernels: graspose's compiled kernels (docs/kernels.md).
+/* graspose.core.kernels._kernels: graspose's compiled kernels (docs/kernels.md).
  *
  * Each serves one case and thousands alike.  The placement kernel: for each hypothesis triple, the
  * 7-sample DFT of the 3x3 determinant det [A(theta) | b(theta)], its roots as a polynomial in
@@ -23,6 +23,10 @@
  *           normals (P*V,2), V, distance, direction, resolution, out (P,) uint8) -> None
  *       Whether every joint is blocked at each of P placements of a V-gon (verify.all_blocked):
  *       R body corners and the body edges that start at them, 4 per stopped body.
+ *   touched(features (P*V,F), V, F, roots (F,3R), segment (F,4R), limit (R,), touch_eps,
+ *           out (P,) uint8) -> None
+ *       Whether any of R sweep rows touches each of P placements below its limit
+ *       (sweep.touches_before; the rows' coefficients are bilinear in the object's features).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -542,10 +546,87 @@ static PyObject *py_blocked(PyObject *self, PyObject *args) {
     return result;
 }
 
+/* ---- the early-touch sweep (sweep.touches_before) ----------------------------------------- */
+
+#define TWO_PI_LESS_ANGLE_EPS (TWO_PI - 1e-12) /* sweep._ANGLE_EPS: a root this close to a full
+                                                  turn wraps to 0 */
+#define SEG_EPS 1e-9                           /* sweep._SEG_EPS */
+
+/* Whether any sweep row touches the placement whose V object features (rows of
+ * PlacedPolygons.features) are `features`: a row's crossing K + A cos d + B sin d (its rotating
+ * point's signed distance to a line) enters below the row's limit, and the point then lies on
+ * the segment, G + U cos d + W sin d over L in [0, 1]. K, A, B and G, U, W, L are bilinear in
+ * (feature, row): features . roots[:, 3r + i] and features . segment[:, 4r + i]. */
+static int placement_touched(const double *features, Py_ssize_t n_v, Py_ssize_t n_f,
+                             const double *roots, const double *segment, const double *limit,
+                             Py_ssize_t n_r, double touch_eps) {
+    const double slack = touch_eps * touch_eps * (1e9 + 1.0) * 2.0;
+    for (Py_ssize_t v = 0; v < n_v; v++) {
+        const double *x = features + n_f * v;
+        for (Py_ssize_t r = 0; r < n_r; r++) {
+            double k = 0.0, a = 0.0, b = 0.0;
+            for (Py_ssize_t f = 0; f < n_f; f++) {
+                const double *col = roots + 3 * n_r * f + 3 * r;
+                k += x[f] * col[0];
+                a += x[f] * col[1];
+                b += x[f] * col[2];
+            }
+            /* a root exists where |K| <= hypot(A, B), or the point starts on the line */
+            if (!(k * k <= (a * a + b * b) * (1.0 + 1e-9) + slack)) continue;
+            double ratio = -k / hypot(a, b);
+            double delta = atan2(b, a) + acos(ratio); /* NaN when |ratio| > 1 */
+            if (delta < 0.0) delta += TWO_PI;
+            int wrap = delta > TWO_PI_LESS_ANGLE_EPS;
+            int start = fabs(k + a) <= touch_eps && b < 0.0;
+            if (!(start || (fabs(ratio) <= 1.0 && (delta < limit[r] || wrap)))) continue;
+            if (start || wrap) delta = 0.0;
+            double g = 0.0, u = 0.0, w = 0.0, l = 0.0;
+            for (Py_ssize_t f = 0; f < n_f; f++) {
+                const double *col = segment + 4 * n_r * f + 4 * r;
+                g += x[f] * col[0];
+                u += x[f] * col[1];
+                w += x[f] * col[2];
+                l += x[f] * col[3];
+            }
+            double t = (g + cos(delta) * u + sin(delta) * w) / l;
+            if (t >= -SEG_EPS && t <= 1.0 + SEG_EPS) return 1;
+        }
+    }
+    return 0;
+}
+
+static PyObject *py_touched(PyObject *self, PyObject *args) {
+    Py_buffer features, roots, segment, limit, out;
+    Py_ssize_t n_v, n_f;
+    double touch_eps;
+    if (!PyArg_ParseTuple(args, "y*nny*y*y*dw*", &features, &n_v, &n_f, &roots, &segment,
+                          &limit, &touch_eps, &out))
+        return NULL;
+    Py_buffer *all[] = {&features, &roots, &segment, &limit, &out};
+    Py_ssize_t n_r = limit.len / (Py_ssize_t)sizeof(double), n_p = out.len;
+    PyObject *result = NULL;
+    if (n_v > 0 && n_f > 0 && sized(&features, n_p * n_v * n_f, sizeof(double), "features") &&
+        sized(&roots, 3 * n_r * n_f, sizeof(double), "roots") &&
+        sized(&segment, 4 * n_r * n_f, sizeof(double), "segment")) {
+        uint8_t *o = out.buf;
+        const double *x = features.buf;
+        Py_BEGIN_ALLOW_THREADS for (Py_ssize_t i = 0; i < n_p; i++) o[i] =
+            (uint8_t)placement_touched(x + n_v * n_f * i, n_v, n_f, roots.buf, segment.buf,
+                                       limit.buf, n_r, touch_eps);
+        Py_END_ALLOW_THREADS result = Py_None;
+        Py_INCREF(result);
+    } else if (!PyErr_Occurred()) {
+        PyErr_SetString(PyExc_ValueError, "n_vertices and n_features must be positive");
+    }
+    for (size_t k = 0; k < sizeof(all) / sizeof(all[0]); k++) PyBuffer_Release(all[k]);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"roots", py_roots, METH_VARARGS, "Real roots, translations and residuals of triples."},
     {"place", py_place, METH_VARARGS, "Accepted placements of hypothesis triples."},
     {"blocked", py_blocked, METH_VARARGS, "Whether every joint is blocked at each placement."},
+    {"touched", py_touched, METH_VARARGS, "Whether any sweep touches each placement early."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {

@@ -50,3 +50,14 @@ def blocked(
     out: Any,
     /,
 ) -> None: ...
+def touched(
+    features: Any,
+    n_vertices: int,
+    n_features: int,
+    roots: Any,
+    segment: Any,
+    limit: Any,
+    touch_eps: float,
+    out: Any,
+    /,
+) -> None: ...
