@@ -48,6 +48,7 @@ from graspose.core.solver.verify import Tolerances
 SEEDS = range(12)
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
 
 
 def _scenario(seed: int) -> Scenario:
@@ -455,3 +456,91 @@ def test_the_sweep_cases_have_both_answers() -> None:
             share = touches_before(state.ctx.sweeps, placed).mean()
             mixed += 0.0 < share < 1.0
     assert mixed >= len(SEEDS) // 2
+
+
+# ---- consistent triples: the numpy loop the kernel replaced, as its oracle --------------------
+
+
+def _oracle_triples(
+    adj: BoolArray,
+    masks: NDArray[np.uint64],
+    n_anchor: int,
+    start: int,
+    chunk_pairs: int,
+) -> tuple[IntArray, int, int]:
+    """Triples (i < j < k), pairwise consistent, from first index ``start`` on.
+
+    When ``n_anchor > 0`` the smallest index must be an anchor (``i < n_anchor``):
+    every path includes a contact known to exist.  The three orientation masks
+    (N, 2) must share a bin.
+
+    Returns
+    -------
+    triples : ndarray, shape (T, 3)
+    next_start : int
+        First ``i`` not yet processed (== N or n_anchor when done).
+    pairs : int
+        Consistent pairs expanded.
+    """
+    n = adj.shape[0]
+    stop = n_anchor if n_anchor > 0 else n
+    upper = np.triu(adj, 1)
+    out: list[IntArray] = []
+    pairs = 0
+    i = start
+    while i < stop and pairs < chunk_pairs:
+        js = upper[i].nonzero()[0]
+        pairs += js.size
+        if js.size:
+            common = upper[js] & upper[i][None, :]  # (J, N): k adjacent to both, k > j
+            jj, kk = common.nonzero()
+            if jj.size:
+                j_idx = js[jj]
+                mi = masks[i]
+                shared = ((masks[j_idx, 0] & masks[kk, 0] & mi[0]) != 0) | (
+                    (masks[j_idx, 1] & masks[kk, 1] & mi[1]) != 0
+                )
+                if np.any(shared):
+                    out.append(
+                        np.stack([np.full(int(shared.sum()), i), j_idx[shared], kk[shared]], axis=1)
+                    )
+        i += 1
+    triples = np.concatenate(out) if out else np.zeros((0, 3), dtype=np.int64)
+    return triples.astype(np.int64), i, pairs
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_triples_match_the_numpy_rows(seed: int) -> None:
+    state, hyps, _ = _search_rows(_scenario(seed))
+    adj = pair_consistency(hyps, slack=2.0 * state.tol.distance)
+    for n_anchor in (hyps.n_anchor, 0):
+        for chunk in (10**9, 7, 150):  # everything at once, and in chunks of whole rows
+            start, got, want = 0, [], []
+            stop = n_anchor if n_anchor > 0 else hyps.size
+            while start < stop:
+                mine, after, pairs = consistent_triples(
+                    adj, hyps.theta_mask, n_anchor, start, chunk
+                )
+                ref, ref_after, ref_pairs = _oracle_triples(
+                    adj, hyps.theta_mask, n_anchor, start, chunk
+                )
+                assert (after, pairs) == (ref_after, ref_pairs)
+                assert np.array_equal(mine, ref)
+                got.append(mine)
+                want.append(ref)
+                start = after
+            assert sum(t.shape[0] for t in got) > 0
+
+
+def test_a_row_with_more_triples_than_the_first_buffer_is_done_whole() -> None:
+    # a complete graph of 60 hypotheses with one shared bin: row 0 alone has 1,711 triples
+    n = 60
+    adj = ~np.eye(n, dtype=bool)
+    masks = np.zeros((n, 2), dtype=np.uint64)
+    masks[:, 1] = np.uint64(1)
+    mine, after, pairs = consistent_triples(adj, masks, 0, 0, 1)
+    ref, ref_after, ref_pairs = _oracle_triples(adj, masks, 0, 0, 1)
+    assert (after, pairs) == (ref_after, ref_pairs) == (1, n - 1)
+    assert np.array_equal(mine, ref) and mine.shape == ((n - 1) * (n - 2) // 2, 3)
+    everything, after, _ = consistent_triples(adj, masks, 0, 0, 10**9)
+    assert after == n and everything.shape[0] == n * (n - 1) * (n - 2) // 6  # over 4,096

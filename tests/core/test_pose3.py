@@ -95,3 +95,27 @@ def test_wrong_triple_yields_no_exact_pose() -> None:
     rows = [_ve(SQUARE[0], pose, 0.2), _ve(SQUARE[1], pose, 2.0), _ve(SQUARE[2], other, -2.5)]
     theta, t, ok = _solve(rows)
     assert not _has_pose(theta, t, ok, pose)
+
+
+@pytest.mark.parametrize("slack", [0.0, 0.02, 0.3, 1.5])
+def test_orientation_masks_are_the_arcs_they_describe(slack: float) -> None:
+    # arc_mask's bins against the angle test it stands for: a bin centre within
+    # pi/2 + slack + half a bin of phi = atan2(-(a x b), a . b); zero vectors allow every bin
+    from graspose.core.solver.hypotheses import THETA_BINS, arc_mask
+
+    rng = np.random.default_rng(7)
+    ang = rng.uniform(-np.pi, np.pi, size=(2, 400))
+    a = np.stack([np.cos(ang[0]), np.sin(ang[0])], axis=-1)
+    b = np.stack([np.cos(ang[1]), np.sin(ang[1])], axis=-1)
+    a[:5] = 0.0  # padding
+    mask = arc_mask(a, b, slack)
+    width = 2 * np.pi / THETA_BINS
+    centres = (np.arange(THETA_BINS) + 0.5) * width
+    phi = np.arctan2(
+        -(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]
+    )
+    gap = np.abs(np.remainder(centres[None] - phi[:, None] + np.pi, 2 * np.pi) - np.pi)
+    half = np.pi / 2 + slack + width / 2
+    clear = np.abs(gap - half) > 1e-9  # a bin exactly on the arc's end may go either way
+    assert np.array_equal(mask[5:][clear[5:]], (gap <= half)[5:][clear[5:]])
+    assert mask[:5].all()

@@ -27,6 +27,10 @@
  *           out (P,) uint8) -> None
  *       Whether any of R sweep rows touches each of P placements below its limit
  *       (sweep.touches_before; the rows' coefficients are bilinear in the object's features).
+ *   triples(adjacency (N,N) uint8, masks (N,2) uint64, n_anchor, start, chunk_pairs,
+ *           out (C,3) int64) -> (count, next_start, pairs)
+ *       The consistent triples of rows start.. (hypotheses.consistent_triples), whole rows
+ *       only: a row that does not fit in out is left for the next call.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -622,11 +626,84 @@ static PyObject *py_touched(PyObject *self, PyObject *args) {
     return result;
 }
 
+/* ---- consistent triples (hypotheses.consistent_triples) ----------------------------------- */
+
+/* Triples (i < j < k), pairwise consistent in adj (N x N, uint8) with three orientation masks
+ * (N x 2 words) that share a bit, for i from `start` on (below n_anchor when it is positive:
+ * every path holds a contact known to exist).  A row i is done whole or not at all: the rows
+ * stop when the pairs expanded reach `chunk_pairs`, or before a row whose triples would not
+ * fit in the `capacity` left.  Writes the triples to out (capacity x 3) and returns the count;
+ * next_start and pairs (the consistent pairs of the rows done) through the pointers. */
+static Py_ssize_t triples_from(const uint8_t *adj, const uint64_t *masks, Py_ssize_t n,
+                               Py_ssize_t n_anchor, Py_ssize_t start, Py_ssize_t chunk_pairs,
+                               int64_t *out, Py_ssize_t capacity, Py_ssize_t *next_start,
+                               Py_ssize_t *pairs) {
+    Py_ssize_t stop = n_anchor > 0 ? n_anchor : n, count = 0, i = start;
+    *pairs = 0;
+    for (; i < stop && *pairs < chunk_pairs; i++) {
+        const uint8_t *row_i = adj + n * i;
+        const uint64_t mi0 = masks[2 * i], mi1 = masks[2 * i + 1];
+        Py_ssize_t row_count = count, row_pairs = 0;
+        int full = 0;
+        for (Py_ssize_t j = i + 1; j < n && !full; j++) {
+            if (!row_i[j]) continue;
+            row_pairs++;
+            const uint8_t *row_j = adj + n * j;
+            const uint64_t mj0 = masks[2 * j] & mi0, mj1 = masks[2 * j + 1] & mi1;
+            if (!mj0 && !mj1) continue; /* no bin shared by i and j: no k can share one */
+            for (Py_ssize_t k = j + 1; k < n; k++) {
+                if (!row_i[k] || !row_j[k]) continue;
+                if (!((masks[2 * k] & mj0) | (masks[2 * k + 1] & mj1))) continue;
+                if (row_count == capacity) {
+                    full = 1;
+                    break;
+                }
+                int64_t *t = out + 3 * row_count++;
+                t[0] = i;
+                t[1] = j;
+                t[2] = k;
+            }
+        }
+        if (full) break; /* this row again, with more room */
+        count = row_count;
+        *pairs += row_pairs;
+    }
+    *next_start = i;
+    return count;
+}
+
+static PyObject *py_triples(PyObject *self, PyObject *args) {
+    Py_buffer adj, masks, out;
+    Py_ssize_t n_anchor, start, chunk_pairs;
+    if (!PyArg_ParseTuple(args, "y*y*nnnw*", &adj, &masks, &n_anchor, &start, &chunk_pairs,
+                          &out))
+        return NULL;
+    Py_ssize_t n = masks.len / (2 * (Py_ssize_t)sizeof(uint64_t));
+    Py_ssize_t capacity = out.len / (3 * (Py_ssize_t)sizeof(int64_t));
+    PyObject *result = NULL;
+    if (sized(&adj, n * n, 1, "adjacency") && sized(&out, 3 * capacity, sizeof(int64_t), "out")) {
+        if (start < 0 || n_anchor < 0 || n_anchor > n) {
+            PyErr_SetString(PyExc_ValueError, "start and n_anchor must lie in 0..N");
+        } else {
+            Py_ssize_t count, next_start, pairs;
+            Py_BEGIN_ALLOW_THREADS count =
+                triples_from(adj.buf, masks.buf, n, n_anchor, start, chunk_pairs, out.buf,
+                             capacity, &next_start, &pairs);
+            Py_END_ALLOW_THREADS result = Py_BuildValue("(nnn)", count, next_start, pairs);
+        }
+    }
+    PyBuffer_Release(&adj);
+    PyBuffer_Release(&masks);
+    PyBuffer_Release(&out);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"roots", py_roots, METH_VARARGS, "Real roots, translations and residuals of triples."},
     {"place", py_place, METH_VARARGS, "Accepted placements of hypothesis triples."},
     {"blocked", py_blocked, METH_VARARGS, "Whether every joint is blocked at each placement."},
     {"touched", py_touched, METH_VARARGS, "Whether any sweep touches each placement early."},
+    {"triples", py_triples, METH_VARARGS, "Consistent hypothesis triples, row by row."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {

@@ -61,3 +61,12 @@ def touched(
     out: Any,
     /,
 ) -> None: ...
+def triples(
+    adjacency: Any,
+    masks: Any,
+    n_anchor: int,
+    start: int,
+    chunk_pairs: int,
+    out: Any,
+    /,
+) -> tuple[int, int, int]: ...

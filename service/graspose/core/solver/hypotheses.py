@@ -30,12 +30,12 @@ from graspose.core.geometry.kinematics import (
 from graspose.core.geometry.planar import (
     PolygonArrays,
     interior_angles,
-    mod_two_pi,
     point_segment_distance,
     point_segment_max_distance,
     polygon_arrays,
     segment_segment_range,
 )
+from graspose.core.kernels import kernels
 from graspose.core.model import Contact, FaceSet
 from graspose.core.solver.pose3 import ev_rows, ve_rows
 
@@ -141,6 +141,7 @@ def _hand_points(geo: HandGeometry, buried: float) -> tuple[HandPoints, BoolArra
 THETA_BINS = 128
 _BIN_WIDTH = 2.0 * np.pi / THETA_BINS
 _BIN_CENTRES = (np.arange(THETA_BINS) + 0.5) * _BIN_WIDTH
+_BIN_TRIG = np.stack([np.cos(_BIN_CENTRES), np.sin(_BIN_CENTRES)])  # (2, THETA_BINS)
 
 
 def arc_mask(a: FloatArray, b: FloatArray, slack: float) -> BoolArray:
@@ -148,7 +149,9 @@ def arc_mask(a: FloatArray, b: FloatArray, slack: float) -> BoolArray:
 
     ``a . R(theta) b = cos(theta - phi)``: a half circle centred on ``phi``,
     widened by ``slack`` and by half a bin so the mask is conservative.  Zero
-    vectors (padding) allow every bin.
+    vectors (padding) allow every bin.  A bin centre ``c`` lies within ``half`` of
+    ``phi`` exactly when ``cos(c - phi) >= cos(half)``, and ``cos(c - phi)`` of every
+    pair and bin is one matrix product (``cos phi, sin phi`` against the centres').
 
     Returns
     -------
@@ -156,12 +159,15 @@ def arc_mask(a: FloatArray, b: FloatArray, slack: float) -> BoolArray:
     """
     dot = a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
     crs = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]  # a . perp(b) == -crs
-    phi = np.arctan2(-crs, dot)
-    # the argument lies in [0, 4 pi): mod_two_pi is np.mod there
-    diff = np.abs(mod_two_pi(_BIN_CENTRES - phi[..., None] + np.pi) - np.pi)
-    inside = diff <= 0.5 * np.pi + slack + 0.5 * _BIN_WIDTH
-    padding = (np.abs(dot) + np.abs(crs)) == 0
-    return np.asarray(inside | padding[..., None])
+    half = 0.5 * np.pi + slack + 0.5 * _BIN_WIDTH
+    lead = dot.shape
+    if half >= np.pi:  # the arc is the whole circle
+        return np.ones((*lead, THETA_BINS), dtype=bool)
+    size = np.hypot(dot, crs)
+    padding = size == 0
+    unit = np.stack([dot, -crs], axis=-1) / np.where(padding, 1.0, size)[..., None]  # cos, sin
+    inside = unit.reshape(-1, 2) @ _BIN_TRIG >= math.cos(half)  # (n, THETA_BINS)
+    return np.asarray(inside.reshape(*lead, THETA_BINS) | padding[..., None])
 
 
 def pack_mask(mask: BoolArray) -> NDArray[np.uint64]:
@@ -473,38 +479,35 @@ def consistent_triples(
 
     When ``n_anchor > 0`` the smallest index must be an anchor (``i < n_anchor``):
     every path includes a contact known to exist.  The three orientation masks
-    (N, 2) must share a bin.
+    (N, 2) must share a bin.  Rows ``i`` are taken whole until the consistent pairs
+    expanded reach ``chunk_pairs``.  The compiled kernel (``_kernels.c``) walks the rows.
 
     Returns
     -------
     triples : ndarray, shape (T, 3)
+        By ``i``, then ``j``, then ``k``.
     next_start : int
         First ``i`` not yet processed (== N or n_anchor when done).
     pairs : int
         Consistent pairs expanded.
     """
     n = adj.shape[0]
+    if adj.shape != (n, n) or masks.shape != (n, 2):
+        raise ValueError(f"adj must be (N, N) and masks (N, 2), got {adj.shape}, {masks.shape}")
+    table = np.ascontiguousarray(adj, dtype=bool).view(np.uint8)
+    words = np.ascontiguousarray(masks, dtype=np.uint64)
     stop = n_anchor if n_anchor > 0 else n
-    upper = np.triu(adj, 1)
-    out: list[IntArray] = []
-    pairs = 0
-    i = start
+    parts: list[IntArray] = []
+    pairs, i, room = 0, start, 4096
     while i < stop and pairs < chunk_pairs:
-        js = upper[i].nonzero()[0]
-        pairs += js.size
-        if js.size:
-            common = upper[js] & upper[i][None, :]  # (J, N): k adjacent to both, k > j
-            jj, kk = common.nonzero()
-            if jj.size:
-                j_idx = js[jj]
-                mi = masks[i]
-                shared = ((masks[j_idx, 0] & masks[kk, 0] & mi[0]) != 0) | (
-                    (masks[j_idx, 1] & masks[kk, 1] & mi[1]) != 0
-                )
-                if np.any(shared):
-                    out.append(
-                        np.stack([np.full(int(shared.sum()), i), j_idx[shared], kk[shared]], axis=1)
-                    )
-        i += 1
-    triples = np.concatenate(out) if out else np.zeros((0, 3), dtype=np.int64)
-    return triples.astype(np.int64), i, pairs
+        out = np.empty((room, 3), dtype=np.int64)
+        count, after, done = kernels.triples(table, words, n_anchor, i, chunk_pairs - pairs, out)
+        if count:
+            parts.append(out[:count])
+        pairs += done
+        if after == i:  # row i alone has more triples than the room: more room
+            room *= 4
+        i = after
+    if not parts:
+        return np.zeros((0, 3), dtype=np.int64), i, pairs
+    return (parts[0] if len(parts) == 1 else np.concatenate(parts)), i, pairs
