@@ -1,10 +1,10 @@
 """The compiled kernels on the inputs of real cold solves: time per triple and per placement.
 
 Solves 30 random 9-face, 9-vertex grasps (the solver benchmark's draw, seed 2026) once and
-records every call of the four kernels (``place``, ``blocked``, ``touched``, ``triples``) with
-its inputs.
+records every call of the five kernels (``place``, ``blocked``, ``touched``, ``triples``,
+``overlaps``) with its inputs.
 Then replays each kernel's calls 7 times, pinned to core 0, and prints the best pass: the
-kernel's time per triple (``place``), per placement (``blocked``, ``touched``) or per
+kernel's time per triple (``place``), per placement (``blocked``, ``touched``, ``overlaps``) or per
 hypothesis of a search (``triples``), and its
 share of the solves' wall time. Writes ``bench/results/kernels.json``. Run
 ``python bench/kernels.py``.
@@ -22,7 +22,7 @@ import numpy as np
 from graspose_bench.solver import _scenarios
 
 from graspose.core import kernels as compiled
-from graspose.core.geometry import sweep
+from graspose.core.geometry import overlap, sweep
 from graspose.core.model import GraspReading, SolveOptions
 from graspose.core.solver import hypotheses, placement, verify
 from graspose.core.solver.search import solve
@@ -34,6 +34,7 @@ WORK = {
     "blocked": (-1, "placement"),
     "touched": (-1, "placement"),
     "triples": (1, "hypothesis"),
+    "overlaps": (-1, "placement"),
 }
 PLURAL = {"triple": "triples", "placement": "placements", "hypothesis": "hypotheses"}
 
@@ -69,13 +70,13 @@ def main() -> None:
     first = scenarios[0]
     solve(first.hand, [first.obj], GraspReading(*_reading(first)), SolveOptions())  # warm
     recorder = Recorder()
-    for module in (hypotheses, placement, verify, sweep):
+    for module in (hypotheses, placement, verify, sweep, overlap):
         setattr(module, "kernels", recorder)  # noqa: B010 (a module's global, for the run)
     t0 = time.perf_counter()
     for sc in scenarios:
         solve(sc.hand, [sc.obj], GraspReading(*_reading(sc)), SolveOptions())
     wall = time.perf_counter() - t0
-    for module in (hypotheses, placement, verify, sweep):
+    for module in (hypotheses, placement, verify, sweep, overlap):
         setattr(module, "kernels", compiled.kernels)  # noqa: B010
     out: dict[str, Any] = {"command": "python bench/kernels.py", "solves": 30, "wall_s": wall}
     for name, calls in recorder.calls.items():

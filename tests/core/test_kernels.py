@@ -20,6 +20,7 @@ import pytest
 from numpy.typing import NDArray
 
 from graspose.core import kernels as compiled
+from graspose.core.geometry.overlap import BodySet, overlap_any
 from graspose.core.geometry.planar import PlacedPolygons, placed_polygons, world_from_object
 from graspose.core.geometry.sweep import TOUCH_EPS, SweepRows, touches_before
 from graspose.core.model import GraspReading, SolveOptions
@@ -544,3 +545,67 @@ def test_a_row_with_more_triples_than_the_first_buffer_is_done_whole() -> None:
     assert np.array_equal(mine, ref) and mine.shape == ((n - 1) * (n - 2) // 2, 3)
     everything, after, _ = consistent_triples(adj, masks, 0, 0, 10**9)
     assert after == n and everything.shape[0] == n * (n - 1) * (n - 2) // 6  # over 4,096
+
+
+# ---- overlap: the numpy code the kernel replaced, as its oracle --------------------------------
+
+
+def _oracle_overlap(bodies: BodySet, placed: PlacedPolygons) -> BoolArray:
+    """Whether each object placement's interior meets any prepared body, (P,).
+
+    The three tests of :func:`bodies_overlap` (an object vertex strictly inside
+    a body, a body corner inside the object by crossing number, a proper edge
+    crossing) with every coefficient from one matrix product:
+
+    * ``side = n . x - offset`` is each vertex's signed distance to each body
+      edge line;
+    * an object edge and a body edge cross properly when the edge's ends lie
+      strictly on both sides of the body edge line (``side`` at ``v`` and
+      ``v + 1``) and the body edge's ends strictly on both sides of the object
+      edge line (``d x (corner - x)``);
+    * a body corner's ray crosses an object edge that straddles it when
+      ``d x (corner - x)`` has the sign of ``d_y``.
+    """
+    n_p = placed.size
+    hit = np.zeros(n_p, dtype=bool)
+    n_e = bodies.corner_y.shape[0]
+    if n_e == 0 or n_p == 0:
+        return hit
+    n_v = placed.points.shape[1]
+    both = placed.features @ bodies.factor  # (P V, 2E)
+    side, cross = both[:, :n_e], both[:, n_e:]
+    neg = (side < 0).reshape(n_p, n_v, n_e // 4, 4)
+    hit |= neg.all(axis=-1).reshape(n_p, -1).any(axis=1)
+    if hit.all():
+        return hit
+    side3 = side.reshape(n_p, n_v, n_e)
+    side_end = np.concatenate([side3[:, 1:], side3[:, :1]], axis=1).reshape(-1, n_e)
+    crossing = (side * side_end < 0) & (cross * cross[:, bodies.next_corner] < 0)
+    hit |= crossing.reshape(n_p, -1).any(axis=1)
+    # body corners inside the object (crossing number of a ray in +x)
+    y0 = placed.points_f[:, 1:2]
+    y1 = placed.nxt.reshape(-1, 2)[:, 1:2]
+    straddle = (y0 > bodies.corner_y) != (y1 > bodies.corner_y)  # (P V, H)
+    ray = straddle & (cross * placed.direction_f[:, 1:2] > 0)
+    inside = ray.reshape(n_p, n_v, n_e).sum(axis=1) % 2 == 1
+    hit |= inside.any(axis=1)
+    return hit
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_overlap_matches_the_numpy_tests(seed: int) -> None:
+    # the final bodies (inset by the tolerance) against the truth and poses around it, near
+    # enough that some overlap and some do not
+    rng = np.random.default_rng(5000 + seed)
+    sc = _scenario(seed)
+    state = request_state(sc.hand, _reading(sc), 1e-3, sc.hand.closing)
+    bodies = state.ctx.overlap
+    assert bodies is not None
+    truth = np.array([sc.pose.x, sc.pose.y, sc.pose.theta])
+    poses = truth + rng.normal(0.0, [2e-3, 2e-3, 3e-2], size=(120, 3))
+    poses[0] = truth
+    placed = placed_polygons(world_from_object(sc.obj.vertex_array, poses))
+    got = overlap_any(bodies, placed)
+    assert got.tolist() == _oracle_overlap(bodies, placed).tolist()
+    assert not got[0], "the true pose overlaps no inset body"
+    assert got.any() and not got.all()

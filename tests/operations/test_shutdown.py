@@ -37,11 +37,13 @@ EXAMPLES = ROOT / "examples"
 
 
 def slow_request() -> dict[str, Any]:
-    """An exact request that takes ~2.3 s of solver time on this machine (2-core x86_64).
+    """An exact request that takes ~3 s of solver time on this machine (2-core x86_64).
 
-    The four-link hand's nonagon example with ten more parts, every face, a large deadline:
-    slow enough that the checks made while it runs (0.3 s in, then a refused connection)
-    still find it running on a machine twice as fast.
+    The four-link hand's nonagon example with ten more parts, every face, a declared noise
+    of 0.015 rad (the compiled kernels made the noiseless request 0.36 s) and a large
+    deadline: slow enough that the checks made while it runs (0.3 s in, then a refused
+    connection) still find it running on a machine twice as fast, and well inside the 10 s
+    grace on one three times slower.
     """
     body: dict[str, Any] = json.loads(
         (EXAMPLES / "requests" / "two_finger_four_link__nonagon.json").read_text()
@@ -50,7 +52,7 @@ def slow_request() -> dict[str, Any]:
     for i, name in enumerate(names):
         part = json.loads((EXAMPLES / "objects" / f"{name}.json").read_text())
         body["objects"].append({**part, "id": f"extra{i}"})
-    body["options"] = {"mode": "exact", "faces": "all", "deadline_ms": 30000}
+    body["options"] = {"mode": "exact", "faces": "all", "deadline_ms": 30000, "joint_noise": 0.015}
     return body
 
 
@@ -126,7 +128,7 @@ async def test_in_flight_rest_request_is_answered_and_new_connections_are_refuse
     body = slow_request()
     async with httpx.AsyncClient(base_url=serve.url, timeout=60.0) as client:
         pending = asyncio.create_task(client.post("/v1/poses", json=body))
-        await asyncio.sleep(0.3)  # the request is in the solver now (it takes ~2.3 s)
+        await asyncio.sleep(0.3)  # the request is in the solver now (it takes ~3 s)
         assert not pending.done()
         serve.terminate()
         # (c) both listeners are closed while the request is still running

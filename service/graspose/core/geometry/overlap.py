@@ -19,6 +19,7 @@ from graspose.core.geometry.planar import (
     points_in_polygon,
     segments_intersect,
 )
+from graspose.core.kernels import contiguous, kernels
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -146,7 +147,8 @@ def overlap_any(bodies: BodySet, placed: PlacedPolygons) -> BoolArray:
 
     The three tests of :func:`bodies_overlap` (an object vertex strictly inside
     a body, a body corner inside the object by crossing number, a proper edge
-    crossing) with every coefficient from one matrix product:
+    crossing), every coefficient bilinear in the placement's features
+    (``features . factor``):
 
     * ``side = n . x - offset`` is each vertex's signed distance to each body
       edge line;
@@ -156,30 +158,25 @@ def overlap_any(bodies: BodySet, placed: PlacedPolygons) -> BoolArray:
       edge line (``d x (corner - x)``);
     * a body corner's ray crosses an object edge that straddles it when
       ``d x (corner - x)`` has the sign of ``d_y``.
+
+    The compiled kernel (``_kernels.c``) does the tests for one placement or thousands.
     """
     n_p = placed.size
     hit = np.zeros(n_p, dtype=bool)
-    n_e = bodies.corner_y.shape[0]
-    if n_e == 0 or n_p == 0:
+    if bodies.corner_y.shape[0] == 0 or n_p == 0:
         return hit
-    n_v = placed.points.shape[1]
-    both = placed.features @ bodies.factor  # (P V, 2E)
-    side, cross = both[:, :n_e], both[:, n_e:]
-    neg = (side < 0).reshape(n_p, n_v, n_e // 4, 4)
-    hit |= neg.all(axis=-1).reshape(n_p, -1).any(axis=1)
-    if hit.all():
-        return hit
-    side3 = side.reshape(n_p, n_v, n_e)
-    side_end = np.concatenate([side3[:, 1:], side3[:, :1]], axis=1).reshape(-1, n_e)
-    crossing = (side * side_end < 0) & (cross * cross[:, bodies.next_corner] < 0)
-    hit |= crossing.reshape(n_p, -1).any(axis=1)
-    # body corners inside the object (crossing number of a ray in +x)
-    y0 = placed.points_f[:, 1:2]
-    y1 = placed.nxt.reshape(-1, 2)[:, 1:2]
-    straddle = (y0 > bodies.corner_y) != (y1 > bodies.corner_y)  # (P V, H)
-    ray = straddle & (cross * placed.direction_f[:, 1:2] > 0)
-    inside = ray.reshape(n_p, n_v, n_e).sum(axis=1) % 2 == 1
-    hit |= inside.any(axis=1)
+    kernels.overlaps(
+        contiguous(placed.features),
+        placed.points.shape[1],
+        placed.features.shape[1],
+        contiguous(bodies.factor),
+        contiguous(bodies.corner_y),
+        np.ascontiguousarray(bodies.next_corner, dtype=np.int64),
+        contiguous(placed.points_f[:, 1]),
+        contiguous(placed.nxt.reshape(-1, 2)[:, 1]),
+        contiguous(placed.direction_f[:, 1]),
+        hit,
+    )
     return hit
 
 

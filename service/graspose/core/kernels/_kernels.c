@@ -31,6 +31,9 @@
  *           out (C,3) int64) -> (count, next_start, pairs)
  *       The consistent triples of rows start.. (hypotheses.consistent_triples), whole rows
  *       only: a row that does not fit in out is left for the next call.
+ *   overlaps(features (P*V,F), V, F, factor (F,2E), corner_y (E,), next_corner (E,) int64,
+ *            y0 (P*V,), y1 (P*V,), dir_y (P*V,), out (P,) uint8) -> None
+ *       Whether each of P placements overlaps any of E/4 inset bodies (overlap.overlap_any).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -698,12 +701,109 @@ static PyObject *py_triples(PyObject *self, PyObject *args) {
     return result;
 }
 
+/* ---- overlap of the object with the hand's bodies (overlap.overlap_any) ------------------- */
+
+/* Whether the placement's interior meets any body, given each object feature's (row of
+ * PlacedPolygons.features, V of them) signed distance to each body edge line (side, V x E) and
+ * side of the object edge x -> x + d that each body corner lies on (cross, V x E): (a) an
+ * object vertex strictly inside a body, (b) an object edge and a body edge crossing properly,
+ * (c) a body corner inside the object by the crossing number of a ray in +x. */
+static int placement_overlaps(const double *side, const double *cross, Py_ssize_t n_v,
+                              Py_ssize_t n_e, const double *corner_y, const int64_t *next_corner,
+                              const double *y0, const double *y1, const double *dir_y) {
+    for (Py_ssize_t v = 0; v < n_v; v++) /* (a) */
+        for (Py_ssize_t b = 0; b < n_e; b += 4) {
+            const double *s = side + n_e * v + b;
+            if (s[0] < 0.0 && s[1] < 0.0 && s[2] < 0.0 && s[3] < 0.0) return 1;
+        }
+    for (Py_ssize_t v = 0; v < n_v; v++) { /* (b) */
+        const double *s0 = side + n_e * v, *s1 = side + n_e * ((v + 1) % n_v);
+        const double *c = cross + n_e * v;
+        for (Py_ssize_t e = 0; e < n_e; e++)
+            if (s0[e] * s1[e] < 0.0 && c[e] * c[next_corner[e]] < 0.0) return 1;
+    }
+    for (Py_ssize_t e = 0; e < n_e; e++) { /* (c) */
+        int crossings = 0;
+        for (Py_ssize_t v = 0; v < n_v; v++)
+            if (((y0[v] > corner_y[e]) != (y1[v] > corner_y[e])) &&
+                cross[n_e * v + e] * dir_y[v] > 0.0)
+                crossings ^= 1;
+        if (crossings) return 1;
+    }
+    return 0;
+}
+
+static PyObject *py_overlaps(PyObject *self, PyObject *args) {
+    Py_buffer features, factor, corner_y, next_corner, y0, y1, dir_y, out;
+    Py_ssize_t n_v, n_f;
+    if (!PyArg_ParseTuple(args, "y*nny*y*y*y*y*y*w*", &features, &n_v, &n_f, &factor,
+                          &corner_y, &next_corner, &y0, &y1, &dir_y, &out))
+        return NULL;
+    Py_buffer *all[] = {&features, &factor, &corner_y, &next_corner, &y0, &y1, &dir_y, &out};
+    Py_ssize_t n_e = corner_y.len / (Py_ssize_t)sizeof(double), n_p = out.len;
+    PyObject *result = NULL;
+    double *scratch = NULL;
+    int ok = n_v > 0 && n_f > 0 && n_e % 4 == 0 &&
+             sized(&features, n_p * n_v * n_f, sizeof(double), "features") &&
+             sized(&factor, 2 * n_e * n_f, sizeof(double), "factor") &&
+             sized(&next_corner, n_e, sizeof(int64_t), "next_corner") &&
+             sized(&y0, n_p * n_v, sizeof(double), "y0") &&
+             sized(&y1, n_p * n_v, sizeof(double), "y1") &&
+             sized(&dir_y, n_p * n_v, sizeof(double), "dir_y");
+    if (!ok && !PyErr_Occurred())
+        PyErr_SetString(PyExc_ValueError, "n_vertices, n_features > 0 and 4 corners per body");
+    const int64_t *nc = next_corner.buf;
+    for (Py_ssize_t e = 0; ok && e < n_e; e++) {
+        if (nc[e] < 0 || nc[e] >= n_e) {
+            PyErr_Format(PyExc_IndexError, "next_corner: %lld outside 0..%zd", (long long)nc[e],
+                         n_e - 1);
+            ok = 0;
+        }
+    }
+    if (ok && n_e > 0 && !(scratch = PyMem_Malloc(sizeof(double) * 2 * (size_t)(n_v * n_e)))) {
+        PyErr_NoMemory();
+        ok = 0;
+    }
+    if (ok) {
+        uint8_t *o = out.buf;
+        const double *x = features.buf, *fa = factor.buf;
+        Py_BEGIN_ALLOW_THREADS for (Py_ssize_t i = 0; i < n_p; i++) {
+            if (n_e == 0) {
+                o[i] = 0;
+                continue;
+            }
+            double *side = scratch, *cross = scratch + n_v * n_e;
+            for (Py_ssize_t v = 0; v < n_v; v++) {
+                const double *row = x + n_f * (n_v * i + v);
+                for (Py_ssize_t e = 0; e < 2 * n_e; e++) {
+                    double acc = 0.0;
+                    for (Py_ssize_t f = 0; f < n_f; f++) acc += row[f] * fa[2 * n_e * f + e];
+                    if (e < n_e)
+                        side[n_e * v + e] = acc;
+                    else
+                        cross[n_e * v + e - n_e] = acc;
+                }
+            }
+            o[i] = (uint8_t)placement_overlaps(side, cross, n_v, n_e, corner_y.buf, nc,
+                                               (const double *)y0.buf + n_v * i,
+                                               (const double *)y1.buf + n_v * i,
+                                               (const double *)dir_y.buf + n_v * i);
+        }
+        Py_END_ALLOW_THREADS result = Py_None;
+        Py_INCREF(result);
+    }
+    PyMem_Free(scratch);
+    for (size_t k = 0; k < sizeof(all) / sizeof(all[0]); k++) PyBuffer_Release(all[k]);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"roots", py_roots, METH_VARARGS, "Real roots, translations and residuals of triples."},
     {"place", py_place, METH_VARARGS, "Accepted placements of hypothesis triples."},
     {"blocked", py_blocked, METH_VARARGS, "Whether every joint is blocked at each placement."},
     {"touched", py_touched, METH_VARARGS, "Whether any sweep touches each placement early."},
     {"triples", py_triples, METH_VARARGS, "Consistent hypothesis triples, row by row."},
+    {"overlaps", py_overlaps, METH_VARARGS, "Whether each placement overlaps any body."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {

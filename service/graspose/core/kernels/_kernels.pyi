@@ -70,3 +70,16 @@ def triples(
     out: Any,
     /,
 ) -> tuple[int, int, int]: ...
+def overlaps(
+    features: Any,
+    n_vertices: int,
+    n_features: int,
+    factor: Any,
+    corner_y: Any,
+    next_corner: Any,
+    y0: Any,
+    y1: Any,
+    dir_y: Any,
+    out: Any,
+    /,
+) -> None: ...
