@@ -5,7 +5,6 @@ Arrays of points have shape (..., 2).  Angles are radians.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -196,19 +195,6 @@ def point_segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> Float
     ex = px - (ax + t * abx)
     ey = py - (ay + t * aby)
     return np.asarray(np.sqrt(ex * ex + ey * ey))
-
-
-def point_segment_distance_1(
-    px: float, py: float, ax: float, ay: float, bx: float, by: float
-) -> float:
-    """:func:`point_segment_distance` of one point and one segment, on floats (same arithmetic)."""
-    abx = bx - ax
-    aby = by - ay
-    denom = max(abx * abx + aby * aby, 1e-300)
-    t = min(max(((px - ax) * abx + (py - ay) * aby) / denom, 0.0), 1.0)  # np.clip(., 0, 1)
-    ex = px - (ax + t * abx)
-    ey = py - (ay + t * aby)
-    return math.sqrt(ex * ex + ey * ey)
 
 
 def point_segment_max_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:

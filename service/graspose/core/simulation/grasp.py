@@ -31,7 +31,6 @@ from graspose.core.geometry.planar import (
     F_X,
     N_FEATURES,
     point_segment_distance,
-    point_segment_distance_1,
     polygon_edge_normals,
     world_from_object,
 )
@@ -153,7 +152,6 @@ def contacts_with_gaps(
     eps: float,
     edges: tuple[FloatArray, FloatArray, FloatArray] | None = None,
     features: tuple[FloatArray, FloatArray] | None = None,
-    corner_lists: tuple[list[list[float]], list[list[float]]] | None = None,
 ) -> list[tuple[Contact, float]]:
     """:func:`find_contacts` with each contact's distance (m).
 
@@ -163,8 +161,7 @@ def contacts_with_gaps(
     polygon's edge ends (V, 2), unit normals (V, 2) and ``normal . start`` (V,)
     when the caller has them; ``features`` the placement's feature rows
     (V, N_FEATURES) and :func:`contact_factor` of ``geo``
-    (:class:`~graspose.core.geometry.planar.PlacedPolygons`); ``corner_lists`` the
-    body corners (4B, 2) and their edges' end corners (4B, 2) as lists.
+    (:class:`~graspose.core.geometry.planar.PlacedPolygons`).
     """
     out: list[tuple[Contact, float]] = []
     corners = geo.corners.reshape(-1, 2)  # (4B, 2); edge k of a body runs from corner k
@@ -186,20 +183,8 @@ def contacts_with_gaps(
         offset = normals[:, 0] * corners[:, 0] + normals[:, 1] * corners[:, 1]
         vs, es = (np.abs(polygon @ normals.T - offset) <= near_line).nonzero()
         hs, ps = (np.abs(corners @ m.T - m_off) <= near_line).nonzero()
-    if corner_lists is not None and vs.size + hs.size <= 16:  # a few pairs: on floats
-        c_l, e_l = corner_lists
-        poly_l, pb_l = polygon.tolist(), np.asarray(pb).tolist()
-        gaps_v = [
-            point_segment_distance_1(*poly_l[v], *c_l[e], *e_l[e])
-            for v, e in zip(vs.tolist(), es.tolist(), strict=True)
-        ]
-        gaps_c = [
-            point_segment_distance_1(*c_l[h], *poly_l[e], *pb_l[e])
-            for h, e in zip(hs.tolist(), ps.tolist(), strict=True)
-        ]
-    else:
-        gaps_v = _distances(polygon[vs], corners[es], ends[es]) if vs.size else []
-        gaps_c = _distances(corners[hs], polygon[ps], pb[ps]) if hs.size else []
+    gaps_v = point_segment_distance(polygon[vs], corners[es], ends[es]).tolist()
+    gaps_c = point_segment_distance(corners[hs], polygon[ps], pb[ps]).tolist()
     # vertices on body edges, in (vertex, body, edge) order
     for v, e, gap in zip(vs.tolist(), es.tolist(), gaps_v, strict=True):
         if gap <= eps:
@@ -209,16 +194,6 @@ def contacts_with_gaps(
         if gap <= eps:
             out.append((_point_contact(geo, h // 4, h % 4, e), gap))
     return out
-
-
-def _distances(p: FloatArray, a: FloatArray, b: FloatArray) -> list[float]:
-    """:func:`point_segment_distance` of n points and segments (n, 2), as floats."""
-    if p.shape[0] > 16:
-        return list(point_segment_distance(p, a, b).tolist())
-    return [
-        point_segment_distance_1(px, py, ax, ay, bx, by)
-        for (px, py), (ax, ay), (bx, by) in zip(p.tolist(), a.tolist(), b.tolist(), strict=True)
-    ]
 
 
 def _vertex_contact(geo: HandGeometry, v: int, body: int, edge: int) -> Contact:

@@ -209,7 +209,6 @@ def _verified(
             geo,
             tol,
             state.contact_factor(),
-            state.corner_lists(),
         )
         stats.verified_poses += len(found)
         candidates.extend(found)

@@ -138,7 +138,6 @@ class RequestState:
     _points: HandPoints | None = None
     _corner_points: dict[tuple[int, int], int] | None = None
     _factor: FloatArray | None = None
-    _corner_lists: tuple[list[list[float]], list[list[float]]] | None = None
 
     def points(self) -> HandPoints:
         """Every distinct body corner of the hand (none left out as buried)."""
@@ -151,14 +150,6 @@ class RequestState:
         if self._factor is None:
             self._factor = contact_factor(self.geo)
         return self._factor
-
-    def corner_lists(self) -> tuple[list[list[float]], list[list[float]]]:
-        """The body corners (4B, 2) and each edge's end corner (4B, 2), as lists."""
-        if self._corner_lists is None:
-            c = self.geo.corners
-            ends = np.concatenate([c[:, 1:], c[:, :1]], axis=1)
-            self._corner_lists = (c.reshape(-1, 2).tolist(), ends.reshape(-1, 2).tolist())
-        return self._corner_lists
 
     def corner_points(self) -> dict[tuple[int, int], int]:
         """:func:`~graspose.core.solver.hypotheses.corner_points` of :meth:`points`."""
@@ -622,7 +613,6 @@ def verify_and_rank(
     geo: HandGeometry,
     tol: Tolerances,
     factor: FloatArray | None = None,
-    corner_lists: tuple[list[list[float]], list[list[float]]] | None = None,
     deadline: float = math.inf,
 ) -> list[Candidate]:
     """Verify placements, merge equivalent ones, pick and score one pose per group.
@@ -710,7 +700,7 @@ def verify_and_rank(
                 if verify_polygons(ctx, moved[None])[0]:
                     pose, polygon, edges, features = refined[0], moved, None, None
                     fitted = refined[1]
-        contacts, score = _describe_polygon(geo, polygon, tol, edges, features, corner_lists)
+        contacts, score = _describe_polygon(geo, polygon, tol, edges, features)
         # Under noise the group's other interpretations of the same touch may be the one the
         # truth follows: their spread around the pose joins its covariance (without noise they
         # differ by float error only). Symmetric images of the pose (the same points through
@@ -779,14 +769,13 @@ def _describe_polygon(
     tol: Tolerances,
     edges: tuple[FloatArray, FloatArray, FloatArray] | None = None,
     features: tuple[FloatArray, FloatArray] | None = None,
-    corner_lists: tuple[list[list[float]], list[list[float]]] | None = None,
 ) -> tuple[tuple[Contact, ...], float]:
     """:func:`describe_pose` of the object placed at ``polygon`` (V, 2), palm frame.
 
-    ``edges``, ``features``, ``corner_lists``: the placement's and the hand's
+    ``edges``, ``features``: the placement's and the hand's
     data, as :func:`contacts_with_gaps` takes them.
     """
-    found = contacts_with_gaps(geo, polygon, tol.distance, edges, features, corner_lists)
+    found = contacts_with_gaps(geo, polygon, tol.distance, edges, features)
     contacts = _unique_contacts([c for c, _ in found])
     gaps = [g for _, g in found] or [0.0]
     sigma = max(tol.distance / 3.0, 1e-9 * max(float(np.abs(geo.corners).max()), 1.0))
