@@ -369,9 +369,6 @@
       "summary": "Put Hand"
       "description": "Register (or replace) a hand model (in the caller's cell)."
       "operationId": "put_hand_v1_hands__hand_id__put"
-      "security":
-        - "ApiKey": []
-        - "Bearer": []
       "parameters":
         - "name": "hand_id"
           "in": "path"
@@ -437,14 +434,14 @@
             "schema":
               "$ref": "#/components/schemas/HandSchema"
         "required": true
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
     "get":
       "tags":
         - "registry"
       "summary": "Get Hand"
       "operationId": "get_hand_v1_hands__hand_id__get"
-      "security":
-        - "ApiKey": []
-        - "Bearer": []
       "parameters":
         - "name": "hand_id"
           "in": "path"
@@ -486,14 +483,14 @@
             "application/problem+json":
               "schema":
                 "$ref": "#/components/schemas/ProblemSchema"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
     "delete":
       "tags":
         - "registry"
       "summary": "Delete Hand"
       "operationId": "delete_hand_v1_hands__hand_id__delete"
-      "security":
-        - "ApiKey": []
-        - "Bearer": []
       "parameters":
         - "name": "hand_id"
           "in": "path"
@@ -531,6 +528,9 @@
             "application/problem+json":
               "schema":
                 "$ref": "#/components/schemas/ProblemSchema"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
   "/v1/objects/{object_id}":
     "put":
       "tags":
@@ -538,9 +538,6 @@
       "summary": "Put Object"
       "description": "Register (or replace) an object model (in the caller's cell); its id is the path's.\n\nA polygon or a 3-D part as JSON, or a mesh file as the whole body (``model/stl``,\n``model/obj``, ``model/ply`` or ``application/octet-stream`` with ``?format=``), with\n``?unit=``, ``?min_face_probability=``, ``?loops=`` and ``?convex=``."
       "operationId": "put_object_v1_objects__object_id__put"
-      "security":
-        - "ApiKey": []
-        - "Bearer": []
       "parameters":
         - "name": "object_id"
           "in": "path"
@@ -667,14 +664,14 @@
               "type": "string"
               "format": "binary"
         "required": true
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
     "get":
       "tags":
         - "registry"
       "summary": "Get Object"
       "operationId": "get_object_v1_objects__object_id__get"
-      "security":
-        - "ApiKey": []
-        - "Bearer": []
       "parameters":
         - "name": "object_id"
           "in": "path"
@@ -719,14 +716,14 @@
             "application/problem+json":
               "schema":
                 "$ref": "#/components/schemas/ProblemSchema"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
     "delete":
       "tags":
         - "registry"
       "summary": "Delete Object"
       "operationId": "delete_object_v1_objects__object_id__delete"
-      "security":
-        - "ApiKey": []
-        - "Bearer": []
       "parameters":
         - "name": "object_id"
           "in": "path"
@@ -764,6 +761,9 @@
             "application/problem+json":
               "schema":
                 "$ref": "#/components/schemas/ProblemSchema"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
   "/v1/memory/stats":
     "get":
       "tags":
@@ -793,9 +793,6 @@
       "summary": "Clear Hand Memory"
       "description": "Forget every stored answer of one hand (its namespace in the caller's cell)."
       "operationId": "clear_hand_memory_v1_memory_hands__hand__delete"
-      "security":
-        - "ApiKey": []
-        - "Bearer": []
       "parameters":
         - "name": "hand"
           "in": "path"
@@ -837,6 +834,9 @@
             "application/problem+json":
               "schema":
                 "$ref": "#/components/schemas/ProblemSchema"
+      "security":
+        - "ApiKey": []
+        - "Bearer": []
 "components":
   "schemas":
     "AdviceSchema":

@@ -20,6 +20,7 @@ from graspose.app.pool import SolverPool
 from graspose.app.service import PoseService
 from graspose.app.settings import Settings
 from graspose.app.stores import make_store
+from graspose.rest.deps import SECURITY_SCHEMES
 from graspose.rest.middleware import BodyLimitMiddleware, MetricsMiddleware
 from graspose.rest.problems import install_problem_handlers
 from graspose.rest.routes import REQUEST_SCHEMAS, router, v1
@@ -115,7 +116,8 @@ def _serve_docs_offline(app: FastAPI) -> None:
 
 def _document_schemas(app: FastAPI) -> None:
     """Put the problem schema (every route's error responses) and the request bodies' schemas
-    (the routes' ``openapi_extra``: no route validates with them) in the components."""
+    (the routes' ``openapi_extra``: no route validates with them) in the components, and the
+    API key's security schemes on every route that asks for one."""
     base = app.openapi
 
     def openapi() -> dict[str, Any]:
@@ -129,6 +131,11 @@ def _document_schemas(app: FastAPI) -> None:
                 schemas.update(doc.pop("$defs", {}))
                 schemas[model.__name__] = doc
             components["schemas"] = dict(sorted(schemas.items()))
+            for path in schema.get("paths", {}).values():
+                for operation in path.values():
+                    if "401" in operation.get("responses", {}):  # the /v1 routes (get_cell)
+                        operation["security"] = [{name: []} for name in SECURITY_SCHEMES]
+            components["securitySchemes"] = SECURITY_SCHEMES
             app.openapi_schema = schema
         return app.openapi_schema
 

@@ -5,12 +5,11 @@ its thread pool, a thread hop per dependency per request (about a tenth of a mem
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
-from fastapi import Depends, Request, Security
-from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
+from fastapi import Depends, Request
 
-from graspose.app.access import API_KEY_HEADER, Cell
+from graspose.app.access import API_KEY_HEADER, Cell, key_from_headers
 from graspose.app.errors import AuthenticationError
 from graspose.app.metrics import Metrics
 from graspose.app.service import PoseService
@@ -19,10 +18,14 @@ from graspose.rest.problems import ProblemError
 from memory_store import PoseMemory
 
 _KEYS_NOTE = "Needed when the service runs with API keys (GRASPOSE_API_KEYS); names the robot cell."
-api_key_header = APIKeyHeader(
-    name=API_KEY_HEADER, auto_error=False, scheme_name="ApiKey", description=_KEYS_NOTE
-)
-bearer_token = HTTPBearer(auto_error=False, scheme_name="Bearer", description=_KEYS_NOTE)
+#: The two ways to send a key, as OpenAPI security schemes (``rest.app`` puts them on every
+#: ``/v1`` route). :func:`get_cell` reads the headers itself: FastAPI's ``Security``
+#: dependencies doing the same cost about 80 µs a request (in process: 190 against 110 µs for
+#: a repeated hit).
+SECURITY_SCHEMES: dict[str, dict[str, Any]] = {
+    "ApiKey": {"type": "apiKey", "description": _KEYS_NOTE, "in": "header", "name": API_KEY_HEADER},
+    "Bearer": {"type": "http", "description": _KEYS_NOTE, "scheme": "bearer"},
+}
 
 
 async def get_service(request: Request) -> PoseService:
@@ -45,14 +48,12 @@ async def get_settings(request: Request) -> Settings:
     return settings
 
 
-async def get_cell(
-    request: Request,
-    api_key: Annotated[str | None, Security(api_key_header)],
-    bearer: Annotated[HTTPAuthorizationCredentials | None, Security(bearer_token)],
-) -> Cell:
-    """The caller's robot cell, from its API key (401 when keys are on and it has none)."""
+async def get_cell(request: Request) -> Cell:
+    """The caller's robot cell, from its API key (401 when keys are on and it has none): the
+    ``X-API-Key`` header, else ``Authorization: Bearer <key>``, read as gRPC reads its
+    metadata (:func:`~graspose.app.access.key_from_headers`)."""
     service: PoseService = request.app.state.service
-    key = api_key if api_key else (bearer.credentials if bearer is not None else None)
+    key = key_from_headers(request.headers.items())
     try:
         return service.access.authenticate(key)
     except AuthenticationError as exc:
