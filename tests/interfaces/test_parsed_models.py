@@ -81,6 +81,8 @@ def test_a_request_uses_the_models_it_was_given() -> None:
 async def test_the_service_validates_a_repeated_hand_and_part_once() -> None:
     async with rest_in_process() as (app, client):
         service = app.state.service
-        answers = [(await client.post("/v1/poses", json=BODY)).json() for _ in range(3)]
+        # exact: every request is parsed (a repeated memory body is answered from its bytes)
+        body = {**BODY, "options": {**BODY.get("options", {}), "mode": "exact"}}
+        answers = [(await client.post("/v1/poses", json=body)).json() for _ in range(3)]
         assert (service.models.misses, service.models.hits) == (2, 4)
         assert answers[0]["candidates"] == answers[2]["candidates"]

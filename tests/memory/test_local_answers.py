@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import copy
+import json
 from typing import Any
 
 import httpx
@@ -108,3 +109,102 @@ async def test_an_incomplete_answer_is_not_kept() -> None:
         assert not first["complete"]
         assert (await post(client, body))["source"] == "solver"
         assert (await stats(client))["local_answers"] == 0
+
+
+# ------------------------------------------------- a repeated body, answered from its bytes
+
+
+async def post_raw(
+    client: httpx.AsyncClient, raw: bytes, headers: dict[str, str] | None = None
+) -> httpx.Response:
+    r = await client.post(
+        "/v1/poses", content=raw, headers={"content-type": "application/json", **(headers or {})}
+    )
+    assert r.status_code == 200, r.text
+    return r
+
+
+def forbid_parsing(service: Any) -> None:
+    async def fail(*args: Any) -> Any:
+        raise AssertionError("parsed a repeated body")
+
+    service.parse_pose_request = fail
+
+
+async def test_a_repeated_body_gets_the_bytes_of_its_kept_answer_unparsed() -> None:
+    async with rest_in_process() as (app, client):
+        service = app.state.service
+        raw = json.dumps(pose_request(SQUARE, POSES[1])).encode()
+        first = (await post_raw(client, raw)).json()
+        assert first["source"] == "solver"
+        second = await post_raw(client, raw)  # a kept answer, parsed: the body is tied to it
+        assert second.json()["source"] == "memory"
+        forbid_parsing(service)
+        forbid_resolving(service)
+        third = await post_raw(client, raw)
+        assert third.content == second.content
+        assert third.headers["content-type"] == "application/json"
+        s = await stats(client)
+        assert (s["hits"], s["local_hits"], s["solver_calls"]) == (2, 2, 1)
+        # the same request written otherwise is parsed (and answered alike)
+        spaced = json.dumps(json.loads(raw), indent=1).encode()
+        with pytest.raises(AssertionError, match="parsed a repeated body"):
+            await post_raw(client, spaced)
+
+
+async def test_a_cleared_hand_or_an_evicted_answer_ends_the_tie() -> None:
+    async with rest_in_process(Settings(memory_local_answers=1)) as (_, client):
+        body = pose_request(SQUARE, POSES[2])
+        raw = json.dumps(body).encode()
+        for _ in range(2):
+            await post_raw(client, raw)
+        r = await client.delete(f"/v1/memory/hands/{body_fingerprint(body)}")
+        assert r.status_code == 200
+        assert (await post_raw(client, raw)).json()["source"] == "solver"
+        await post_raw(client, raw)  # tied again
+        other = json.dumps(pose_request(SQUARE, POSES[3])).encode()
+        await post_raw(client, other)  # evicts the one kept answer
+        hits = (await stats(client))["local_hits"]
+        assert (await post_raw(client, raw)).json()["source"] == "memory"  # the store's entry
+        assert (await stats(client))["local_hits"] == hits
+
+
+async def test_a_body_naming_a_registered_hand_is_parsed_every_time() -> None:
+    """A registration may change under the same id: the bytes do not decide the answer."""
+    async with rest_in_process() as (_, client):
+        body = pose_request(SQUARE, POSES[1])
+        hand = body.pop("hand")
+        assert (await client.put("/v1/hands/gripper", json=hand)).status_code == 200
+        raw = json.dumps({**body, "hand_id": "gripper"}).encode()
+        answers = [(await post_raw(client, raw)).json() for _ in range(3)]
+        assert [a["source"] for a in answers] == ["solver", "memory", "memory"]
+        wider = copy.deepcopy(hand)
+        wider["palm"]["width"] = hand["palm"]["width"] * 1.5
+        assert (await client.put("/v1/hands/gripper", json=wider)).status_code == 200
+        again = (await post_raw(client, raw)).json()
+        assert again["source"] == "solver"  # another hand: another namespace, solved afresh
+
+
+async def test_a_cell_never_gets_another_cell_s_bytes() -> None:
+    keys = "cellA=cell-a-key-0123456789,cellB=cell-b-key-9876543210"
+    settings = Settings(api_keys=keys)  # type: ignore[arg-type]  # coerced to SecretStr
+    async with rest_in_process(settings) as (_, client):
+        raw = json.dumps(pose_request(SQUARE, POSES[1])).encode()
+        a = {"x-api-key": "cell-a-key-0123456789"}
+        b = {"x-api-key": "cell-b-key-9876543210"}
+        for _ in range(3):
+            await post_raw(client, raw, a)
+        assert (await post_raw(client, raw, b)).json()["source"] == "solver"
+        wrong = {"content-type": "application/json", "x-api-key": "wrong-key-00000"}
+        r = await client.post("/v1/poses", content=raw, headers=wrong)
+        assert r.status_code == 401
+
+
+async def test_exact_mode_is_never_answered_from_the_bytes() -> None:
+    async with rest_in_process() as (_, client):
+        body = pose_request(SQUARE, POSES[1])
+        body["options"]["mode"] = "exact"
+        raw = json.dumps(body).encode()
+        sources = [(await post_raw(client, raw)).json()["source"] for _ in range(3)]
+        assert sources == ["solver"] * 3
+        assert (await stats(client))["solver_calls"] == 3

@@ -137,6 +137,16 @@ def holds(stored: AnswerBasis, result: SolveResult) -> bool:
     return result.basis is not None and result.basis.configurations() == stored.configurations()
 
 
+@dataclass
+class _Kept:
+    """One kept answer: its namespace, the result, and the answer as an interface encoded
+    it for a body that asked for it (``None`` until one did)."""
+
+    namespace: str
+    result: SolveResult
+    encoded: bytes | None = None
+
+
 class LocalAnswers:
     """This replica's recent complete answers, by exact reading and the request's options.
 
@@ -144,13 +154,16 @@ class LocalAnswers:
     is the same answer: kept in process it is served as it is, with no re-solve and no store
     round trip.  The shared store's entry (re-solved by any replica) stays the answer of every
     other replica.  A bounded LRU; a cleared namespace drops its answers here too.
+
+    A body seen before can skip parsing too: :meth:`keep_encoded` ties a body's key (a digest
+    the interface makes of the caller and the bytes) to a kept answer and the bytes it was
+    answered with, and :meth:`encoded` finds them again while that answer is kept.
     """
 
     def __init__(self, max_entries: int) -> None:
         self.max_entries = max_entries
-        self._answers: OrderedDict[tuple[str, SolveOptions], tuple[str, SolveResult]] = (
-            OrderedDict()
-        )
+        self._answers: OrderedDict[tuple[str, SolveOptions], _Kept] = OrderedDict()
+        self._bodies: OrderedDict[bytes, tuple[str, SolveOptions]] = OrderedDict()
 
     def __len__(self) -> int:
         return len(self._answers)
@@ -161,20 +174,50 @@ class LocalAnswers:
         if found is None:
             return None
         self._answers.move_to_end((key.key, options))
-        return copy_result(found[1], source="memory")
+        return copy_result(found.result, source="memory")
 
     def put(self, key: MemoryKey, options: SolveOptions, result: SolveResult) -> None:
         """Keep a complete answer (an incomplete one says only what a budget allowed)."""
         if self.max_entries == 0 or not result.complete:
             return
-        self._answers[(key.key, options)] = (key.namespace, copy_result(result))
+        self._answers[(key.key, options)] = _Kept(key.namespace, copy_result(result))
         self._answers.move_to_end((key.key, options))
         while len(self._answers) > self.max_entries:
             self._answers.popitem(last=False)
 
+    def keep_encoded(
+        self, body_key: bytes, key: MemoryKey, options: SolveOptions, encoded: bytes
+    ) -> bool:
+        """Tie ``body_key`` to the answer kept under ``key`` and ``options``, which a request
+        of that body was just answered with (``source`` ``memory``), encoded as ``encoded``.
+        ``False`` (nothing kept) when no such answer is kept."""
+        found = self._answers.get((key.key, options))
+        if found is None:
+            return False
+        if found.encoded is None:
+            found.encoded = encoded
+        self._bodies[body_key] = (key.key, options)
+        self._bodies.move_to_end(body_key)
+        while len(self._bodies) > self.max_entries:
+            self._bodies.popitem(last=False)
+        return True
+
+    def encoded(self, body_key: bytes) -> bytes | None:
+        """The encoded answer of a body tied by :meth:`keep_encoded`, while its answer is kept."""
+        where = self._bodies.get(body_key)
+        if where is None:
+            return None
+        found = self._answers.get(where)
+        if found is None or found.encoded is None:  # evicted or cleared since
+            del self._bodies[body_key]
+            return None
+        self._answers.move_to_end(where)
+        self._bodies.move_to_end(body_key)
+        return found.encoded
+
     def clear_namespace(self, namespace: str) -> int:
         """Drop the answers of one namespace; how many."""
-        gone = [k for k, (ns, _) in self._answers.items() if ns == namespace]
+        gone = [k for k, kept in self._answers.items() if kept.namespace == namespace]
         for k in gone:
             del self._answers[k]
         return len(gone)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import hashlib
 import logging
 import re
 import time
@@ -87,6 +88,18 @@ _FINGERPRINT_RE = re.compile(r"^[0-9a-f]{64}$")
 
 ResolveFn = Callable[..., SolveResult]
 T = TypeVar("T")
+
+#: A pose request body up to this size may be answered again from its bytes
+#: (:meth:`PoseService.repeated_answer`); a larger one (a mesh sent inline) is parsed each
+#: time, as hashing it would cost about as much as the parse it saves.
+MAX_REPEAT_BODY_BYTES = 64 * 1024
+
+
+def _body_key(body: bytes, cell: Cell) -> bytes:
+    """The key of a request body sent by ``cell`` (its name's length first: no two callers
+    and bodies share one)."""
+    name = cell.name.encode("utf-8")
+    return hashlib.blake2b(b"%d:%s" % (len(name), name) + body, digest_size=32).digest()
 
 
 def _solver_resolve() -> ResolveFn:
@@ -277,6 +290,52 @@ class PoseService:
     async def poses(self, data: Mapping[str, Any], cell: Cell) -> tuple[PoseRequest, SolveResult]:
         req = await self.parse_pose_request(data, cell)
         return req, with_skipped_faces(await self.solve_request(req, cell), req)
+
+    def repeated_answer(self, body: bytes, cell: Cell) -> bytes | None:
+        """The encoded answer of a request body that this replica answered from its kept
+        answers before (:meth:`keep_encoded_answer`), while that answer is kept; else ``None``.
+
+        Counted as a hit of this replica's answers, as the parsed repeat would be.
+        """
+        if not self.settings.memory_enabled or len(body) > MAX_REPEAT_BODY_BYTES:
+            return None
+        t0 = time.perf_counter()
+        encoded = self.local.encoded(_body_key(body, cell))
+        if encoded is not None:
+            self._count("hit")
+            self.counters.local_hits += 1
+            self.metrics.memory_hit_seconds.observe(time.perf_counter() - t0)
+        return encoded
+
+    def keep_encoded_answer(
+        self,
+        body: bytes,
+        cell: Cell,
+        data: Mapping[str, Any],
+        req: PoseRequest,
+        result: SolveResult,
+        encoded: bytes,
+    ) -> None:
+        """Let :meth:`repeated_answer` answer ``body`` again with ``encoded``, the answer just
+        given to it, when that answer came from the memory and the bytes alone decide it.
+
+        The bytes decide it when the body names no registered hand or object (``hand_id``,
+        ``object_ids``: a registration may change under the same id) and asks for the memory:
+        the caller's cell is in the key, the replica's settings are fixed, and the solver is
+        deterministic.  The tie lasts while the kept answer does (an eviction or a cleared
+        namespace ends it).
+        """
+        if (
+            result.source != "memory"
+            or not result.complete
+            or req.options.mode != "memory"
+            or not self.settings.memory_enabled
+            or len(body) > MAX_REPEAT_BODY_BYTES
+            or data.get("hand_id") is not None
+            or data.get("object_ids") is not None
+        ):
+            return
+        self.local.keep_encoded(_body_key(body, cell), memory_key(req, cell), req.options, encoded)
 
     async def solve_request(self, req: PoseRequest, cell: Cell) -> SolveResult:
         """The answer to a validated request, by ``options.mode``.

@@ -20,7 +20,11 @@ async def json_body(request: Request) -> dict[str, Any]:
     No schema validates it here: :mod:`graspose.wire_json` and the domain types check every
     field, so REST, gRPC and the CLI answer a bad field with the same ``field`` and message.
     """
-    raw = await request.body()
+    return json_object(await request.body())
+
+
+def json_object(raw: bytes) -> dict[str, Any]:
+    """:func:`json_body` of bytes already read (a route that looks at the bytes first)."""
     if not raw:
         raise InvalidInputError("body", "is required: a JSON object")
     try:

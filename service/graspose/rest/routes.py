@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
+import orjson
 from fastapi import APIRouter, Depends, Path, Request, Response, status
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from pydantic import BaseModel
@@ -17,7 +18,13 @@ from pydantic import BaseModel
 from graspose.core.errors import InvalidInputError
 from graspose.core.model import RESOURCE_ID
 from graspose.rest.deps import CellDep, MetricsDep, ServiceDep, get_cell
-from graspose.rest.jsonio import MESH_MEDIA_TYPES, CompactJSONResponse, JsonBody, ObjectBody
+from graspose.rest.jsonio import (
+    MESH_MEDIA_TYPES,
+    CompactJSONResponse,
+    JsonBody,
+    ObjectBody,
+    json_object,
+)
 from graspose.rest.problems import PROBLEM_JSON
 from graspose.rest.schemas import (
     CalibrationRequestSchema,
@@ -143,10 +150,18 @@ async def metrics(metrics: MetricsDep, service: ServiceDep) -> Response:
     tags=["poses"],
     openapi_extra=_body(PoseRequestSchema),
 )
-async def post_poses(body: JsonBody, service: ServiceDep, cell: CellDep) -> CompactJSONResponse:
+async def post_poses(request: Request, service: ServiceDep, cell: CellDep) -> Response:
     """Every object pose consistent with the hand shape (docs/service.md)."""
-    _req, result = await service.poses(body, cell)
-    return CompactJSONResponse(result_to_dict(result))
+    # A body this replica answered from its kept answers before gets the same bytes, unparsed
+    # (PoseService.repeated_answer).
+    raw = await request.body()
+    encoded = service.repeated_answer(raw, cell)
+    if encoded is None:
+        body = json_object(raw)
+        req, result = await service.poses(body, cell)
+        encoded = orjson.dumps(result_to_dict(result))
+        service.keep_encoded_answer(raw, cell, body, req, result, encoded)
+    return Response(encoded, media_type=CompactJSONResponse.media_type)
 
 
 @v1.post(
