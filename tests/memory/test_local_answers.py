@@ -12,7 +12,14 @@ import pytest
 
 from graspose.app.settings import Settings
 from memory_store import StoreUnavailableError
-from support.service_fixtures import POSES, SQUARE, pose_request, rest_in_process, without_timing
+from support.service_fixtures import (
+    POSES,
+    SQUARE,
+    pose_request,
+    rest_and_grpc,
+    rest_in_process,
+    without_timing,
+)
 
 pytestmark = pytest.mark.anyio
 
@@ -208,3 +215,21 @@ async def test_exact_mode_is_never_answered_from_the_bytes() -> None:
         sources = [(await post_raw(client, raw)).json()["source"] for _ in range(3)]
         assert sources == ["solver"] * 3
         assert (await stats(client))["solver_calls"] == 3
+
+
+async def test_a_repeated_grpc_request_gets_its_kept_answer_unconverted() -> None:
+    async with rest_and_grpc() as stack:
+        service = stack.app.state.service
+        body = pose_request(SQUARE, POSES[1])
+        first = await stack.grpc.poses(body)
+        second = await stack.grpc.poses(body)
+        assert (first["source"], second["source"]) == ("solver", "memory")
+        forbid_parsing(service)
+        forbid_resolving(service)
+        third = await stack.grpc.poses(body)
+        assert third == second
+        s = await stats(stack.rest)
+        assert (s["hits"], s["local_hits"], s["solver_calls"]) == (2, 2, 1)
+        # the same question over REST is another body: parsed, not given the protobuf bytes
+        with pytest.raises(AssertionError, match="parsed a repeated body"):
+            await post_raw(stack.rest, json.dumps(body).encode())

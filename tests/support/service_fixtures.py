@@ -85,6 +85,7 @@ class Stack:
 
     rest: httpx.AsyncClient
     grpc: AsyncGrpcClient
+    app: Any = None
 
 
 @contextlib.asynccontextmanager
@@ -109,5 +110,5 @@ async def rest_and_grpc() -> AsyncIterator[Stack]:
         channel = grpc.aio.insecure_channel(f"127.0.0.1:{app.state.grpc_port}")
         transport = httpx.ASGITransport(app=app)
         async with httpx.AsyncClient(transport=transport, base_url="http://graspose") as rest:
-            yield Stack(rest, AsyncGrpcClient(transport=channel, deadline_s=20.0))
+            yield Stack(rest, AsyncGrpcClient(transport=channel, deadline_s=20.0), app)
         await channel.close()

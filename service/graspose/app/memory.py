@@ -137,14 +137,12 @@ def holds(stored: AnswerBasis, result: SolveResult) -> bool:
     return result.basis is not None and result.basis.configurations() == stored.configurations()
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
 class _Kept:
-    """One kept answer: its namespace, the result, and the answer as an interface encoded
-    it for a body that asked for it (``None`` until one did)."""
+    """One kept answer and its namespace (compared by identity: a body's tie holds it)."""
 
     namespace: str
     result: SolveResult
-    encoded: bytes | None = None
 
 
 class LocalAnswers:
@@ -156,14 +154,16 @@ class LocalAnswers:
     other replica.  A bounded LRU; a cleared namespace drops its answers here too.
 
     A body seen before can skip parsing too: :meth:`keep_encoded` ties a body's key (a digest
-    the interface makes of the caller and the bytes) to a kept answer and the bytes it was
-    answered with, and :meth:`encoded` finds them again while that answer is kept.
+    of the caller, the interface and the bytes) to a kept answer and the bytes that answer was
+    sent as, and :meth:`encoded` finds them again while that very answer is kept.
     """
 
     def __init__(self, max_entries: int) -> None:
         self.max_entries = max_entries
         self._answers: OrderedDict[tuple[str, SolveOptions], _Kept] = OrderedDict()
-        self._bodies: OrderedDict[bytes, tuple[str, SolveOptions]] = OrderedDict()
+        self._bodies: OrderedDict[bytes, tuple[tuple[str, SolveOptions], _Kept, bytes]] = (
+            OrderedDict()
+        )
 
     def __len__(self) -> int:
         return len(self._answers)
@@ -189,31 +189,31 @@ class LocalAnswers:
         self, body_key: bytes, key: MemoryKey, options: SolveOptions, encoded: bytes
     ) -> bool:
         """Tie ``body_key`` to the answer kept under ``key`` and ``options``, which a request
-        of that body was just answered with (``source`` ``memory``), encoded as ``encoded``.
-        ``False`` (nothing kept) when no such answer is kept."""
-        found = self._answers.get((key.key, options))
+        of that body was just answered with (``source`` ``memory``), sent as ``encoded``.
+        ``False`` (nothing tied) when no such answer is kept."""
+        where = (key.key, options)
+        found = self._answers.get(where)
         if found is None:
             return False
-        if found.encoded is None:
-            found.encoded = encoded
-        self._bodies[body_key] = (key.key, options)
+        self._bodies[body_key] = (where, found, encoded)
         self._bodies.move_to_end(body_key)
         while len(self._bodies) > self.max_entries:
             self._bodies.popitem(last=False)
         return True
 
     def encoded(self, body_key: bytes) -> bytes | None:
-        """The encoded answer of a body tied by :meth:`keep_encoded`, while its answer is kept."""
-        where = self._bodies.get(body_key)
-        if where is None:
+        """The bytes tied to ``body_key`` by :meth:`keep_encoded`, while the answer they encode
+        is still the one kept (not evicted, cleared or kept anew since); else ``None``."""
+        tie = self._bodies.get(body_key)
+        if tie is None:
             return None
-        found = self._answers.get(where)
-        if found is None or found.encoded is None:  # evicted or cleared since
+        where, kept, encoded = tie
+        if self._answers.get(where) is not kept:
             del self._bodies[body_key]
             return None
         self._answers.move_to_end(where)
         self._bodies.move_to_end(body_key)
-        return found.encoded
+        return encoded
 
     def clear_namespace(self, namespace: str) -> int:
         """Drop the answers of one namespace; how many."""

@@ -95,11 +95,14 @@ T = TypeVar("T")
 MAX_REPEAT_BODY_BYTES = 64 * 1024
 
 
-def _body_key(body: bytes, cell: Cell) -> bytes:
-    """The key of a request body sent by ``cell`` (its name's length first: no two callers
-    and bodies share one)."""
-    name = cell.name.encode("utf-8")
-    return hashlib.blake2b(b"%d:%s" % (len(name), name) + body, digest_size=32).digest()
+def _body_key(body: bytes, form: str, cell: Cell) -> bytes:
+    """The key of a request body of ``form`` (``json``, ``protobuf``) sent by ``cell`` (each
+    name with its length first: no two callers, forms and bodies share one)."""
+    digest = hashlib.blake2b(digest_size=32)
+    for name in (cell.name.encode("utf-8"), form.encode("ascii")):
+        digest.update(b"%d:%s" % (len(name), name))
+    digest.update(body)
+    return digest.digest()
 
 
 def _solver_resolve() -> ResolveFn:
@@ -291,16 +294,17 @@ class PoseService:
         req = await self.parse_pose_request(data, cell)
         return req, with_skipped_faces(await self.solve_request(req, cell), req)
 
-    def repeated_answer(self, body: bytes, cell: Cell) -> bytes | None:
-        """The encoded answer of a request body that this replica answered from its kept
-        answers before (:meth:`keep_encoded_answer`), while that answer is kept; else ``None``.
+    def repeated_answer(self, body: bytes, form: str, cell: Cell) -> bytes | None:
+        """The encoded answer of a request body (its bytes, in ``form``: ``json`` or
+        ``protobuf``) that this replica answered from its kept answers before
+        (:meth:`keep_encoded_answer`), while that answer is kept; else ``None``.
 
         Counted as a hit of this replica's answers, as the parsed repeat would be.
         """
         if not self.settings.memory_enabled or len(body) > MAX_REPEAT_BODY_BYTES:
             return None
         t0 = time.perf_counter()
-        encoded = self.local.encoded(_body_key(body, cell))
+        encoded = self.local.encoded(_body_key(body, form, cell))
         if encoded is not None:
             self._count("hit")
             self.counters.local_hits += 1
@@ -310,14 +314,16 @@ class PoseService:
     def keep_encoded_answer(
         self,
         body: bytes,
+        form: str,
         cell: Cell,
         data: Mapping[str, Any],
         req: PoseRequest,
         result: SolveResult,
         encoded: bytes,
     ) -> None:
-        """Let :meth:`repeated_answer` answer ``body`` again with ``encoded``, the answer just
-        given to it, when that answer came from the memory and the bytes alone decide it.
+        """Let :meth:`repeated_answer` answer ``body`` (its bytes, in ``form``) again with
+        ``encoded``, the answer just sent for it as ``form``, when that answer came from the
+        memory and the bytes alone decide it (``data`` is the body as the parser reads it).
 
         The bytes decide it when the body names no registered hand or object (``hand_id``,
         ``object_ids``: a registration may change under the same id) and asks for the memory:
@@ -335,7 +341,8 @@ class PoseService:
             or data.get("object_ids") is not None
         ):
             return
-        self.local.keep_encoded(_body_key(body, cell), memory_key(req, cell), req.options, encoded)
+        body_key = _body_key(body, form, cell)
+        self.local.keep_encoded(body_key, memory_key(req, cell), req.options, encoded)
 
     async def solve_request(self, req: PoseRequest, cell: Cell) -> SolveResult:
         """The answer to a validated request, by ``options.mode``.

@@ -174,14 +174,24 @@ class PoseServicer(ppb_grpc.PoseServiceServicer):
     async def SolvePoses(  # noqa: N802
         self, request: ppb.PoseRequest, context: Context
     ) -> ppb.PoseResponse:
-        async def run() -> dict[str, Any]:
+        async def run() -> ppb.PoseResponse:
             cell = cell_of(self.service, context)
-            body = convert.pose_request_from_message(decoded(request, "request"))
+            message = decoded(request, "request")
+            # A request this replica answered from its kept answers before gets that answer
+            # again, unconverted (PoseService.repeated_answer).
+            raw = message.SerializeToString(deterministic=True)
+            encoded = self.service.repeated_answer(raw, "protobuf", cell)
+            if encoded is not None:
+                return ppb.PoseResponse.FromString(encoded)
+            body = convert.pose_request_from_message(message)
             cap_deadline(body, context)
-            _req, result = await self.service.poses(body, cell)
-            return result_to_dict(result)
+            req, result = await self.service.poses(body, cell)
+            response = convert.pose_response_message(result_to_dict(result))
+            encoded = response.SerializeToString(deterministic=True)
+            self.service.keep_encoded_answer(raw, "protobuf", cell, body, req, result, encoded)
+            return response
 
-        return convert.pose_response_message(await guarded(context, run))
+        return await guarded(context, run)
 
 
 def _estimate_message(est: StreamEstimate) -> cpb.CalibrationEstimate:

@@ -155,12 +155,12 @@ async def post_poses(request: Request, service: ServiceDep, cell: CellDep) -> Re
     # A body this replica answered from its kept answers before gets the same bytes, unparsed
     # (PoseService.repeated_answer).
     raw = await request.body()
-    encoded = service.repeated_answer(raw, cell)
+    encoded = service.repeated_answer(raw, "json", cell)
     if encoded is None:
         body = json_object(raw)
         req, result = await service.poses(body, cell)
         encoded = orjson.dumps(result_to_dict(result))
-        service.keep_encoded_answer(raw, cell, body, req, result, encoded)
+        service.keep_encoded_answer(raw, "json", cell, body, req, result, encoded)
     return Response(encoded, media_type=CompactJSONResponse.media_type)
 
 
