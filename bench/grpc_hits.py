@@ -9,8 +9,10 @@ answers after one warm-up solve, so every timed call is a memory hit: the figure
 service's gRPC hit path, not the solver.  Prints one line per level and writes
 ``bench/results/grpc_hits.json``.
 
-Both the server and the generator share the machine's cores, as in ``bench/service.py``; the
-generator's own CPU share is reported.
+On a machine with two cores or more the server (and its solver worker) runs pinned to core 1
+and the generator to core 0, as issue 13's targets ask ("load generator on the other core");
+``--shared`` lets both use every core, as in ``bench/service.py``. The generator's own CPU
+share is reported.
 """
 
 from __future__ import annotations
@@ -45,12 +47,17 @@ def free_port() -> int:
         return port
 
 
-def start_server() -> tuple[subprocess.Popen[bytes], int, int]:
+SERVER_CORE, GENERATOR_CORE = 1, 0
+
+
+def start_server(pinned: bool = False) -> tuple[subprocess.Popen[bytes], int, int]:
+    """The server, on core :data:`SERVER_CORE` alone when ``pinned``."""
     rest, rpc = free_port(), free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("GRASPOSE_")}
     cmd = [sys.executable, "-m", "graspose.serve_cli", "serve", "--port", str(rest),
            "--grpc-port", str(rpc), "--workers", "1", "--log-level", "warning"]  # fmt: skip
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL)
+    pin = (lambda: os.sched_setaffinity(0, {SERVER_CORE})) if pinned else None
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, preexec_fn=pin)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         try:
@@ -116,8 +123,14 @@ def main() -> None:
         "--concurrency", type=int, nargs="+", default=[1, 8, 32], help="calls in flight"
     )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results file (JSON)")
+    parser.add_argument(
+        "--shared", action="store_true", help="server and generator share every core"
+    )
     args = parser.parse_args()
-    proc, _rest, rpc = start_server()
+    pinned = not args.shared and len(os.sched_getaffinity(0)) >= 2
+    proc, _rest, rpc = start_server(pinned)
+    if pinned:
+        os.sched_setaffinity(0, {GENERATOR_CORE})
     try:
         rows = asyncio.run(measure(rpc, args.concurrency, args.seconds))
     finally:
@@ -134,6 +147,9 @@ def main() -> None:
         "date": time.strftime("%Y-%m-%d"),
         "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0]},
         "loadavg": os.getloadavg(),
+        "pinned": {"server_core": SERVER_CORE, "generator_core": GENERATOR_CORE}
+        if pinned
+        else None,
         "levels": rows,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)

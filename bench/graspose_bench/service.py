@@ -348,6 +348,56 @@ async def run_inprocess(redis_url: str | None, cfg: dict[str, Any]) -> dict[str,
         await store.close()
 
 
+BENCH = Path(__file__).resolve().parents[1]
+
+
+def run_pinned_hits(out_dir: Path) -> dict[str, Any]:
+    """``bench/http_hits.py`` (wrk) and ``bench/grpc_hits.py``, each with its server on one core
+    and its load generator on the other: their results, or why one was skipped."""
+    found: dict[str, Any] = {}
+    runs: dict[str, tuple[Path, list[str]]] = {
+        "http": (BENCH / "http_hits.py", ["--seconds", "6", "--rounds", "1"]),
+        "grpc": (BENCH / "grpc_hits.py", ["--seconds", "6", "--concurrency", "1", "8"]),
+    }
+    for name, (script, flags) in runs.items():
+        if len(os.sched_getaffinity(0)) < 2:
+            found[name] = {"skipped": "needs two cores"}
+            continue
+        if name == "http" and shutil.which("wrk") is None:
+            found[name] = {"skipped": "wrk is not installed (apt-get install wrk)"}
+            continue
+        out = out_dir / f"{name}_hits.json"
+        print(f"[{name} hits, generator on the other core] ...", flush=True)
+        subprocess.run([sys.executable, str(script), *flags, "--out", str(out)], check=True)
+        found[name] = json.loads(out.read_text())
+    return found
+
+
+def _pinned_lines(hits: dict[str, Any]) -> list[str]:
+    lines = [
+        "",
+        "Hits with the server on one core and the load generator on the other "
+        "(`bench/http_hits.py` with wrk, `bench/grpc_hits.py`):",
+        "",
+    ]
+    http, grpc = hits.get("http", {}), hits.get("grpc", {})
+    for row in http.get("runs", []):
+        lines.append(
+            f"- HTTP, {row['connections']} connection(s): {row['hit']['req_per_s']:,.0f} hits/s, "
+            f"hit p50 {row['hit']['p50_ms']:.3f} ms against `GET /healthz` "
+            f"{row['healthz']['p50_ms']:.3f} ms ({row['hit_over_healthz_p50']}x)"
+        )
+    for row in grpc.get("levels", []):
+        lines.append(
+            f"- gRPC, {row['concurrency']} call(s) in flight: {row['calls_per_s']:,.0f} hits/s, "
+            f"p50 {row['p50_ms']:.2f} ms"
+        )
+    for name, r in hits.items():
+        if "skipped" in r:
+            lines.append(f"- {name}: skipped, {r['skipped']}")
+    return lines
+
+
 def _fmt(row: dict[str, Any]) -> str:
     return f"{row['p50_ms']:.2f} / {row['p99_ms']:.2f}"
 
@@ -375,10 +425,12 @@ def to_markdown(results: dict[str, Any]) -> str:
             f"{_fmt(ip['store_hit_total'])} "
             f"({ip['store_lookup']['p50_ms']:.3f}, {ip['resolve']['p50_ms']:.3f}) |"
         )
+    lines += _pinned_lines(results.get("pinned_hits", {}))
     lines += [
         "",
         "Targets (issue 13): server hit p50 <= 0.1 ms; HTTP hit p50 <= 2x GET /healthz on the "
-        "same connection; >= 1,500 HTTP hits/s on one worker.",
+        "same connection; >= 1,500 HTTP hits/s and >= 2,500 gRPC hits/s on one worker, the load "
+        "generator on the other core.",
         "",
     ]
     return "\n".join(lines)
@@ -389,6 +441,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="a short run (smoke)")
     ap.add_argument("--out", default=None, help="results folder (default bench/results)")
     ap.add_argument("--no-redis", action="store_true", help="skip the Redis store")
+    ap.add_argument(
+        "--no-pinned",
+        action="store_true",
+        help="skip the hit rates with the load generator on the other core (wrk, gRPC)",
+    )
     args = ap.parse_args(argv)
     cfg = (
         {"distinct": 6, "warm_rounds": 3, "connections": 4, "throughput_s": 2.0, "stream": 40,
@@ -432,6 +489,8 @@ def main(argv: list[str] | None = None) -> int:
             if redis is not None:
                 redis.stop()
     out_dir.mkdir(parents=True, exist_ok=True)
+    if not args.quick and not args.no_pinned:
+        results["pinned_hits"] = run_pinned_hits(out_dir)
     (out_dir / "service.json").write_text(json.dumps(results, indent=2) + "\n")
     (out_dir / "service.md").write_text(to_markdown(results))
     print(to_markdown(results))

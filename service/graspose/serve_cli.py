@@ -165,6 +165,8 @@ def run_bench_service(args: argparse.Namespace) -> int:
         argv += ["--out", args.out]
     if args.no_redis:
         argv.append("--no-redis")
+    if args.no_pinned:
+        argv.append("--no-pinned")
     return int(bench_main(argv))
 
 
@@ -208,6 +210,11 @@ def _add_bench_service(parent: Any) -> None:
     p.add_argument("--quick", action="store_true", help="a short run")
     p.add_argument("--out", default=None, help="results folder (bench/results)")
     p.add_argument("--no-redis", action="store_true", help="skip the Redis store")
+    p.add_argument(
+        "--no-pinned",
+        action="store_true",
+        help="skip the hit rates with the load generator on the other core (wrk, gRPC)",
+    )
     p.set_defaults(func=run_bench_service)
 
 
