@@ -233,3 +233,19 @@ async def test_a_repeated_grpc_request_gets_its_kept_answer_unconverted() -> Non
         # the same question over REST is another body: parsed, not given the protobuf bytes
         with pytest.raises(AssertionError, match="parsed a repeated body"):
             await post_raw(stack.rest, json.dumps(body).encode())
+
+
+async def test_another_deadline_is_the_same_question() -> None:
+    """A complete answer does not depend on the deadline it was found within (a gRPC call's
+    own deadline caps the options' one, so a cell's calls give a new one each time)."""
+    async with rest_in_process() as (_, client):
+        body = pose_request(SQUARE, POSES[1])
+        first = await post(client, body)
+        assert first["complete"]
+        for deadline in (900.0, 250.0):
+            body["options"]["deadline_ms"] = deadline
+            again = await post(client, body)
+            assert again["source"] == "memory"
+            assert without_timing(again, "source") == without_timing(first, "source")
+        s = await stats(client)
+        assert (s["local_hits"], s["local_answers"], s["solver_calls"]) == (2, 1, 1)

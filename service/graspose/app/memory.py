@@ -146,7 +146,8 @@ class _Kept:
 
 
 class LocalAnswers:
-    """This replica's recent complete answers, by exact reading and the request's options.
+    """This replica's recent complete answers, by exact reading and the request's options
+    (all but the deadline).
 
     The solver is deterministic, so the answer to the same hand, objects, options and reading
     is the same answer: kept in process it is served as it is, with no re-solve and no store
@@ -170,18 +171,20 @@ class LocalAnswers:
 
     def get(self, key: MemoryKey, options: SolveOptions) -> SolveResult | None:
         """A copy of the kept answer (``source`` ``memory``), or ``None``."""
-        found = self._answers.get((key.key, options))
+        where = _where(key, options)
+        found = self._answers.get(where)
         if found is None:
             return None
-        self._answers.move_to_end((key.key, options))
+        self._answers.move_to_end(where)
         return copy_result(found.result, source="memory")
 
     def put(self, key: MemoryKey, options: SolveOptions, result: SolveResult) -> None:
         """Keep a complete answer (an incomplete one says only what a budget allowed)."""
         if self.max_entries == 0 or not result.complete:
             return
-        self._answers[(key.key, options)] = _Kept(key.namespace, copy_result(result))
-        self._answers.move_to_end((key.key, options))
+        where = _where(key, options)
+        self._answers[where] = _Kept(key.namespace, copy_result(result))
+        self._answers.move_to_end(where)
         while len(self._answers) > self.max_entries:
             self._answers.popitem(last=False)
 
@@ -191,7 +194,7 @@ class LocalAnswers:
         """Tie ``body_key`` to the answer kept under ``key`` and ``options``, which a request
         of that body was just answered with (``source`` ``memory``), sent as ``encoded``.
         ``False`` (nothing tied) when no such answer is kept."""
-        where = (key.key, options)
+        where = _where(key, options)
         found = self._answers.get(where)
         if found is None:
             return False
@@ -221,6 +224,21 @@ class LocalAnswers:
         for k in gone:
             del self._answers[k]
         return len(gone)
+
+
+def _where(key: MemoryKey, options: SolveOptions) -> tuple[str, SolveOptions]:
+    """Where a kept answer lives: the exact key and the options but the deadline.
+
+    Only complete answers are kept, and a search that completes finds the same answer within
+    any deadline, so a request that gives another deadline (a gRPC call's own deadline caps
+    it) is the same question.
+    """
+    if options.deadline_ms != _DEFAULT_DEADLINE_MS:
+        options = dataclasses.replace(options, deadline_ms=_DEFAULT_DEADLINE_MS)
+    return key.key, options
+
+
+_DEFAULT_DEADLINE_MS = SolveOptions().deadline_ms
 
 
 def copy_result(result: SolveResult, **changes: Any) -> SolveResult:
