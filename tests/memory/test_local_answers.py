@@ -135,7 +135,11 @@ def forbid_parsing(service: Any) -> None:
     async def fail(*args: Any) -> Any:
         raise AssertionError("parsed a repeated body")
 
-    service.parse_pose_request = fail
+    service._parse_with_references = fail  # the pose requests' one parse
+
+
+def allow_parsing(service: Any) -> None:
+    del service._parse_with_references
 
 
 async def test_a_repeated_body_gets_the_bytes_of_its_kept_answer_unparsed() -> None:
@@ -176,20 +180,36 @@ async def test_a_cleared_hand_or_an_evicted_answer_ends_the_tie() -> None:
         assert (await stats(client))["local_hits"] == hits
 
 
-async def test_a_body_naming_a_registered_hand_is_parsed_every_time() -> None:
-    """A registration may change under the same id: the bytes do not decide the answer."""
-    async with rest_in_process() as (_, client):
+async def test_a_body_naming_registered_models_is_tied_to_them() -> None:
+    """A registration may change under the same id: the registry is read for every repeat,
+    and a model that is not the one answered with sends the body to the parser."""
+    async with rest_in_process() as (app, client):
+        service = app.state.service
         body = pose_request(SQUARE, POSES[1])
-        hand = body.pop("hand")
+        hand, part = body.pop("hand"), body.pop("objects")[0]
         assert (await client.put("/v1/hands/gripper", json=hand)).status_code == 200
-        raw = json.dumps({**body, "hand_id": "gripper"}).encode()
-        answers = [(await post_raw(client, raw)).json() for _ in range(3)]
-        assert [a["source"] for a in answers] == ["solver", "memory", "memory"]
-        wider = copy.deepcopy(hand)
-        wider["palm"]["width"] = hand["palm"]["width"] * 1.5
-        assert (await client.put("/v1/hands/gripper", json=wider)).status_code == 200
+        oid = part["id"]
+        assert (await client.put(f"/v1/objects/{oid}", json=part)).status_code == 200
+        raw = json.dumps({**body, "hand_id": "gripper", "object_ids": [oid]}).encode()
+        answers = [(await post_raw(client, raw)).json() for _ in range(2)]
+        assert [a["source"] for a in answers] == ["solver", "memory"]
+        forbid_parsing(service)
+        assert (await post_raw(client, raw)).json() == answers[1]  # from the bytes
+        # another part under the same id: parsed and solved afresh
+        wider = copy.deepcopy(part)
+        wider["vertices"] = [[1.25 * x, 1.25 * y] for x, y in part["vertices"]]
+        assert (await client.put(f"/v1/objects/{oid}", json=wider)).status_code == 200
+        with pytest.raises(AssertionError, match="parsed a repeated body"):
+            await post_raw(client, raw)
+        allow_parsing(service)
         again = (await post_raw(client, raw)).json()
-        assert again["source"] == "solver"  # another hand: another namespace, solved afresh
+        assert again["source"] == "solver"
+        # another hand under the same id too
+        (await post_raw(client, raw)).json()  # a kept answer: tied again
+        narrower = copy.deepcopy(hand)
+        narrower["palm"]["width"] = hand["palm"]["width"] * 0.5
+        assert (await client.put("/v1/hands/gripper", json=narrower)).status_code == 200
+        assert (await post_raw(client, raw)).json()["source"] == "solver"
 
 
 async def test_a_cell_never_gets_another_cell_s_bytes() -> None:

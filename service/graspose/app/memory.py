@@ -156,15 +156,15 @@ class LocalAnswers:
 
     A body seen before can skip parsing too: :meth:`keep_encoded` ties a body's key (a digest
     of the caller, the interface and the bytes) to a kept answer and the bytes that answer was
-    sent as, and :meth:`encoded` finds them again while that very answer is kept.
+    sent as, and :meth:`tie` finds them again while that very answer is kept.
     """
 
     def __init__(self, max_entries: int) -> None:
         self.max_entries = max_entries
         self._answers: OrderedDict[tuple[str, SolveOptions], _Kept] = OrderedDict()
-        self._bodies: OrderedDict[bytes, tuple[tuple[str, SolveOptions], _Kept, bytes]] = (
-            OrderedDict()
-        )
+        self._bodies: OrderedDict[
+            bytes, tuple[tuple[str, SolveOptions], _Kept, bytes, tuple[Any, ...]]
+        ] = OrderedDict()
 
     def __len__(self) -> int:
         return len(self._answers)
@@ -189,34 +189,42 @@ class LocalAnswers:
             self._answers.popitem(last=False)
 
     def keep_encoded(
-        self, body_key: bytes, key: MemoryKey, options: SolveOptions, encoded: bytes
+        self,
+        body_key: bytes,
+        key: MemoryKey,
+        options: SolveOptions,
+        encoded: bytes,
+        references: tuple[Any, ...] = (),
     ) -> bool:
         """Tie ``body_key`` to the answer kept under ``key`` and ``options``, which a request
-        of that body was just answered with (``source`` ``memory``), sent as ``encoded``.
-        ``False`` (nothing tied) when no such answer is kept."""
+        of that body was just answered with (``source`` ``memory``), sent as ``encoded``;
+        ``references`` are what else the answer depended on, for the caller to check again
+        (the registered models the body named).  ``False`` (nothing tied) when no such answer
+        is kept."""
         where = _where(key, options)
         found = self._answers.get(where)
         if found is None:
             return False
-        self._bodies[body_key] = (where, found, encoded)
+        self._bodies[body_key] = (where, found, encoded, references)
         self._bodies.move_to_end(body_key)
         while len(self._bodies) > self.max_entries:
             self._bodies.popitem(last=False)
         return True
 
-    def encoded(self, body_key: bytes) -> bytes | None:
-        """The bytes tied to ``body_key`` by :meth:`keep_encoded`, while the answer they encode
-        is still the one kept (not evicted, cleared or kept anew since); else ``None``."""
-        tie = self._bodies.get(body_key)
-        if tie is None:
+    def tie(self, body_key: bytes) -> tuple[bytes, tuple[Any, ...]] | None:
+        """The bytes and references tied to ``body_key`` by :meth:`keep_encoded`, while the
+        answer they encode is still the one kept (not evicted, cleared or kept anew since);
+        else ``None``."""
+        found = self._bodies.get(body_key)
+        if found is None:
             return None
-        where, kept, encoded = tie
+        where, kept, encoded, references = found
         if self._answers.get(where) is not kept:
             del self._bodies[body_key]
             return None
         self._answers.move_to_end(where)
         self._bodies.move_to_end(body_key)
-        return encoded
+        return encoded, references
 
     def clear_namespace(self, namespace: str) -> int:
         """Drop the answers of one namespace; how many."""

@@ -88,9 +88,11 @@ _FINGERPRINT_RE = re.compile(r"^[0-9a-f]{64}$")
 
 ResolveFn = Callable[..., SolveResult]
 T = TypeVar("T")
+#: A model a request named by id, as the registry gave it: (kind, id, model).
+Reference = tuple[ResourceKind, str, "Hand | Part"]
 
 #: A pose request body up to this size may be answered again from its bytes
-#: (:meth:`PoseService.repeated_answer`); a larger one (a mesh sent inline) is parsed each
+#: (:meth:`PoseService.pose_answer`); a larger one (a mesh sent inline) is parsed each
 #: time, as hashing it would cost about as much as the parse it saves.
 MAX_REPEAT_BODY_BYTES = 64 * 1024
 
@@ -248,6 +250,14 @@ class PoseService:
 
     async def parse_pose_request(self, data: Mapping[str, Any], cell: Cell) -> PoseRequest:
         """Validate a request in the contract's shape, fetching ``hand_id`` / ``object_ids``."""
+        req, _ = await self._parse_with_references(data, cell)
+        return req
+
+    async def _parse_with_references(
+        self, data: Mapping[str, Any], cell: Cell
+    ) -> tuple[PoseRequest, tuple[Reference, ...]]:
+        """:meth:`parse_pose_request`, and the registered models it named as the registry
+        gave them."""
         # Ids are checked for their form before any lookup: a malformed id is invalid input,
         # never an unknown resource (the rest of the body is validated by parse_pose_request).
         hands = await self._registered(data, "hand", "hand_id", self._fetch_hand, cell)
@@ -258,7 +268,10 @@ class PoseService:
                 if isinstance(oid, str) and oid not in objects:
                     check_resource_id(oid, f"object_ids[{i}]")
                     objects[oid] = await self._fetch_object(oid, f"object_ids[{i}]", cell)
-        return parse_pose_request(data, hands.__getitem__, objects.__getitem__, self.models)
+        req = parse_pose_request(data, hands.__getitem__, objects.__getitem__, self.models)
+        references: list[Reference] = [("hand", k, v) for k, v in hands.items()]
+        references += [("object", k, v) for k, v in objects.items()]
+        return req, tuple(references)
 
     async def _registered(
         self,
@@ -294,55 +307,65 @@ class PoseService:
         req = await self.parse_pose_request(data, cell)
         return req, with_skipped_faces(await self.solve_request(req, cell), req)
 
-    def repeated_answer(self, body: bytes, form: str, cell: Cell) -> bytes | None:
-        """The encoded answer of a request body (its bytes, in ``form``: ``json`` or
-        ``protobuf``) that this replica answered from its kept answers before
-        (:meth:`keep_encoded_answer`), while that answer is kept; else ``None``.
-
-        Counted as a hit of this replica's answers, as the parsed repeat would be.
-        """
-        if not self.settings.memory_enabled or len(body) > MAX_REPEAT_BODY_BYTES:
-            return None
-        t0 = time.perf_counter()
-        encoded = self.local.encoded(_body_key(body, form, cell))
-        if encoded is not None:
-            self._count("hit")
-            self.counters.local_hits += 1
-            self.metrics.memory_hit_seconds.observe(time.perf_counter() - t0)
-        return encoded
-
-    def keep_encoded_answer(
+    async def pose_answer(
         self,
         body: bytes,
         form: str,
         cell: Cell,
-        data: Mapping[str, Any],
-        req: PoseRequest,
-        result: SolveResult,
-        encoded: bytes,
-    ) -> None:
-        """Let :meth:`repeated_answer` answer ``body`` (its bytes, in ``form``) again with
-        ``encoded``, the answer just sent for it as ``form``, when that answer came from the
-        memory and the bytes alone decide it (``data`` is the body as the parser reads it).
+        decode: Callable[[bytes], Mapping[str, Any]],
+        encode: Callable[[SolveResult], bytes],
+    ) -> bytes:
+        """The answer to a pose request sent as ``body`` in ``form`` (``json``, ``protobuf``),
+        as ``encode`` writes it; ``decode`` gives the body as the parser reads it.
 
-        The bytes decide it when the body names no registered hand or object (``hand_id``,
-        ``object_ids``: a registration may change under the same id) and asks for the memory:
-        the caller's cell is in the key, the replica's settings are fixed, and the solver is
-        deterministic.  The tie lasts while the kept answer does (an eviction or a cleared
-        namespace ends it).
+        A body that this replica answered from its kept answers before gets the bytes it was
+        answered with, undecoded, while that answer is kept and every hand and object it
+        names by id is still the model it was answered with (the registry is read as for a
+        parsed request: a registration may change under an id).  The bytes decide the rest:
+        the caller's cell is in the key, the replica's settings are fixed and the solver is
+        deterministic.  Counted as a hit of this replica's answers, as the parsed repeat is.
+        Only bodies asking for the memory, of at most :data:`MAX_REPEAT_BODY_BYTES`, are tied.
         """
+        body_key = None
+        if self.settings.memory_enabled and len(body) <= MAX_REPEAT_BODY_BYTES:
+            body_key = _body_key(body, form, cell)
+            repeated = await self._repeated(body_key, cell)
+            if repeated is not None:
+                return repeated
+        req, references = await self._parse_with_references(decode(body), cell)
+        result = with_skipped_faces(await self.solve_request(req, cell), req)
+        encoded = encode(result)
         if (
-            result.source != "memory"
-            or not result.complete
-            or req.options.mode != "memory"
-            or not self.settings.memory_enabled
-            or len(body) > MAX_REPEAT_BODY_BYTES
-            or data.get("hand_id") is not None
-            or data.get("object_ids") is not None
+            body_key is not None
+            and result.source == "memory"
+            and result.complete
+            and req.options.mode == "memory"
         ):
-            return
-        body_key = _body_key(body, form, cell)
-        self.local.keep_encoded(body_key, memory_key(req, cell), req.options, encoded)
+            key = memory_key(req, cell)
+            self.local.keep_encoded(body_key, key, req.options, encoded, references)
+        return encoded
+
+    async def _repeated(self, body_key: bytes, cell: Cell) -> bytes | None:
+        """The bytes tied to ``body_key`` (:meth:`pose_answer`), or ``None``."""
+        t0 = time.perf_counter()
+        tie = self.local.tie(body_key)
+        if tie is None:
+            return None
+        encoded, references = tie
+        for kind, resource_id, model in references:
+            try:
+                if kind == "hand":
+                    now: Hand | Part = await self.registry.get_hand(resource_id, cell)
+                else:
+                    now = await self.registry.get_object(resource_id, cell)
+            except Exception:  # the parsed request, next, says what is wrong
+                return None
+            if now is not model:
+                return None
+        self._count("hit")
+        self.counters.local_hits += 1
+        self.metrics.memory_hit_seconds.observe(time.perf_counter() - t0)
+        return encoded
 
     async def solve_request(self, req: PoseRequest, cell: Cell) -> SolveResult:
         """The answer to a validated request, by ``options.mode``.

@@ -30,6 +30,7 @@ from graspose.app.errors import (
 )
 from graspose.app.service import PoseService, StreamEstimate
 from graspose.core.errors import GrasposeError, InvalidInputError, UnknownResourceError
+from graspose.core.model import SolveResult
 from graspose.grpc import convert
 from graspose.grpc.gen import calibration_pb2 as cpb
 from graspose.grpc.gen import calibration_pb2_grpc as cpb_grpc
@@ -177,21 +178,22 @@ class PoseServicer(ppb_grpc.PoseServiceServicer):
         async def run() -> ppb.PoseResponse:
             cell = cell_of(self.service, context)
             message = decoded(request, "request")
-            # A request this replica answered from its kept answers before gets that answer
-            # again, unconverted (PoseService.repeated_answer).
+
+            def body(_: bytes) -> dict[str, Any]:
+                out = convert.pose_request_from_message(message)
+                cap_deadline(out, context)
+                return out
+
             raw = message.SerializeToString(deterministic=True)
-            encoded = self.service.repeated_answer(raw, "protobuf", cell)
-            if encoded is not None:
-                return ppb.PoseResponse.FromString(encoded)
-            body = convert.pose_request_from_message(message)
-            cap_deadline(body, context)
-            req, result = await self.service.poses(body, cell)
-            response = convert.pose_response_message(result_to_dict(result))
-            encoded = response.SerializeToString(deterministic=True)
-            self.service.keep_encoded_answer(raw, "protobuf", cell, body, req, result, encoded)
-            return response
+            answer = await self.service.pose_answer(raw, "protobuf", cell, body, _protobuf_answer)
+            return ppb.PoseResponse.FromString(answer)
 
         return await guarded(context, run)
+
+
+def _protobuf_answer(result: SolveResult) -> bytes:
+    response = convert.pose_response_message(result_to_dict(result))
+    return response.SerializeToString(deterministic=True)
 
 
 def _estimate_message(est: StreamEstimate) -> cpb.CalibrationEstimate:

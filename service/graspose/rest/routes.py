@@ -16,7 +16,7 @@ from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from pydantic import BaseModel
 
 from graspose.core.errors import InvalidInputError
-from graspose.core.model import RESOURCE_ID
+from graspose.core.model import RESOURCE_ID, SolveResult
 from graspose.rest.deps import CellDep, MetricsDep, ServiceDep, get_cell
 from graspose.rest.jsonio import (
     MESH_MEDIA_TYPES,
@@ -152,16 +152,13 @@ async def metrics(metrics: MetricsDep, service: ServiceDep) -> Response:
 )
 async def post_poses(request: Request, service: ServiceDep, cell: CellDep) -> Response:
     """Every object pose consistent with the hand shape (docs/service.md)."""
-    # A body this replica answered from its kept answers before gets the same bytes, unparsed
-    # (PoseService.repeated_answer).
     raw = await request.body()
-    encoded = service.repeated_answer(raw, "json", cell)
-    if encoded is None:
-        body = json_object(raw)
-        req, result = await service.poses(body, cell)
-        encoded = orjson.dumps(result_to_dict(result))
-        service.keep_encoded_answer(raw, "json", cell, body, req, result, encoded)
-    return Response(encoded, media_type=CompactJSONResponse.media_type)
+    answer = await service.pose_answer(raw, "json", cell, json_object, _json_answer)
+    return Response(answer, media_type=CompactJSONResponse.media_type)
+
+
+def _json_answer(result: SolveResult) -> bytes:
+    return orjson.dumps(result_to_dict(result))
 
 
 @v1.post(
