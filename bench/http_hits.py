@@ -3,8 +3,9 @@
 One ``graspose serve --embedded`` (one uvicorn process, one solver worker) pinned to core 1,
 and ``wrk`` (Debian's package: ``apt-get install wrk``) pinned to core 0, one thread,
 keep-alive.  The request is the example pentagon grasp (``mode`` left to its default,
-``memory``), answered once before the timed runs, so every timed request is a hit of this
-replica's own answers: the figure is the service's HTTP hit path, not the solver.  For each
+``memory``), sent inline and, with its hand and part registered first, by ``hand_id`` and
+``object_ids``; each is answered once before the timed runs, so every timed request is a hit
+of this replica's own answers: the figure is the service's HTTP hit path, not the solver.  For each
 number of connections (``--connections``, default 1 and 8) it runs ``GET /healthz`` and the hit
 for ``--seconds`` each, alternating, ``--rounds`` times, and prints requests/s and the p50/p99
 latency that wrk reports.  Writes ``bench/results/http_hits.json``.
@@ -118,34 +119,44 @@ def main(argv: list[str] | None = None) -> int:
                 except httpx.HTTPError:
                     pass
                 time.sleep(0.1)
-            body = EXAMPLE.read_bytes()
+            inline = json.loads(EXAMPLE.read_text())
+            client.put("/v1/hands/bench-hand", json=inline["hand"]).raise_for_status()
+            for part in inline["objects"]:
+                client.put(f"/v1/objects/{part['id']}", json=part).raise_for_status()
+            by_id = {k: v for k, v in inline.items() if k not in ("hand", "objects")}
+            by_id |= {"hand_id": "bench-hand", "object_ids": [o["id"] for o in inline["objects"]]}
+            bodies = {"inline": EXAMPLE.read_bytes(), "by_id": json.dumps(by_id).encode()}
             headers = {"content-type": "application/json"}
-            client.post("/v1/poses", content=body, headers=headers).raise_for_status()
-            again = client.post("/v1/poses", content=body, headers=headers).json()
-            if again.get("source") != "memory":
-                raise RuntimeError(f"the repeat was not a memory hit: {again.get('source')}")
+            for body in bodies.values():
+                client.post("/v1/poses", content=body, headers=headers).raise_for_status()
+                again = client.post("/v1/poses", content=body, headers=headers).json()
+                if again.get("source") != "memory":
+                    raise RuntimeError(f"the repeat was not a memory hit: {again.get('source')}")
         with tempfile.TemporaryDirectory() as tmp:
             lua = Path(tmp) / "post.lua"
             lua.write_text(LUA)
+            files = {}
+            for name, body in bodies.items():
+                files[name] = Path(tmp) / f"{name}.json"
+                files[name].write_bytes(body)
             for c in args.connections:
                 for r in range(args.rounds):
-                    health = wrk(url + "/healthz", c, args.seconds, None, EXAMPLE)
-                    hit = wrk(url + "/v1/poses", c, args.seconds, lua, EXAMPLE)
-                    row = {
-                        "connections": c,
-                        "round": r + 1,
-                        "healthz": health,
-                        "hit": hit,
-                        "hit_over_healthz_p50": round(hit["p50_ms"] / health["p50_ms"], 2),
-                    }
+                    health = wrk(url + "/healthz", c, args.seconds, None, files["inline"])
+                    row: dict[str, Any] = {"connections": c, "round": r + 1, "healthz": health}
+                    line = f"connections {c} round {r + 1}: healthz p50 {health['p50_ms']:.3f} ms"
+                    for name, path in files.items():
+                        hit = wrk(url + "/v1/poses", c, args.seconds, lua, path)
+                        ratio = round(hit["p50_ms"] / health["p50_ms"], 2)
+                        row["hit" if name == "inline" else f"hit_{name}"] = hit
+                        row["hit_over_healthz_p50" + ("" if name == "inline" else f"_{name}")] = (
+                            ratio
+                        )
+                        line += (
+                            f"; {name} {hit['req_per_s']:,.0f} hits/s p50 {hit['p50_ms']:.3f} ms "
+                            f"p99 {hit['p99_ms']:.3f} ms ({ratio}x, non-2xx {hit['non_2xx']})"
+                        )
                     runs.append(row)
-                    print(
-                        f"connections {c} round {r + 1}: healthz {health['req_per_s']:,.0f}/s "
-                        f"p50 {health['p50_ms']:.3f} ms; hit {hit['req_per_s']:,.0f}/s "
-                        f"p50 {hit['p50_ms']:.3f} ms p99 {hit['p99_ms']:.3f} ms "
-                        f"(non-2xx {hit['non_2xx']}); hit/healthz p50 "
-                        f"{row['hit_over_healthz_p50']}x"
-                    )
+                    print(line)
     finally:
         server.terminate()
         server.wait(30)

@@ -382,11 +382,17 @@ def _pinned_lines(hits: dict[str, Any]) -> list[str]:
     ]
     http, grpc = hits.get("http", {}), hits.get("grpc", {})
     for row in http.get("runs", []):
-        lines.append(
+        line = (
             f"- HTTP, {row['connections']} connection(s): {row['hit']['req_per_s']:,.0f} hits/s, "
             f"hit p50 {row['hit']['p50_ms']:.3f} ms against `GET /healthz` "
             f"{row['healthz']['p50_ms']:.3f} ms ({row['hit_over_healthz_p50']}x)"
         )
+        if "hit_by_id" in row:
+            line += (
+                f"; by `hand_id` / `object_ids` {row['hit_by_id']['req_per_s']:,.0f} hits/s, "
+                f"p50 {row['hit_by_id']['p50_ms']:.3f} ms ({row['hit_over_healthz_p50_by_id']}x)"
+            )
+        lines.append(line)
     for row in grpc.get("levels", []):
         lines.append(
             f"- gRPC, {row['concurrency']} call(s) in flight: {row['calls_per_s']:,.0f} hits/s, "
