@@ -1,11 +1,11 @@
 """The compiled kernels on the inputs of real cold solves: time per triple and per placement.
 
 Solves 30 random 9-face, 9-vertex grasps (the solver benchmark's draw, seed 2026) once and
-records every call of the five kernels (``place``, ``blocked``, ``touched``, ``triples``,
-``overlaps``) with its inputs.
+records every call of the six kernels (``place``, ``blocked``, ``touched``, ``triples``,
+``overlaps``, ``pairs``) with its inputs.
 Then replays each kernel's calls 7 times, pinned to core 0, and prints the best pass: the
 kernel's time per triple (``place``), per placement (``blocked``, ``touched``, ``overlaps``) or per
-hypothesis of a search (``triples``), and its
+hypothesis of a search (``triples``, ``pairs``), and its
 share of the solves' wall time. Writes ``bench/results/kernels.json``. Run
 ``python bench/kernels.py``.
 """
@@ -35,6 +35,7 @@ WORK = {
     "touched": (-1, "placement"),
     "triples": (1, "hypothesis"),
     "overlaps": (-1, "placement"),
+    "pairs": (12, "hypothesis"),
 }
 PLURAL = {"triple": "triples", "placement": "placements", "hypothesis": "hypotheses"}
 

@@ -21,7 +21,14 @@ from numpy.typing import NDArray
 
 from graspose.core import kernels as compiled
 from graspose.core.geometry.overlap import BodySet, overlap_any
-from graspose.core.geometry.planar import PlacedPolygons, placed_polygons, world_from_object
+from graspose.core.geometry.planar import (
+    PlacedPolygons,
+    placed_polygons,
+    point_segment_distance,
+    point_segment_max_distance,
+    segment_segment_range,
+    world_from_object,
+)
 from graspose.core.geometry.sweep import TOUCH_EPS, SweepRows, touches_before
 from graspose.core.model import GraspReading, SolveOptions
 from graspose.core.simulation.scenarios import Scenario, random_scenario
@@ -609,3 +616,83 @@ def test_overlap_matches_the_numpy_tests(seed: int) -> None:
     assert got.tolist() == _oracle_overlap(bodies, placed).tolist()
     assert not got[0], "the true pose overlaps no inset body"
     assert got.any() and not got.all()
+
+
+# ---- pair pruning: the numpy code the kernel replaced, as its oracle --------------------------
+
+
+def _oracle_pairs(h: Hypotheses, slack: float) -> BoolArray:
+    """Pairwise distance-interval test (N, N), tabulated per feature with numpy."""
+    n = h.size
+    ok = np.zeros((n, n), dtype=bool)
+    is_ve = h.kind == VE
+    i_ve = is_ve.nonzero()[0]
+    i_ev = (~is_ve).nonzero()[0]
+    face_key = h.body * 4 + h.face
+    _, f_first, f_inv = np.unique(face_key[i_ve], return_index=True, return_inverse=True)
+    fa, fb = h.seg_a[i_ve][f_first], h.seg_b[i_ve][f_first]
+    _, v_first, v_inv = np.unique(h.vertex[i_ve], return_index=True, return_inverse=True)
+    vpos = h.feature[i_ve][v_first]
+    _, p_first, p_inv = np.unique(h.point[i_ev], return_index=True, return_inverse=True)
+    ppos = h.feature[i_ev][p_first]
+    _, e_first, e_inv = np.unique(h.edge[i_ev], return_index=True, return_inverse=True)
+    ea, eb = h.seg_a[i_ev][e_first], h.seg_b[i_ev][e_first]
+    if i_ve.size:
+        d = np.linalg.norm(vpos[:, None] - vpos[None], axis=-1)[np.ix_(v_inv, v_inv)]
+        lo, hi = segment_segment_range(fa[:, None], fb[:, None], fa[None], fb[None])
+        lo, hi = lo[np.ix_(f_inv, f_inv)], hi[np.ix_(f_inv, f_inv)]
+        ok[np.ix_(i_ve, i_ve)] = (d >= lo - slack) & (d <= hi + slack)
+    if i_ev.size:
+        d = np.linalg.norm(ppos[:, None] - ppos[None], axis=-1)[np.ix_(p_inv, p_inv)]
+        lo, hi = segment_segment_range(ea[:, None], eb[:, None], ea[None], eb[None])
+        lo, hi = lo[np.ix_(e_inv, e_inv)], hi[np.ix_(e_inv, e_inv)]
+        ok[np.ix_(i_ev, i_ev)] = (d >= lo - slack) & (d <= hi + slack)
+    if i_ve.size and i_ev.size:
+        lo1 = point_segment_distance(vpos[:, None], ea[None], eb[None])[np.ix_(v_inv, e_inv)]
+        hi1 = point_segment_max_distance(vpos[:, None], ea[None], eb[None])[np.ix_(v_inv, e_inv)]
+        lo2 = point_segment_distance(ppos[None], fa[:, None], fb[:, None])[np.ix_(f_inv, p_inv)]
+        hi2 = point_segment_max_distance(ppos[None], fa[:, None], fb[:, None])[np.ix_(f_inv, p_inv)]
+        cross = np.maximum(lo1, lo2) <= np.minimum(hi1, hi2) + slack
+        ok[np.ix_(i_ve, i_ev)] = cross
+        ok[np.ix_(i_ev, i_ve)] = cross.T
+    m = h.theta_mask
+    ok &= ((m[:, None, 0] & m[None, :, 0]) | (m[:, None, 1] & m[None, :, 1])) != 0
+    np.fill_diagonal(ok, False)
+    return ok
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("noise", [1e-3, 0.0])
+def test_pairs_match_the_numpy_tables(seed: int, noise: float) -> None:
+    state, hyps, _ = _search_rows(_scenario(seed), noise)
+    for slack in (2.0 * state.tol.distance, 0.0, 1e-3):
+        mine = pair_consistency(hyps, slack)
+        assert mine.dtype == np.bool_ and mine.shape == (hyps.size, hyps.size)
+        assert np.array_equal(mine, _oracle_pairs(hyps, slack))
+        assert mine.any() and not mine.all()
+
+
+def test_pairs_of_one_kind_only() -> None:
+    state, hyps, _ = _search_rows(_scenario(0))
+    for keep in (hyps.kind == VE, hyps.kind != VE):
+        part = hyps.take(np.flatnonzero(keep))
+        assert part.size == int(keep.sum()) > 0
+        slack = 2.0 * state.tol.distance
+        assert np.array_equal(pair_consistency(part, slack), _oracle_pairs(part, slack))
+
+
+def test_the_pairs_kernel_refuses_bad_indices() -> None:
+    z = np.zeros(0, dtype=np.int64)
+    pt = np.zeros((1, 2))
+    masks = np.ones((1, 2), dtype=np.uint64)
+    out = np.zeros((1, 1), dtype=bool)
+    with pytest.raises(IndexError, match="v_of"):
+        compiled.kernels.pairs(
+            np.zeros(1, dtype=np.int64), z, np.array([3]), np.zeros(1, dtype=np.int64),
+            z, z, pt, pt, pt, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)),
+            masks, 0.0, out,
+        )  # fmt: skip
+    with pytest.raises(ValueError, match="out"):
+        compiled.kernels.pairs(
+            z, z, z, z, z, z, pt, pt, pt, pt, pt, pt, masks, 0.0, np.zeros((2, 2), dtype=bool)
+        )

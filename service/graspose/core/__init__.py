@@ -6,9 +6,9 @@ Layers, each importing only those above it (``tests/core/test_layers.py`` checks
 * :mod:`graspose.core.errors`, :mod:`graspose.core.model`, :mod:`graspose.core.memo` -- the
   base: one root exception, the validated domain types (hands, objects, readings, options,
   candidates, answers) and the one memo of values derived from them;
-* :mod:`graspose.core.kernels` -- the compiled kernels (C: placement, consistent triples,
-  overlap, the early-touch sweep, the blocked test), beside the base: they import nothing of
-  graspose;
+* :mod:`graspose.core.kernels` -- the compiled kernels (C: placement, pair pruning,
+  consistent triples, overlap, the early-touch sweep, the blocked test), beside the base:
+  they import nothing of graspose;
 * :mod:`graspose.core.geometry` -- planar geometry, forward kinematics, overlap and sweeps,
   and the frames of 3-D parts (a slice's planar pose to the part's 6-DoF pose);
 * :mod:`graspose.core.simulation` -- the move-until-contact simulator and random scenarios;

@@ -34,6 +34,11 @@
  *   overlaps(features (P*V,F), V, F, factor (F,2E), corner_y (E,), next_corner (E,) int64,
  *            y0 (P*V,), y1 (P*V,), dir_y (P*V,), out (P,) uint8) -> None
  *       Whether each of P placements overlaps any of E/4 inset bodies (overlap.overlap_any).
+ *   pairs(ve (A,), ev (B,), v_of (A,), f_of (A,), p_of (B,), e_of (B,) int64, vpos (V,2),
+ *         fa (F,2), fb (F,2), ppos (P,2), ea (E,2), eb (E,2), masks (N,2) uint64, slack,
+ *         out (N,N) uint8) -> None
+ *       The pairwise distance-interval test of N hypotheses, A of them VE and B EV, each
+ *       naming its distinct features (hypotheses.pair_consistency).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -797,6 +802,159 @@ static PyObject *py_overlaps(PyObject *self, PyObject *args) {
     return result;
 }
 
+/* ---- pair pruning (hypotheses.pair_consistency) ------------------------------------------- */
+
+static inline double point_distance(const double *p, const double *q) {
+    double dx = p[0] - q[0], dy = p[1] - q[1];
+    return sqrt(dx * dx + dy * dy);
+}
+
+/* z of (a - o) x (b - o) */
+static inline double turn(const double *o, const double *a, const double *b) {
+    double ux = a[0] - o[0], uy = a[1] - o[1], vx = b[0] - o[0], vy = b[1] - o[1];
+    return ux * vy - uy * vx;
+}
+
+/* Min and max distance between points of segments a1-b1 and a2-b2 (planar's
+ * segment_segment_range: the four point-segment distances, 0 when they cross properly). */
+static void segment_range(const double *a1, const double *b1, const double *a2, const double *b2,
+                          double *lo, double *hi) {
+    double m = fmin(
+        fmin(segment_distance(a1[0], a1[1], a2, b2), segment_distance(b1[0], b1[1], a2, b2)),
+        fmin(segment_distance(a2[0], a2[1], a1, b1), segment_distance(b2[0], b2[1], a1, b1)));
+    if (turn(a2, b2, a1) * turn(a2, b2, b1) < 0.0 && turn(a1, b1, a2) * turn(a1, b1, b2) < 0.0)
+        m = 0.0;
+    *lo = m;
+    *hi = fmax(fmax(point_distance(a1, a2), point_distance(a1, b2)),
+               fmax(point_distance(b1, a2), point_distance(b1, b2)));
+}
+
+typedef struct {
+    const int64_t *ve, *ev, *v_of, *f_of, *p_of, *e_of; /* hypotheses, and their features */
+    const double *vpos, *fa, *fb, *ppos, *ea, *eb;     /* the distinct features */
+    Py_ssize_t n, n_ve, n_ev, nv, nf, np_, ne;
+} PairInput;
+
+/* The distance-interval test of every pair of hypotheses (out: N x N, 1 where consistent),
+ * from the distances between distinct features, each computed once into scratch. */
+static void pairs_all(const PairInput *in, const uint64_t *masks, double slack, double *scratch,
+                      uint8_t *out) {
+    Py_ssize_t nv = in->nv, nf = in->nf, np_ = in->np_, ne = in->ne, n = in->n;
+    double *vv = scratch, *ff = vv + nv * nv, *pp = ff + 2 * nf * nf, *ee = pp + np_ * np_;
+    double *vx = ee + 2 * ne * ne, *fp = vx + 2 * nv * ne;
+    for (Py_ssize_t a = 0; a < nv; a++)
+        for (Py_ssize_t b = 0; b < nv; b++)
+            vv[nv * a + b] = point_distance(in->vpos + 2 * a, in->vpos + 2 * b);
+    for (Py_ssize_t a = 0; a < nf; a++)
+        for (Py_ssize_t b = 0; b < nf; b++)
+            segment_range(in->fa + 2 * a, in->fb + 2 * a, in->fa + 2 * b, in->fb + 2 * b,
+                          ff + 2 * (nf * a + b), ff + 2 * (nf * a + b) + 1);
+    for (Py_ssize_t a = 0; a < np_; a++)
+        for (Py_ssize_t b = 0; b < np_; b++)
+            pp[np_ * a + b] = point_distance(in->ppos + 2 * a, in->ppos + 2 * b);
+    for (Py_ssize_t a = 0; a < ne; a++)
+        for (Py_ssize_t b = 0; b < ne; b++)
+            segment_range(in->ea + 2 * a, in->eb + 2 * a, in->ea + 2 * b, in->eb + 2 * b,
+                          ee + 2 * (ne * a + b), ee + 2 * (ne * a + b) + 1);
+    for (Py_ssize_t a = 0; a < nv; a++) /* object side: vertex to edge */
+        for (Py_ssize_t b = 0; b < ne; b++) {
+            const double *v = in->vpos + 2 * a;
+            vx[2 * (ne * a + b)] = segment_distance(v[0], v[1], in->ea + 2 * b, in->eb + 2 * b);
+            vx[2 * (ne * a + b) + 1] =
+                fmax(point_distance(v, in->ea + 2 * b), point_distance(v, in->eb + 2 * b));
+        }
+    for (Py_ssize_t a = 0; a < nf; a++) /* hand side: point to face */
+        for (Py_ssize_t b = 0; b < np_; b++) {
+            const double *q = in->ppos + 2 * b;
+            fp[2 * (np_ * a + b)] = segment_distance(q[0], q[1], in->fa + 2 * a, in->fb + 2 * a);
+            fp[2 * (np_ * a + b) + 1] =
+                fmax(point_distance(q, in->fa + 2 * a), point_distance(q, in->fb + 2 * a));
+        }
+    memset(out, 0, (size_t)(n * n));
+    for (Py_ssize_t a = 0; a < in->n_ve; a++) {
+        uint8_t *row = out + n * in->ve[a];
+        const Py_ssize_t va = in->v_of[a], fa = in->f_of[a];
+        for (Py_ssize_t b = 0; b < in->n_ve; b++) {
+            double d = vv[nv * va + in->v_of[b]];
+            const double *r = ff + 2 * (nf * fa + in->f_of[b]);
+            row[in->ve[b]] = d >= r[0] - slack && d <= r[1] + slack;
+        }
+        for (Py_ssize_t b = 0; b < in->n_ev; b++) {
+            const double *o = vx + 2 * (ne * va + in->e_of[b]);
+            const double *h = fp + 2 * (np_ * fa + in->p_of[b]);
+            uint8_t cross = fmax(o[0], h[0]) <= fmin(o[1], h[1]) + slack;
+            row[in->ev[b]] = cross;
+            out[n * in->ev[b] + in->ve[a]] = cross;
+        }
+    }
+    for (Py_ssize_t a = 0; a < in->n_ev; a++) {
+        uint8_t *row = out + n * in->ev[a];
+        const Py_ssize_t pa = in->p_of[a], ea = in->e_of[a];
+        for (Py_ssize_t b = 0; b < in->n_ev; b++) {
+            double d = pp[np_ * pa + in->p_of[b]];
+            const double *r = ee + 2 * (ne * ea + in->e_of[b]);
+            row[in->ev[b]] = d >= r[0] - slack && d <= r[1] + slack;
+        }
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        uint8_t *row = out + n * i;
+        const uint64_t m0 = masks[2 * i], m1 = masks[2 * i + 1];
+        for (Py_ssize_t j = 0; j < n; j++)
+            if (row[j] && !((m0 & masks[2 * j]) | (m1 & masks[2 * j + 1]))) row[j] = 0;
+        row[i] = 0;
+    }
+}
+
+static int indices_in(Py_buffer *b, Py_ssize_t bound, const char *name) {
+    const int64_t *x = b->buf;
+    for (Py_ssize_t k = 0; k < b->len / (Py_ssize_t)sizeof(int64_t); k++) {
+        if (x[k] < 0 || x[k] >= bound) {
+            PyErr_Format(PyExc_IndexError, "%s: %lld outside 0..%zd", name, (long long)x[k],
+                         bound - 1);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static PyObject *py_pairs(PyObject *self, PyObject *args) {
+    Py_buffer ve, ev, v_of, f_of, p_of, e_of, vpos, fa, fb, ppos, ea, eb, masks, out;
+    double slack;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*y*y*y*y*y*y*dw*", &ve, &ev, &v_of, &f_of, &p_of,
+                          &e_of, &vpos, &fa, &fb, &ppos, &ea, &eb, &masks, &slack, &out))
+        return NULL;
+    Py_buffer *all[] = {&ve, &ev, &v_of, &f_of, &p_of, &e_of, &vpos,
+                        &fa, &fb, &ppos, &ea, &eb, &masks, &out};
+    const Py_ssize_t w = (Py_ssize_t)sizeof(int64_t), pt = 2 * (Py_ssize_t)sizeof(double);
+    PairInput in = {ve.buf, ev.buf, v_of.buf, f_of.buf, p_of.buf, e_of.buf,
+                    vpos.buf, fa.buf, fb.buf, ppos.buf, ea.buf, eb.buf,
+                    masks.len / (2 * w), ve.len / w, ev.len / w,
+                    vpos.len / pt, fa.len / pt, ppos.len / pt, ea.len / pt};
+    PyObject *result = NULL;
+    double *scratch = NULL;
+    int ok = sized(&out, in.n * in.n, 1, "out") && sized(&v_of, in.n_ve, w, "v_of") &&
+             sized(&f_of, in.n_ve, w, "f_of") && sized(&p_of, in.n_ev, w, "p_of") &&
+             sized(&e_of, in.n_ev, w, "e_of") && sized(&fb, in.nf, pt, "fb") &&
+             sized(&eb, in.ne, pt, "eb") && indices_in(&ve, in.n, "ve") &&
+             indices_in(&ev, in.n, "ev") && indices_in(&v_of, in.nv, "v_of") &&
+             indices_in(&f_of, in.nf, "f_of") && indices_in(&p_of, in.np_, "p_of") &&
+             indices_in(&e_of, in.ne, "e_of");
+    size_t cells = (size_t)(in.nv * in.nv + 2 * in.nf * in.nf + in.np_ * in.np_ +
+                            2 * in.ne * in.ne + 2 * in.nv * in.ne + 2 * in.nf * in.np_);
+    if (ok && !(scratch = PyMem_Malloc(sizeof(double) * (cells ? cells : 1)))) {
+        PyErr_NoMemory();
+        ok = 0;
+    }
+    if (ok) {
+        Py_BEGIN_ALLOW_THREADS pairs_all(&in, masks.buf, slack, scratch, out.buf);
+        Py_END_ALLOW_THREADS result = Py_None;
+        Py_INCREF(result);
+    }
+    PyMem_Free(scratch);
+    for (size_t k = 0; k < sizeof(all) / sizeof(all[0]); k++) PyBuffer_Release(all[k]);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"roots", py_roots, METH_VARARGS, "Real roots, translations and residuals of triples."},
     {"place", py_place, METH_VARARGS, "Accepted placements of hypothesis triples."},
@@ -804,6 +962,7 @@ static PyMethodDef methods[] = {
     {"touched", py_touched, METH_VARARGS, "Whether any sweep touches each placement early."},
     {"triples", py_triples, METH_VARARGS, "Consistent hypothesis triples, row by row."},
     {"overlaps", py_overlaps, METH_VARARGS, "Whether each placement overlaps any body."},
+    {"pairs", py_pairs, METH_VARARGS, "The distance-interval test of every pair of hypotheses."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {

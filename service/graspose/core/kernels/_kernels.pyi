@@ -83,3 +83,21 @@ def overlaps(
     out: Any,
     /,
 ) -> None: ...
+def pairs(
+    ve: Any,
+    ev: Any,
+    v_of: Any,
+    f_of: Any,
+    p_of: Any,
+    e_of: Any,
+    vpos: Any,
+    fa: Any,
+    fb: Any,
+    ppos: Any,
+    ea: Any,
+    eb: Any,
+    masks: Any,
+    slack: float,
+    out: Any,
+    /,
+) -> None: ...

@@ -30,12 +30,9 @@ from graspose.core.geometry.kinematics import (
 from graspose.core.geometry.planar import (
     PolygonArrays,
     interior_angles,
-    point_segment_distance,
-    point_segment_max_distance,
     polygon_arrays,
-    segment_segment_range,
 )
-from graspose.core.kernels import kernels
+from graspose.core.kernels import contiguous, kernels
 from graspose.core.model import Contact, FaceSet
 from graspose.core.solver.pose3 import ev_rows, ve_rows
 
@@ -422,50 +419,54 @@ def pair_consistency(h: Hypotheses, slack: float) -> BoolArray:
     * VE-EV: the ranges ``dist(v, e)`` (object frame) and ``dist(h, face)``
       (palm frame) overlap.
 
-    Distances are tabulated per feature (vertex, face, point, edge) and then
-    indexed, so the cost grows with the features, not the hypotheses.  The
-    two orientation masks must also share a bin.
+    Distances are tabulated per distinct feature (vertex, face, point, edge) and then
+    indexed, so the cost grows with the features, not the hypotheses.  The two
+    orientation masks must also share a bin.  The compiled kernel (``_kernels.c``) makes
+    the tables and the (N, N) test; here each hypothesis gets its features' numbers.
     """
     n = h.size
-    ok = np.zeros((n, n), dtype=bool)
     is_ve = h.kind == VE
     i_ve = is_ve.nonzero()[0]
     i_ev = (~is_ve).nonzero()[0]
     # VE features: object vertex (feature) and hand face (seg) per hypothesis.
-    face_key = h.body * 4 + h.face
-    uf, f_first, f_inv = np.unique(face_key[i_ve], return_index=True, return_inverse=True)
-    fa, fb = h.seg_a[i_ve][f_first], h.seg_b[i_ve][f_first]
-    uv, v_first, v_inv = np.unique(h.vertex[i_ve], return_index=True, return_inverse=True)
-    vpos = h.feature[i_ve][v_first]
+    _, f_first, f_inv = np.unique(
+        h.body[i_ve] * 4 + h.face[i_ve], return_index=True, return_inverse=True
+    )
+    _, v_first, v_inv = np.unique(h.vertex[i_ve], return_index=True, return_inverse=True)
     # EV features: hand point (feature) and object edge (seg).
-    up, p_first, p_inv = np.unique(h.point[i_ev], return_index=True, return_inverse=True)
-    ppos = h.feature[i_ev][p_first]
-    ue, e_first, e_inv = np.unique(h.edge[i_ev], return_index=True, return_inverse=True)
-    ea, eb = h.seg_a[i_ev][e_first], h.seg_b[i_ev][e_first]
-    del uf, uv, up, ue
-    if i_ve.size:
-        d = np.linalg.norm(vpos[:, None] - vpos[None], axis=-1)[np.ix_(v_inv, v_inv)]
-        lo, hi = segment_segment_range(fa[:, None], fb[:, None], fa[None], fb[None])
-        lo, hi = lo[np.ix_(f_inv, f_inv)], hi[np.ix_(f_inv, f_inv)]
-        ok[np.ix_(i_ve, i_ve)] = (d >= lo - slack) & (d <= hi + slack)
-    if i_ev.size:
-        d = np.linalg.norm(ppos[:, None] - ppos[None], axis=-1)[np.ix_(p_inv, p_inv)]
-        lo, hi = segment_segment_range(ea[:, None], eb[:, None], ea[None], eb[None])
-        lo, hi = lo[np.ix_(e_inv, e_inv)], hi[np.ix_(e_inv, e_inv)]
-        ok[np.ix_(i_ev, i_ev)] = (d >= lo - slack) & (d <= hi + slack)
-    if i_ve.size and i_ev.size:
-        # object side: vertex v (of VE) to edge e (of EV); hand side: point (of EV) to face (of VE)
-        lo1 = point_segment_distance(vpos[:, None], ea[None], eb[None])[np.ix_(v_inv, e_inv)]
-        hi1 = point_segment_max_distance(vpos[:, None], ea[None], eb[None])[np.ix_(v_inv, e_inv)]
-        lo2 = point_segment_distance(ppos[None], fa[:, None], fb[:, None])[np.ix_(f_inv, p_inv)]
-        hi2 = point_segment_max_distance(ppos[None], fa[:, None], fb[:, None])[np.ix_(f_inv, p_inv)]
-        cross = np.maximum(lo1, lo2) <= np.minimum(hi1, hi2) + slack
-        ok[np.ix_(i_ve, i_ev)] = cross
-        ok[np.ix_(i_ev, i_ve)] = cross.T
-    m = h.theta_mask
-    ok &= ((m[:, None, 0] & m[None, :, 0]) | (m[:, None, 1] & m[None, :, 1])) != 0
-    np.fill_diagonal(ok, False)
-    return ok
+    _, p_first, p_inv = np.unique(h.point[i_ev], return_index=True, return_inverse=True)
+    _, e_first, e_inv = np.unique(h.edge[i_ev], return_index=True, return_inverse=True)
+    ve_seg_a, ve_seg_b, ev_seg_a, ev_seg_b = (
+        h.seg_a[i_ve],
+        h.seg_b[i_ve],
+        h.seg_a[i_ev],
+        h.seg_b[i_ev],
+    )
+    out = np.empty((n, n), dtype=bool)
+    kernels.pairs(
+        np.ascontiguousarray(i_ve, dtype=np.int64),
+        np.ascontiguousarray(i_ev, dtype=np.int64),
+        np.ascontiguousarray(v_inv, dtype=np.int64),
+        np.ascontiguousarray(f_inv, dtype=np.int64),
+        np.ascontiguousarray(p_inv, dtype=np.int64),
+        np.ascontiguousarray(e_inv, dtype=np.int64),
+        contiguous(h.feature[i_ve][v_first]),
+        contiguous(ve_seg_a[f_first]),
+        contiguous(ve_seg_b[f_first]),
+        contiguous(h.feature[i_ev][p_first]),
+        contiguous(ev_seg_a[e_first]),
+        contiguous(ev_seg_b[e_first]),
+        np.ascontiguousarray(h.theta_mask, dtype=np.uint64),
+        float(slack),
+        out,
+    )
+    return out
+
+
+def _distinct(ids: IntArray) -> tuple[IntArray, IntArray]:
+    """Each distinct id's first position, and each entry's distinct-id number."""
+    _, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
+    return first, inverse.reshape(-1)
 
 
 def consistent_triples(
