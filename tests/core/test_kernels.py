@@ -696,3 +696,48 @@ def test_the_pairs_kernel_refuses_bad_indices() -> None:
         compiled.kernels.pairs(
             z, z, z, z, z, z, pt, pt, pt, pt, pt, pt, masks, 0.0, np.zeros((2, 2), dtype=bool)
         )
+
+
+# ---- counts the caller gives: a product that overflows is refused, never read past ------------
+
+
+def _blocked_call(n_v: int, points: int, n_joints: int = 2) -> None:
+    rows = np.zeros((8, 2))
+    compiled.kernels.blocked(
+        rows, rows, np.ones(8), rows, rows, rows, np.ones(8), np.arange(8) // 4 % 2,
+        n_joints, np.zeros((points, 2)), np.zeros((points, 2)), np.zeros((points, 2)), n_v,
+        -1.0, 0.5, 1e-3, np.zeros(1, dtype=np.uint8),
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("n_v, points", [(2**60, 0), (4 + 2**60, 4)])
+def test_blocked_refuses_a_vertex_count_whose_size_overflows(n_v: int, points: int) -> None:
+    # 2 * n_v doubles wrap to the buffers' real size in 64 bits: read far past them before
+    with pytest.raises(ValueError, match="overflow"):
+        _blocked_call(n_v, points)
+
+
+def test_blocked_refuses_no_vertices_or_joints_with_a_message() -> None:
+    for n_v, n_joints in ((0, 2), (4, 0)):
+        with pytest.raises(ValueError, match="positive"):
+            _blocked_call(n_v, 4, n_joints)  # was a SystemError: NULL without an exception
+
+
+@pytest.mark.parametrize("n_v, n_f", [(2 + 2**61, 1), (1, 2**61)])
+def test_touched_refuses_counts_whose_size_overflows(n_v: int, n_f: int) -> None:
+    with pytest.raises(ValueError, match="overflow"):
+        compiled.kernels.touched(
+            np.zeros((2, 1)), n_v, n_f, np.zeros((1, 3)), np.zeros((1, 4)), np.zeros(1), 1e-9,
+            np.zeros(1, dtype=np.uint8),
+        )  # fmt: skip
+
+
+@pytest.mark.parametrize("n_v, n_f, p", [(2**61, 1, 1), (1, 2**61, 1), (1 + 2**58, 1, 8)])
+def test_overlaps_refuses_counts_whose_size_overflows(n_v: int, n_f: int, p: int) -> None:
+    # the last wrapped the scratch size too, and wrote 2**63 bytes away
+    next_corner = np.array([1, 2, 3, 0], dtype=np.int64)
+    with pytest.raises(ValueError, match="overflow"):
+        compiled.kernels.overlaps(
+            np.zeros((p, 1)), n_v, n_f, np.zeros((1, 8)), np.zeros(4), next_corner,
+            np.zeros(p), np.zeros(p), np.zeros(p), np.zeros(p, dtype=np.uint8),
+        )  # fmt: skip

@@ -333,7 +333,19 @@ static Py_ssize_t place_all(const Table *tab, Py_ssize_t n_triples, const int64_
 }
 
 /* A buffer argument's checks: its byte size must be count * item. */
+/* a * b, or -1 when either is negative or the product does not fit: the counts the checks
+ * below compare with a buffer's length come from the caller's integers. */
+static Py_ssize_t mul(Py_ssize_t a, Py_ssize_t b) {
+    Py_ssize_t p;
+    if (a < 0 || b < 0 || __builtin_mul_overflow(a, b, &p)) return -1;
+    return p;
+}
+
 static int sized(Py_buffer *b, Py_ssize_t count, Py_ssize_t item, const char *name) {
+    if (count < 0 || count > PY_SSIZE_T_MAX / item) {
+        PyErr_Format(PyExc_ValueError, "%s: the sizes given overflow", name);
+        return 0;
+    }
     if (b->len != count * item) {
         PyErr_Format(PyExc_ValueError, "%s: %zd bytes, expected %zd", name, b->len, count * item);
         return 0;
@@ -522,9 +534,11 @@ static PyObject *py_blocked(PyObject *self, PyObject *args) {
              sized(&pivot, 2 * r, sizeof(double), "pivot") &&
              sized(&sense, r, sizeof(double), "sense") &&
              sized(&joint, r, sizeof(int64_t), "joint") &&
-             sized(&pts, 2 * n_p * n_v, sizeof(double), "points") &&
-             sized(&nxt, 2 * n_p * n_v, sizeof(double), "nxt") &&
-             sized(&nrm, 2 * n_p * n_v, sizeof(double), "normals");
+             sized(&pts, mul(2 * n_p, n_v), sizeof(double), "points") &&
+             sized(&nxt, mul(2 * n_p, n_v), sizeof(double), "nxt") &&
+             sized(&nrm, mul(2 * n_p, n_v), sizeof(double), "normals");
+    if (!ok && !PyErr_Occurred())
+        PyErr_SetString(PyExc_ValueError, "n_vertices and n_joints must be positive");
     if (ok && (r % 4 != 0)) {
         PyErr_SetString(PyExc_ValueError, "corner: rows come 4 per body");
         ok = 0;
@@ -617,9 +631,10 @@ static PyObject *py_touched(PyObject *self, PyObject *args) {
     Py_buffer *all[] = {&features, &roots, &segment, &limit, &out};
     Py_ssize_t n_r = limit.len / (Py_ssize_t)sizeof(double), n_p = out.len;
     PyObject *result = NULL;
-    if (n_v > 0 && n_f > 0 && sized(&features, n_p * n_v * n_f, sizeof(double), "features") &&
-        sized(&roots, 3 * n_r * n_f, sizeof(double), "roots") &&
-        sized(&segment, 4 * n_r * n_f, sizeof(double), "segment")) {
+    if (n_v > 0 && n_f > 0 &&
+        sized(&features, mul(mul(n_p, n_v), n_f), sizeof(double), "features") &&
+        sized(&roots, mul(3 * n_r, n_f), sizeof(double), "roots") &&
+        sized(&segment, mul(4 * n_r, n_f), sizeof(double), "segment")) {
         uint8_t *o = out.buf;
         const double *x = features.buf;
         Py_BEGIN_ALLOW_THREADS for (Py_ssize_t i = 0; i < n_p; i++) o[i] =
@@ -689,7 +704,8 @@ static PyObject *py_triples(PyObject *self, PyObject *args) {
     Py_ssize_t n = masks.len / (2 * (Py_ssize_t)sizeof(uint64_t));
     Py_ssize_t capacity = out.len / (3 * (Py_ssize_t)sizeof(int64_t));
     PyObject *result = NULL;
-    if (sized(&adj, n * n, 1, "adjacency") && sized(&out, 3 * capacity, sizeof(int64_t), "out")) {
+    if (sized(&adj, mul(n, n), 1, "adjacency") &&
+        sized(&out, 3 * capacity, sizeof(int64_t), "out")) {
         if (start < 0 || n_anchor < 0 || n_anchor > n) {
             PyErr_SetString(PyExc_ValueError, "start and n_anchor must lie in 0..N");
         } else {
@@ -749,12 +765,12 @@ static PyObject *py_overlaps(PyObject *self, PyObject *args) {
     PyObject *result = NULL;
     double *scratch = NULL;
     int ok = n_v > 0 && n_f > 0 && n_e % 4 == 0 &&
-             sized(&features, n_p * n_v * n_f, sizeof(double), "features") &&
-             sized(&factor, 2 * n_e * n_f, sizeof(double), "factor") &&
+             sized(&features, mul(mul(n_p, n_v), n_f), sizeof(double), "features") &&
+             sized(&factor, mul(2 * n_e, n_f), sizeof(double), "factor") &&
              sized(&next_corner, n_e, sizeof(int64_t), "next_corner") &&
-             sized(&y0, n_p * n_v, sizeof(double), "y0") &&
-             sized(&y1, n_p * n_v, sizeof(double), "y1") &&
-             sized(&dir_y, n_p * n_v, sizeof(double), "dir_y");
+             sized(&y0, mul(n_p, n_v), sizeof(double), "y0") &&
+             sized(&y1, mul(n_p, n_v), sizeof(double), "y1") &&
+             sized(&dir_y, mul(n_p, n_v), sizeof(double), "dir_y");
     if (!ok && !PyErr_Occurred())
         PyErr_SetString(PyExc_ValueError, "n_vertices, n_features > 0 and 4 corners per body");
     const int64_t *nc = next_corner.buf;
@@ -765,7 +781,9 @@ static PyObject *py_overlaps(PyObject *self, PyObject *args) {
             ok = 0;
         }
     }
-    if (ok && n_e > 0 && !(scratch = PyMem_Malloc(sizeof(double) * 2 * (size_t)(n_v * n_e)))) {
+    Py_ssize_t cells = mul(2, mul(n_v, n_e)); /* n_v is bounded by y0 only when n_p > 0 */
+    if (ok && n_p > 0 && n_e > 0 &&
+        (cells < 0 || !(scratch = PyMem_Malloc(sizeof(double) * (size_t)cells)))) {
         PyErr_NoMemory();
         ok = 0;
     }
@@ -932,7 +950,7 @@ static PyObject *py_pairs(PyObject *self, PyObject *args) {
                     vpos.len / pt, fa.len / pt, ppos.len / pt, ea.len / pt};
     PyObject *result = NULL;
     double *scratch = NULL;
-    int ok = sized(&out, in.n * in.n, 1, "out") && sized(&v_of, in.n_ve, w, "v_of") &&
+    int ok = sized(&out, mul(in.n, in.n), 1, "out") && sized(&v_of, in.n_ve, w, "v_of") &&
              sized(&f_of, in.n_ve, w, "f_of") && sized(&p_of, in.n_ev, w, "p_of") &&
              sized(&e_of, in.n_ev, w, "e_of") && sized(&fb, in.nf, pt, "fb") &&
              sized(&eb, in.ne, pt, "eb") && indices_in(&ve, in.n, "ve") &&
