@@ -3,7 +3,7 @@
 #   docker run -p 8080:8080 -p 50051:50051 graspose
 FROM python:3.11-slim AS build
 WORKDIR /src
-# the placement kernel is C (docs/kernels.md): the build stage compiles it; the runtime needs no compiler
+# the solver's kernels are C (docs/kernels.md): the build stage compiles them; the runtime needs no compiler
 RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends gcc libc6-dev \
  && rm -rf /var/lib/apt/lists/*
 COPY pyproject.toml setup.py README.md ./

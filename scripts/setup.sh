@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON="${PYTHON:-python3}"
-# graspose's placement kernel is C (service/graspose/core/kernels/_kernels.c, docs/kernels.md):
+# graspose's solver kernels are C (service/graspose/core/kernels/_kernels.c, docs/kernels.md):
 # building it needs a C compiler and the interpreter's headers. Install them with apt when they
 # are missing and we are root; otherwise say what to install.
 include=$("$PYTHON" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
@@ -14,7 +14,7 @@ if ! command -v gcc >/dev/null 2>&1 || [ ! -f "$include/Python.h" ]; then
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq gcc python3-dev >/dev/null
   fi
   if ! command -v gcc >/dev/null 2>&1 || [ ! -f "$include/Python.h" ]; then
-    echo "graspose builds a C kernel: install gcc and the Python headers (apt-get install gcc python3-dev)" >&2
+    echo "graspose builds C kernels: install gcc and the Python headers (apt-get install gcc python3-dev)" >&2
     exit 1
   fi
 fi
