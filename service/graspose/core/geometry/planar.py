@@ -46,8 +46,6 @@ class PolygonArrays:
     to_next: FloatArray
     normals: FloatArray
     mids: FloatArray
-    lists: tuple[list[list[float]], ...] = ()
-    """``vertices, to_prev, to_next, normals`` as nested lists of floats."""
 
 
 def polygon_arrays(vertices: FloatArray) -> PolygonArrays:
@@ -65,7 +63,6 @@ def polygon_arrays(vertices: FloatArray) -> PolygonArrays:
         to_next=to_next,
         normals=normals,
         mids=0.5 * (vertices + nxt),
-        lists=(vertices.tolist(), to_prev.tolist(), to_next.tolist(), normals.tolist()),
     )
 
 
