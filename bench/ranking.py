@@ -156,6 +156,7 @@ def evaluate(
     """``items``: (body, object, true pose) triples."""
     rows = []
     pairs: dict[str, list[tuple[float, bool]]] = {"none": [], "prior": []}
+    listed: dict[str, list[tuple[float, bool]]] = {"none": [], "prior": []}
     for body, obj, truth in items:
         row: dict[str, Any] = {}
         for label, b in (
@@ -172,6 +173,8 @@ def evaluate(
                     row["families"] = sum(1 for c in out["candidates"] if c.get("family"))
                 for i, c in enumerate(out["candidates"]):
                     pairs[label].append((float(c["score"]), i == rank))
+                    if rank is not None:  # the truth is among the candidates
+                        listed[label].append((float(c["score"]), i == rank))
         rows.append(row)
     n = len(rows)
     summary: dict[str, Any] = {"n": n}
@@ -184,6 +187,9 @@ def evaluate(
             "solve_ms_p50": float(np.median([r[label]["ms"] for r in rows])),
             "solve_ms_p90": float(np.percentile([r[label]["ms"] for r in rows], 90)),
             "reliability": reliability(pairs[label]),
+            # the same over the grasps whose candidates hold the truth: what is left of the
+            # overconfidence once the grasps that lose the truth are out
+            "reliability_when_listed": reliability(listed[label]),
         }
     cands = [r.get("candidates", 0) for r in rows]
     summary["candidates_median"] = float(np.median(cands))
@@ -522,6 +528,13 @@ def print_set(name: str, s: dict[str, Any]) -> None:
             print(
                 f"    p in [{b['bin'][0]:.1f}, {b['bin'][1]:.1f}): {b['count']:5d} candidates, "
                 f"mean p {b['mean_probability']:.3f}, true {b['true_share']:.3f}"
+            )
+        top = r.get("reliability_when_listed", [])[-1:]
+        for b in top:
+            print(
+                f"    when the truth is listed, p in [{b['bin'][0]:.1f}, {b['bin'][1]:.1f}): "
+                f"{b['count']:5d} candidates, mean p {b['mean_probability']:.3f}, "
+                f"true {b['true_share']:.3f}"
             )
 
 
