@@ -92,8 +92,8 @@ T = TypeVar("T")
 Reference = tuple[ResourceKind, str, "Hand | Part"]
 
 #: A pose request body up to this size may be answered again from its bytes
-#: (:meth:`PoseService.pose_answer`); a larger one (a mesh sent inline) is parsed each
-#: time, as hashing it would cost about as much as the parse it saves.
+#: (:meth:`PoseService.pose_answer`); a larger one (a mesh sent inline) is parsed each time:
+#: it is not a cell's repeated request, and the bound keeps each request's hashing small.
 MAX_REPEAT_BODY_BYTES = 64 * 1024
 
 

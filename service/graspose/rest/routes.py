@@ -1,7 +1,10 @@
 """The routes: thin adapters over :class:`graspose.app.service.PoseService`.
 
 A route reads its JSON body as a plain object (:data:`~graspose.rest.jsonio.JsonBody`) and
-hands it to the service, which parses it with the domain rules every interface shares.  The
+hands it to the service, which parses it with the domain rules every interface shares.
+``POST /v1/poses`` hands the service the bytes instead, with the decoder and encoder to use
+(:meth:`~graspose.app.service.PoseService.pose_answer`: a repeated body is answered from
+them).  The
 pydantic schemas of :mod:`graspose.rest.schemas` document each body (``openapi_extra``) and
 each response; they validate nothing.
 """
