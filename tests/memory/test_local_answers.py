@@ -205,7 +205,7 @@ async def test_a_body_naming_registered_models_is_tied_to_them() -> None:
         again = (await post_raw(client, raw)).json()
         assert again["source"] == "solver"
         # another hand under the same id too
-        (await post_raw(client, raw)).json()  # a kept answer: tied again
+        await post_raw(client, raw)  # a kept answer: tied again
         narrower = copy.deepcopy(hand)
         narrower["palm"]["width"] = hand["palm"]["width"] * 0.5
         assert (await client.put("/v1/hands/gripper", json=narrower)).status_code == 200
