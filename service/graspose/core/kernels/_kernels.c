@@ -332,7 +332,6 @@ static Py_ssize_t place_all(const Table *tab, Py_ssize_t n_triples, const int64_
     return n_out;
 }
 
-/* A buffer argument's checks: its byte size must be count * item. */
 /* a * b, or -1 when either is negative or the product does not fit: the counts the checks
  * below compare with a buffer's length come from the caller's integers. */
 static Py_ssize_t mul(Py_ssize_t a, Py_ssize_t b) {
@@ -341,6 +340,7 @@ static Py_ssize_t mul(Py_ssize_t a, Py_ssize_t b) {
     return p;
 }
 
+/* A buffer argument's checks: its byte size must be count * item. */
 static int sized(Py_buffer *b, Py_ssize_t count, Py_ssize_t item, const char *name) {
     if (count < 0 || count > PY_SSIZE_T_MAX / item) {
         PyErr_Format(PyExc_ValueError, "%s: the sizes given overflow", name);
@@ -349,6 +349,19 @@ static int sized(Py_buffer *b, Py_ssize_t count, Py_ssize_t item, const char *na
     if (b->len != count * item) {
         PyErr_Format(PyExc_ValueError, "%s: %zd bytes, expected %zd", name, b->len, count * item);
         return 0;
+    }
+    return 1;
+}
+
+/* An int64 index array's checks: every index lies in 0..bound-1. */
+static int indices_in(Py_buffer *b, Py_ssize_t bound, const char *name) {
+    const int64_t *x = b->buf;
+    for (Py_ssize_t k = 0; k < b->len / (Py_ssize_t)sizeof(int64_t); k++) {
+        if (x[k] < 0 || x[k] >= bound) {
+            PyErr_Format(PyExc_IndexError, "%s: %lld outside 0..%zd", name, (long long)x[k],
+                         bound - 1);
+            return 0;
+        }
     }
     return 1;
 }
@@ -544,13 +557,7 @@ static PyObject *py_blocked(PyObject *self, PyObject *args) {
         ok = 0;
     }
     const int64_t *jt = joint.buf;
-    for (Py_ssize_t i = 0; ok && i < r; i++) {
-        if (jt[i] < 0 || jt[i] >= n_joints) {
-            PyErr_Format(PyExc_IndexError, "joint: %lld outside 0..%zd", (long long)jt[i],
-                         n_joints - 1);
-            ok = 0;
-        }
-    }
+    ok = ok && indices_in(&joint, n_joints, "joint");
     if (ok && !(scratch = PyMem_Malloc((size_t)n_joints))) {
         PyErr_NoMemory();
         ok = 0;
@@ -774,13 +781,7 @@ static PyObject *py_overlaps(PyObject *self, PyObject *args) {
     if (!ok && !PyErr_Occurred())
         PyErr_SetString(PyExc_ValueError, "n_vertices, n_features > 0 and 4 corners per body");
     const int64_t *nc = next_corner.buf;
-    for (Py_ssize_t e = 0; ok && e < n_e; e++) {
-        if (nc[e] < 0 || nc[e] >= n_e) {
-            PyErr_Format(PyExc_IndexError, "next_corner: %lld outside 0..%zd", (long long)nc[e],
-                         n_e - 1);
-            ok = 0;
-        }
-    }
+    ok = ok && indices_in(&next_corner, n_e, "next_corner");
     Py_ssize_t cells = mul(2, mul(n_v, n_e)); /* n_v is bounded by y0 only when n_p > 0 */
     if (ok && n_p > 0 && n_e > 0 &&
         (cells < 0 || !(scratch = PyMem_Malloc(sizeof(double) * (size_t)cells)))) {
@@ -847,6 +848,31 @@ static void segment_range(const double *a1, const double *b1, const double *a2, 
                fmax(point_distance(b1, a2), point_distance(b1, b2)));
 }
 
+/* out[n * a + b]: the distance between points a and b of pts (n x 2). */
+static void distance_table(const double *pts, Py_ssize_t n, double *out) {
+    for (Py_ssize_t a = 0; a < n; a++)
+        for (Py_ssize_t b = 0; b < n; b++)
+            out[n * a + b] = point_distance(pts + 2 * a, pts + 2 * b);
+}
+
+/* out[2 (m a + b)], out[2 (m a + b) + 1]: min and max distance between point a of pts (n x 2)
+ * and segment b of sa-sb (m x 2 each), or between segments a and b when pts is NULL (n = m). */
+static void range_table(const double *pts, Py_ssize_t n, const double *sa, const double *sb,
+                        Py_ssize_t m, double *out) {
+    for (Py_ssize_t a = 0; a < n; a++)
+        for (Py_ssize_t b = 0; b < m; b++) {
+            double *r = out + 2 * (m * a + b);
+            const double *b0 = sa + 2 * b, *b1 = sb + 2 * b;
+            if (pts == NULL) {
+                segment_range(sa + 2 * a, sb + 2 * a, b0, b1, r, r + 1);
+            } else {
+                const double *p = pts + 2 * a;
+                r[0] = segment_distance(p[0], p[1], b0, b1);
+                r[1] = fmax(point_distance(p, b0), point_distance(p, b1));
+            }
+        }
+}
+
 typedef struct {
     const int64_t *ve, *ev, *v_of, *f_of, *p_of, *e_of; /* hypotheses, and their features */
     const double *vpos, *fa, *fb, *ppos, *ea, *eb;     /* the distinct features */
@@ -859,35 +885,13 @@ static void pairs_all(const PairInput *in, const uint64_t *masks, double slack, 
                       uint8_t *out) {
     Py_ssize_t nv = in->nv, nf = in->nf, np_ = in->np_, ne = in->ne, n = in->n;
     double *vv = scratch, *ff = vv + nv * nv, *pp = ff + 2 * nf * nf, *ee = pp + np_ * np_;
-    double *vx = ee + 2 * ne * ne, *fp = vx + 2 * nv * ne;
-    for (Py_ssize_t a = 0; a < nv; a++)
-        for (Py_ssize_t b = 0; b < nv; b++)
-            vv[nv * a + b] = point_distance(in->vpos + 2 * a, in->vpos + 2 * b);
-    for (Py_ssize_t a = 0; a < nf; a++)
-        for (Py_ssize_t b = 0; b < nf; b++)
-            segment_range(in->fa + 2 * a, in->fb + 2 * a, in->fa + 2 * b, in->fb + 2 * b,
-                          ff + 2 * (nf * a + b), ff + 2 * (nf * a + b) + 1);
-    for (Py_ssize_t a = 0; a < np_; a++)
-        for (Py_ssize_t b = 0; b < np_; b++)
-            pp[np_ * a + b] = point_distance(in->ppos + 2 * a, in->ppos + 2 * b);
-    for (Py_ssize_t a = 0; a < ne; a++)
-        for (Py_ssize_t b = 0; b < ne; b++)
-            segment_range(in->ea + 2 * a, in->eb + 2 * a, in->ea + 2 * b, in->eb + 2 * b,
-                          ee + 2 * (ne * a + b), ee + 2 * (ne * a + b) + 1);
-    for (Py_ssize_t a = 0; a < nv; a++) /* object side: vertex to edge */
-        for (Py_ssize_t b = 0; b < ne; b++) {
-            const double *v = in->vpos + 2 * a;
-            vx[2 * (ne * a + b)] = segment_distance(v[0], v[1], in->ea + 2 * b, in->eb + 2 * b);
-            vx[2 * (ne * a + b) + 1] =
-                fmax(point_distance(v, in->ea + 2 * b), point_distance(v, in->eb + 2 * b));
-        }
-    for (Py_ssize_t a = 0; a < nf; a++) /* hand side: point to face */
-        for (Py_ssize_t b = 0; b < np_; b++) {
-            const double *q = in->ppos + 2 * b;
-            fp[2 * (np_ * a + b)] = segment_distance(q[0], q[1], in->fa + 2 * a, in->fb + 2 * a);
-            fp[2 * (np_ * a + b) + 1] =
-                fmax(point_distance(q, in->fa + 2 * a), point_distance(q, in->fb + 2 * a));
-        }
+    double *vx = ee + 2 * ne * ne, *pf = vx + 2 * nv * ne;
+    distance_table(in->vpos, nv, vv);
+    range_table(NULL, nf, in->fa, in->fb, nf, ff);
+    distance_table(in->ppos, np_, pp);
+    range_table(NULL, ne, in->ea, in->eb, ne, ee);
+    range_table(in->vpos, nv, in->ea, in->eb, ne, vx); /* object side: vertex to edge */
+    range_table(in->ppos, np_, in->fa, in->fb, nf, pf); /* hand side: point to face */
     memset(out, 0, (size_t)(n * n));
     for (Py_ssize_t a = 0; a < in->n_ve; a++) {
         uint8_t *row = out + n * in->ve[a];
@@ -899,7 +903,7 @@ static void pairs_all(const PairInput *in, const uint64_t *masks, double slack, 
         }
         for (Py_ssize_t b = 0; b < in->n_ev; b++) {
             const double *o = vx + 2 * (ne * va + in->e_of[b]);
-            const double *h = fp + 2 * (np_ * fa + in->p_of[b]);
+            const double *h = pf + 2 * (nf * in->p_of[b] + fa);
             uint8_t cross = fmax(o[0], h[0]) <= fmin(o[1], h[1]) + slack;
             row[in->ev[b]] = cross;
             out[n * in->ev[b] + in->ve[a]] = cross;
@@ -921,18 +925,6 @@ static void pairs_all(const PairInput *in, const uint64_t *masks, double slack, 
             if (row[j] && !((m0 & masks[2 * j]) | (m1 & masks[2 * j + 1]))) row[j] = 0;
         row[i] = 0;
     }
-}
-
-static int indices_in(Py_buffer *b, Py_ssize_t bound, const char *name) {
-    const int64_t *x = b->buf;
-    for (Py_ssize_t k = 0; k < b->len / (Py_ssize_t)sizeof(int64_t); k++) {
-        if (x[k] < 0 || x[k] >= bound) {
-            PyErr_Format(PyExc_IndexError, "%s: %lld outside 0..%zd", name, (long long)x[k],
-                         bound - 1);
-            return 0;
-        }
-    }
-    return 1;
 }
 
 static PyObject *py_pairs(PyObject *self, PyObject *args) {
