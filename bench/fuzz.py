@@ -22,7 +22,6 @@ import argparse
 import json
 import os
 import platform
-import socket
 import subprocess
 import sys
 import tempfile
@@ -32,6 +31,7 @@ from typing import Any
 
 import httpx
 import schemathesis
+from report import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = ROOT / "openapi.yaml"
@@ -97,13 +97,6 @@ def problem_names_field(
 
 
 # ------------------------------------------------------------------------- the run
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 def start_server(port: int, log: Path) -> subprocess.Popen[bytes]:

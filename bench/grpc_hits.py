@@ -21,7 +21,6 @@ import argparse
 import asyncio
 import json
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -33,18 +32,12 @@ import grpc
 import httpx
 from graspose_client import convert
 from graspose_client._gen import poses_pb2
+from report import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "requests" / "two_finger_two_link__pentagon.json"
 DEFAULT_OUT = ROOT / "bench" / "results" / "grpc_hits.json"
 METHOD = "/graspose.v1.PoseService/SolvePoses"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 SERVER_CORE, GENERATOR_CORE = 1, 0

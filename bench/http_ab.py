@@ -9,7 +9,6 @@ each, alternating.  Prints one line per run and writes ``bench/results/http_ab.j
 from __future__ import annotations
 
 import json
-import socket
 import statistics
 import subprocess
 import sys
@@ -18,16 +17,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 import httpx
+from report import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples/requests/two_finger_two_link__pentagon.json"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 SERVER = """

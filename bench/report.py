@@ -1,4 +1,5 @@
-"""What the benchmark commands share: percentile and percentage formatting, the source state.
+"""What the benchmark commands share: percentile and percentage formatting, the source state,
+a free port.
 
 The benchmark scripts put ``bench/`` on ``sys.path`` (it is the script's own folder), so they
 import this module as ``report``.
@@ -9,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import socket
 import subprocess
 import sys
 import time
@@ -19,6 +21,14 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
 
 
 def pct(values: list[float], q: float) -> float | None:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -19,17 +18,11 @@ import time
 from pathlib import Path
 
 import httpx
+from report import free_port
 
 import graspose
 
 OUT = Path(__file__).resolve().parent / "results" / "serve_ready.json"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 def ready_after(timeout_s: float = 60.0) -> float:
