@@ -37,6 +37,8 @@ WORK = {
     "overlaps": (-1, "placement"),
     "pairs": (12, "hypothesis"),
 }
+#: The modules that call the kernels (each imports ``kernels`` as a module global).
+CALLERS = (hypotheses, placement, verify, sweep, overlap)
 PLURAL = {"triple": "triples", "placement": "placements", "hypothesis": "hypotheses"}
 
 
@@ -71,13 +73,13 @@ def main() -> None:
     first = scenarios[0]
     solve(first.hand, [first.obj], GraspReading(*_reading(first)), SolveOptions())  # warm
     recorder = Recorder()
-    for module in (hypotheses, placement, verify, sweep, overlap):
+    for module in CALLERS:
         setattr(module, "kernels", recorder)  # noqa: B010 (a module's global, for the run)
     t0 = time.perf_counter()
     for sc in scenarios:
         solve(sc.hand, [sc.obj], GraspReading(*_reading(sc)), SolveOptions())
     wall = time.perf_counter() - t0
-    for module in (hypotheses, placement, verify, sweep, overlap):
+    for module in CALLERS:
         setattr(module, "kernels", compiled.kernels)  # noqa: B010
     out: dict[str, Any] = {"command": "python bench/kernels.py", "solves": 30, "wall_s": wall}
     for name, calls in recorder.calls.items():

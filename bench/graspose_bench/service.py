@@ -354,15 +354,14 @@ BENCH = Path(__file__).resolve().parents[1]
 def run_pinned_hits(out_dir: Path) -> dict[str, Any]:
     """``bench/http_hits.py`` (wrk) and ``bench/grpc_hits.py``, each with its server on one core
     and its load generator on the other: their results, or why one was skipped."""
-    found: dict[str, Any] = {}
     runs: dict[str, tuple[Path, list[str]]] = {
         "http": (BENCH / "http_hits.py", ["--seconds", "6", "--rounds", "1"]),
         "grpc": (BENCH / "grpc_hits.py", ["--seconds", "6", "--concurrency", "1", "8"]),
     }
+    if len(os.sched_getaffinity(0)) < 2:
+        return {name: {"skipped": "needs two cores"} for name in runs}
+    found: dict[str, Any] = {}
     for name, (script, flags) in runs.items():
-        if len(os.sched_getaffinity(0)) < 2:
-            found[name] = {"skipped": "needs two cores"}
-            continue
         if name == "http" and shutil.which("wrk") is None:
             found[name] = {"skipped": "wrk is not installed (apt-get install wrk)"}
             continue
