@@ -195,21 +195,20 @@ class LocalAnswers:
         options: SolveOptions,
         encoded: bytes,
         references: tuple[Any, ...] = (),
-    ) -> bool:
+    ) -> None:
         """Tie ``body_key`` to the answer kept under ``key`` and ``options``, which a request
         of that body was just answered with (``source`` ``memory``), sent as ``encoded``;
         ``references`` are what else the answer depended on, for the caller to check again
-        (the registered models the body named).  ``False`` (nothing tied) when no such answer
-        is kept."""
+        (the registered models the body named).  Nothing is tied when no such answer is
+        kept."""
         where = _where(key, options)
         found = self._answers.get(where)
         if found is None:
-            return False
+            return
         self._bodies[body_key] = (where, found, encoded, references)
         self._bodies.move_to_end(body_key)
         while len(self._bodies) > self.max_entries:
             self._bodies.popitem(last=False)
-        return True
 
     def tie(self, body_key: bytes) -> tuple[bytes, tuple[Any, ...]] | None:
         """The bytes and references tied to ``body_key`` by :meth:`keep_encoded`, while the
