@@ -17,7 +17,10 @@ move-until-contact simulator, and from MuJoCo):
 * ``physics``: MuJoCo grasps (``closing: simultaneous``, sigma = 0.003 declared).
 
 For each: **top-1** (``candidates[0]`` stands for the truth: the same point set within
-1e-6 m noise-free, or 2 mm / 2 deg under noise; a family stands for it when one of its
+1e-6 m noise-free, or within 2 mm / 2 deg or the same point set within 2 mm under noise
+(``bench/physics_recall.matches``, the rule of ``real_grasps``; until 2026-12-25 this
+bench took the pose test alone under noise and so counted a symmetric part's other images
+as wrong); a family stands for it when one of its
 branch ends or samples does), with no prior and with an *honest* prior of 1 cm / 15 deg (the
 prior's mean drawn from a Gaussian of that size around the true pre-grasp pose, so the truth
 is a draw from the prior); **calibration** (every candidate's probability against whether it
@@ -55,7 +58,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))
 
 import real_grasps  # noqa: E402
-from real_grasps import _pose_close as pose_close  # noqa: E402
+from physics_recall import matches as point_set_close  # noqa: E402
 from report import finish, invocation, machine, mujoco_version, pc, source  # noqa: E402
 
 from graspose.cli import solve_request  # noqa: E402
@@ -98,7 +101,10 @@ def stands_for(
         return False
     exact, samples = poses_of(c)
     if noisy:
-        return any(pose_close(Pose(*truth), p) for p in exact + samples)
+        # the rule of real_grasps: within 2 mm / 2 deg, or the same point set within 2 mm
+        # (a symmetric part's other images are the truth too, as the noise-free rule says)
+        model = object_from_dict(obj)
+        return any(point_set_close(model, Pose(*truth), p) for p in exact + samples)
     return bool(stands_exactly(obj, c, truth, EXACT_TOL) or family_holds(obj, c, truth))
 
 
@@ -175,6 +181,12 @@ def evaluate(
                     pairs[label].append((float(c["score"]), i == rank))
                     if rank is not None:  # the truth is among the candidates
                         listed[label].append((float(c["score"]), i == rank))
+            if out is not None and out["candidates"]:
+                # the client's act_on rule: act on candidates[0] when the answer is
+                # determinate and its probability is at least 0.9
+                first = float(out["candidates"][0]["score"])
+                row[label]["first_p"] = first
+                row[label]["acted"] = bool(out.get("determinate")) and first >= 0.9
         rows.append(row)
     n = len(rows)
     summary: dict[str, Any] = {"n": n}
@@ -190,6 +202,10 @@ def evaluate(
             # the same over the grasps whose candidates hold the truth: what is left of the
             # overconfidence once the grasps that lose the truth are out
             "reliability_when_listed": reliability(listed[label]),
+            # calibrated probabilities make this the expected top-1
+            "first_probability_mean": float(np.mean([r[label].get("first_p", 0.0) for r in rows])),
+            "acted": sum(bool(r[label].get("acted")) for r in rows),
+            "acted_right": sum(bool(r[label].get("acted")) and r[label]["rank"] == 0 for r in rows),
         }
     cands = [r.get("candidates", 0) for r in rows]
     summary["candidates_median"] = float(np.median(cands))
@@ -474,7 +490,8 @@ def main() -> None:
         "rules": {
             "prior": "Gaussian, sd 1 cm in x and y and 15 deg in theta; its mean drawn from that "
             "Gaussian around the true pre-grasp pose",
-            "match": "same point set within 1e-6 m (noise-free), within 2 mm / 2 deg (noisy)",
+            "match": "same point set within 1e-6 m (noise-free); within 2 mm / 2 deg, or the same "
+            "point set within 2 mm (noisy)",
         },
         "sets": {},
     }
@@ -523,6 +540,11 @@ def print_set(name: str, s: dict[str, Any]) -> None:
             f"  {label:5s} recall {pc(r['recall'])} top-1 {pc(r['top1'])} (ties shared "
             f"{pc(r['top1_ties_shared'])}) solve p50 {r['solve_ms_p50']:.0f} ms p90 "
             f"{r['solve_ms_p90']:.0f} ms"
+        )
+        print(
+            f"    mean p of candidates[0] {r['first_probability_mean']:.3f}; act_on's rule "
+            f"(determinate, p >= 0.9) acts on {r['acted']} of {s['n']}, right in "
+            f"{r['acted_right']}"
         )
         for b in r["reliability"]:
             print(
