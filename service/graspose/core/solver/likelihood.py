@@ -13,12 +13,15 @@ computed to first order from its contact constraints (``g_c(p, q) = 0`` for each
 ``c``; :mod:`graspose.core.solver.covariance` has the same rows):
 
 * An **isolated** candidate (the readings observe all three pose directions) has
-  ``mass = prior(p) (2 pi)^(3/2) sqrt(det Sigma) exp(-chi^2 / 2)``, ``Sigma`` the
-  covariance of the pose given the readings and ``chi^2`` the misfit of redundant readings.
-  ``sqrt(det Sigma)`` is ``sigma^3 |det dpose/dq|``: a pose whose reading changes slowly with
-  the pose takes more of pose space.  Constraints that no informative joint carries (a
-  palm contact, a link of a joint at its limit) pin their direction to the floor width
-  ``sigma^2 L``: under a continuous prior such a coincidence is unlikely.
+  ``mass = prior(p) (2 pi)^(3/2) sqrt(det Sigma) exp(-chi^2 / 2) prod_e s_e``, ``Sigma``
+  the covariance of the pose given the readings and ``chi^2`` the misfit of redundant
+  readings at the pose that fits them best (to first order; not at the candidate's own
+  pose, which three of its contacts placed).  ``sqrt(det Sigma)`` is
+  ``sigma^3 |det dpose/dq|``: a pose whose reading changes slowly with the pose takes more
+  of pose space.  A contact ``e`` that no informative joint carries (a palm contact, a
+  second contact on a stopped link, a vertex at a knuckle) is a coincidence: ``s_e`` is the
+  share of the Gaussian around the fitted pose in which its gap stays within the
+  tolerance (``_coincidences``).
 * A **family** (moving along some directions keeps every needed contact, so the reading
   stays the same and verification still passes) has
   ``mass = integral over the family of prior x (2 pi)^(m/2) sqrt(det Sigma_perp)``, the
@@ -44,6 +47,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
+from scipy.special import erf
 
 from graspose.core.geometry.kinematics import (
     CORNER_NAMES,
@@ -775,19 +779,37 @@ def _near_path(w: FloatArray, path: FloatArray, tol: float, period: float) -> bo
     return bool(np.min(np.linalg.norm(gap, axis=1)) <= tol)
 
 
-def _explaining(rc: RankingContext, rows: _Rows, keep: list[int]) -> tuple[list[int], float]:
+@dataclass(frozen=True)
+class _Explained:
+    """Which contacts set the informative joints' readings, and how well they fit them."""
+
+    #: The contacts (indices into the candidate's rows) that set the readings.
+    chosen: list[int]
+    #: The misfit of the readings at the pose that fits them best near the candidate.
+    chi2: float
+    #: That pose's offset from the candidate's (3,), in the metric ``w``.
+    step: FloatArray
+
+
+def _explaining(rc: RankingContext, rows: _Rows, keep: list[int]) -> _Explained:
     """Which contact sets each informative joint's reading, and the readings' misfit.
 
     Each informative joint stopped when one contact on the bodies it turns closed; the
     contact that needs the smallest change of the joint to close exactly is taken, one
     distinct contact per joint (an assignment), so a touch listed several times, or a
-    near-contact within the tolerance, is not counted twice.  Returns the rows and
-    ``chi^2 = sum (delta q / sigma)^2`` of the joint changes; a joint no contact turns adds
-    ``(angle tolerance / sigma)^2``.
+    near-contact within the tolerance, is not counted twice.
+
+    ``chi^2`` is the misfit of the readings at the pose that fits them best: to first order,
+    joint ``j`` closes its contact ``r`` after turning by ``(gap_r + d gap_r/dw . dw) /
+    (d gap_r / d q_j)`` when the part is moved by ``dw``, and ``dw`` is chosen to minimise
+    the sum of their squares (``chi^2`` is that minimum over ``sigma^2``).  The candidate's own
+    pose was placed from three of its contacts, so its misfit at that pose would charge the
+    truth for where the noise put those three.  A joint no contact turns adds ``(angle
+    tolerance / sigma)^2``.
     """
     k = rows.joint.shape[1]
     if k == 0 or not keep:
-        return [], 0.0
+        return _Explained([], 0.0, np.zeros(3))
     moving = np.abs(rows.joint[keep]) > 1e-9  # (R, k)
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = np.where(moving, rows.gaps[keep][:, None] / rows.joint[keep], np.inf)
@@ -801,14 +823,26 @@ def _explaining(rc: RankingContext, rows: _Rows, keep: list[int]) -> tuple[list[
     sigma = rc.tol.sigma
     chosen: list[int] = []
     chi2 = (k - len(k_idx)) * (rc.tol.angle / sigma) ** 2  # joints left without a contact
+    fit_rows: list[FloatArray] = []  # d(joint change) / dw of each joint's contact
+    fit_turns: list[float] = []  # the joint change that closes it at the candidate's pose
     for r, j in zip(r_idx.tolist(), k_idx.tolist(), strict=True):
         if np.isfinite(delta[r, j]):
             if keep[r] not in chosen:
                 chosen.append(keep[r])
-            chi2 += float(delta[r, j] ** 2) / sigma**2
+            fit_rows.append(rows.pose[keep[r]] / rows.joint[keep[r], j])
+            fit_turns.append(float(delta[r, j]))
         else:
             chi2 += (rc.tol.angle / sigma) ** 2
-    return chosen, chi2
+    step = np.zeros(3)
+    if fit_rows:
+        a, turns = np.array(fit_rows), np.array(fit_turns)
+        with np.errstate(all="ignore"):
+            step = np.linalg.lstsq(a, -turns, rcond=_RANK_RTOL)[0]
+            misfit = turns + a @ step
+        if not np.all(np.isfinite(misfit)):
+            raise ArithmeticError("the readings' fit is not finite")
+        chi2 += float(misfit @ misfit) / sigma**2
+    return _Explained(chosen, chi2, np.asarray(step))
 
 
 def _sensed(rc: RankingContext, features: _Features, keep: list[int]) -> list[int]:
@@ -823,31 +857,75 @@ def _sensed(rc: RankingContext, features: _Features, keep: list[int]) -> list[in
     return [i for i in keep if int(features.body[i]) in bodies]
 
 
+def _pose_covariance(
+    rc: RankingContext, rows: _Rows, basis: FloatArray, chosen: list[int]
+) -> FloatArray:
+    """The covariance (m, m) over the ``m`` directions of ``basis`` (3, m) of the pose the
+    readings of the ``chosen`` contacts give, floored (metric ``w``)."""
+    sigma = rc.tol.sigma
+    m = basis.shape[1]
+    floor = np.float64(sigma * sigma * rc.scale) ** 2
+    if not chosen:
+        return np.asarray(floor * np.eye(m))
+    a = np.linalg.pinv(rows.pose[chosen] @ basis, rcond=_RANK_RTOL) @ rows.joint[chosen]
+    return np.asarray(sigma * sigma * (a @ a.T) + floor * np.eye(m))
+
+
 def _covariance_volume(
     rc: RankingContext, rows: _Rows, basis: FloatArray, chosen: list[int]
 ) -> float:
     """``log((2 pi)^(m/2) sqrt(det Sigma))`` over the ``m`` directions of ``basis`` (3, m):
     ``Sigma`` the pose covariance the readings of the ``chosen`` contacts give, floored."""
-    sigma = rc.tol.sigma
-    m = basis.shape[1]
-    if m == 0:
+    if basis.shape[1] == 0:
         return 0.0
     with np.errstate(all="ignore"):
-        floor = np.float64(sigma * sigma * rc.scale) ** 2
-        if chosen:
-            a = np.linalg.pinv(rows.pose[chosen] @ basis, rcond=_RANK_RTOL) @ rows.joint[chosen]
-            cov = sigma * sigma * (a @ a.T) + floor * np.eye(m)
-        else:
-            cov = floor * np.eye(m)
+        cov = _pose_covariance(rc, rows, basis, chosen)
         if not np.all(np.isfinite(cov)):
             return -math.inf  # a hand far outside any physical size
         sign, logdet = np.linalg.slogdet(2 * math.pi * cov)
     return 0.5 * float(logdet) if sign > 0 and math.isfinite(logdet) else -math.inf
 
 
+def _coincidences(rc: RankingContext, a: _Analysis, explained: _Explained) -> float:
+    """The log share of the candidate's poses at which its other contacts hold too.
+
+    A contact that no reading explains and no sensing reports (a second contact on a link
+    whose joint another contact stopped, a vertex at a knuckle, a palm contact) is listed
+    because it is within the tolerance at the candidate's pose.  The readings put the part
+    in a Gaussian around the pose that fits them (``explained.step`` from the candidate's),
+    and only the share of it in which that contact's gap is within the tolerance is this
+    configuration.  The gap is Gaussian there: its mean at the fitted pose, its variance
+    from the pose covariance and the noise of the joints that move its body.  A contact
+    that holds exactly where the readings fit keeps nearly all (0.997 when the tolerance is
+    three of its standard deviations); one that the fit opens or presses past the tolerance
+    keeps little, so a fit that only works by leaving the candidate's other contacts is not
+    taken at its word.  The shares multiply.
+    """
+    sensed = set(_sensed(rc, a.features, a.keep))
+    extra = [i for i in a.keep if i not in explained.chosen and i not in sensed]
+    if not extra or not explained.chosen:
+        return 0.0
+    rows, sigma, tol = a.rows, rc.tol.sigma, rc.tol.distance
+    with np.errstate(all="ignore"):
+        cov = _pose_covariance(rc, rows, np.eye(3), explained.chosen)
+        mean = rows.gaps[extra] + rows.pose[extra] @ explained.step
+        var = np.einsum("ci,ij,cj->c", rows.pose[extra], cov, rows.pose[extra])
+        var = var + sigma * sigma * np.sum(rows.joint[extra] ** 2, axis=1)
+        sd = np.sqrt(np.maximum(var, 1e-300)) * math.sqrt(2.0)
+        share = 0.5 * (erf((tol - mean) / sd) - erf((-tol - mean) / sd))
+    if not np.all(np.isfinite(share)):
+        raise ArithmeticError("a contact's share is not finite")
+    return float(np.sum(np.log(np.maximum(share, 1e-300))))
+
+
 def _isolated_mass(rc: RankingContext, a: _Analysis) -> None:
-    chosen, chi2 = _explaining(rc, a.rows, a.keep)
-    a.log_mass = _covariance_volume(rc, a.rows, np.eye(3), chosen) - 0.5 * chi2
+    explained = _explaining(rc, a.rows, a.keep)
+    chosen = explained.chosen
+    a.log_mass = (
+        _covariance_volume(rc, a.rows, np.eye(3), chosen)
+        - 0.5 * explained.chi2
+        + _coincidences(rc, a, explained)
+    )
     # what fixes the pose: the contacts that set the readings, and any the hand sensed
     fixing = sorted(set(chosen) | set(_sensed(rc, a.features, a.keep)))
     a.constraints = _rank(a.rows.pose[fixing]) if fixing else 0
@@ -864,9 +942,9 @@ def _family_mass(rc: RankingContext, a: _Analysis) -> None:
     for br in a.branches:
         length = _length(br.path)
         transverse = _null_space(br.direction[None])
-        chosen, chi2 = _explaining(rc, a.rows, br.needed)
-        log_v = _covariance_volume(rc, a.rows, transverse, chosen)
-        logs.append(math.log(max(length, 1e-300)) + log_v - 0.5 * chi2)
+        explained = _explaining(rc, a.rows, br.needed)
+        log_v = _covariance_volume(rc, a.rows, transverse, explained.chosen)
+        logs.append(math.log(max(length, 1e-300)) + log_v - 0.5 * explained.chi2)
         seg = np.linalg.norm(np.diff(br.path, axis=0), axis=1)
         wts = np.zeros(br.path.shape[0])
         wts[:-1] += 0.5 * seg
