@@ -911,8 +911,8 @@ def _coincidences(rc: RankingContext, a: _Analysis, explained: _Explained) -> fl
         mean = rows.gaps[extra] + rows.pose[extra] @ explained.step
         var = np.einsum("ci,ij,cj->c", rows.pose[extra], cov, rows.pose[extra])
         var = var + sigma * sigma * np.sum(rows.joint[extra] ** 2, axis=1)
-        sd = np.sqrt(np.maximum(var, 1e-300)) * math.sqrt(2.0)
-        share = 0.5 * (erf((tol - mean) / sd) - erf((-tol - mean) / sd))
+        width = np.sqrt(2.0 * np.maximum(var, 1e-300))  # sqrt(2) standard deviations
+        share = 0.5 * (erf((tol - mean) / width) - erf((-tol - mean) / width))
     if not np.all(np.isfinite(share)):
         raise ArithmeticError("a contact's share is not finite")
     return float(np.sum(np.log(np.maximum(share, 1e-300))))
