@@ -1,6 +1,6 @@
 """Ranking, calibration, determinacy and disambiguation on grasps the solver did not make.
 
-Run ``python bench/ranking.py [--n-ve 200] [--n-ev 100] [--n-physics 100] [--n-two 40]
+Run ``python bench/ranking.py [--n-ve 200] [--n-ev 100] [--n-physics 100] [--n-any 300] [--n-two 40]
 [--seed 2026] [--quick] [--skip-physics] [--out FILE]``.  Writes
 ``bench/results/ranking.json`` by default and prints a summary.  Every body is answered by
 ``graspose.cli.solve_request`` (the CLI's path) and every check reads the wire dictionaries
@@ -14,7 +14,10 @@ move-until-contact simulator, and from MuJoCo):
 * ``ev``: ``refsim.random_grasps(rng(seed + 1), n_ev, require_ev=True)``, noise-free;
 * ``noisy``: the ``ve`` grasps with Gaussian noise sigma = 0.003 rad on every joint
   (``options.joint_noise`` = sigma);
-* ``physics``: MuJoCo grasps (``closing: simultaneous``, sigma = 0.003 declared).
+* ``physics``: MuJoCo grasps (``closing: simultaneous``, sigma = 0.003 declared);
+* ``noisy_any``: ``refsim.random_grasps(rng(seed + 5), n_any)`` (any contacts, EV ones
+  included, as ``bench/real_grasps.py``'s set) with sigma = 0.003, its own noise and prior
+  draws (``rng(seed + 6)``, ``rng(seed + 7)``), so the sets above keep theirs.
 
 For each: **top-1** (``candidates[0]`` stands for the truth: the same point set within
 1e-6 m noise-free, or within 2 mm / 2 deg or the same point set within 2 mm under noise
@@ -79,7 +82,7 @@ SIGMA = 0.003
 PRIOR_XY = 0.01
 PRIOR_THETA = math.radians(15)
 BINS = np.linspace(0.0, 1.0, 11)
-QUICK = {"n_ve": 30, "n_ev": 20, "n_physics": 10, "n_two": 10}
+QUICK = {"n_ve": 30, "n_ev": 20, "n_physics": 10, "n_any": 20, "n_two": 10}
 
 
 def _pose(p: dict[str, float]) -> tuple[float, float, float]:
@@ -450,6 +453,7 @@ def main() -> None:
     ap.add_argument("--n-ve", type=int, default=200)
     ap.add_argument("--n-ev", type=int, default=100)
     ap.add_argument("--n-physics", type=int, default=100)
+    ap.add_argument("--n-any", type=int, default=300)
     ap.add_argument("--n-two", type=int, default=40)
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--quick", action="store_true", help=f"small sets {QUICK}")
@@ -515,6 +519,15 @@ def main() -> None:
     if not args.skip_physics:
         sets["physics"] = evaluate(physics_items(args.n_physics, args.seed), True, prior_rng)
         print_set("physics (MuJoCo, simultaneous, sigma 0.003)", sets["physics"])
+    if args.n_any > 0:
+        mixed = refsim.random_grasps(np.random.default_rng(args.seed + 5), args.n_any)
+        any_noise = np.random.default_rng(args.seed + 6)
+        sets["noisy_any"] = evaluate(
+            [(noisy_body(c, any_noise), c.obj, c.pose) for c in mixed],
+            True,
+            np.random.default_rng(args.seed + 7),
+        )
+        print_set(f"noisy_any (any contacts, sigma {SIGMA})", sets["noisy_any"])
     out["two_contacts"] = evaluate_two(
         two_contact_grasps(np.random.default_rng(args.seed + 4), args.n_two)
     )

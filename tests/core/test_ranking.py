@@ -144,7 +144,7 @@ def test_top1_without_and_with_an_honest_prior(cases: list[refsim.RefCase]) -> N
 
     Exact ties are shared (``bench/ranking.shared_top1``): a grasp whose truth ties with one
     other candidate at p = 0.5 counts a half, whichever of the two the float rounding lists
-    first.  Measured 2026-12-25: 33 of 40 (82.5 %) without a prior, 39 with one."""
+    first.  Measured 2026-12-25: 33.5 of 40 (83.8 %) without a prior, 39 with one."""
     rng = np.random.default_rng(11)
     top = top_prior = 0.0
     for case in cases:
@@ -174,37 +174,46 @@ def _noisy_context(case: refsim.RefCase, sigma: float) -> likelihood.RankingCont
 def test_the_readings_misfit_is_taken_where_the_pose_fits_them_best(
     cases: list[refsim.RefCase],
 ) -> None:
-    """Four joints each stopped by one contact, and a pose offset ``dw`` that closes all four
-    exactly: the readings fit a pose, so their misfit is zero (the candidate's own pose,
-    placed from three of them, leaves the fourth open: charging that made the truth's own
-    interpretation lose to worse fits under noise).  A gap no pose change can close is
-    charged as the least-squares residual."""
+    """Four joints each stopped by one contact, and a pose offset ``dw`` within the
+    tolerance that closes all four: the readings fit a pose the candidate stands for, so
+    their misfit is small (the candidate's own pose, placed from three of them, leaves the
+    fourth open: charging that made the truth's own interpretation lose to worse fits under
+    noise).  The fit is a damped least squares, the offset's prior as wide as the distance
+    tolerance: an offset ten tolerances away is charged about a hundred in chi^2."""
     rc = _noisy_context(cases[0], 0.003)
+    sigma, tol = rc.tol.sigma, rc.tol.distance
     rng = np.random.default_rng(3)
     pose = rng.normal(size=(4, 3))
     joint = np.diag([0.05, 0.04, 0.03, 0.06])
-    dw = np.array([1e-4, -2e-4, 3e-4])
-    rows = likelihood._Rows(-(pose @ dw), pose, joint)
-    fitted = likelihood._explaining(rc, rows, [0, 1, 2, 3])
-    assert sorted(fitted.chosen) == [0, 1, 2, 3]
-    at_the_pose = float(np.sum((rows.gaps / np.diag(joint)) ** 2)) / rc.tol.sigma**2
-    assert at_the_pose > 1.0
-    assert fitted.chi2 < 1e-9 * at_the_pose
-    np.testing.assert_allclose(fitted.step, dw, rtol=1e-9)
-    # now a gap the pose cannot close: the residual of the joint-weighted least squares
-    gaps = rows.gaps + np.array([0.0, 0.0, 0.0, 2e-4])
-    a = pose / np.diag(joint)[:, None]
-    b = gaps / np.diag(joint)
-    residual = b - a @ np.linalg.lstsq(a, b, rcond=None)[0]
-    off = likelihood._explaining(rc, likelihood._Rows(gaps, pose, joint), [0, 1, 2, 3])
-    assert math.isclose(off.chi2, float(residual @ residual) / rc.tol.sigma**2, rel_tol=1e-9)
+    rates = np.diag(joint)
+
+    def damped(gaps: np.ndarray) -> tuple[float, np.ndarray]:
+        a = np.concatenate([pose / rates[:, None] / sigma, np.eye(3) / tol])
+        b = np.concatenate([-gaps / rates / sigma, np.zeros(3)])
+        step = np.linalg.lstsq(a, b, rcond=None)[0]
+        return float(np.sum((a @ step - b) ** 2)), step
+
+    for scale, small in ((0.2, True), (10.0, False)):
+        dw = scale * tol * np.array([0.3, -0.5, 0.8])
+        rows = likelihood._Rows(-(pose @ dw), pose, joint)
+        fitted = likelihood._explaining(rc, rows, [0, 1, 2, 3])
+        assert sorted(fitted.chosen) == [0, 1, 2, 3]
+        at_the_pose = float(np.sum((rows.gaps / rates) ** 2)) / sigma**2
+        chi2, step = damped(rows.gaps)
+        assert math.isclose(fitted.chi2, chi2, rel_tol=1e-9)
+        np.testing.assert_allclose(fitted.step, step, rtol=1e-9)
+        if small:
+            assert at_the_pose > 1.0
+            assert fitted.chi2 < 0.1 * at_the_pose
+        else:  # charged about (10 tolerances)^2, as the offset's prior says
+            assert fitted.chi2 > 0.8 * float(dw @ dw) / tol**2 > 50.0
 
 
 def test_a_contact_no_reading_explains_is_paid_for_under_noise(
     cases: list[refsim.RefCase],
 ) -> None:
     """Three joints set the pose; a fourth contact, on the palm, is listed too.  The
-    readings fit a pose ``dw`` away; the candidate keeps the share of the pose posterior
+    readings fit a pose about ``dw`` away; the candidate keeps the share of the pose posterior
     in which that contact's gap (its mean at the fitted pose) is within the tolerance: nearly
     all when it holds exactly there, half when the fit leaves it at the tolerance's edge,
     almost none when the fit opens it three tolerances, and all when the hand's sensing
@@ -230,10 +239,12 @@ def test_a_contact_no_reading_explains_is_paid_for_under_noise(
         a = likelihood._Analysis(candidate, features, rows, [0, 1, 2, 3], [])
         explained = likelihood._explaining(rc, rows, a.keep)
         assert sorted(explained.chosen) == [0, 1, 2]
-        np.testing.assert_allclose(explained.step, dw, rtol=1e-9)
+        # the damped fit: each direction's offset is 0.9 of dw (data weight 9, prior 1)
+        np.testing.assert_allclose(explained.step, 0.9 * dw, rtol=1e-9)
+        mean = gaps[3] + pose[3] @ explained.step
         cov = likelihood._pose_covariance(rc, rows, np.eye(3), explained.chosen)
         sd = math.sqrt(float(pose[3] @ cov @ pose[3])) * math.sqrt(2.0)
-        expected = 0.5 * (math.erf((tol - offset) / sd) - math.erf((-tol - offset) / sd))
+        expected = 0.5 * (math.erf((tol - mean) / sd) - math.erf((-tol - mean) / sd))
         share = math.exp(likelihood._coincidences(rc, a, explained))
         assert math.isclose(share, expected, rel_tol=1e-6), (share, expected)
         shares.append(share)
@@ -244,6 +255,41 @@ def test_a_contact_no_reading_explains_is_paid_for_under_noise(
     assert shares[2] < 1e-6
 
 
+def test_one_peak_placed_twice_is_weighed_once(cases: list[refsim.RefCase]) -> None:
+    """Two candidates with the same contacts whose fitted poses lie within one standard
+    deviation are one peak: the heavier carries it, the other stays with no mass.  One of
+    the same contacts three standard deviations away, and one of other contacts at the same
+    pose, keep theirs."""
+    candidate = _a_candidate(cases[0])
+    obj = parse_pose_request(cases[0].request).objects[0]
+    other = dataclasses.replace(candidate, contacts=candidate.contacts[:-1])
+    L = parse_pose_request(cases[0].request).hand.scale
+    cov = np.diag([1e-6, 4e-6, 9e-6])  # sd 1, 2, 3 mm (metric w)
+    base = candidate.pose.as_array()
+    empty = likelihood._Features(
+        np.zeros(0, dtype=bool), *(np.zeros(0, dtype=np.int64) for _ in range(3))
+    )
+    rows = likelihood._Rows(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 0)))
+
+    def analysis(c: Any, offset_sd: float, log_mass: float) -> likelihood._Analysis:
+        a = likelihood._Analysis(c, empty, rows, [], [], log_mass=log_mass)
+        a.fitted = base + np.array([offset_sd * 1e-3, 0.0, 0.0])
+        a.fitted_covariance = cov
+        return a
+
+    heavy, near, far = (
+        analysis(candidate, 0.0, -1.0),
+        analysis(candidate, 0.5, -2.0),
+        analysis(candidate, 3.0, -3.0),
+    )
+    elsewhere = analysis(other, 0.0, -4.0)
+    likelihood._weigh_each_peak_once(obj, [near, far, heavy, elsewhere], L)
+    assert heavy.log_mass == -1.0
+    assert near.log_mass == -math.inf
+    assert far.log_mass == -3.0
+    assert elsewhere.log_mass == -4.0
+
+
 def _a_candidate(case: refsim.RefCase) -> Any:
     req = parse_pose_request(case.request)
     return solve(req.hand, req.objects, req.reading, req.options).candidates[0]
@@ -251,7 +297,7 @@ def _a_candidate(case: refsim.RefCase) -> Any:
 
 def test_noisy_grasps_given_p_over_0_9_are_true_that_often(cases: list[refsim.RefCase]) -> None:
     """Calibration under noise (sigma = 0.003 on every joint, 80 reference grasps): of the
-    candidates given p >= 0.9, at least 90 % are the truth.  Measured 2026-12-25: 17 of 17;
+    candidates given p >= 0.9, at least 90 % are the truth.  Measured 2026-12-25: 22 of 22;
     with the misfit taken at the candidate's own pose and coincident contacts free (the
     ranking before), 30 of 36 (83 %)."""
     grasps = refsim.random_grasps(np.random.default_rng(2026), 80, ve_only=True)

@@ -371,6 +371,10 @@ class _Analysis:
     #: Poses (N, 3) the candidate stands for and the share of its mass each holds (N,).
     path: FloatArray | None = None
     weights: FloatArray | None = None
+    #: An isolated candidate's pose fitted to its readings (3,) and that pose's covariance
+    #: (3, 3; metric ``w``): where its posterior peaks, and how wide the peak is.
+    fitted: FloatArray | None = None
+    fitted_covariance: FloatArray | None = None
 
 
 def rank_candidates(
@@ -529,7 +533,44 @@ def _analyse_object(
             _isolated_mass(rc, a)
         a.log_mass += math.log(CONTACT_ODDS) * touch_points(rc, verts, a.candidate)
         out.append(a)
+    _weigh_each_peak_once(obj, out, rc.scale)
     return out
+
+
+def _weigh_each_peak_once(obj: ObjectModel, analyses: list[_Analysis], L: float) -> None:
+    """Isolated candidates of one configuration (the same contacts, up to the part's
+    symmetry) whose fitted poses lie within one standard deviation of each other are one
+    peak of the posterior, placed twice through different triples (under noise each
+    triple's placement lands elsewhere).  The heaviest carries the peak's mass; the others
+    stay listed (one of them may be nearer the truth) with none of their own.  Dropping
+    them cost recall within 2 mm in 1-2 of 300 noisy grasps (``docs/benchmarks.md``)."""
+    order = sorted(range(len(analyses)), key=lambda i: (-analyses[i].log_mass, i))
+    carriers: list[int] = []
+    keys: dict[int, tuple[Any, ...]] = {}
+    for i in order:
+        a = analyses[i]
+        if a.branches or a.fitted is None or not math.isfinite(a.log_mass):
+            continue
+        keys[i] = _configuration_key(obj, a.candidate)[0]
+        if any(keys[j] == keys[i] and _same_peak(obj, a, analyses[j], L) for j in carriers):
+            a.log_mass = -math.inf
+        else:
+            carriers.append(i)
+
+
+def _same_peak(obj: ObjectModel, a: _Analysis, b: _Analysis, L: float) -> bool:
+    """Whether ``a``'s fitted pose, or a symmetric image of it, is within one standard
+    deviation of ``b``'s under ``b``'s fitted covariance."""
+    assert a.fitted is not None and b.fitted is not None and b.fitted_covariance is not None
+    for image in symmetric_images(obj, a.fitted):
+        d = _w(_wrapped(image - b.fitted), L)
+        try:
+            m2 = float(d @ np.linalg.solve(b.fitted_covariance, d))
+        except np.linalg.LinAlgError:
+            continue
+        if m2 <= 1.0:
+            return True
+    return False
 
 
 def touch_points(rc: RankingContext, verts: FloatArray, c: Candidate) -> int:
@@ -785,7 +826,7 @@ class _Explained:
 
     #: The contacts (indices into the candidate's rows) that set the readings.
     chosen: list[int]
-    #: The misfit of the readings at the pose that fits them best near the candidate.
+    #: The misfit of the readings at the pose near the candidate that fits them best.
     chi2: float
     #: That pose's offset from the candidate's (3,), in the metric ``w``.
     step: FloatArray
@@ -799,13 +840,16 @@ def _explaining(rc: RankingContext, rows: _Rows, keep: list[int]) -> _Explained:
     distinct contact per joint (an assignment), so a touch listed several times, or a
     near-contact within the tolerance, is not counted twice.
 
-    ``chi^2`` is the misfit of the readings at the pose that fits them best: to first order,
-    joint ``j`` closes its contact ``r`` after turning by ``(gap_r + d gap_r/dw . dw) /
-    (d gap_r / d q_j)`` when the part is moved by ``dw``, and ``dw`` is chosen to minimise
-    the sum of their squares (``chi^2`` is that minimum over ``sigma^2``).  The candidate's own
-    pose was placed from three of its contacts, so its misfit at that pose would charge the
-    truth for where the noise put those three.  A joint no contact turns adds ``(angle
-    tolerance / sigma)^2``.
+    ``chi^2`` is the misfit of the readings at the pose near the candidate that fits them
+    best: to first order, joint ``j`` closes its contact ``r`` after turning by
+    ``(gap_r + d gap_r/dw . dw) / (d gap_r / d q_j)`` when the part is moved by ``dw``, and
+    ``chi^2 = min_dw sum_j (that / sigma)^2 + |dw / tol|^2``: the candidate stands for the
+    poses within its distance tolerance, so the offset has a Gaussian prior of that width
+    and the fit cannot carry it to another placement.  The candidate's own pose was placed
+    from three of its contacts; its misfit at that pose alone would charge the truth for
+    where the noise put those three.  Noise-free the tolerance is a few float widths and
+    this is the misfit at the pose.  A joint no contact turns adds ``(angle tolerance /
+    sigma)^2``.
     """
     k = rows.joint.shape[1]
     if k == 0 or not keep:
@@ -835,13 +879,18 @@ def _explaining(rc: RankingContext, rows: _Rows, keep: list[int]) -> _Explained:
             chi2 += (rc.tol.angle / sigma) ** 2
     step = np.zeros(3)
     if fit_rows:
+        # the candidate stands for the poses within its tolerance: the offset has a
+        # Gaussian prior of that width, so the fit cannot carry it to another placement
+        reach = max(rc.tol.distance, 1e-300)
         a, turns = np.array(fit_rows), np.array(fit_turns)
         with np.errstate(all="ignore"):
-            step = np.linalg.lstsq(a, -turns, rcond=_RANK_RTOL)[0]
+            damped = np.concatenate([a / sigma, np.eye(3) / reach])
+            target = np.concatenate([-turns / sigma, np.zeros(3)])
+            step = np.linalg.lstsq(damped, target, rcond=_RANK_RTOL)[0]
             misfit = turns + a @ step
         if not np.all(np.isfinite(misfit)):
             raise ArithmeticError("the readings' fit is not finite")
-        chi2 += float(misfit @ misfit) / sigma**2
+        chi2 += float(misfit @ misfit) / sigma**2 + float(step @ step) / reach**2
     return _Explained(chosen, chi2, np.asarray(step))
 
 
@@ -931,6 +980,8 @@ def _isolated_mass(rc: RankingContext, a: _Analysis) -> None:
     a.constraints = _rank(a.rows.pose[fixing]) if fixing else 0
     a.path = a.candidate.pose.as_array()[None]
     a.weights = np.ones(1)
+    a.fitted = _native(_w(a.candidate.pose.as_array(), rc.scale) + explained.step, rc.scale)
+    a.fitted_covariance = _pose_covariance(rc, a.rows, np.eye(3), chosen)
 
 
 def _family_mass(rc: RankingContext, a: _Analysis) -> None:
