@@ -245,11 +245,11 @@ def test_a_contact_no_reading_explains_is_paid_for_under_noise(
         cov = likelihood._pose_covariance(rc, rows, np.eye(3), explained.chosen)
         sd = math.sqrt(float(pose[3] @ cov @ pose[3])) * math.sqrt(2.0)
         expected = 0.5 * (math.erf((tol - mean) / sd) - math.erf((-tol - mean) / sd))
-        share = math.exp(likelihood._coincidences(rc, a, explained))
+        share = math.exp(likelihood._coincidences(rc, a, explained, cov))
         assert math.isclose(share, expected, rel_tol=1e-6), (share, expected)
         shares.append(share)
         sensed = dataclasses.replace(rc, reading=dataclasses.replace(rc.reading, palm_contact=True))
-        assert likelihood._coincidences(sensed, a, explained) == 0.0
+        assert likelihood._coincidences(sensed, a, explained, cov) == 0.0
     assert shares[0] > 0.99
     assert 0.45 < shares[1] < 0.55
     assert shares[2] < 1e-6

@@ -547,12 +547,17 @@ def _weigh_each_peak_once(obj: ObjectModel, analyses: list[_Analysis], L: float)
     order = sorted(range(len(analyses)), key=lambda i: (-analyses[i].log_mass, i))
     carriers: list[int] = []
     keys: dict[int, tuple[Any, ...]] = {}
+
+    def key(i: int) -> tuple[Any, ...]:  # the contacts (cheaper than comparing two peaks)
+        if i not in keys:
+            keys[i] = _configuration_key(obj, analyses[i].candidate)[0]
+        return keys[i]
+
     for i in order:
         a = analyses[i]
         if a.branches or a.fitted is None or not math.isfinite(a.log_mass):
             continue
-        keys[i] = _configuration_key(obj, a.candidate)[0]
-        if any(keys[j] == keys[i] and _same_peak(obj, a, analyses[j], L) for j in carriers):
+        if any(key(j) == key(i) and _same_peak(obj, a, analyses[j], L) for j in carriers):
             a.log_mass = -math.inf
         else:
             carriers.append(i)
@@ -928,14 +933,22 @@ def _covariance_volume(
     if basis.shape[1] == 0:
         return 0.0
     with np.errstate(all="ignore"):
-        cov = _pose_covariance(rc, rows, basis, chosen)
+        return _log_volume(_pose_covariance(rc, rows, basis, chosen))
+
+
+def _log_volume(cov: FloatArray) -> float:
+    """``log((2 pi)^(m/2) sqrt(det cov))``; -inf for a covariance that is not finite (a hand
+    far outside any physical size) or not positive."""
+    with np.errstate(all="ignore"):
         if not np.all(np.isfinite(cov)):
-            return -math.inf  # a hand far outside any physical size
+            return -math.inf
         sign, logdet = np.linalg.slogdet(2 * math.pi * cov)
     return 0.5 * float(logdet) if sign > 0 and math.isfinite(logdet) else -math.inf
 
 
-def _coincidences(rc: RankingContext, a: _Analysis, explained: _Explained) -> float:
+def _coincidences(
+    rc: RankingContext, a: _Analysis, explained: _Explained, cov: FloatArray
+) -> float:
     """The log share of the candidate's poses at which its other contacts hold too.
 
     A contact that no reading explains and no sensing reports (a second contact on a link
@@ -948,7 +961,8 @@ def _coincidences(rc: RankingContext, a: _Analysis, explained: _Explained) -> fl
     that holds exactly where the readings fit keeps nearly all (0.997 when the tolerance is
     three of its standard deviations); one that the fit opens or presses past the tolerance
     keeps little, so a fit that only works by leaving the candidate's other contacts is not
-    taken at its word.  The shares multiply.
+    taken at its word.  The shares multiply.  ``cov``: the pose covariance (3, 3) the
+    readings of ``explained.chosen`` give.
     """
     sensed = set(_sensed(rc, a.features, a.keep))
     extra = [i for i in a.keep if i not in explained.chosen and i not in sensed]
@@ -956,7 +970,6 @@ def _coincidences(rc: RankingContext, a: _Analysis, explained: _Explained) -> fl
         return 0.0
     rows, sigma, tol = a.rows, rc.tol.sigma, rc.tol.distance
     with np.errstate(all="ignore"):
-        cov = _pose_covariance(rc, rows, np.eye(3), explained.chosen)
         mean = rows.gaps[extra] + rows.pose[extra] @ explained.step
         var = np.einsum("ci,ij,cj->c", rows.pose[extra], cov, rows.pose[extra])
         var = var + sigma * sigma * np.sum(rows.joint[extra] ** 2, axis=1)
@@ -970,18 +983,16 @@ def _coincidences(rc: RankingContext, a: _Analysis, explained: _Explained) -> fl
 def _isolated_mass(rc: RankingContext, a: _Analysis) -> None:
     explained = _explaining(rc, a.rows, a.keep)
     chosen = explained.chosen
-    a.log_mass = (
-        _covariance_volume(rc, a.rows, np.eye(3), chosen)
-        - 0.5 * explained.chi2
-        + _coincidences(rc, a, explained)
-    )
+    with np.errstate(all="ignore"):
+        cov = _pose_covariance(rc, a.rows, np.eye(3), chosen)
+    a.log_mass = _log_volume(cov) - 0.5 * explained.chi2 + _coincidences(rc, a, explained, cov)
     # what fixes the pose: the contacts that set the readings, and any the hand sensed
     fixing = sorted(set(chosen) | set(_sensed(rc, a.features, a.keep)))
     a.constraints = _rank(a.rows.pose[fixing]) if fixing else 0
     a.path = a.candidate.pose.as_array()[None]
     a.weights = np.ones(1)
     a.fitted = _native(_w(a.candidate.pose.as_array(), rc.scale) + explained.step, rc.scale)
-    a.fitted_covariance = _pose_covariance(rc, a.rows, np.eye(3), chosen)
+    a.fitted_covariance = cov
 
 
 def _family_mass(rc: RankingContext, a: _Analysis) -> None:
