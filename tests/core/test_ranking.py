@@ -272,7 +272,10 @@ def test_one_peak_placed_twice_is_weighed_once(cases: list[refsim.RefCase]) -> N
     rows = likelihood._Rows(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 0)))
 
     def analysis(c: Any, offset_sd: float, log_mass: float) -> likelihood._Analysis:
-        a = likelihood._Analysis(c, empty, rows, [], [], log_mass=log_mass)
+        configuration = likelihood._configuration_key(obj, c)[0]
+        a = likelihood._Analysis(
+            c, empty, rows, [], [], log_mass=log_mass, configuration=configuration
+        )
         a.fitted = base + np.array([offset_sd * 1e-3, 0.0, 0.0])
         a.fitted_covariance = cov
         return a

@@ -371,6 +371,8 @@ class _Analysis:
     #: Poses (N, 3) the candidate stands for and the share of its mass each holds (N,).
     path: FloatArray | None = None
     weights: FloatArray | None = None
+    #: The candidate's contacts, up to the part's symmetry (:func:`_configuration_key`).
+    configuration: tuple[Any, ...] = ()
     #: An isolated candidate's pose fitted to its readings (3,) and that pose's covariance
     #: (3, 3; metric ``w``): where its posterior peaks, and how wide the peak is.
     fitted: FloatArray | None = None
@@ -392,13 +394,14 @@ def rank_candidates(
         obj = by_id[object_id]
         # in the order of their contact configurations, so that which end of a family
         # speaks for it does not depend on the order the search (or a memory hit) found them
-        mine = sorted(
-            (c for c in candidates if c.object_id == object_id),
-            key=lambda c: _configuration_key(obj, c),
+        keyed = sorted(
+            ((_configuration_key(obj, c), c) for c in candidates if c.object_id == object_id),
+            key=lambda kc: kc[0],
         )
+        mine = [c for _, c in keyed]
         try:
             with np.errstate(all="ignore"):
-                analyses.extend(_analyse_object(rc, obj, mine))
+                analyses.extend(_analyse_object(rc, obj, mine, [k[0] for k, _ in keyed]))
         except (ArithmeticError, ValueError, np.linalg.LinAlgError):
             # numbers beyond any physical hand (the input rules let them through): the
             # candidates stand, unranked, and the answer says so
@@ -448,8 +451,13 @@ def _log_face(obj: ObjectModel) -> float:
 
 
 def _analyse_object(
-    rc: RankingContext, obj: ObjectModel, candidates: list[Candidate]
+    rc: RankingContext,
+    obj: ObjectModel,
+    candidates: list[Candidate],
+    configurations: list[tuple[Any, ...]],
 ) -> list[_Analysis]:
+    """The analyses of one object's ``candidates``; ``configurations``: each one's contacts
+    (:func:`_configuration_key` without the pose)."""
     verts = obj.vertex_array
     L = rc.scale
     exact = rc.exact_tol.distance
@@ -464,7 +472,7 @@ def _analyse_object(
         w0 = _w(c.pose.as_array(), L)
         rows = _rows(rc, verts, w0, features)
         keep = _distinct(rows)
-        analyses.append(_Analysis(c, features, rows, keep, []))
+        analyses.append(_Analysis(c, features, rows, keep, [], configuration=configurations[ci]))
         # moves that keep two independent contacts and leave or keep the others; each
         # that verifies a small step away starts a branch of a family at the candidate
         for move in _pair_moves(rows, keep, _covers(rc, features), duties):
@@ -545,22 +553,16 @@ def _weigh_each_peak_once(obj: ObjectModel, analyses: list[_Analysis], L: float)
     stay listed (one of them may be nearer the truth) with none of their own.  Dropping
     them cost recall within 2 mm in 1-2 of 300 noisy grasps (``docs/benchmarks.md``)."""
     order = sorted(range(len(analyses)), key=lambda i: (-analyses[i].log_mass, i))
-    carriers: list[int] = []
-    keys: dict[int, tuple[Any, ...]] = {}
-
-    def key(i: int) -> tuple[Any, ...]:  # the contacts (cheaper than comparing two peaks)
-        if i not in keys:
-            keys[i] = _configuration_key(obj, analyses[i].candidate)[0]
-        return keys[i]
-
+    carriers: list[_Analysis] = []
     for i in order:
         a = analyses[i]
         if a.branches or a.fitted is None or not math.isfinite(a.log_mass):
             continue
-        if any(key(j) == key(i) and _same_peak(obj, a, analyses[j], L) for j in carriers):
+        # the contacts first: comparing two peaks costs more
+        if any(b.configuration == a.configuration and _same_peak(obj, a, b, L) for b in carriers):
             a.log_mass = -math.inf
         else:
-            carriers.append(i)
+            carriers.append(a)
 
 
 def _same_peak(obj: ObjectModel, a: _Analysis, b: _Analysis, L: float) -> bool:
