@@ -429,19 +429,13 @@ def pair_consistency(h: Hypotheses, slack: float) -> BoolArray:
     i_ve = is_ve.nonzero()[0]
     i_ev = (~is_ve).nonzero()[0]
     # VE features: object vertex (feature) and hand face (seg) per hypothesis.
-    _, f_first, f_inv = np.unique(
-        h.body[i_ve] * 4 + h.face[i_ve], return_index=True, return_inverse=True
-    )
-    _, v_first, v_inv = np.unique(h.vertex[i_ve], return_index=True, return_inverse=True)
+    f_first, f_inv = _distinct(h.body[i_ve] * 4 + h.face[i_ve])
+    v_first, v_inv = _distinct(h.vertex[i_ve])
     # EV features: hand point (feature) and object edge (seg).
-    _, p_first, p_inv = np.unique(h.point[i_ev], return_index=True, return_inverse=True)
-    _, e_first, e_inv = np.unique(h.edge[i_ev], return_index=True, return_inverse=True)
-    ve_seg_a, ve_seg_b, ev_seg_a, ev_seg_b = (
-        h.seg_a[i_ve],
-        h.seg_b[i_ve],
-        h.seg_a[i_ev],
-        h.seg_b[i_ev],
-    )
+    p_first, p_inv = _distinct(h.point[i_ev])
+    e_first, e_inv = _distinct(h.edge[i_ev])
+    ve_seg_a, ve_seg_b = h.seg_a[i_ve], h.seg_b[i_ve]
+    ev_seg_a, ev_seg_b = h.seg_a[i_ev], h.seg_b[i_ev]
     out = np.empty((n, n), dtype=bool)
     kernels.pairs(
         np.ascontiguousarray(i_ve, dtype=np.int64),
