@@ -116,4 +116,10 @@ class CompactJSONResponse(JSONResponse):
     media_type = "application/json"
 
     def render(self, content: Any) -> bytes:
-        return orjson.dumps(content)
+        return compact_json(content)
+
+
+def compact_json(content: Any) -> bytes:
+    """``content`` as :class:`CompactJSONResponse` writes it (a route that sends bytes it
+    made itself, ``POST /v1/poses``, writes them so too)."""
+    return orjson.dumps(content)

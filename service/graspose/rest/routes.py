@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-import orjson
 from fastapi import APIRouter, Depends, Path, Request, Response, status
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from pydantic import BaseModel
@@ -26,6 +25,7 @@ from graspose.rest.jsonio import (
     CompactJSONResponse,
     JsonBody,
     ObjectBody,
+    compact_json,
     json_object,
 )
 from graspose.rest.problems import PROBLEM_JSON
@@ -161,7 +161,7 @@ async def post_poses(request: Request, service: ServiceDep, cell: CellDep) -> Re
 
 
 def _json_answer(result: SolveResult) -> bytes:
-    return orjson.dumps(result_to_dict(result))
+    return compact_json(result_to_dict(result))
 
 
 @v1.post(
