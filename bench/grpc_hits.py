@@ -29,18 +29,14 @@ from pathlib import Path
 from typing import Any
 
 import grpc
-import httpx
 from graspose_client import convert
 from graspose_client._gen import poses_pb2
-from report import free_port
+from report import GENERATOR_CORE, SERVER_CORE, free_port, pinned_to, wait_ready
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "requests" / "two_finger_two_link__pentagon.json"
 DEFAULT_OUT = ROOT / "bench" / "results" / "grpc_hits.json"
 METHOD = "/graspose.v1.PoseService/SolvePoses"
-
-
-SERVER_CORE, GENERATOR_CORE = 1, 0
 
 
 def start_server(pinned: bool = False) -> tuple[subprocess.Popen[bytes], int, int]:
@@ -49,17 +45,14 @@ def start_server(pinned: bool = False) -> tuple[subprocess.Popen[bytes], int, in
     env = {k: v for k, v in os.environ.items() if not k.startswith("GRASPOSE_")}
     cmd = [sys.executable, "-m", "graspose.serve_cli", "serve", "--port", str(rest),
            "--grpc-port", str(rpc), "--workers", "1", "--log-level", "warning"]  # fmt: skip
-    pin = (lambda: os.sched_setaffinity(0, {SERVER_CORE})) if pinned else None
+    pin = pinned_to(SERVER_CORE) if pinned else None
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, preexec_fn=pin)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"http://127.0.0.1:{rest}/readyz", timeout=1).status_code == 200:
-                return proc, rest, rpc
-        except httpx.HTTPError:
-            time.sleep(0.1)
-    proc.kill()
-    raise RuntimeError("server did not start")
+    try:
+        wait_ready(f"http://127.0.0.1:{rest}", proc)
+    except (RuntimeError, TimeoutError):
+        proc.kill()
+        raise
+    return proc, rest, rpc
 
 
 async def level(

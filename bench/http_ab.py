@@ -17,7 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import httpx
-from report import free_port
+from report import free_port, wait_ready
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples/requests/two_finger_two_link__pentagon.json"
@@ -38,14 +38,8 @@ def run(loop: str, http: str) -> dict[str, float]:
     p = subprocess.Popen([sys.executable, "-c", SERVER, loop, http, str(port)])
     url = f"http://127.0.0.1:{port}"
     try:
+        wait_ready(url, p)
         with httpx.Client(base_url=url) as c:
-            for _ in range(200):
-                try:
-                    if c.get("/readyz").status_code == 200:
-                        break
-                except httpx.HTTPError:
-                    pass
-                time.sleep(0.1)
             body = json.loads(
                 (ROOT / "examples/requests/two_finger_two_link__pentagon.json").read_text()
             )

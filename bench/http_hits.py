@@ -30,11 +30,10 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-from report import free_port
+from report import GENERATOR_CORE, SERVER_CORE, free_port, pinned_to, wait_ready
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples/requests/two_finger_two_link__pentagon.json"
-SERVER_CORE, GENERATOR_CORE = 1, 0
 LUA = """wrk.method = "POST"
 wrk.headers["Content-Type"] = "application/json"
 local f = io.open(os.getenv("GRASPOSE_BENCH_BODY"), "rb")
@@ -42,10 +41,6 @@ wrk.body = f:read("*a")
 f:close()
 """
 _UNIT = {"us": 1e-3, "ms": 1.0, "s": 1e3}
-
-
-def _pinned(core: int) -> Any:
-    return lambda: os.sched_setaffinity(0, {core})
 
 
 def _ms(text: str) -> float:
@@ -63,7 +58,7 @@ def wrk(url: str, connections: int, seconds: float, lua: Path | None, body: Path
     env = {**os.environ, "GRASPOSE_BENCH_BODY": str(body)}
     out = subprocess.run(
         [*cmd, url], env=env, capture_output=True, text=True, check=True,
-        preexec_fn=_pinned(GENERATOR_CORE),
+        preexec_fn=pinned_to(GENERATOR_CORE),
     ).stdout  # fmt: skip
     rate = re.search(r"Requests/sec:\s+([\d.]+)", out)
     p50 = re.search(r"^\s+50%\s+(\S+)", out, re.M)
@@ -100,18 +95,12 @@ def main(argv: list[str] | None = None) -> int:
     server = subprocess.Popen(
         [sys.executable, "-m", "graspose.serve_cli", "serve", "--embedded", "--port", str(port),
          "--workers", "1", "--log-level", "warning"],
-        env=env, cwd=ROOT, preexec_fn=_pinned(SERVER_CORE),
+        env=env, cwd=ROOT, preexec_fn=pinned_to(SERVER_CORE),
     )  # fmt: skip
     runs: list[dict[str, Any]] = []
     try:
+        wait_ready(url, server)
         with httpx.Client(base_url=url, timeout=60.0) as client:
-            for _ in range(300):
-                try:
-                    if client.get("/readyz").status_code == 200:
-                        break
-                except httpx.HTTPError:
-                    pass
-                time.sleep(0.1)
             inline = json.loads(EXAMPLE.read_text())
             client.put("/v1/hands/bench-hand", json=inline["hand"]).raise_for_status()
             for part in inline["objects"]:

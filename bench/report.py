@@ -1,5 +1,5 @@
 """What the benchmark commands share: percentile and percentage formatting, the source state,
-a free port.
+a free port, waiting for a server's ``/readyz``, and the cores a pinned run uses.
 
 The benchmark scripts put ``bench/`` on ``sys.path`` (it is the script's own folder), so they
 import this module as ``report``.
@@ -14,10 +14,12 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from datetime import date
 from pathlib import Path
 from typing import Any
 
+import httpx
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,6 +31,31 @@ def free_port() -> int:
         s.bind(("127.0.0.1", 0))
         port: int = s.getsockname()[1]
         return port
+
+
+#: A pinned run: the server (and its solver worker) on one core, the load generator on the other.
+SERVER_CORE, GENERATOR_CORE = 1, 0
+
+
+def pinned_to(core: int) -> Callable[[], None]:
+    """A ``preexec_fn`` that keeps a child process on ``core``."""
+    return lambda: os.sched_setaffinity(0, {core})
+
+
+def wait_ready(url: str, server: subprocess.Popen[bytes], timeout_s: float = 60.0) -> None:
+    """Poll ``url + "/readyz"`` until it answers 200; ``RuntimeError`` if ``server`` exits
+    first, ``TimeoutError`` after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(url + "/readyz", timeout=1).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        if server.poll() is not None:
+            raise RuntimeError(f"the server exited with {server.returncode}")
+        time.sleep(0.1)
+    raise TimeoutError(f"{url} not ready after {timeout_s:g} s")
 
 
 def pct(values: list[float], q: float) -> float | None:
