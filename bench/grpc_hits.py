@@ -31,7 +31,7 @@ from typing import Any
 import grpc
 from graspose_client import convert
 from graspose_client._gen import poses_pb2
-from report import GENERATOR_CORE, SERVER_CORE, free_port, pinned_to, wait_ready
+from report import GENERATOR_CORE, SERVER_CORE, free_ports, pinned_to, wait_ready
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "requests" / "two_finger_two_link__pentagon.json"
@@ -41,7 +41,7 @@ METHOD = "/graspose.v1.PoseService/SolvePoses"
 
 def start_server(pinned: bool = False) -> tuple[subprocess.Popen[bytes], int, int]:
     """The server, on core :data:`SERVER_CORE` alone when ``pinned``."""
-    rest, rpc = free_port(), free_port()
+    rest, rpc = free_ports(2)
     env = {k: v for k, v in os.environ.items() if not k.startswith("GRASPOSE_")}
     cmd = [sys.executable, "-m", "graspose.serve_cli", "serve", "--port", str(rest),
            "--grpc-port", str(rpc), "--workers", "1", "--log-level", "warning"]  # fmt: skip

@@ -19,7 +19,7 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 
 from graspose.core.calibration.wrench_sim import simulate_wrenches
 from graspose.wire_json import calibrate_dict
-from support.ports import free_port
+from support.ports import free_port, free_ports
 from support.service_fixtures import HAND, POSES, SQUARE, WEDGE, pose_request, without_timing
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -68,7 +68,7 @@ def _wait_ready(rest_url: str, grpc_target: str, proc: subprocess.Popen[str]) ->
 
 @pytest.fixture(scope="module")
 def live() -> Iterator[Live]:
-    port, grpc_port = free_port(), free_port()
+    port, grpc_port = free_ports(2)
     env = {**os.environ, "GRASPOSE_REDIS_URL": "", "PYTHONUNBUFFERED": "1"}
     env.pop("GRASPOSE_REDIS_URL")
     proc = subprocess.Popen(

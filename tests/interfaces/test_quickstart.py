@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from support.ports import free_port
+from support.ports import free_ports
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "examples" / "quickstart.sh"
@@ -35,11 +35,12 @@ def test_the_page_holds_every_step_of_the_script() -> None:
 
 @pytest.mark.skipif(shutil.which("redis-server") is None, reason="redis-server is not installed")
 def test_the_quickstart_runs(tmp_path: Path) -> None:
+    rest, grpc_port, redis_port = free_ports(3)
     env = {
         **os.environ,
-        "QS_PORT": str(free_port()),
-        "QS_GRPC_PORT": str(free_port()),
-        "QS_REDIS_PORT": str(free_port()),
+        "QS_PORT": str(rest),
+        "QS_GRPC_PORT": str(grpc_port),
+        "QS_REDIS_PORT": str(redis_port),
         "QS_OUT": str(tmp_path),
     }
     done = subprocess.run(

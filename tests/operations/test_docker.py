@@ -14,7 +14,7 @@ from pathlib import Path
 
 import yaml
 
-from support.ports import free_port, wait_http
+from support.ports import free_ports, wait_http
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -56,7 +56,7 @@ def test_image_entry_command_starts_a_ready_server() -> None:
     assert argv[:2] == ["graspose", "serve"]
     exe = shutil.which("graspose", path=str(Path(sys.executable).parent))
     assert exe is not None
-    rest, grpc_port = free_port(), free_port()
+    rest, grpc_port = free_ports(2)
     args = [exe, *argv[1:]]
     args[args.index("--grpc-port") + 1] = str(grpc_port)
     run_env = {**os.environ, **env, "GRASPOSE_PORT": str(rest), "GRASPOSE_HOST": "127.0.0.1"}

@@ -25,7 +25,7 @@ import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
 from graspose.core.calibration.wrench_sim import simulate_wrenches
-from support.ports import free_port, wait_http
+from support.ports import free_ports, wait_http
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "clients" / "python"))
@@ -60,7 +60,7 @@ class Serve:
     """``python -m graspose.serve_cli serve --embedded --grpc-port`` with its own log file."""
 
     def __init__(self, log: Path, grace_s: float, grpc_grace_s: float) -> None:
-        self.port, self.grpc_port = free_port(), free_port()
+        self.port, self.grpc_port = free_ports(2)
         self.url = f"http://127.0.0.1:{self.port}"
         self.target = f"127.0.0.1:{self.grpc_port}"
         self.log = log
