@@ -1691,9 +1691,10 @@
           "title": "Family Samples"
           "type": "integer"
         "disambiguation":
-          "default": "sensing"
-          "description": "Advice for an ambiguous answer: sensing (contact sensors, closing a joint further), regrasp (also simulated re-grasps: tens of ms more) or none"
+          "default": "auto"
+          "description": "Advice for an ambiguous answer: sensing (contact sensors, closing a joint further), regrasp (also simulated re-grasps: tens of ms more), auto (re-grasps only when no sensing is more likely than not to leave fewer candidates) or none"
           "enum":
+            - "auto"
             - "sensing"
             - "regrasp"
             - "none"

@@ -21,8 +21,9 @@ from graspose_client.errors import GrasposeClientError
 
 from graspose.cli import solve_request
 from graspose.core.errors import InvalidInputError
-from graspose.core.model import BoxPrior, GaussianPrior, Pose
+from graspose.core.model import Advice, BoxPrior, GaussianPrior, Pose
 from graspose.core.solver import likelihood
+from graspose.core.solver.disambiguation import AUTO_NARROWING, advise, narrowing_chance
 from graspose.core.solver.likelihood import (
     SLIDE_COVARIANCE,
     SLIDE_MEAN,
@@ -337,11 +338,11 @@ def test_a_determinate_grasp_says_so(cases: list[refsim.RefCase]) -> None:
 
 def test_the_best_advice_splits_the_candidates(cases: list[refsim.RefCase]) -> None:
     """Ambiguous grasps: the advice ranked first, applied with the reference simulator,
-    leaves fewer candidates in most of them: with re-grasps the benchmark (bench/ranking.py)
-    measures the issue's 90 % target on 77 grasps, here >= 85 % of the few in 40. Sensing
-    alone cannot split a family whose poses differ in what they touch: 88 % of 42 in the
-    benchmark, below the target; here >= 60 %."""
-    for kind, share in (("sensing", 0.6), ("regrasp", 0.85)):
+    leaves fewer candidates in most of them.  The benchmark (bench/ranking.py) measures the
+    issue's 90 % target on 77 grasps: 98.7 % with the default ``auto`` and with ``regrasp``;
+    here >= 85 % of the few in 40.  Sensing alone cannot split a family whose poses differ
+    in what they touch: 83.7 % of 43 in the benchmark, below the target; here >= 60 %."""
+    for kind, share in (("auto", 0.85), ("sensing", 0.6), ("regrasp", 0.85)):
         applied = []
         for case in cases:
             out = _answer(case.request, family_samples=20, disambiguation=kind)
@@ -354,6 +355,61 @@ def test_the_best_advice_splits_the_candidates(cases: list[refsim.RefCase]) -> N
         assert len(applied) >= 5, kind
         fewer = sum(1 <= after < before for _, before, after in applied)
         assert fewer >= share * len(applied), (kind, applied)
+
+
+def test_auto_advice_simulates_regrasps_only_when_no_sensing_is_likely_to_narrow(
+    cases: list[refsim.RefCase],
+) -> None:
+    """``auto`` (the default) adds the re-grasps exactly when every sensing action's chance
+    of leaving fewer candidates is under AUTO_NARROWING, and then ranks as ``regrasp``."""
+    seen = {"regrasps added": 0, "sensing kept": 0}
+    for case in cases:
+        sensing = solve(*_parsed(case, "sensing")).disambiguation
+        auto = solve(*_parsed(case, "auto")).disambiguation
+        regrasp = solve(*_parsed(case, "regrasp")).disambiguation
+        assert not any(a.action == "regrasp_rotated" for a in sensing)
+        if sensing and max(narrowing_chance(a) for a in sensing) >= AUTO_NARROWING:
+            assert auto == sensing
+            seen["sensing kept"] += 1
+        else:
+            assert auto == regrasp
+            seen["regrasps added"] += any(a.action == "regrasp_rotated" for a in auto)
+    assert seen["regrasps added"] >= 3 and seen["sensing kept"] >= 3, seen
+
+
+def test_no_regrasp_is_simulated_past_the_deadline(cases: list[refsim.RefCase]) -> None:
+    for case in cases:
+        hand, objects, reading, options = _parsed(case, "regrasp")
+        answer = solve(hand, objects, reading, options)
+        if any(a.action == "regrasp_rotated" for a in answer.disambiguation):
+            break
+    else:
+        pytest.fail("no grasp of the set is advised a re-grasp")
+    state = request_state(hand, reading, options.joint_noise, "sequential")
+    advice = {
+        when: advise(
+            hand, objects, reading, state.tol, state.geo, answer.candidates, "regrasp", when
+        )
+        for when in (math.inf, 0.0)
+    }
+    assert advice[math.inf] == answer.disambiguation
+    assert advice[0.0] and not any(a.action == "regrasp_rotated" for a in advice[0.0])
+
+
+def test_narrowing_chance_sums_the_outcomes_that_drop_a_candidate() -> None:
+    def advice(*outcomes: tuple[str, float, tuple[int, ...]]) -> Advice:
+        return Advice("sense_palm_contact", {}, outcomes, 0.0, 0.0)
+
+    assert narrowing_chance(advice(("none", 0.7, (0, 1, 2)), ("touch", 0.3, (0,)))) == 0.3
+    assert narrowing_chance(advice(("none", 0.6, (0, 1)), ("touch", 0.4, (2,)))) == 1.0
+    assert narrowing_chance(advice(("none", 0.5, (0, 1)), ("touch", 0.5, (0, 1)))) == 0.0
+
+
+def _parsed(case: refsim.RefCase, kind: str) -> tuple[Any, ...]:
+    body = copy.deepcopy(case.request)
+    body["options"] = {**body.get("options", {}), "family_samples": 20, "disambiguation": kind}
+    req = parse_pose_request(body)
+    return req.hand, req.objects, req.reading, req.options
 
 
 def test_advice_can_be_turned_off(cases: list[refsim.RefCase]) -> None:

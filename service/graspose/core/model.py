@@ -284,7 +284,7 @@ class GraspReading:
 
 SolveMode = Literal["exact", "memory", "precomputed", "interpolate"]
 FaceSet = Literal["auto", "all", "inner"]
-Disambiguation = Literal["sensing", "regrasp", "none"]
+Disambiguation = Literal["auto", "sensing", "regrasp", "none"]
 
 
 @dataclass(frozen=True)
@@ -353,9 +353,10 @@ class SolveOptions:
     family_samples : int
         Poses to sample along each family of consistent poses (0: none).
     disambiguation : str
-        What an ambiguous answer's advice considers: ``sensing`` (the default: contact
-        sensors and closing a joint further, geometry only), ``regrasp`` (also re-grasps
-        after turning the part, each simulated: tens of ms) or ``none``.
+        What an ambiguous answer's advice considers: ``sensing`` (contact sensors and
+        closing a joint further, geometry only), ``regrasp`` (also re-grasps after turning
+        the part, each simulated: tens of ms), ``auto`` (the default: the re-grasps only
+        when no sensing is more likely than not to leave fewer candidates) or ``none``.
     """
 
     joint_noise: float = 0.0
@@ -367,7 +368,7 @@ class SolveOptions:
     closing: ClosingStrategy | None = None
     prior: Prior | None = None
     family_samples: int = 0
-    disambiguation: Disambiguation = "sensing"
+    disambiguation: Disambiguation = "auto"
 
     def closing_for(self, hand: Hand) -> ClosingStrategy:
         """The closing strategy in force for ``hand``: this option's, else the hand's."""

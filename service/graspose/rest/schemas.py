@@ -234,7 +234,8 @@ class OptionsSchema(Strict):
     disambiguation: Disambiguation = Field(
         default=_DEFAULT.disambiguation,
         description="Advice for an ambiguous answer: sensing (contact sensors, closing a joint "
-        "further), regrasp (also simulated re-grasps: tens of ms more) or none",
+        "further), regrasp (also simulated re-grasps: tens of ms more), auto (re-grasps only "
+        "when no sensing is more likely than not to leave fewer candidates) or none",
     )
 
 

@@ -10,16 +10,23 @@ Actions considered:
   on the palm that this reading did not report: does the candidate touch that body?
 * ``close_joint_further``: a joint that did not stop on the part (at a limit) closed
   further by ``by`` rad, the rest held: would it be blocked by the part?
-* ``regrasp_rotated`` (only with ``options.disambiguation: regrasp``): open the hand,
-  turn the part by ``angle`` about ``about`` (the candidates' mean centre, palm frame) and
-  close again (move-until-contact, simulated):
-  which reading would each candidate give?  A part that would overlap the open hand is
-  an outcome of its own (``blocked``).
+* ``regrasp_rotated`` (with ``options.disambiguation: regrasp``, and with ``auto`` when no
+  sensing is likely to narrow the answer): open the hand, turn the part by ``angle`` about
+  ``about`` (the candidates' mean centre, palm frame) and close again (move-until-contact,
+  simulated): which reading would each candidate give?  A part that would overlap the
+  open hand is an outcome of its own (``blocked``).
+
+``auto`` weighs the cost: the re-grasps take one simulation per candidate pose and turn
+(tens of ms), the rest is geometry (about a millisecond).  They are simulated only when no
+sensing action's chance of leaving fewer candidates (:func:`narrowing_chance`) reaches
+:data:`AUTO_NARROWING`.  Such an answer is most often one whose candidates are all families:
+a contact sensor cuts a family's range, but in its likely outcome every family stays.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -37,6 +44,7 @@ from graspose.core.geometry.planar import world_from_object
 from graspose.core.model import (
     Advice,
     Candidate,
+    Disambiguation,
     GraspReading,
     Hand,
     ObjectModel,
@@ -47,13 +55,17 @@ from graspose.core.solver.verify import Tolerances
 
 FloatArray = NDArray[np.float64]
 
-#: Candidates considered (most probable first) and the share of probability they must cover.
+#: Candidates considered (the most probable, those with probability).
 MAX_CANDIDATES = 8
 #: How far a joint at its limit is closed further (rad), and the turns tried for a re-grasp.
 CLOSE_BY = 0.2
 REGRASP_ANGLES = (-math.pi / 2, math.pi / 2, math.pi)
 #: At most this many pieces of advice are returned.
 MAX_ADVICE = 8
+#: ``auto`` simulates re-grasps when no sensing action leaves fewer candidates with at least
+#: this probability (any value from 0.5 to 0.9 chose the same advice on the benchmark's 77
+#: ambiguous grasps: ``bench/ranking.py``, ``docs/benchmarks.md``).
+AUTO_NARROWING = 0.5
 
 
 def advise(
@@ -63,13 +75,18 @@ def advise(
     tol: Tolerances,
     geo: HandGeometry,
     candidates: Sequence[Candidate],
-    regrasp: bool = False,
+    kind: Disambiguation = "auto",
+    deadline: float = math.inf,
 ) -> list[Advice]:
     """Ranked advice for ``candidates`` (ranked, with probabilities), best first.
 
-    ``regrasp`` adds the simulated re-grasps (the costly kind).  Empty when fewer than two
-    candidates carry probability.
+    ``kind``: ``sensing`` (geometry only), ``regrasp`` (adds the simulated re-grasps, the
+    costly kind), ``auto`` (adds them when no sensing action is likely to narrow the
+    answer) or ``none``.  No turn is simulated once ``time.perf_counter()`` has passed
+    ``deadline``.  Empty when fewer than two candidates carry probability.
     """
+    if kind == "none":
+        return []
     considered = [i for i, c in enumerate(candidates) if c.score > 0][:MAX_CANDIDATES]
     if len(considered) < 2:
         return []
@@ -84,23 +101,40 @@ def advise(
         [world_from_object(o.vertex_array, p.as_array()) for p in ps]
         for o, ps in zip(objs, poses, strict=True)
     ]
-    out: list[Advice] = []
-    kinds: tuple[Callable[[], list[tuple[str, dict[str, float], list[list[str]]]]], ...] = (
-        lambda: _sensing(hand, geo, reading, tol, polygons),
-        lambda: _closing(hand, reading, tol, polygons),
+    Predict = Callable[[], list[tuple[str, dict[str, float], list[list[str]]]]]
+
+    def scored(predictors: tuple[Predict, ...]) -> list[Advice]:
+        out: list[Advice] = []
+        for predict in predictors:
+            try:
+                with np.errstate(all="ignore"):
+                    predicted = predict()
+            except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+                continue  # a hand far outside any physical size: no advice of this kind
+            out.extend(
+                _score(a, params, labels, considered, probs) for a, params, labels in predicted
+            )
+        return [a for a in out if len(a.outcomes) > 1]
+
+    useful = scored(
+        (
+            lambda: _sensing(hand, geo, reading, tol, polygons),
+            lambda: _closing(hand, reading, tol, polygons),
+        )
     )
-    if regrasp:
-        kinds += (lambda: _regrasps(hand, objs, poses, probs, tol),)
-    for kind in kinds:
-        try:
-            with np.errstate(all="ignore"):
-                predicted = kind()
-        except (ArithmeticError, ValueError, np.linalg.LinAlgError):
-            continue  # a hand far outside any physical size: no advice of this kind
-        out.extend(_score(a, params, labels, considered, probs) for a, params, labels in predicted)
-    useful = [a for a in out if len(a.outcomes) > 1]
+    if kind == "regrasp" or (
+        kind == "auto" and all(narrowing_chance(a) < AUTO_NARROWING for a in useful)
+    ):
+        useful += scored((lambda: _regrasps(hand, objs, poses, probs, tol, deadline),))
     useful.sort(key=lambda a: (a.expected_entropy, a.expected_candidates, a.action))
     return useful[:MAX_ADVICE]
+
+
+def narrowing_chance(advice: Advice) -> float:
+    """The probability that ``advice``'s outcome leaves fewer of the candidates it weighed:
+    the summed probability of the outcomes that some of them do not predict."""
+    weighed = {k for _, _, members in advice.outcomes for k in members}
+    return float(sum(p for _, p, members in advice.outcomes if len(members) < len(weighed)))
 
 
 def _poses_of(c: Candidate) -> list[Pose]:
@@ -212,6 +246,7 @@ def _regrasps(
     poses: list[list[Pose]],
     probs: FloatArray,
     tol: Tolerances,
+    deadline: float,
 ) -> list[tuple[str, dict[str, float], list[list[str]]]]:
     centres = [
         world_from_object(o.vertex_array, ps[0].as_array()).mean(0)
@@ -220,6 +255,8 @@ def _regrasps(
     about = np.sum(np.array(centres) * probs[:, None], axis=0)
     out: list[tuple[str, dict[str, float], list[list[str]]]] = []
     for angle in REGRASP_ANGLES:
+        if time.perf_counter() > deadline:
+            break  # the solve's time is up: the turns simulated so far
         flags: list[tuple[tuple[bool, ...], ...] | None] = []
         angles: list[FloatArray | None] = []
         owner: list[int] = []

@@ -293,7 +293,7 @@ def solve(
             wide = searched("all")
             wide.stats = _add_stats(result.stats, wide.stats)
             result = wide
-    rank_answer(result, hand, objects, reading, options)
+    rank_answer(result, hand, objects, reading, options, deadline=deadline)
     result.stats.solve_ms = (time.perf_counter() - t0) * 1000.0
     return result
 
@@ -414,10 +414,14 @@ def rank_answer(
     objects: Sequence[ObjectModel],
     reading: GraspReading,
     options: SolveOptions,
+    deadline: float = math.inf,
 ) -> None:
     """Give ``result``'s candidates their probabilities, families and determinacy, best
     first, and keep at most ``options.max_candidates`` (the probabilities are shares of
-    every verified pose, so a cut answer's sum to less than 1)."""
+    every verified pose, so a cut answer's sum to less than 1).
+
+    ``deadline`` (``time.perf_counter()`` seconds): no re-grasp advice is simulated after
+    it (the other advice is geometry, about a millisecond)."""
     rc = _ranking_of(hand, reading, options, options.prior, options.family_samples)
     ranked, determinate, warnings = rank_candidates(rc, objects, result.candidates)
     result.candidates = ranked[: options.max_candidates]
@@ -433,7 +437,8 @@ def rank_answer(
             rc.tol,
             rc.geo,
             result.candidates,
-            regrasp=options.disambiguation == "regrasp",
+            kind=options.disambiguation,
+            deadline=deadline,
         )
     name_parts(result, objects)
 
