@@ -40,7 +40,8 @@ the request and it is solved again; a joint closed further is checked against th
 reference hand again, and a candidate is left when one of its poses (its own, or a family's
 branch end) turned the same way gives that reading within 1e-4 rad in the solver's simulator
 (``READING_TOL``); none left means the truth was lost, which does not count as fewer.
-The figure: the share of grasps where fewer candidates are left.
+The figure: the share of grasps where fewer candidates are left, for each of
+``options.disambiguation``'s ``auto`` (the default), ``sensing`` and ``regrasp``.
 """
 
 from __future__ import annotations
@@ -82,6 +83,8 @@ SIGMA = 0.003
 PRIOR_XY = 0.01
 PRIOR_THETA = math.radians(15)
 BINS = np.linspace(0.0, 1.0, 11)
+#: ``options.disambiguation`` values measured: the default first.
+ADVICE_KINDS = ("auto", "sensing", "regrasp")
 QUICK = {"n_ve": 30, "n_ev": 20, "n_physics": 10, "n_any": 20, "n_two": 10}
 
 
@@ -392,14 +395,22 @@ def evaluate_advice(cases: list[Any], kind: str) -> dict[str, Any]:
     """The first advice of ``options.disambiguation: kind`` applied to every ambiguous grasp."""
     results = []
     ambiguous = 0
+    hindsight = 0
+    ms: list[float] = []
     for case in cases:
-        out, _ = answer(with_options(case.request, family_samples=20, disambiguation=kind))
+        out, took = answer(with_options(case.request, family_samples=20, disambiguation=kind))
         if out is None or not out.get("ambiguous"):
             continue
         ambiguous += 1
+        ms.append(took)
         applied = apply_advice(case, out)
         if applied is not None:
             results.append(applied)
+            # the bound of any ranking of this answer's advice: one of them, picked in
+            # hindsight, leaves fewer
+            alone = ({**out, "disambiguation": [a]} for a in out["disambiguation"])
+            each = [apply_advice(case, o) for o in alone]
+            hindsight += any(r is not None and 1 <= r[2] < r[1] for r in each)
     n = len(results)
     by_action: dict[str, list[int]] = {}
     for action, before, after in results:
@@ -411,11 +422,15 @@ def evaluate_advice(cases: list[Any], kind: str) -> dict[str, Any]:
         # fewer, and not none: an outcome no candidate predicted means the truth was lost
         "fewer_left": sum(1 <= a < b for _, b, a in results) / n if n else None,
         "none_left": sum(a == 0 for _, _, a in results),
+        "fewer_left_best_in_hindsight": hindsight / n if n else None,
         "by_action": {
             k: {"n": len(v), "fewer_left": sum(v) / len(v)} for k, v in by_action.items()
         },
         "mean_before": float(np.mean([b for _, b, _ in results])) if n else None,
         "mean_after": float(np.mean([a for _, _, a in results])) if n else None,
+        # what the advice costs: the whole solve of the ambiguous grasps, advice included
+        "solve_ms_p50": float(np.median(ms)) if ms else None,
+        "solve_ms_p90": float(np.percentile(ms, 90)) if ms else None,
     }
 
 
@@ -501,9 +516,7 @@ def main() -> None:
     }
     sets = out["sets"]
     if args.only_advice:
-        out["advice"] = {
-            kind: evaluate_advice(list(ve) + list(ev), kind) for kind in ("sensing", "regrasp")
-        }
+        out["advice"] = {kind: evaluate_advice(list(ve) + list(ev), kind) for kind in ADVICE_KINDS}
         for kind, a in out["advice"].items():
             print(f"advice ({kind}): {a}")
         finish(out, Path(args.out), t0)
@@ -533,9 +546,7 @@ def main() -> None:
     )
     print(f"two-contact grasps: {out['two_contacts']}")
     if not args.skip_advice:
-        out["advice"] = {
-            kind: evaluate_advice(list(ve) + list(ev), kind) for kind in ("sensing", "regrasp")
-        }
+        out["advice"] = {kind: evaluate_advice(list(ve) + list(ev), kind) for kind in ADVICE_KINDS}
         for kind, a in out["advice"].items():
             print(f"advice ({kind}): {a}")
     finish(out, Path(args.out), t0)
