@@ -128,23 +128,6 @@ def test_angles_outside_limits_within_declared_noise_are_accepted() -> None:
         reading_from_dict(_reading(joint_angles=[[0.4, -0.02], [0.4, 0.2]]), hand, 0.003)
 
 
-def test_a_joint_flagged_at_its_limit_is_read_at_the_limit() -> None:
-    """``false``: the joint reached its upper limit (1.6), so within the margin it is there;
-    a stopped joint, an unknown flag, or a ``false`` one farther off keeps its reading."""
-    hand = two_link_hand()
-    flags = [[True, False], [None, False]]
-    near = reading_from_dict(
-        _reading(joint_angles=[[1.59, 1.6 + 0.011], [1.59, 1.6 - 0.02]], torque_flags=flags),
-        hand,
-        0.003,
-    )
-    assert near.joint_angles == ((1.59, 1.6), (1.59, 1.6 - 0.02))
-    exact = reading_from_dict(
-        _reading(joint_angles=[[0.4, 1.6 - 1e-9], [0.4, 1.6 - 1e-6]], torque_flags=flags), hand
-    )
-    assert exact.joint_angles == ((0.4, 1.6), (0.4, 1.6 - 1e-6))  # the float floor's margin
-
-
 OPTION_CASES = [
     ({"joint_noise": -0.1}, "options.joint_noise"),
     ({"joint_noise": math.nan}, "options.joint_noise"),

@@ -282,33 +282,6 @@ class GraspReading:
     palm_contact: bool | None = None
 
 
-def reading_at_limits(hand: Hand, reading: GraspReading, joint_noise: float) -> GraspReading:
-    """``reading`` with every joint flagged ``false`` that reads within ``LIMIT_SIGMAS``
-    declared sigmas of its upper limit set to that limit exactly.
-
-    ``false`` says the joint reached its upper limit, so that is where it is: the
-    difference is the encoder's noise.  Left in, it would move every link the joint carries,
-    and the contacts on them, by that noise times the link's reach, with no reading to
-    charge it to.  A family whose free direction keeps those contacts then breaks at once
-    (a MuJoCo grasp's candidates with two constraints were points of almost no volume, not
-    families).  A joint flagged ``false`` farther from its limit is left as read: no pose
-    explains it, and verification says so.
-    """
-    margin = LIMIT_SIGMAS * effective_noise(joint_noise)
-    angles = tuple(
-        tuple(
-            hi if flag is False and abs(q - hi) <= margin else q
-            for q, flag, (_, hi) in zip(row, flags, finger.joint_limits, strict=True)
-        )
-        for finger, row, flags in zip(
-            hand.fingers, reading.joint_angles, reading.torque_flags, strict=True
-        )
-    )
-    if angles == reading.joint_angles:
-        return reading
-    return replace(reading, joint_angles=angles)
-
-
 SolveMode = Literal["exact", "memory", "precomputed", "interpolate"]
 FaceSet = Literal["auto", "all", "inner"]
 Disambiguation = Literal["auto", "sensing", "regrasp", "none"]

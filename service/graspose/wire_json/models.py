@@ -46,7 +46,6 @@ from graspose.core.model import (
     check_resource_id,
     check_simple_ccw_polygon,
     effective_noise,
-    reading_at_limits,
 )
 from graspose.wire_json.fields import (
     check_fields,
@@ -244,13 +243,12 @@ def reading_from_dict(
         raise InvalidInputError("torque_flags", "is required: one list of flags per finger")
     link_contacts = _flag_matrix(data.get("link_contacts"), "link_contacts", hand)
     palm_contact = _flag(data.get("palm_contact"), "palm_contact")
-    reading = GraspReading(
+    return GraspReading(
         joint_angles=tuple(angles),
         torque_flags=flags,
         link_contacts=link_contacts,
         palm_contact=palm_contact,
     )
-    return reading_at_limits(hand, reading, joint_noise)
 
 
 def _flag_matrix(raw: Any, name: str, hand: Hand) -> tuple[tuple[TorqueFlag, ...], ...] | None:
