@@ -6,6 +6,7 @@ from the example cell's hand; ``bench/ranking.py`` measures the same on larger s
 
 from __future__ import annotations
 
+import argparse
 import copy
 import dataclasses
 import json
@@ -33,7 +34,12 @@ from graspose.core.solver.likelihood import (
 )
 from graspose.core.solver.resolve import resolve
 from graspose.core.solver.search import request_state, solve
-from graspose.wire_json import options_from_dict, parse_pose_request
+from graspose.wire_json import (
+    hand_from_dict,
+    object_from_dict,
+    options_from_dict,
+    parse_pose_request,
+)
 from support import refsim
 from support.neighbours import stands_for
 from support.service_fixtures import Stack, rest_and_grpc
@@ -553,3 +559,34 @@ def test_a_family_ends_at_the_truth_and_its_samples_reproduce_the_reading() -> N
             depth = refsim.max_penetration(body["hand"], obj, tuple(s), body["joint_angles"])
             assert depth <= state.tol.distance, (s, depth)
     assert refuted <= 2
+
+
+def test_the_oracle_benchmark_weighs_readings_by_the_simulator(
+    cases: list[refsim.RefCase],
+) -> None:
+    """``bench/ranking_oracle.py``'s likelihood: the true pose explains its own noise-free
+    reading with the Gaussian's peak density, a pose 2 mm off far less, and a reading with
+    a flag flipped not at all; its posterior puts a clear grasp's truth first."""
+    import ranking_oracle as oracle
+
+    case = next(c for c in cases if not c.resting)
+    hand, part = hand_from_dict(case.hand, "hand"), object_from_dict(case.obj, "object")
+    angles = np.concatenate([np.asarray(r, dtype=float) for r in case.grasp.joint_angles])
+    flags = [list(r) for r in case.grasp.torque_flags]
+    x, y, theta = case.pose
+    poses = np.array([[x, y, theta], [x + 0.002, y, theta]])
+    peak = -angles.size * math.log(math.sqrt(2 * math.pi) * bench.SIGMA)
+    here, off = oracle.log_likelihood(hand, part, poses, angles, flags)
+    assert here == pytest.approx(peak, abs=1e-3) and off < peak - 10
+    flipped = [list(r) for r in flags]
+    flipped[0][0] = not flipped[0][0]
+    assert oracle.log_likelihood(hand, part, poses[:1], angles, flipped)[0] == -math.inf
+
+    body = bench.noisy_body(case, np.random.default_rng(3))
+    prior = bench.honest_prior(np.random.default_rng(4), case.pose)
+    out = _answer(body, prior=prior, disambiguation="none")
+    args = argparse.Namespace(max_candidates=6, samples=60, widen=2.0)
+    shares = oracle.posterior_shares(case, body, out, prior, args, np.random.default_rng(5))
+    assert shares is not None and all(0.0 <= s <= 1.0 for s in shares)
+    best = int(np.argmax(shares))
+    assert bench.stands_for(case.obj, case.pose, out["candidates"][best], True), shares
