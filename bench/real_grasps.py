@@ -96,10 +96,18 @@ def same_vertex_set(obj: ObjectModel, truth: Pose, cand: dict[str, float], tol: 
     return bool(d.min(axis=1).max() <= tol and d.min(axis=0).max() <= tol)
 
 
+#: ``--family-samples``: poses asked for along each family, and counted as ones it stands for.
+FAMILY_SAMPLES = 0
+
+
 def stood_for(cand: dict[str, Any]) -> list[dict[str, float]]:
     """The poses a candidate stands for, by the suite's rule (``support.neighbours.poses_of``:
-    its own and, for a family, each branch's end), as pose dicts."""
-    return [{"x": x, "y": y, "theta": t} for x, y, t in poses_of(cand)]
+    its own and, for a family, each branch's end), and its family's samples when asked for
+    (``--family-samples``), as pose dicts."""
+    family = cand.get("family") or {}
+    return [{"x": x, "y": y, "theta": t} for x, y, t in poses_of(cand)] + list(
+        family.get("samples", [])
+    )
 
 
 def pivots(hand: dict[str, Any], angles: list[list[float]]) -> np.ndarray:
@@ -142,6 +150,8 @@ def mahalanobis(truth: Pose, cand: dict[str, Any]) -> float | None:
 
 def timed_solve(body: dict[str, Any]) -> tuple[dict[str, Any] | None, float, str | None]:
     """The response, the wall time (ms) of ``solve_request`` and an error text, if any."""
+    if FAMILY_SAMPLES:
+        body = {**body, "options": {**body.get("options", {}), "family_samples": FAMILY_SAMPLES}}
     t0 = time.perf_counter()
     try:
         response = solve_request(body)
@@ -471,16 +481,26 @@ def main() -> None:
     parser.add_argument("--noise", type=float, default=SIGMA, help="joint noise sigma (rad)")
     parser.add_argument("--quick", action="store_true", help=f"small sets for a smoke run {QUICK}")
     parser.add_argument("--skip-physics", action="store_true", help="omit part C (no MuJoCo)")
+    parser.add_argument(
+        "--family-samples",
+        type=int,
+        default=0,
+        help="poses sampled along each family; a family then stands for them too (default 0: "
+        "its pose and its branches' ends)",
+    )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args()
     if args.quick:
         args.n_ref, args.n_ev, args.n_physics = QUICK["n_ref"], QUICK["n_ev"], QUICK["n_physics"]
+    global FAMILY_SAMPLES
+    FAMILY_SAMPLES = args.family_samples
 
     t_all = time.perf_counter()
     out: dict[str, Any] = {
         **invocation(),
         "seed": args.seed,
         "quick": args.quick,
+        "family_samples": args.family_samples,
         "machine": machine(
             "machine loaded: 2 cores shared with other engineers' processes while this ran; "
             "solve times are noisy (read them as upper bounds, not as the solver's speed)",
