@@ -7,11 +7,9 @@ import this module as ``report``.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import platform
-import socket
 import subprocess
 import sys
 import time
@@ -24,23 +22,10 @@ import httpx
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on now."""
-    return free_ports(1)[0]
-
-
-def free_ports(n: int) -> list[int]:
-    """``n`` distinct free ports; all stay bound until each is picked, so none repeats."""
-    with contextlib.ExitStack() as stack:
-        ports = []
-        for _ in range(n):
-            s = stack.enter_context(socket.socket())
-            s.bind(("127.0.0.1", 0))
-            ports.append(int(s.getsockname()[1]))
-        return ports
-
+# the free ports are the suite's helpers (one copy), re-exported for the benchmark scripts
+sys.path.insert(0, str(ROOT / "tests"))
+from support.ports import free_port as free_port  # type: ignore[import-not-found]  # noqa: E402
+from support.ports import free_ports as free_ports  # noqa: E402
 
 #: A pinned run: the server (and its solver worker) on one core, the load generator on the other.
 SERVER_CORE, GENERATOR_CORE = 1, 0
