@@ -403,13 +403,12 @@ def evaluate_advice(cases: list[Any], kind: str) -> dict[str, Any]:
             continue
         ambiguous += 1
         ms.append(took)
-        applied = apply_advice(case, out)
-        if applied is not None:
-            results.append(applied)
-            # the bound of any ranking of this answer's advice: one of them, picked in
-            # hindsight, leaves fewer
-            alone = ({**out, "disambiguation": [a]} for a in out["disambiguation"])
-            each = [apply_advice(case, o) for o in alone]
+        # every listed action applied alone: the first is the advice's figure, and one of
+        # them picked in hindsight bounds any ranking of this answer's advice
+        alone = ({**out, "disambiguation": [a]} for a in out.get("disambiguation") or [])
+        each = [apply_advice(case, o) for o in alone]
+        if each and each[0] is not None:
+            results.append(each[0])
             hindsight += any(r is not None and 1 <= r[2] < r[1] for r in each)
     n = len(results)
     by_action: dict[str, list[int]] = {}

@@ -36,9 +36,11 @@ def pinned_to(core: int) -> Callable[[], None]:
     return lambda: os.sched_setaffinity(0, {core})
 
 
-def wait_ready(url: str, server: subprocess.Popen[bytes], timeout_s: float = 60.0) -> None:
-    """Poll ``url + "/readyz"`` until it answers 200; ``RuntimeError`` if ``server`` exits
-    first, ``TimeoutError`` after ``timeout_s``."""
+def wait_ready(
+    url: str, server: subprocess.Popen[bytes], timeout_s: float = 60.0, poll_s: float = 0.1
+) -> None:
+    """Poll ``url + "/readyz"`` every ``poll_s`` until it answers 200; ``RuntimeError`` if
+    ``server`` exits first, ``TimeoutError`` after ``timeout_s``."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         try:
@@ -48,7 +50,7 @@ def wait_ready(url: str, server: subprocess.Popen[bytes], timeout_s: float = 60.
             pass
         if server.poll() is not None:
             raise RuntimeError(f"the server exited with {server.returncode}")
-        time.sleep(0.1)
+        time.sleep(poll_s)
     raise TimeoutError(f"{url} not ready after {timeout_s:g} s")
 
 

@@ -17,8 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-import httpx
-from report import free_port
+from report import free_port, wait_ready
 
 import graspose
 
@@ -35,16 +34,8 @@ def ready_after(timeout_s: float = 60.0) -> float:
         env=os.environ.copy(),
     )
     try:
-        while time.perf_counter() - t0 < timeout_s:
-            try:
-                if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=1).status_code == 200:
-                    return time.perf_counter() - t0
-            except httpx.HTTPError:
-                pass
-            if proc.poll() is not None:
-                raise RuntimeError(f"graspose serve exited with {proc.returncode}")
-            time.sleep(0.02)
-        raise TimeoutError(f"not ready after {timeout_s} s")
+        wait_ready(f"http://127.0.0.1:{port}", proc, timeout_s, poll_s=0.02)
+        return time.perf_counter() - t0
     finally:
         proc.terminate()
         proc.wait(timeout=30)
